@@ -1,0 +1,3 @@
+from ufvm.cli import main
+
+raise SystemExit(main())
