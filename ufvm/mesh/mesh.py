@@ -1,0 +1,109 @@
+"""The finite-volume mesh: a frozen dataclass of plain numpy arrays.
+
+Kernels take these arrays, never the object.  See docs/architecture.md for the contract.
+Face ordering: internal faces (periodic faces included) first, then boundary faces grouped
+by patch, each patch a contiguous slice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# VTK cell type ids of the supported cells
+VTK_TETRA = 10
+VTK_HEXAHEDRON = 12
+VTK_WEDGE = 13
+VTK_PYRAMID = 14
+
+CELL_TYPE_NAMES = {VTK_TETRA: "tetra", VTK_HEXAHEDRON: "hexahedron", VTK_WEDGE: "wedge", VTK_PYRAMID: "pyramid"}
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """Unstructured polyhedral mesh with face/cell connectivity.
+
+    Every array is documented with its shape; n = n_cells, F = n_faces.
+    """
+
+    name: str
+    points: np.ndarray  # (n_points, 3) node coordinates [m]
+    cell_type: np.ndarray  # (n,) int8 VTK cell type (10 tet, 12 hex, 13 wedge, 14 pyramid)
+    cell_node_ptr: np.ndarray  # (n+1,) CSR pointer into cell_node_idx
+    cell_node_idx: np.ndarray  # (sum nodes,) node ids per cell, VTK ordering
+    cell_centroid: np.ndarray  # (n, 3) volume centroid [m]
+    cell_volume: np.ndarray  # (n,) volume [m^3], > 0
+    face_owner: np.ndarray  # (F,) owner cell
+    face_neighbour: np.ndarray  # (F,) neighbour cell, -1 on boundary faces
+    face_area_vec: np.ndarray  # (F, 3) area vector S_f pointing out of the owner [m^2]
+    face_area: np.ndarray  # (F,) |S_f| [m^2]
+    face_normal: np.ndarray  # (F, 3) unit normal out of the owner
+    face_centroid: np.ndarray  # (F, 3) area centroid [m]
+    face_shift: np.ndarray  # (F, 3) neighbour image = cell_centroid[nb] + face_shift (periodic)
+    face_patch: np.ndarray  # (F,) int32 boundary patch id, -1 on internal faces
+    n_internal: int  # number of internal faces (they come first)
+    patch_names: tuple  # boundary patch names in id order
+    patch_slices: dict  # name -> (start, stop) face range of the patch
+    periodic: dict  # pair name "a:b" -> {"faces": internal face ids, "translation": (3,)}
+    cell_face_ptr: np.ndarray  # (n+1,) CSR pointer: faces of each cell
+    cell_face_idx: np.ndarray  # face ids
+    cell_face_sign: np.ndarray  # +1.0 if the cell owns the face, -1.0 otherwise
+    cell_cell_ptr: np.ndarray  # (n+1,) CSR pointer: face neighbours of each cell
+    cell_cell_idx: np.ndarray  # neighbour cell ids (through internal faces)
+    meta: dict = field(default_factory=dict)  # provenance: source file, hash, build time
+
+    # ---- derived sizes -------------------------------------------------
+    @property
+    def n_cells(self) -> int:
+        return int(self.cell_volume.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.face_owner.shape[0])
+
+    @property
+    def n_boundary(self) -> int:
+        return self.n_faces - self.n_internal
+
+    @property
+    def bbox(self) -> np.ndarray:
+        """(2, 3) lower and upper corner of the node cloud."""
+        return np.array([self.points.min(axis=0), self.points.max(axis=0)])
+
+    @property
+    def volume(self) -> float:
+        return float(self.cell_volume.sum())
+
+    def patch(self, name: str) -> np.ndarray:
+        """Face ids of boundary patch ``name`` (MeshError naming the patch if absent)."""
+        if name not in self.patch_slices:
+            from ufvm.errors import MeshError
+
+            raise MeshError(
+                f"mesh {self.name!r} has no boundary group {name!r} (groups: {', '.join(self.patch_names) or 'none'})"
+            )
+        a, b = self.patch_slices[name]
+        return np.arange(a, b)
+
+    def face_delta(self) -> np.ndarray:
+        """(F, 3) vector from the owner centroid to the neighbour image (internal faces)
+        or to the face centroid (boundary faces)."""
+        d = self.face_centroid - self.cell_centroid[self.face_owner]
+        ni = self.n_internal
+        d[:ni] = self.cell_centroid[self.face_neighbour[:ni]] + self.face_shift[:ni] - self.cell_centroid[self.face_owner[:ni]]
+        return d
+
+    def cell_size(self) -> np.ndarray:
+        """(n,) characteristic cell size V^(1/3) [m]."""
+        return np.cbrt(self.cell_volume)
+
+    def summary(self) -> str:
+        types, counts = np.unique(self.cell_type, return_counts=True)
+        kinds = ", ".join(f"{c} {CELL_TYPE_NAMES.get(int(t), t)}" for t, c in zip(types, counts))
+        return (
+            f"mesh {self.name}: {self.n_cells} cells ({kinds}), {self.n_faces} faces "
+            f"({self.n_internal} internal), patches: "
+            + ", ".join(f"{p}[{b - a}]" for p, (a, b) in self.patch_slices.items())
+            + (f"; periodic: {', '.join(self.periodic)}" if self.periodic else "")
+        )
