@@ -1,0 +1,119 @@
+"""Settling theory eqs 19-23 against direct integration of the bubble equations in the
+steady Gaussian vortex for all 14 cases of Table I (section III.A, Fig. 3)."""
+
+import numpy as np
+import pytest
+
+from ufvm import constants as C
+from ufvm.analytic.flows import GaussianVortex, RankineVortex, SolidBody
+from ufvm.analytic.settling import NoSettlingPoint, settling_location, settling_point
+from ufvm.bubbles.cloud import BubbleCloud
+from ufvm.bubbles.forces import BubblePhysics
+from ufvm.bubbles.integrate import advance_analytic
+
+T_SETTLE = 3.0  # s; the paper averages over 0.1 s starting 1.8 s after injection
+
+
+def _settle(flow, d, physics=None, cfl=0.5, t_end=T_SETTLE, r0=None):
+    """Release at r = r_c, theta = 0 with the local liquid velocity; integrate to t_end and
+    average (r, theta) over the last 0.1 s (as the paper does)."""
+    r0 = flow.rc if r0 is None else r0
+    x0 = flow.point(r0, 0.0 if flow.sense < 0 else np.pi)[None]
+    c = BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR)
+    advance_analytic(c, flow, 0.0, t_end - 0.1, dt_b=None, cfl=cfl, physics=physics)
+    rs, ths = [], []
+    for k in range(10):
+        advance_analytic(c, flow, t_end - 0.1 + 0.01 * k, t_end - 0.09 + 0.01 * k, dt_b=None, cfl=cfl, physics=physics)
+        r, th = flow.polar(c.x)
+        rs.append(r[0])
+        ths.append(th[0])
+    return np.mean(rs), np.mean(ths), c
+
+
+@pytest.mark.parametrize("case", sorted(C.TABLE_I))
+def test_table_I_settling(case):
+    d, gamma0, _ = C.TABLE_I[case]
+    flow = GaussianVortex(gamma0=gamma0)
+    s = settling_location(flow, d)
+    r, th, c = _settle(flow, d)
+    assert abs(r - s.r_s) / flow.rc <= 0.005
+    assert abs(th - s.theta_s) <= 0.01
+    assert 0 < s.theta_s < np.pi / 2  # first quadrant of the clockwise vortex (Fig. 1)
+    assert np.linalg.norm(c.u) < 1e-6  # at rest
+
+
+def test_settling_independent_of_step():
+    """The adaptive step (cfl 0.5) and a 10x smaller one settle at the same point."""
+    d, gamma0, _ = C.TABLE_I[14]
+    flow = GaussianVortex(gamma0=gamma0)
+    a = _settle(flow, d, cfl=0.5)
+    b = _settle(flow, d, cfl=0.05)
+    assert abs(a[0] - b[0]) / flow.rc < 1e-6 and abs(a[1] - b[1]) < 1e-6
+
+
+def test_corrected_eqs_22_23():
+    """The root satisfies eqs 22-23 with the bracket [1 - rho_b/rho_l]; with the printed
+    [rho_b/rho_l - 1] eq. 22 would need cos(theta_s) < 0 (no first-quadrant solution)."""
+    d, gamma0, _ = C.TABLE_I[7]
+    flow = GaussianVortex(gamma0=gamma0)
+    s = settling_location(flow, d)
+    U = flow.u_theta(np.array([s.r_s]))[0]
+    om = flow.omega(np.array([s.r_s]))[0]
+    br = 1 - C.RHO_AIR / C.RHO_WATER
+    cos22 = 3 * s.c_d * U**2 / (4 * d * C.G * br)  # eq. 22, corrected sign
+    r23 = (1 + C.C_AM) * U**2 / (br * C.G * np.sin(s.theta_s) + s.c_l * U * om)  # eq. 23
+    assert np.cos(s.theta_s) == pytest.approx(cos22, rel=1e-9)
+    assert s.r_s == pytest.approx(r23, rel=1e-9)
+    assert 3 * s.c_d * U**2 / (4 * d * C.G * (C.RHO_AIR / C.RHO_WATER - 1)) < 0  # as printed
+    assert s.c_l == pytest.approx(0.22 * (om * d / (2 * U)) ** -0.75)
+
+
+def test_solid_body_closed_form():
+    """Solid-body rotation, Stokes drag, constant C_L: eliminating theta gives
+    r^2 [((1 + C_AM - 2 C_L) rho V Omega^2)^2 + (3 pi mu d Omega)^2] = B^2."""
+    om, d, cl = 10.0, 800e-6, 0.25
+    flow = SolidBody(omega0=om)
+    phys = dict(drag="stokes", lift="constant", c_l=cl)
+    s = settling_location(flow, d, r_max=0.2, **phys)
+    vol = np.pi * d**3 / 6
+    B = (C.RHO_WATER - C.RHO_AIR) * vol * C.G
+    a = (1 + C.C_AM - 2 * cl) * C.RHO_WATER * vol * om**2
+    b = 3 * np.pi * C.MU_WATER * d * om
+    assert s.r_s == pytest.approx(B / np.hypot(a, b), rel=1e-9)
+    assert np.tan(s.theta_s) == pytest.approx(a / b, rel=1e-8)
+    r, th, _ = _settle(flow, d, physics=BubblePhysics(**phys), r0=0.02, t_end=6.0)
+    assert abs(r - s.r_s) / s.r_s < 1e-4 and abs(th - s.theta_s) < 1e-4
+
+
+def test_counter_clockwise_mirror():
+    d, gamma0, _ = C.TABLE_I[10]
+    cw = GaussianVortex(gamma0=gamma0)
+    ccw = GaussianVortex(gamma0=gamma0, sense=+1.0)
+    s1, s2 = settling_location(cw, d), settling_location(ccw, d)
+    assert s1.r_s == pytest.approx(s2.r_s) and s1.theta_s == pytest.approx(s2.theta_s)
+    p = settling_point(ccw, s2)
+    assert p[0] < 0 < p[1]  # second quadrant: where the ccw liquid moves down
+    r, th, _ = _settle(ccw, d)
+    assert np.hypot(*(np.array([r * np.cos(th), r * np.sin(th)]) - p[:2])) / cw.rc < 0.005
+
+
+def test_no_settling_point_weak_vortex():
+    """A weak vortex cannot hold a large bubble: drag > buoyancy at every radius."""
+    with pytest.raises(NoSettlingPoint):
+        settling_location(GaussianVortex(gamma0=0.002), 1300e-6)
+    with pytest.raises(NoSettlingPoint):
+        settling_location(GaussianVortex(gamma0=0.03), 500e-6, rho_b=2000.0)
+    # and the integrated bubble indeed escapes (rises out of the core)
+    flow = GaussianVortex(gamma0=0.002)
+    r, _, _ = _settle(flow, 1300e-6, t_end=1.0)
+    assert r > 3 * flow.rc
+
+
+def test_rankine_core_settling():
+    """Rankine vortex (Table III) with the 100 um bubble: a settling point in the forced core,
+    reached by direct integration."""
+    flow = RankineVortex()
+    s = settling_location(flow, C.RANKINE_D_B, rho_b=C.RANKINE_RHO_B)
+    assert s.r_s < flow.rc
+    r, th, _ = _settle(flow, C.RANKINE_D_B, r0=0.95 * flow.rc, t_end=0.5)
+    assert abs(r - s.r_s) / flow.rc < 1e-4 and abs(th - s.theta_s) < 0.01

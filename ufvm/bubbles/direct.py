@@ -1,0 +1,68 @@
+"""Bubble-only "direct integration" (section III.B, Figs 6-7): the equations of motion
+(eqs 1-10) integrated with the liquid taken from an exact solution at the bubble position,
+the paper's reference trajectory for mesh-based runs.
+
+    from ufvm.analytic.flows import RankineVortex
+    from ufvm.bubbles.direct import run_direct, rankine_reference_cloud
+    flow = RankineVortex()
+    traj = run_direct(flow, rankine_reference_cloud(flow), t_end=0.05, dt_b=2e-6, record_every=100)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ufvm import constants as C
+from ufvm.analytic.flows import AnalyticFlow, RankineVortex
+from ufvm.bubbles.cloud import BubbleCloud
+from ufvm.bubbles.forces import BubblePhysics
+from ufvm.bubbles.integrate import advance, advance_analytic
+
+
+@dataclass
+class Trajectories:
+    t: np.ndarray  # (m,) record times
+    x: np.ndarray  # (m, n, 3) positions
+    u: np.ndarray  # (m, n, 3) velocities
+    status: np.ndarray  # (m, n)
+
+
+def run_direct(flow, cloud: BubbleCloud, t_end: float, dt_b: float | None = 2e-6, record_every: int = 100,
+               scheme: str = "rk3", physics: BubblePhysics | None = None, t0: float = 0.0,
+               cfl: float | None = None, record_dt: float | None = None) -> Trajectories:
+    """Integrate ``cloud`` (in place) in ``flow`` from t0 to t_end, recording every
+    ``record_every`` sub-steps of size dt_b (or every ``record_dt`` seconds when dt_b is None:
+    adaptive steps).  ``flow`` is an AnalyticFlow (integrated inside numba) or any
+    ``fields_at(x, t)`` callback."""
+    if physics is None:
+        physics = BubblePhysics(rho_l=getattr(flow, "rho_l", C.RHO_WATER), mu_l=getattr(flow, "mu_l", C.MU_WATER))
+    interval = record_dt if dt_b is None else dt_b * record_every
+    if interval is None:
+        raise ValueError("adaptive run_direct needs record_dt")
+    n_rec = int(np.ceil((t_end - t0) / interval - 1e-9))
+    times = [t0]
+    xs, us, st = [cloud.x.copy()], [cloud.u.copy()], [cloud.status.copy()]
+    kw = {} if cfl is None else {"cfl": cfl}
+    for k in range(n_rec):
+        ta = t0 + k * interval
+        tb = min(t_end, t0 + (k + 1) * interval)
+        if isinstance(flow, AnalyticFlow):
+            advance_analytic(cloud, flow, ta, tb, dt_b=dt_b, scheme=scheme, physics=physics, **kw)
+        else:
+            advance(cloud, flow, ta, tb, dt_b=dt_b, scheme=scheme, physics=physics, **kw)
+        times.append(tb)
+        xs.append(cloud.x.copy())
+        us.append(cloud.u.copy())
+        st.append(cloud.status.copy())
+    return Trajectories(np.array(times), np.array(xs), np.array(us), np.array(st))
+
+
+def rankine_reference_cloud(flow: RankineVortex | None = None) -> BubbleCloud:
+    """The section III.B bubble: d_b = 100 um, rho_b = 1 kg/m^3, released at r_0/r_c = 0.95
+    (theta = 0) with the local liquid velocity."""
+    flow = flow or RankineVortex()
+    x0 = flow.point(C.RANKINE_R0_OVER_RC * flow.rc, 0.0)[None, :]
+    u0 = flow.velocity(x0)
+    return BubbleCloud.create(x0, u0, d=C.RANKINE_D_B, rho=C.RANKINE_RHO_B)

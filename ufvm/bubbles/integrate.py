@@ -1,0 +1,269 @@
+"""Bubble time integration: explicit Runge-Kutta schemes as Butcher tableaux run by one
+generic stepper, with sub-cycling inside a fluid step [t0, t1] (section III.A: RK3 with
+sub-cycling, dt_b = 2e-6 s; appendix Step 1).
+
+The state of a bubble is (x_b, u_b); eqs 1-2 give dx_b/dt = u_b and du_b/dt from
+:func:`ufvm.bubbles.forces.bubble_rhs` (added mass folded into the effective mass).
+
+Two drivers share the tableau and the per-bubble right-hand side:
+
+* :func:`advance` - the liquid is a Python callback ``fields_at(x, t) -> (u, curl u, Du/Dt,
+  grad p)`` (mesh interpolation, linear in time between two fluid levels, or an analytic
+  flow); one vectorised call per RK stage; optional cell tracker after each sub-step.
+* :func:`advance_analytic` - the liquid is an analytic flow evaluated inside numba (flow id +
+  parameter array); each bubble is integrated independently (own adaptive step), used by the
+  direct-integration reference and the settling tests.
+
+Sub-step size: fixed ``dt_b`` (shrunk so an integer number of sub-steps fills [t0, t1]) or
+adaptive, ``dt_b = min(dt_max, cfl * tau_eff)`` with the drag relaxation time
+    tau_eff = (rho_b + C_AM rho_l) d_b^2 / (18 mu_l f'(Re_b)),   f'(Re) = d(Re f(Re))/dRe,
+i.e. the Stokes response time tau_b = (rho_b + C_AM rho_l) d_b^2/(18 mu_l) shortened by the
+linearised Schiller-Naumann drag (f' = 1 + 0.15 * 1.687 Re^0.687).  See docs/decisions.md
+("Bubble time step") for the measured stability limit of fixed-step RK3 and the default cfl.
+
+Force averages: over [t0, t1] each bubble's forces are averaged with the scheme's own
+quadrature, (1/(t1-t0)) sum_steps dt sum_i b_i F(stage i); F_AM uses the stage acceleration,
+so the averages of all five forces sum exactly to rho_b V_b (u_b(t1) - u_b(t0))/(t1-t0).
+A bubble that leaves the domain mid-interval contributes zero after it left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ufvm.analytic.flows import AnalyticFlow, eval_flow_point
+from ufvm.bubbles.cloud import ACTIVE, BubbleCloud
+from ufvm.bubbles.forces import BubblePhysics, bubble_rhs, drag_correction
+from ufvm.registry import Registry
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """Explicit Butcher tableau: stages c, matrix a (strictly lower), weights b."""
+
+    name: str
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    order: int
+
+    @property
+    def stages(self) -> int:
+        return len(self.b)
+
+
+INTEGRATORS: Registry[Tableau] = Registry("bubble integrator")
+
+
+def _tab(name, a, b, order):
+    a = np.array(a, dtype=np.float64)
+    t = Tableau(name, a, np.array(b, dtype=np.float64), a.sum(axis=1), order)
+    INTEGRATORS.register(name)(t)
+    return t
+
+
+_tab("euler", [[0.0]], [1.0], 1)  # forward Euler
+_tab("rk2", [[0, 0], [1, 0]], [0.5, 0.5], 2)  # Heun
+# Classical third-order Kutta (1901): c = (0, 1/2, 1), b = (1/6, 2/3, 1/6).  This is "rk3".
+_tab("rk3", [[0, 0, 0], [0.5, 0, 0], [-1, 2, 0]], [1 / 6, 2 / 3, 1 / 6], 3)
+# Shu-Osher SSP-RK3 (strong-stability preserving), same order, same real-axis limit.
+_tab("ssprk3", [[0, 0, 0], [1, 0, 0], [0.25, 0.25, 0]], [1 / 6, 1 / 6, 2 / 3], 3)
+_tab("rk4", [[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]], [1 / 6, 1 / 3, 1 / 3, 1 / 6], 4)
+
+DEFAULT_CFL = 0.5  # adaptive step = DEFAULT_CFL * tau_eff (docs/decisions.md "Bubble time step")
+
+
+# ------------------------------------------------------------------------ step size
+@nb.njit(cache=True, inline="always")
+def _tau_eff(d, rho_b, sx, sy, sz, phys):
+    """Linearised drag relaxation time (module docstring)."""
+    rho = phys[0]
+    mu = phys[1]
+    re = rho * math.sqrt(sx * sx + sy * sy + sz * sz) * d / mu
+    fp = 1.0
+    if int(phys[6]) == 0:
+        fp = 1.0 + 0.15 * 1.687 * re**0.687
+    return (rho_b + phys[5] * rho) * d * d / (18.0 * mu * fp)
+
+
+@nb.njit(cache=True)
+def _tau_eff_batch(d, rho_b, u, ul, phys):
+    out = np.empty(d.shape[0])
+    for i in range(d.shape[0]):
+        out[i] = _tau_eff(d[i], rho_b[i], u[i, 0] - ul[i, 0], u[i, 1] - ul[i, 1], u[i, 2] - ul[i, 2], phys)
+    return out
+
+
+# ------------------------------------------------------------------- vectorised stage
+@nb.njit(cache=True, parallel=True)
+def rhs_batch(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
+    """bubble_rhs over n bubbles: acc (n, 3), forces (n, 5, 3)."""
+    for i in nb.prange(u.shape[0]):
+        bubble_rhs(u[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, acc[i], forces[i])
+
+
+def _n_substeps(t0, t1, dt_b):
+    return max(1, int(math.ceil((t1 - t0) / dt_b * (1 - 1e-12))))
+
+
+def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | None = None,
+            scheme: str = "rk3", physics: BubblePhysics | None = None, cfl: float = DEFAULT_CFL,
+            dt_max: float = math.inf, tracker=None) -> dict:
+    """Advance the active bubbles of ``cloud`` from t0 to t1 (sub-cycled), in place.
+
+    ``fields_at(x, t)`` returns (u_l, curl u_l, Du_l/Dt, grad p) at x (n, 3), each (n, 3).
+    ``dt_b`` fixed sub-step (None: adaptive, ``cfl`` * tau_eff, capped at dt_max).
+    ``tracker`` (optional) has ``move(cloud, idx, x_old, x_new, u_new) -> (x, u, alive)``
+    and is called after every sub-step (cell search, periodic wrap, outlets, walls).
+    Fills ``cloud.force_avg`` and returns a small report (sub-steps, dt range).
+    """
+    phys = (physics or BubblePhysics()).array()
+    tab = INTEGRATORS.get(scheme)
+    s = tab.stages
+    span = t1 - t0
+    favg = np.zeros((cloud.n, 5, 3))
+    idx = np.flatnonzero(cloud.status == ACTIVE)
+    x = cloud.x[idx].copy()
+    u = cloud.u[idx].copy()
+    d = cloud.d[idx].copy()
+    rb = cloud.rho[idx].copy()
+    fsum = np.zeros((idx.size, 5, 3))
+    t = t0
+    nsub = 0
+    dts = []
+    n_fixed = _n_substeps(t0, t1, dt_b) if dt_b is not None else 0
+    while idx.size and t < t1 - 1e-12 * span:
+        if dt_b is not None:
+            dt = span / n_fixed
+        else:
+            ul0 = fields_at(x, t)[0]
+            dt = min(dt_max, cfl * float(_tau_eff_batch(d, rb, u, ul0, phys).min()), t1 - t)
+            if t1 - t - dt < 1e-9 * dt:
+                dt = t1 - t
+        n = idx.size
+        kx = np.zeros((s, n, 3))
+        ku = np.zeros((s, n, 3))
+        fst = np.zeros((n, 5, 3))
+        for i in range(s):
+            xs = x.copy()
+            us = u.copy()
+            for j in range(i):
+                if tab.a[i, j] != 0.0:
+                    xs += dt * tab.a[i, j] * kx[j]
+                    us += dt * tab.a[i, j] * ku[j]
+            ul, wl, dul, gp = (np.ascontiguousarray(a, dtype=np.float64) for a in fields_at(xs, t + tab.c[i] * dt))
+            rhs_batch(us, d, rb, ul, wl, dul, gp, phys, ku[i], fst)
+            kx[i] = us
+            fsum += (dt * tab.b[i]) * fst
+        x_old = x
+        x = x + dt * np.tensordot(tab.b, kx, axes=1)
+        u = u + dt * np.tensordot(tab.b, ku, axes=1)
+        t = t1 if dt_b is not None and nsub + 1 == n_fixed else t + dt
+        nsub += 1
+        dts.append(dt)
+        if tracker is not None:
+            x, u, alive = tracker.move(cloud, idx, x_old, x, u)
+            if not alive.all():
+                gone = idx[~alive]
+                cloud.x[gone] = x[~alive]
+                cloud.u[gone] = u[~alive]
+                favg[gone] = fsum[~alive]
+                idx, x, u, d, rb, fsum = idx[alive], x[alive], u[alive], d[alive], rb[alive], fsum[alive]
+    cloud.x[idx] = x
+    cloud.u[idx] = u
+    favg[idx] = fsum
+    cloud.set_force_avg(favg / span)
+    return {"substeps": nsub, "dt_min": min(dts) if dts else 0.0, "dt_max": max(dts) if dts else 0.0}
+
+
+# ----------------------------------------------------------- analytic flow, all in numba
+@nb.njit(cache=True)
+def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg):
+    """Integrate one bubble from t0 to t1 in an analytic flow; returns sub-steps taken."""
+    s = B.shape[0]
+    kx = np.zeros((s, 3))
+    ku = np.zeros((s, 3))
+    xs = np.empty(3)
+    us = np.empty(3)
+    fl = np.empty(12)
+    F = np.empty((5, 3))
+    span = t1 - t0
+    for k in range(5):
+        for m in range(3):
+            favg[k, m] = 0.0
+    t = t0
+    nsub = 0
+    nfix = 0
+    if dt_fixed > 0.0:
+        nfix = max(1, int(math.ceil(span / dt_fixed * (1.0 - 1e-12))))
+    while t < t1 - 1e-12 * span:
+        if nfix > 0:
+            dt = span / nfix
+        else:
+            eval_flow_point(fid, fp, x[0], x[1], t, fl)
+            dt = cfl * _tau_eff(d, rb, u[0] - fl[0], u[1] - fl[1], u[2] - fl[2], phys)
+            dt = min(dt, dt_max, t1 - t)
+            if t1 - t - dt < 1e-9 * dt:
+                dt = t1 - t
+        for i in range(s):
+            for m in range(3):
+                xs[m] = x[m]
+                us[m] = u[m]
+            for j in range(i):
+                a = A[i, j]
+                if a != 0.0:
+                    for m in range(3):
+                        xs[m] += dt * a * kx[j, m]
+                        us[m] += dt * a * ku[j, m]
+            eval_flow_point(fid, fp, xs[0], xs[1], t + Cc[i] * dt, fl)
+            bubble_rhs(us, d, rb, fl[0:3], fl[3:6], fl[6:9], fl[9:12], phys, ku[i], F)
+            for m in range(3):
+                kx[i, m] = us[m]
+            w = dt * B[i]
+            for k in range(5):
+                for m in range(3):
+                    favg[k, m] += w * F[k, m]
+        for i in range(s):
+            for m in range(3):
+                x[m] += dt * B[i] * kx[i, m]
+                u[m] += dt * B[i] * ku[i, m]
+        nsub += 1
+        if nfix > 0 and nsub == nfix:
+            t = t1
+        else:
+            t += dt
+    for k in range(5):
+        for m in range(3):
+            favg[k, m] /= span
+    return nsub
+
+
+@nb.njit(cache=True, parallel=True)
+def _advance_analytic_kernel(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub):
+    for i in nb.prange(x.shape[0]):
+        if status[i] != 0:
+            nsub[i] = 0
+            continue
+        nsub[i] = _advance_one(x[i], u[i], d[i], rb[i], phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl,
+                               dt_max, favg[i])
+
+
+def advance_analytic(cloud: BubbleCloud, flow: AnalyticFlow, t0: float, t1: float,
+                     dt_b: float | None = None, scheme: str = "rk3",
+                     physics: BubblePhysics | None = None, cfl: float = DEFAULT_CFL,
+                     dt_max: float = math.inf) -> np.ndarray:
+    """Like :func:`advance` for an analytic flow, entirely in numba; each bubble takes its
+    own (fixed or adaptive) sub-steps.  Returns the number of sub-steps per bubble."""
+    phys = physics or BubblePhysics(rho_l=flow.rho_l, mu_l=flow.mu_l)
+    tab = INTEGRATORS.get(scheme)
+    favg = np.zeros((cloud.n, 5, 3))
+    nsub = np.zeros(cloud.n, np.int64)
+    _advance_analytic_kernel(cloud.x, cloud.u, cloud.d, cloud.rho, cloud.status, phys.array(),
+                             flow.flow_id, flow.params, tab.a, tab.b, tab.c, float(t0), float(t1),
+                             float(dt_b or 0.0), float(cfl), float(dt_max), favg, nsub)
+    cloud.set_force_avg(favg)
+    return nsub
