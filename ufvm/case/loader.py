@@ -1,0 +1,349 @@
+"""Reading case files: TOML parse, ``--set`` overrides, validation, case hash, and the
+case's mesh (file, native cache or shipped generator).
+
+    case = load_case("cases/gaussian_vortex/case.toml", overrides=["time.end=0.1"])
+    mesh = load_case_mesh(case)            # None when flow.mode = "analytic"
+    check_case_mesh(case, mesh)            # every patch the case names exists, and back
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import importlib
+import importlib.util
+import json
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Sequence
+
+from ufvm.case import schema
+from ufvm.errors import CaseError, FeatureUnavailable, MeshError
+
+_KEY_PART = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+
+# --------------------------------------------------------------------------------------
+# overrides
+
+
+def parse_override(text: str) -> tuple[list[str | int], Any]:
+    """``"section.key=value"`` -> (["section", "key"], value).
+
+    The value is parsed as TOML (``1e-3``, ``true``, ``[0, 1, 0]``, ``"x"``); anything that
+    is not valid TOML is taken as a bare string (``--set boundary.top.type=slip``).
+    A purely numeric part indexes an array of tables (``bubbles.inject.0.diameter=1e-3``)."""
+    if not isinstance(text, str) or "=" not in text:
+        raise CaseError(f"override {text!r} must look like section.key=value", file="--set")
+    dotted, _, raw = text.partition("=")
+    dotted = dotted.strip()
+    raw = raw.strip()
+    parts: list[str | int] = []
+    for p in dotted.split("."):
+        p = p.strip()
+        if not p or not _KEY_PART.match(p):
+            raise CaseError(f"override {text!r}: bad key {dotted!r} (dotted names like "
+                            "time.end)", file="--set")
+        parts.append(int(p) if p.isdigit() else p)
+    if len(parts) < 2 and not (len(parts) == 1 and isinstance(parts[0], str)):
+        raise CaseError(f"override {text!r}: bad key {dotted!r}", file="--set")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return parts, value
+
+
+def _dotted(parts: Sequence[str | int]) -> str:
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+    return out
+
+
+def apply_overrides(raw: dict, overrides: Sequence[str]) -> tuple[dict, list[str]]:
+    """A copy of ``raw`` with the overrides applied, and their dotted keys."""
+    data = copy.deepcopy(raw)
+    keys = []
+    for text in overrides:
+        parts, value = parse_override(text)
+        keys.append(_dotted(parts))
+        node: Any = data
+        for i, p in enumerate(parts[:-1]):
+            nxt = parts[i + 1]
+            if isinstance(p, int):
+                if not isinstance(node, list) or p >= len(node):
+                    n = len(node) if isinstance(node, list) else 0
+                    raise CaseError(f"override {text!r}: index {p} out of range "
+                                    f"(there are {n} entries)", file="--set",
+                                    key=_dotted(parts[: i + 1]))
+                node = node[p]
+            else:
+                if not isinstance(node, dict):
+                    raise CaseError(f"override {text!r}: {_dotted(parts[:i])} is not a "
+                                    "table", file="--set", key=_dotted(parts[: i + 1]))
+                if p not in node:
+                    node[p] = [] if isinstance(nxt, int) else {}
+                node = node[p]
+        last = parts[-1]
+        if isinstance(last, int):
+            if not isinstance(node, list) or last >= len(node):
+                raise CaseError(f"override {text!r}: index {last} out of range",
+                                file="--set", key=_dotted(parts))
+            node[last] = value
+        else:
+            if not isinstance(node, dict):
+                raise CaseError(f"override {text!r}: {_dotted(parts[:-1])} is not a table",
+                                file="--set", key=_dotted(parts))
+            node[last] = value
+    return data, keys
+
+
+# --------------------------------------------------------------------------------------
+# loading
+
+
+def parse_toml(text: str | bytes, file: str = "<case>") -> dict:
+    """Parse TOML text; a syntax error becomes a CaseError naming file, line and column."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise CaseError(f"not UTF-8 text ({e.reason} at byte {e.start})", file=file) \
+                from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise CaseError(f"TOML syntax error: {e}", file=file) from None
+    except (ValueError, TypeError, RecursionError) as e:  # pragma: no cover - defensive
+        raise CaseError(f"cannot parse TOML: {e}", file=file) from None
+
+
+def load_case_text(text: str | bytes, file: str = "<case>", base_dir: Path | None = None,
+                   overrides: Sequence[str] = ()) -> dict:
+    """Parse, override and validate case-file text (see :func:`load_case`)."""
+    raw = parse_toml(text, file)
+    data, keys = apply_overrides(raw, overrides)
+    try:
+        case = schema.validate(data, file=file, base_dir=base_dir, overrides=keys)
+    except RecursionError:  # pragma: no cover - absurdly nested input
+        raise CaseError("case nested too deeply", file=file) from None
+    case["_source"] = {"file": file, "overrides": list(overrides)}
+    if not case["case"]["name"]:
+        case["case"]["name"] = Path(file).parent.name if base_dir else "case"
+    return case
+
+
+def load_case(path: str | Path, overrides: Sequence[str] = ()) -> dict:
+    """Read, override and validate a case file; returns the case dict with all defaults.
+
+    ``case["_source"]`` records the file and the overrides.  Raises CaseError."""
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except FileNotFoundError:
+        raise CaseError("case file not found", file=str(p)) from None
+    except IsADirectoryError:
+        raise CaseError("is a directory, expected a .toml case file", file=str(p)) from None
+    except OSError as e:
+        raise CaseError(f"cannot read: {e.strerror}", file=str(p)) from None
+    return load_case_text(text, file=str(p), base_dir=p.resolve().parent, overrides=overrides)
+
+
+def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>") -> dict:
+    """Validate a case given as a Python dict (the Python API for what a file cannot say)."""
+    data, keys = apply_overrides(raw, overrides)
+    case = schema.validate(data, file=name, overrides=keys)
+    case["_source"] = {"file": name, "overrides": list(overrides)}
+    if not case["case"]["name"]:
+        case["case"]["name"] = "case"
+    return case
+
+
+_HASH_EXCLUDE = ("case", "output", "checkpoint", "monitors", "_source")
+_HASH_EXCLUDE_TIME = ("end", "max_steps")
+
+
+def case_hash(case: dict) -> str:
+    """sha256 (hex, 16 chars) of the physics of a validated case.
+
+    Excludes what may change on restart: [case], [output], [checkpoint], [monitors],
+    time.end and time.max_steps."""
+    data = {k: v for k, v in case.items() if k not in _HASH_EXCLUDE}
+    if "time" in data:
+        data["time"] = {k: v for k, v in data["time"].items() if k not in _HASH_EXCLUDE_TIME}
+    blob = json.dumps(data, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------------------
+# meshes
+
+
+def meshes_dir() -> Path:
+    """The shipped gmsh scripts: meshes/ next to the ufvm package."""
+    import ufvm
+
+    return Path(ufvm.__file__).resolve().parents[1] / "meshes"
+
+
+def shipped_meshes() -> list[str]:
+    """Names of the shipped mesh scripts (meshes/<name>.py)."""
+    d = meshes_dir()
+    if not d.is_dir():
+        return []
+    return sorted(p.stem for p in d.glob("*.py") if not p.stem.startswith("_"))
+
+
+def _load_script(name: str):
+    path = meshes_dir() / f"{name}.py"
+    if not path.is_file():
+        known = shipped_meshes()
+        import difflib
+
+        close = difflib.get_close_matches(name, known, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise MeshError(f"no shipped mesh {name!r}{hint} (known: {', '.join(known) or 'none'})")
+    import sys
+
+    spec = importlib.util.spec_from_file_location(f"ufvm_meshes_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    added = str(path.parent) not in sys.path
+    if added:  # the scripts import their helpers (meshes/_*.py) as top-level modules
+        sys.path.insert(0, str(path.parent))
+    try:
+        spec.loader.exec_module(mod)
+    except Exception as e:
+        raise MeshError(f"mesh script {path} failed to load: {e}") from e
+    finally:
+        if added and str(path.parent) in sys.path:
+            sys.path.remove(str(path.parent))
+    if not callable(getattr(mod, "build", None)):
+        raise MeshError(f"mesh script {path} has no build(resolution, path) function")
+    return mod
+
+
+def build_shipped_mesh(name: str, resolution: str | int | None, out: Path) -> Path:
+    """Run meshes/<name>.py's ``build(resolution, path)``; returns the .msh written."""
+    mod = _load_script(name)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        result = mod.build(path=out) if resolution is None else mod.build(resolution, out)
+    except MeshError:
+        raise
+    except (ValueError, TypeError, KeyError) as e:
+        raise MeshError(f"mesh {name!r} resolution {resolution!r}: {e}") from e
+    result = Path(result) if result is not None else out
+    if not result.is_file():
+        raise MeshError(f"mesh script {name!r} wrote no file at {result}")
+    return result
+
+
+def _periodic_pairs(pairs: Sequence[str]) -> list[tuple[str, str]]:
+    out = []
+    for p in pairs:
+        a, sep, b = p.partition(":")
+        if not sep or not a or not b:
+            raise MeshError(f"periodic pair {p!r} must be written a:b")
+        out.append((a, b))
+    return out
+
+
+def _mesh_api():
+    try:
+        return importlib.import_module("ufvm.mesh")
+    except ImportError as e:
+        raise FeatureUnavailable(f"ufvm.mesh is not available yet ({e})") from None
+
+
+def read_mesh(path: str | Path, periodic: Sequence[str] = ()):
+    """A Mesh from a .msh (via ``ufvm.mesh.load``) or a native .npz cache."""
+    p = Path(path)
+    if not p.is_file():
+        raise MeshError(f"mesh file not found: {p}")
+    mesh_mod = _mesh_api()
+    try:
+        if p.suffix == ".npz":
+            native = importlib.import_module("ufvm.mesh.native")
+            return native.load(p)
+        load = getattr(mesh_mod, "load", None)
+        if load is None:
+            raise FeatureUnavailable("ufvm.mesh.load is not available yet")
+        return load(p, periodic=_periodic_pairs(periodic))
+    except (MeshError, FeatureUnavailable):
+        raise
+    except ImportError as e:
+        raise FeatureUnavailable(f"mesh reader not available yet ({e})") from None
+    except (ValueError, KeyError, OSError) as e:
+        raise MeshError(f"{p}: {e}") from e
+
+
+def load_case_mesh(case: dict, work_dir: Path | None = None):
+    """The case's Mesh (None for flow.mode = "analytic").
+
+    mesh.file: read it; mesh.generator: a shipped gmsh script (built into ``work_dir``,
+    default a temporary folder) or a ``ufvm.mesh.generate`` function called with
+    ``params`` as keyword arguments (e.g. ``generator = "box"``,
+    ``params = {nx = 8, ny = 8, nz = 1, periodic = "z"}``)."""
+    if case["flow"]["mode"] == "analytic":
+        return None
+    m = case["mesh"]
+    if m["file"]:
+        return read_mesh(m["file"], m["periodic"])
+    name = m["generator"]
+    if name in shipped_meshes():
+        import tempfile
+
+        wd = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="ufvm-"))
+        msh = build_shipped_mesh(name, m["resolution"], wd / f"{name}.msh")
+        return read_mesh(msh, m["periodic"])
+    try:
+        gen = importlib.import_module("ufvm.mesh.generate")
+    except ImportError as e:
+        raise FeatureUnavailable(f"ufvm.mesh.generate is not available yet ({e})") from None
+    fn = getattr(gen, name, None)
+    if not callable(fn):
+        raise MeshError(f"no mesh generator {name!r}")
+    kwargs = dict(m["params"])
+    if m["resolution"] is not None:
+        import inspect
+
+        if "resolution" not in inspect.signature(fn).parameters:
+            raise CaseError(f"generator {name!r} takes no resolution; give its arguments "
+                            f"in mesh.params", file=case["_source"]["file"],
+                            key="mesh.resolution")
+        kwargs.setdefault("resolution", m["resolution"])
+    try:
+        return fn(**kwargs)
+    except TypeError as e:
+        raise CaseError(f"generator {name!r}: {e}", file=case["_source"]["file"],
+                        key="mesh.params") from None
+    except ValueError as e:
+        raise MeshError(f"generator {name!r}: {e}") from e
+
+
+def check_case_mesh(case: dict, mesh) -> None:
+    """Every [boundary.<patch>] names a mesh patch, and every mesh patch has a boundary
+    condition (periodic patches merged into internal faces need none).  Raises MeshError."""
+    if mesh is None:
+        return
+    patches = list(getattr(mesh, "patch_names", ()))
+    periodic: set[str] = set()
+    for pair in list(getattr(mesh, "periodic", {}) or {}) + list(case["mesh"]["periodic"]):
+        periodic.update(str(pair).split(":"))
+    src = case.get("_source", {}).get("file", "<case>")
+    mesh_name = getattr(mesh, "name", "") or "the mesh"
+    for patch in case["boundary"]:
+        if patch not in patches and patch not in periodic:
+            import difflib
+
+            close = difflib.get_close_matches(patch, patches, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise MeshError(f"{src}: [boundary.{patch}]: {mesh_name} has no boundary group "
+                            f"{patch!r}{hint} (its groups: {', '.join(patches) or 'none'})")
+    missing = [p for p in patches if p not in case["boundary"] and p not in periodic]
+    if missing:
+        raise MeshError(f"{src}: mesh patch(es) {', '.join(map(repr, missing))} of "
+                        f"{mesh_name} have no [boundary.<patch>] condition")

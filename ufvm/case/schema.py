@@ -1,0 +1,865 @@
+"""The case-file schema: every key a case file may hold, with type, unit, default, allowed
+names or range and a one-line doc.
+
+The schema is data.  A :class:`Section` holds :class:`Key` s and child sections; a section is
+a plain table (``[fluid]``), a table of named tables (``[boundary.<patch>]``) or an array of
+tables (``[[bubbles.inject]]``).  A section may have a *discriminator* key (``type``) whose
+value adds variant keys (``[boundary.inlet] type = "velocity_inlet"`` allows ``velocity``).
+
+Other modules extend it (PyFR's plugins register their config sections the same way)::
+
+    from ufvm.case.schema import Key, register_key, register_section, register_variant
+    register_key("solver", Key("poisson_smoother", "str", "gauss_seidel", "AMG smoother",
+                               choices=["gauss_seidel", "jacobi"]))
+    register_variant("boundary", "my_bc", [Key("value", "float", 0.0, "fixed value", unit="Pa")])
+
+Allowed names may be a callable returning the current names of a registry defined elsewhere
+(:func:`registry_names`), so ``ufvm.flow.bc``'s registry is the source of truth for BC names.
+
+``python -m ufvm.case.schema --markdown > docs/case-reference.md`` regenerates the reference.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import importlib
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence, Union
+
+from ufvm.errors import CaseError
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()
+"""Default of a key that the case file must give."""
+
+Choices = Union[Sequence[str], Callable[[], Sequence[str]], None]
+
+
+@dataclass
+class Key:
+    """One case-file key.
+
+    ``type`` is one of ``float int bool str path vec3 table list[float] list[int] list[str]``
+    or a union written ``a|b``; a quoted member (``vec3|'fluid'``) is a literal string.
+    ``default`` is ``REQUIRED`` (must be given), ``None`` (optional, left ``None``) or a value.
+    ``choices`` (names, or a callable returning them) restrict strings; ``min``/``max``
+    restrict numbers (elementwise for lists).  ``check(value) -> str | None`` is an extra
+    test returning an error message.
+    """
+
+    name: str
+    type: str
+    default: Any = None
+    doc: str = ""
+    unit: str = ""
+    choices: Choices = None
+    min: float | None = None
+    max: float | None = None
+    min_inclusive: bool = True
+    max_inclusive: bool = True
+    check: Callable[[Any], str | None] | None = None
+    choices_doc: str = ""  # where the names come from (for the reference)
+
+    def allowed_names(self) -> list[str] | None:
+        if self.choices is None:
+            return None
+        names = self.choices() if callable(self.choices) else self.choices
+        return list(names)
+
+    def range_text(self) -> str:
+        if self.min is None and self.max is None:
+            return ""
+        lo = "" if self.min is None else ("[" if self.min_inclusive else "(") + f"{self.min:g}"
+        hi = "" if self.max is None else f"{self.max:g}" + ("]" if self.max_inclusive else ")")
+        if self.min is None:
+            return ("<= " if self.max_inclusive else "< ") + f"{self.max:g}"
+        if self.max is None:
+            return (">= " if self.min_inclusive else "> ") + f"{self.min:g}"
+        return f"{lo}, {hi}"
+
+
+@dataclass
+class Section:
+    """A group of keys.  ``kind``: ``table`` | ``named`` (table of named tables, e.g.
+    ``boundary.<patch>``) | ``array`` (array of tables, e.g. ``[[bubbles.inject]]``)."""
+
+    path: str
+    doc: str = ""
+    keys: dict[str, Key] = field(default_factory=dict)
+    sections: dict[str, "Section"] = field(default_factory=dict)
+    kind: str = "table"
+    discriminator: str | None = None
+    variants: dict[str, list[Union[Key, "Section"]]] = field(default_factory=dict)
+    variant_docs: dict[str, str] = field(default_factory=dict)
+    entry_name: str = "name"  # what the names of a ``named`` section stand for
+
+    @property
+    def name(self) -> str:
+        return self.path.rsplit(".", 1)[-1]
+
+    def add(self, item: Union[Key, "Section"]) -> None:
+        if isinstance(item, Key):
+            self.keys[item.name] = item
+        else:
+            self.sections[item.name] = item
+
+
+# --------------------------------------------------------------------------------------
+# registry of sections and the extension API
+
+SCHEMA = Section("", "A ufvm case file.")
+
+
+def get_section(path: str) -> Section:
+    """The section at dotted ``path`` ("" is the root)."""
+    sec = SCHEMA
+    if not path:
+        return sec
+    for part in path.split("."):
+        if part not in sec.sections:
+            raise KeyError(f"no case-file section {path!r}")
+        sec = sec.sections[part]
+    return sec
+
+
+def register_section(
+    path: str,
+    doc: str,
+    keys: Iterable[Key] = (),
+    *,
+    kind: str = "table",
+    discriminator: str | None = None,
+    entry_name: str = "name",
+) -> Section:
+    """Add a section at dotted ``path`` (its parent must exist); returns it.
+
+    Registering an existing path adds the keys to it instead."""
+    parent_path, _, name = path.rpartition(".")
+    parent = get_section(parent_path)
+    if kind not in ("table", "named", "array"):
+        raise ValueError(f"section kind {kind!r}")
+    if name in parent.sections:
+        sec = parent.sections[name]
+    else:
+        sec = Section(path, doc, kind=kind, discriminator=discriminator, entry_name=entry_name)
+        parent.sections[name] = sec
+    for k in keys:
+        sec.add(k)
+    return sec
+
+
+def register_key(section: str, key: Key) -> None:
+    """Add (or replace) a key in an existing section."""
+    get_section(section).add(key)
+
+
+def register_variant(section: str, value: str, items: Iterable[Union[Key, Section]] = (),
+                     doc: str = "") -> None:
+    """Keys allowed in ``section`` when its discriminator equals ``value``."""
+    sec = get_section(section)
+    if sec.discriminator is None:
+        raise ValueError(f"section {section!r} has no discriminator")
+    sec.variants.setdefault(value, [])
+    for it in items:
+        sec.variants[value] = [v for v in sec.variants[value] if v.name != it.name] + [it]
+    if doc:
+        sec.variant_docs[value] = doc
+
+
+_checks: list[Callable[[dict, "Context"], None]] = []
+
+EXTENSION_MODULES = [
+    "ufvm.flow.bc", "ufvm.flow", "ufvm.analytic.flows", "ufvm.bubbles.forces",
+    "ufvm.bubbles.integrate", "ufvm.coupling.modes", "ufvm.coupling.kernel", "ufvm.loop",
+]
+"""Modules that may extend the schema when imported; imported (if they exist) before
+validation and documentation.  Append yours if it registers keys."""
+
+_extensions_loaded = False
+
+
+def load_extensions() -> None:
+    """Import EXTENSION_MODULES once (missing or broken ones are skipped)."""
+    global _extensions_loaded
+    if _extensions_loaded:
+        return
+    _extensions_loaded = True
+    for name in EXTENSION_MODULES:
+        try:
+            importlib.import_module(name)
+        except Exception:
+            pass
+
+
+def register_check(fn: Callable[[dict, "Context"], None]) -> Callable:
+    """Add a whole-case check ``fn(case, ctx)`` run after key validation; it raises
+    ``ctx.error(message, key)``.  Usable as a decorator."""
+    _checks.append(fn)
+    return fn
+
+
+def registry_names(modules: Sequence[str], words: Sequence[str],
+                   fallback: Sequence[str]) -> Callable[[], list[str]]:
+    """A ``choices`` callable: the names of the first :class:`ufvm.registry.Registry` found
+    in ``modules`` whose ``kind`` contains one of ``words``; ``fallback`` while no such
+    registry can be imported (or it is still empty)."""
+
+    def names() -> list[str]:
+        try:
+            from ufvm.registry import Registry
+        except Exception:  # pragma: no cover - registry.py is part of the skeleton
+            return list(fallback)
+        for mod_name in modules:
+            try:
+                mod = importlib.import_module(mod_name)
+            except Exception:
+                continue
+            for obj in vars(mod).values():
+                if isinstance(obj, Registry) and any(w in obj.kind.lower() for w in words):
+                    found = obj.names()
+                    if found:
+                        return found
+        return list(fallback)
+
+    names.__doc__ = f"registered in {', '.join(modules)}"
+    return names
+
+
+# --------------------------------------------------------------------------------------
+# validation
+
+
+@dataclass
+class Context:
+    """Where a value came from, for error messages."""
+
+    file: str = "<case>"
+    base_dir: Path | None = None
+    overrides: tuple[str, ...] = ()
+
+    def source(self, key: str | None) -> str:
+        if key is not None:
+            for ov in self.overrides:
+                if key == ov or key.startswith(ov + ".") or ov.startswith(key + "."):
+                    return "--set"
+        return self.file
+
+    def error(self, message: str, key: str | None = None) -> CaseError:
+        return CaseError(message, file=self.source(key), key=key)
+
+
+def _short(v: Any, n: int = 60) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def _tname(v: Any) -> str:
+    return {bool: "bool", int: "int", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(v), type(v).__name__)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+_TYPE_TEXT = {
+    "float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
+    "path": "a file path (string)", "vec3": "an array of 3 numbers", "table": "a table",
+    "list[float]": "an array of numbers", "list[int]": "an array of integers",
+    "list[str]": "an array of strings",
+}
+
+
+def type_text(t: str) -> str:
+    parts = []
+    for member in t.split("|"):
+        if member.startswith("'"):
+            parts.append(f'"{member.strip(chr(39))}"')
+        else:
+            parts.append(_TYPE_TEXT.get(member, member))
+    return " or ".join(parts)
+
+
+class _Mismatch(Exception):
+    pass
+
+
+def _coerce(t: str, v: Any) -> Any:
+    """Value ``v`` as type member ``t``, or raise _Mismatch."""
+    if t.startswith("'"):
+        if v == t.strip("'"):
+            return v
+        raise _Mismatch
+    if t == "float":
+        if _is_num(v):
+            return float(v)
+        raise _Mismatch
+    if t == "int":
+        if isinstance(v, int) and not isinstance(v, bool):
+            return v
+        raise _Mismatch
+    if t == "bool":
+        if isinstance(v, bool):
+            return v
+        raise _Mismatch
+    if t in ("str", "path"):
+        if isinstance(v, str):
+            return v
+        raise _Mismatch
+    if t == "table":
+        if isinstance(v, dict):
+            return copy.deepcopy(v)
+        raise _Mismatch
+    if t == "vec3":
+        if isinstance(v, list) and len(v) == 3 and all(_is_num(x) for x in v):
+            return [float(x) for x in v]
+        raise _Mismatch
+    if t.startswith("list[") and t.endswith("]"):
+        inner = t[5:-1]
+        if isinstance(v, list):
+            return [_coerce(inner, x) for x in v]
+        raise _Mismatch
+    raise ValueError(f"schema type {t!r} unknown")  # a schema bug, not a user error
+
+
+def _numbers(v: Any) -> list[float]:
+    if _is_num(v):
+        return [v]
+    if isinstance(v, list):
+        return [x for x in v if _is_num(x)]
+    return []
+
+
+def check_value(key: Key, value: Any, dotted: str, ctx: Context) -> Any:
+    """Validate one value against ``key``; returns the normalised value."""
+    out = None
+    for member in key.type.split("|"):
+        try:
+            out = _coerce(member, value)
+            break
+        except _Mismatch:
+            continue
+    else:
+        raise ctx.error(f"expected {type_text(key.type)}, got {_short(value)} "
+                        f"({_tname(value)})", dotted)
+    for x in _numbers(out):
+        if isinstance(x, float) and not math.isfinite(x):
+            raise ctx.error(f"value {_short(value)} is not finite", dotted)
+        bad = (
+            (key.min is not None and (x < key.min or (x == key.min and not key.min_inclusive)))
+            or (key.max is not None and (x > key.max or (x == key.max and not key.max_inclusive)))
+        )
+        if bad:
+            unit = f" {key.unit}" if key.unit else ""
+            raise ctx.error(f"value {_short(value)} out of range: allowed {key.range_text()}"
+                            f"{unit}", dotted)
+    names = key.allowed_names()
+    if names is not None:
+        strs = [out] if isinstance(out, str) else [x for x in out if isinstance(x, str)] \
+            if isinstance(out, list) else []
+        literals = [m.strip("'") for m in key.type.split("|") if m.startswith("'")]
+        for s in strs:
+            if s not in names and s not in literals:
+                close = difflib.get_close_matches(s, names, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ctx.error(f"unknown name {s!r}{hint} (allowed: {', '.join(names)})",
+                                dotted)
+    if key.check is not None:
+        msg = key.check(out)
+        if msg:
+            raise ctx.error(msg, dotted)
+    return out
+
+
+def _join(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def _validate_table(sec: Section, data: Any, dotted: str, ctx: Context) -> dict:
+    if not isinstance(data, dict):
+        raise ctx.error(f"expected a table, got {_short(data)} ({_tname(data)})",
+                        dotted or None)
+    items: dict[str, Union[Key, Section]] = {**sec.keys, **sec.sections}
+    other_variants: dict[str, list[str]] = {}
+    if sec.discriminator is not None:
+        dkey = sec.keys[sec.discriminator]
+        dval = data.get(sec.discriminator, dkey.default)
+        if dval is REQUIRED:
+            raise ctx.error(f"missing required key {_join(dotted, sec.discriminator)!r}",
+                            _join(dotted, sec.discriminator))
+        dval = check_value(dkey, dval, _join(dotted, sec.discriminator), ctx)
+        for vname, vitems in sec.variants.items():
+            if vname == dval:
+                items.update({it.name: it for it in vitems})
+            else:
+                for it in vitems:
+                    other_variants.setdefault(it.name, []).append(vname)
+    for k in data:
+        if k in items:
+            continue
+        if not isinstance(k, str):  # pragma: no cover - TOML keys are strings
+            raise ctx.error(f"key {k!r} is not a string", dotted or None)
+        full = _join(dotted, k)
+        if k in other_variants:
+            raise ctx.error(
+                f"unknown key {full!r}: {k!r} is only valid when "
+                f"{sec.discriminator} is one of {', '.join(map(repr, other_variants[k]))} "
+                f"(here {sec.discriminator} = {data.get(sec.discriminator)!r})", full)
+        close = difflib.get_close_matches(k, list(items), n=1, cutoff=0.6)
+        hint = f"; did you mean {_join(dotted, close[0])!r}?" if close else ""
+        valid = ", ".join(sorted(items)) or "(none)"
+        where = f"[{dotted}]" if dotted else "the top level"
+        raise ctx.error(f"unknown key {full!r}{hint} (valid keys in {where}: {valid})", full)
+    out: dict[str, Any] = {}
+    for name, item in items.items():
+        full = _join(dotted, name)
+        if isinstance(item, Key):
+            if name in data:
+                out[name] = check_value(item, data[name], full, ctx)
+            elif item.default is REQUIRED:
+                raise ctx.error(f"missing required key {full!r} ({item.doc})", full)
+            else:
+                out[name] = copy.deepcopy(item.default)
+        else:
+            out[name] = _validate_section(item, data.get(name), full, ctx)
+    return out
+
+
+def _validate_section(sec: Section, data: Any, dotted: str, ctx: Context) -> Any:
+    if sec.kind == "table":
+        return _validate_table(sec, {} if data is None else data, dotted, ctx)
+    if sec.kind == "named":
+        if data is None:
+            return {}
+        if not isinstance(data, dict):
+            raise ctx.error(f"expected a table of [{dotted}.<{sec.entry_name}>] tables, got "
+                            f"{_short(data)} ({_tname(data)})", dotted)
+        return {n: _validate_table(sec, v, f"{dotted}.{n}", ctx) for n, v in data.items()}
+    # array of tables
+    if data is None:
+        return []
+    if not isinstance(data, list):
+        raise ctx.error(f"expected an array of tables ([[{dotted}]]), got {_short(data)} "
+                        f"({_tname(data)})", dotted)
+    return [_validate_table(sec, v, f"{dotted}[{i}]", ctx) for i, v in enumerate(data)]
+
+
+def validate(raw: Any, file: str = "<case>", base_dir: Path | None = None,
+             overrides: Sequence[str] = ()) -> dict:
+    """Validate a parsed case (dict) and return it with every default filled in.
+
+    ``file`` names the source in errors; ``base_dir`` resolves relative paths; ``overrides``
+    are the dotted keys that came from ``--set`` (errors on them name "--set").
+    Raises :class:`ufvm.errors.CaseError` on the first problem."""
+    load_extensions()
+    ctx = Context(file, base_dir, tuple(overrides))
+    case = _validate_table(SCHEMA, raw, "", ctx)
+    _resolve_paths(SCHEMA, case, ctx)
+    for chk in _checks:
+        chk(case, ctx)
+    return case
+
+
+def _resolve_paths(sec: Section, data: Any, ctx: Context) -> None:
+    if ctx.base_dir is None:
+        return
+    entries = [data] if sec.kind == "table" else (
+        list(data.values()) if sec.kind == "named" else list(data))
+    for entry in entries:
+        for name, key in sec.keys.items():
+            v = entry.get(name)
+            if key.type == "path" and isinstance(v, str) and v and not Path(v).is_absolute():
+                entry[name] = str((ctx.base_dir / v).resolve())
+        for name, child in sec.sections.items():
+            if name in entry:
+                _resolve_paths(child, entry[name], ctx)
+
+
+# --------------------------------------------------------------------------------------
+# the built-in sections
+
+def _pair(v: str) -> str | None:
+    a, sep, b = v.partition(":")
+    if not sep or not a or not b or ":" in b:
+        return f"periodic pair {v!r} must be written \"a:b\" (two patch names)"
+    if a == b:
+        return f"periodic pair {v!r} pairs a patch with itself"
+    return None
+
+
+def _pairs(vs: list[str]) -> str | None:
+    for v in vs:
+        msg = _pair(v)
+        if msg:
+            return msg
+    return None
+
+
+def _mesh_generators() -> list[str]:
+    """Shipped gmsh scripts (meshes/<name>.py) and structured generators."""
+    names: set[str] = set()
+    try:
+        from ufvm.case.loader import shipped_meshes
+        names.update(shipped_meshes())
+    except Exception:
+        pass
+    try:
+        gen = importlib.import_module("ufvm.mesh.generate")
+        names.update(n for n, f in vars(gen).items()
+                     if callable(f) and not n.startswith("_")
+                     and getattr(f, "__module__", "") == gen.__name__ and n[0].islower())
+    except Exception:
+        pass
+    return sorted(names)
+
+
+_ANALYTIC = registry_names(["ufvm.analytic.flows", "ufvm.analytic"], ["flow", "analytic"],
+                           ["quiescent", "solid_body", "gaussian", "rankine", "lamb_oseen",
+                            "taylor_green"])
+_BCS = registry_names(["ufvm.flow.bc", "ufvm.flow"], ["boundary", "bc"],
+                      ["wall", "moving_wall", "slip", "symmetry", "periodic", "velocity_inlet",
+                       "convective_outlet", "pressure_reference"])
+_DRAG = registry_names(["ufvm.bubbles.forces", "ufvm.bubbles"], ["drag"],
+                       ["schiller_naumann", "stokes", "none"])
+_LIFT = registry_names(["ufvm.bubbles.forces", "ufvm.bubbles"], ["lift"],
+                       ["sridhar_katz", "constant", "none"])
+_COUPLING = registry_names(["ufvm.coupling.modes", "ufvm.coupling"], ["coupling"],
+                           ["one-way", "two-way", "volumetric"])
+_INTEGRATORS = registry_names(["ufvm.bubbles.integrate", "ufvm.bubbles"],
+                              ["integrat", "scheme", "tableau"], ["rk3"])
+
+
+def _build_default_schema() -> None:
+    K = Key
+    register_section("case", "What this case is and what it reproduces.", [
+        K("name", "str", "", "short name of the case (default: the case file's folder name)"),
+        K("description", "str", "", "one or two sentences: the physics and the setup"),
+        K("reproduces", "str", "", "paper section / figure / table this case reproduces"),
+        K("cost", "str", "", "expected cost, e.g. '2 min on 4 cores'"),
+    ])
+    register_section("mesh", "The mesh: a file, or a shipped generator and resolution. "
+                     "Not needed when flow.mode = \"analytic\".", [
+        K("file", "path", None, "gmsh .msh file or native .npz cache (relative to the case "
+          "file)"),
+        K("generator", "str", None, "shipped mesh (meshes/<name>.py) or structured "
+          "generator (ufvm.mesh.generate)", choices=_mesh_generators,
+          choices_doc="meshes/*.py and ufvm.mesh.generate"),
+        K("resolution", "str|int", None, "resolution passed to the generator (name or cell "
+          "count)"),
+        K("params", "table", {}, "extra keyword arguments for a ufvm.mesh.generate "
+          "generator"),
+        K("periodic", "list[str]", [], "periodic patch pairs \"a:b\" merged into internal "
+          "faces", check=_pairs),
+    ])
+    register_section("fluid", "Liquid properties (water by default).", [
+        K("rho", "float", 1000.0, "liquid density rho_l", unit="kg/m^3", min=0.0,
+          min_inclusive=False),
+        K("mu", "float", 1.0e-3, "liquid dynamic viscosity mu_l", unit="Pa s", min=0.0),
+    ])
+    register_section("physics", "Body forces.", [
+        K("gravity", "vec3", [0.0, -9.81, 0.0], "gravity vector g (the paper's g = +9.81 "
+          "'down' is the vector (0, -9.81, 0))", unit="m/s^2"),
+    ])
+    register_section("time", "Time stepping of the flow.", [
+        K("dt", "float", None, "flow time step (required unless adaptive = true); paper: "
+          "4e-4 s", unit="s", min=0.0, min_inclusive=False),
+        K("end", "float", REQUIRED, "end time", unit="s", min=0.0, min_inclusive=False),
+        K("cfl", "float", 0.5, "target Courant number when adaptive = true", min=0.0,
+          min_inclusive=False),
+        K("adaptive", "bool", False, "choose dt from cfl each step"),
+        K("dt_max", "float", None, "largest dt when adaptive = true", unit="s", min=0.0,
+          min_inclusive=False),
+        K("max_steps", "int", None, "stop after this many steps (safety limit)", min=1),
+    ])
+    register_section("initial", "Initial condition of the flow: an analytic flow by name.", [
+        K("type", "str", "quiescent", "initial-condition / analytic flow name",
+          choices=_ANALYTIC, choices_doc="ufvm.analytic flow registry"),
+        K("params", "table", {}, "parameters of the initial flow (e.g. gamma, r_c, center)"),
+    ], discriminator="type")
+    register_section("boundary", "Boundary condition of each mesh patch "
+                     "([boundary.<patch>], patch = physical group name).", [
+        K("type", "str", REQUIRED, "boundary-condition name", choices=_BCS,
+          choices_doc="ufvm.flow.bc registry"),
+    ], kind="named", discriminator="type", entry_name="patch")
+    register_variant("boundary", "wall", [], "no-slip wall, u = 0")
+    register_variant("boundary", "moving_wall", [
+        K("velocity", "vec3", REQUIRED, "wall velocity", unit="m/s")], "no-slip moving wall")
+    register_variant("boundary", "slip", [], "free slip: u.n = 0, zero shear")
+    register_variant("boundary", "symmetry", [], "symmetry plane")
+    register_variant("boundary", "periodic", [], "periodic (pair listed in mesh.periodic)")
+    register_variant("boundary", "velocity_inlet", [
+        K("velocity", "vec3", None, "inlet velocity (uniform profile, or the direction and "
+          "scale of a profile)", unit="m/s"),
+        K("profile", "str", "uniform", "velocity profile", choices=["uniform", "polynomial",
+                                                                     "expression"]),
+        K("coefficients", "list[float]", [], "polynomial profile: u = velocity * "
+          "sum_k c_k s^k with s the coordinate along axis", unit="1/m^k"),
+        K("axis", "int", 1, "polynomial profile: coordinate index s (0=x, 1=y, 2=z)", min=0,
+          max=2),
+        K("expression", "str", "", "expression profile: Python expression in x, y, z, t "
+          "giving the velocity vector, e.g. '(4*y*(1-y), 0, 0)'"),
+    ], "prescribed inflow velocity")
+    register_variant("boundary", "convective_outlet", [
+        K("u_conv", "float", None, "convective velocity U_c of du/dt + U_c du/dn = 0 "
+          "(default: mean outflow velocity)", unit="m/s", min=0.0),
+    ], "convective outflow")
+    register_variant("boundary", "pressure_reference", [
+        K("value", "float", 0.0, "reference (dynamic) pressure", unit="Pa"),
+    ], "fixed pressure; zero-gradient velocity")
+    register_section("solver", "Linear solvers.", [
+        K("poisson_tol", "float", 1.0e-8, "relative residual tolerance of the pressure "
+          "Poisson solve", min=0.0, min_inclusive=False, max=1.0),
+        K("poisson_maxiter", "int", 200, "maximum AMG-preconditioned iterations", min=1),
+        K("amg", "str", "smoothed_aggregation", "pyamg hierarchy",
+          choices=["smoothed_aggregation", "ruge_stuben"]),
+        K("momentum_solver", "str", "bicgstab", "solver of the implicit momentum system",
+          choices=["bicgstab", "gmres", "direct", "jacobi"]),
+        K("momentum_tol", "float", 1.0e-10, "relative tolerance of the momentum solve",
+          min=0.0, min_inclusive=False, max=1.0),
+        K("threads", "int", 0, "numba threads (0 = all cores)", min=0),
+    ])
+    register_section("flow", "How the liquid velocity is obtained.", [
+        K("mode", "str", "navier_stokes", "solve the Navier-Stokes equations, or prescribe "
+          "an analytic flow (bubble-only run, no mesh needed)",
+          choices=["navier_stokes", "analytic"]),
+    ])
+    register_section("flow.analytic", "The prescribed flow when mode = \"analytic\".", [
+        K("name", "str", None, "analytic flow name", choices=_ANALYTIC,
+          choices_doc="ufvm.analytic flow registry"),
+        K("params", "table", {}, "parameters of the analytic flow (e.g. gamma, r_c, center)"),
+    ])
+    register_section("bubbles", "The Lagrangian bubbles (eqs 2-10) and their coupling.", [
+        K("enabled", "bool", False, "track bubbles"),
+        K("coupling", "str", "one-way", "one-way (passive), two-way (reaction force) or "
+          "volumetric (reaction + Theta_l)", choices=_COUPLING,
+          choices_doc="ufvm.coupling registry"),
+        K("drag", "str", "schiller_naumann", "drag law (eq 7)", choices=_DRAG,
+          choices_doc="ufvm.bubbles.forces drag registry"),
+        K("lift", "str", "sridhar_katz", "lift law (eq 9)", choices=_LIFT,
+          choices_doc="ufvm.bubbles.forces lift registry"),
+        K("C_L", "float", 0.5, "lift coefficient for a constant-coefficient lift law"),
+        K("C_AM", "float", 0.5, "added-mass coefficient (eq 10)", min=0.0),
+        K("integrator", "str", "rk3", "bubble time integrator", choices=_INTEGRATORS,
+          choices_doc="ufvm.bubbles.integrate registry"),
+        K("dt", "float", None, "bubble sub-cycling time step (default: adaptive); paper: "
+          "2e-6 s", unit="s", min=0.0, min_inclusive=False),
+        K("adaptive", "bool", True, "choose the bubble step from the force time scales"),
+        K("kernel_width", "float", 1.0, "Gaussian kernel width sigma (eq A.9)", min=0.0,
+          min_inclusive=False),
+        K("kernel_width_unit", "str", "cells", "unit of kernel_width",
+          choices=["m", "cells", "diameters"]),
+        K("theta_min", "float", 0.0, "lower clip of the liquid volume fraction Theta_l",
+          min=0.0, max=1.0, max_inclusive=False),
+        K("seed", "int", 0, "random seed for injections with a spread", min=0),
+    ])
+    register_section("bubbles.inject", "Bubble injections ([[bubbles.inject]], one table "
+                     "each).", [
+        K("position", "vec3", REQUIRED, "injection position", unit="m"),
+        K("velocity", "vec3|'fluid'", "fluid", "initial velocity, or \"fluid\" = the liquid "
+          "velocity there", unit="m/s"),
+        K("diameter", "float", REQUIRED, "bubble diameter d_b", unit="m", min=0.0,
+          min_inclusive=False),
+        K("density", "float", 1.2, "bubble (gas) density rho_b", unit="kg/m^3", min=0.0),
+        K("time", "float", 0.0, "time of the first release", unit="s", min=0.0),
+        K("count", "int", 1, "number of bubbles released", min=1),
+        K("interval", "float", 0.0, "time between successive releases of count > 1",
+          unit="s", min=0.0),
+        K("spread", "float", 0.0, "random radius around position for each release",
+          unit="m", min=0.0),
+    ], kind="array")
+    register_section("output", "Field output (VTU/VTP/PVD) cadence and content.", [
+        K("every_steps", "int", None, "write every N flow steps", min=1),
+        K("every_time", "float", None, "write every this much simulated time", unit="s",
+          min=0.0, min_inclusive=False),
+        K("fields", "list[str]", ["velocity", "pressure", "vorticity", "theta_l"],
+          "cell fields written to VTU"),
+        K("vtk", "bool", True, "write VTU (cells) / VTP (bubbles) / PVD (series)"),
+        K("bubble_tracks", "bool", True, "write bubble positions at every output"),
+    ])
+    register_section("checkpoint", "Restart files.", [
+        K("every_steps", "int", 1000, "write a checkpoint every N steps (0 = only at the "
+          "end and on SIGTERM)", min=0),
+        K("keep", "int", 2, "keep the newest K checkpoints", min=1),
+    ])
+    register_section("monitors", "Watchdogs that stop a failing run with a clear reason.", [
+        K("every_steps", "int", 1, "run the monitors every N steps", min=1),
+        K("check_nan", "bool", True, "stop on NaN/Inf in any field"),
+        K("cfl_max", "float", 1.0, "stop when the Courant number exceeds this", min=0.0,
+          min_inclusive=False),
+        K("poisson_must_converge", "bool", True, "stop when the Poisson solve misses its "
+          "tolerance"),
+        K("theta_l_min", "float", 0.1, "stop when Theta_l falls below this", min=0.0,
+          max=1.0),
+        K("lost_bubbles", "bool", True, "stop when a bubble is in no cell (and did not "
+          "leave through an outlet)"),
+    ])
+
+
+_build_default_schema()
+
+
+@register_check
+def _check_mesh_and_flow(case: dict, ctx: Context) -> None:
+    mesh, flow = case["mesh"], case["flow"]
+    if flow["mode"] == "analytic":
+        if not flow["analytic"]["name"]:
+            raise ctx.error("flow.mode = \"analytic\" needs flow.analytic.name",
+                            "flow.analytic.name")
+        return
+    if mesh["file"] and mesh["generator"]:
+        raise ctx.error("give either mesh.file or mesh.generator, not both", "mesh.generator")
+    if not mesh["file"] and not mesh["generator"]:
+        raise ctx.error("missing mesh: give mesh.file or mesh.generator (or flow.mode = "
+                        "\"analytic\")", "mesh.file")
+
+
+@register_check
+def _check_time(case: dict, ctx: Context) -> None:
+    t = case["time"]
+    if t["dt"] is None and not t["adaptive"]:
+        raise ctx.error("missing time.dt (required unless time.adaptive = true)", "time.dt")
+    if t["dt"] is not None and t["dt"] > t["end"]:
+        raise ctx.error(f"time.dt = {t['dt']:g} s is larger than time.end = {t['end']:g} s",
+                        "time.dt")
+
+
+@register_check
+def _check_output(case: dict, ctx: Context) -> None:
+    o = case["output"]
+    if o["every_steps"] is not None and o["every_time"] is not None:
+        raise ctx.error("give either output.every_steps or output.every_time, not both",
+                        "output.every_time")
+
+
+@register_check
+def _check_periodic(case: dict, ctx: Context) -> None:
+    paired = {n for p in case["mesh"]["periodic"] for n in p.split(":")}
+    for patch, bc in case["boundary"].items():
+        if bc["type"] == "periodic" and patch not in paired:
+            raise ctx.error(f"patch {patch!r} has type \"periodic\" but is in no "
+                            f"mesh.periodic pair", f"boundary.{patch}.type")
+    for p in paired:
+        if p in case["boundary"] and case["boundary"][p]["type"] != "periodic":
+            raise ctx.error(f"patch {p!r} is listed in mesh.periodic but has type "
+                            f"{case['boundary'][p]['type']!r}", f"boundary.{p}.type")
+
+
+@register_check
+def _check_bubbles(case: dict, ctx: Context) -> None:
+    b = case["bubbles"]
+    if b["enabled"] and b["coupling"] != "one-way" and case["flow"]["mode"] == "analytic":
+        raise ctx.error(f"bubbles.coupling = {b['coupling']!r} needs flow.mode = "
+                        "\"navier_stokes\" (a prescribed flow cannot feel the bubbles)",
+                        "bubbles.coupling")
+
+
+# --------------------------------------------------------------------------------------
+# reference documentation
+
+
+def _default_text(key: Key) -> str:
+    if key.default is REQUIRED:
+        return "**required**"
+    if key.default is None:
+        return "unset"
+    d = key.default
+    if isinstance(d, bool):
+        return "`true`" if d else "`false`"
+    if isinstance(d, str):
+        return f'`"{d}"`'
+    if isinstance(d, dict):
+        return "`{}`" if not d else f"`{d}`"
+    if isinstance(d, list):
+        return "`[" + ", ".join(f'"{x}"' if isinstance(x, str) else f"{x:g}" for x in d) + "]`"
+    return f"`{d:g}`" if isinstance(d, float) else f"`{d}`"
+
+
+def _allowed_text(key: Key) -> str:
+    parts = []
+    names = key.allowed_names()
+    if names is not None:
+        parts.append(", ".join(f"`{n}`" for n in names))
+        if key.choices_doc:
+            parts.append(f"({key.choices_doc})")
+    if key.range_text():
+        parts.append(key.range_text())
+    return " ".join(parts)
+
+
+def _key_rows(keys: Iterable[Key]) -> list[str]:
+    rows = ["| key | type | unit | default | allowed | meaning |",
+            "|---|---|---|---|---|---|"]
+    for k in keys:
+        rows.append(f"| `{k.name}` | {type_text(k.type)} | {k.unit} | {_default_text(k)} | "
+                    f"{_allowed_text(k)} | {k.doc} |")
+    return rows
+
+
+def _section_md(sec: Section, lines: list[str]) -> None:
+    if sec.path:
+        header = {"table": f"[{sec.path}]", "named": f"[{sec.path}.<{sec.entry_name}>]",
+                  "array": f"[[{sec.path}]]"}[sec.kind]
+        lines += [f"## `{header}`", "", sec.doc, ""]
+        if sec.keys:
+            lines += _key_rows(sec.keys.values()) + [""]
+        for vname in sorted(sec.variants):
+            vkeys = [it for it in sec.variants[vname] if isinstance(it, Key)]
+            doc = sec.variant_docs.get(vname, "")
+            lines.append(f"### {sec.discriminator} = `\"{vname}\"`" + (f": {doc}" if doc
+                                                                        else ""))
+            lines.append("")
+            lines += (_key_rows(vkeys) if vkeys else ["No further keys."]) + [""]
+            for it in sec.variants[vname]:
+                if isinstance(it, Section):
+                    lines += [f"`{it.name}` table:", ""] + _key_rows(it.keys.values()) + [""]
+    for child in sec.sections.values():
+        _section_md(child, lines)
+
+
+def to_markdown() -> str:
+    """The case-file reference (docs/case-reference.md), generated from the schema."""
+    load_extensions()
+    lines = [
+        "# Case-file reference",
+        "",
+        "<!-- generated by `python -m ufvm.case.schema --markdown > docs/case-reference.md`;"
+        " do not edit -->",
+        "",
+        "A case is a TOML file. Every key below is optional unless marked **required**; an",
+        "unknown key is an error naming the closest valid key. Units are SI. Paths are",
+        "relative to the case file. Any key can be overridden on the command line:",
+        "`ufvm run case.toml --set time.end=0.5 --set boundary.top.type=slip`",
+        "(values are TOML; bare words are strings).",
+        "",
+    ]
+    _section_md(SCHEMA, lines)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m ufvm.case.schema",
+                                 description="Print the case-file reference.")
+    ap.add_argument("--markdown", action="store_true", help="print docs/case-reference.md")
+    args = ap.parse_args(argv)
+    if args.markdown:
+        # run as __main__ this file is a second copy: use the imported module's schema
+        from ufvm.case import schema as imported
+        sys.stdout.write(imported.to_markdown())
+    else:
+        ap.print_help()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

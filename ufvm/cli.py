@@ -1,0 +1,374 @@
+"""The ``ufvm`` command: verbs ``mesh``, ``run``, ``check``, ``study``, ``bench``.
+
+    ufvm mesh list
+    ufvm mesh build gaussian_box --res 64x4 --out gaussian_box.msh
+    ufvm mesh import box.msh --periodic zmin:zmax --out box.npz
+    ufvm check cases/gaussian_vortex/case.toml
+    ufvm run cases/gaussian_vortex/case.toml --set time.end=0.1 --out runs/gaussian
+    ufvm run cases/gaussian_vortex/case.toml --restart runs/gaussian
+    ufvm study studies/settling.toml
+    ufvm bench
+
+Every documented failure prints one line ``ufvm: <kind>: <reason>`` and exits non-zero with
+the code of its :mod:`ufvm.errors` class (3 case, 4 mesh, 5 divergence, 6 checkpoint,
+7 not implemented yet, 143 SIGTERM); ``run`` still writes ``DIR/summary.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import importlib
+import json
+import logging
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from ufvm import __version__
+from ufvm.errors import CaseError, FeatureUnavailable, MeshError, UfvmError
+
+log = logging.getLogger("ufvm.cli")
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _optional_module(name: str, what: str):
+    """Import ``name``; FeatureUnavailable if that module (not one it imports) is missing."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        if e.name and (name == e.name or name.startswith(e.name + ".")):
+            raise FeatureUnavailable(f"{what} ({name} does not exist yet)") from None
+        raise
+
+
+# --------------------------------------------------------------------------------------
+# mesh
+
+
+def _cmd_mesh_list(args) -> int:
+    from ufvm.case.loader import meshes_dir, shipped_meshes
+
+    names = shipped_meshes()
+    if not names:
+        print(f"no shipped meshes in {meshes_dir()}")
+        return 0
+    for n in names:
+        first = ""
+        try:
+            text = (meshes_dir() / f"{n}.py").read_text(encoding="utf-8")
+            import ast
+
+            doc = ast.get_docstring(ast.parse(text)) or ""
+            first = doc.strip().splitlines()[0] if doc.strip() else ""
+        except (OSError, SyntaxError, ValueError):
+            pass
+        print(f"{n:24s} {first}")
+    return 0
+
+
+def _cmd_mesh_build(args) -> int:
+    from ufvm.case.loader import build_shipped_mesh
+
+    res = args.res
+    out = Path(args.out) if args.out else Path(f"{args.name}" + (f"_{res}" if res else "")
+                                                 + ".msh")
+    path = build_shipped_mesh(args.name, res, out)
+    print(f"wrote {path}")
+    return 0
+
+
+def _mesh_summary(mesh) -> str:
+    n_cells = getattr(mesh, "n_cells", None)
+    if n_cells is None:
+        n_cells = len(getattr(mesh, "cell_volume", []))
+    patches = ", ".join(getattr(mesh, "patch_names", ())) or "none"
+    per = ", ".join(getattr(mesh, "periodic", {}) or {}) or "none"
+    return (f"{getattr(mesh, 'name', 'mesh')}: {n_cells} cells; patches: {patches}; "
+            f"periodic: {per}")
+
+
+def _cmd_mesh_import(args) -> int:
+    from ufvm.case.loader import read_mesh
+
+    src = Path(args.file)
+    if not src.is_file():
+        raise MeshError(f"mesh file not found: {src}")
+    mesh = read_mesh(src, args.periodic or ())
+    out = Path(args.out) if args.out else src.with_suffix(".npz")
+    native = _optional_module("ufvm.mesh.native", "the native mesh cache is not available")
+    try:
+        native.save(mesh, out)
+    except OSError as e:
+        raise MeshError(f"cannot write {out}: {e.strerror or e}") from None
+    print(f"wrote {out} ({_mesh_summary(mesh)})")
+    return 0
+
+
+# --------------------------------------------------------------------------------------
+# check / run
+
+
+def _load(args):
+    from ufvm.case.loader import load_case
+
+    return load_case(args.case, overrides=args.set or ())
+
+
+def _cmd_check(args) -> int:
+    from ufvm.case.loader import check_case_mesh, load_case_mesh
+
+    case = _load(args)
+    lines = [f"{args.case}: case {case['case']['name']!r} is valid"]
+    if case["flow"]["mode"] == "analytic":
+        lines.append(f"flow: analytic {case['flow']['analytic']['name']!r} (no mesh needed)")
+    elif not args.no_mesh:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="ufvm-check-") as tmp:
+            mesh = load_case_mesh(case, work_dir=Path(tmp))
+        check_case_mesh(case, mesh)
+        lines.append(f"mesh {_mesh_summary(mesh)}")
+        lines.append(f"boundaries: {len(case['boundary'])} conditions match the mesh patches")
+    if case["bubbles"]["enabled"]:
+        n = sum(inj["count"] for inj in case["bubbles"]["inject"])
+        lines.append(f"bubbles: {n} in {len(case['bubbles']['inject'])} injection(s), "
+                     f"{case['bubbles']['coupling']} coupling")
+    print("\n".join(lines))
+    return 0
+
+
+def _write_json(path: Path, data: dict) -> None:
+    from ufvm.io.checkpoint import atomic_write_bytes
+
+    atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=True, default=str)
+                              + "\n").encode())
+
+
+def _cmd_run(args) -> int:
+    from ufvm.case.loader import case_hash
+    from ufvm.io import checkpoint
+    from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
+
+    case = _load(args)
+    out = Path(args.out) if args.out else Path("runs") / case["case"]["name"]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UfvmError(f"cannot create output folder {out}: {e.strerror or e}") from None
+    if args.quiet:
+        os.environ["UFVM_QUIET"] = "1"
+    setup_logging(out / "ufvm.log", console_level="INFO" if args.verbose else "WARNING")
+    h = case_hash(case)
+    summary: dict[str, Any] = {
+        "ufvm_version": __version__,
+        "python": platform.python_version(),
+        "host": platform.node(),
+        "command": ["ufvm", *sys.argv[1:]] if sys.argv else ["ufvm", "run"],
+        "case_name": case["case"]["name"],
+        "case_file": str(Path(args.case).resolve()),
+        "case_hash": h,
+        "overrides": list(args.set or []),
+        "out_dir": str(out.resolve()),
+        "restart": None,
+        "started_utc": _now(),
+        "status": "failed",
+        "exit_code": 1,
+        "error": None,
+    }
+    t0 = time.perf_counter()
+    result: dict[str, Any] = {}
+    try:
+        _write_json(out / "case.json", case)
+        log.info("ufvm %s: case %s (%s), hash %s, output %s", __version__,
+                 case["case"]["name"], args.case, h, out)
+        restart = None
+        if args.restart:
+            restart = checkpoint.resolve(args.restart)
+            checkpoint.read(restart, case_hash=h)  # fail early: corrupt or other case
+            summary["restart"] = str(restart)
+            log.info("restart from %s", restart)
+        loop = _optional_module("ufvm.loop", "ufvm run needs the time loop")
+        if not hasattr(loop, "run_case"):
+            raise FeatureUnavailable("ufvm run needs ufvm.loop.run_case (not there yet)")
+        result = loop.run_case(case, out, restart) or {}
+        # the loop's keys (docs/summary-keys.md); the CLI's own keys take precedence
+        summary.update({k: v for k, v in dict(result).items() if k not in summary})
+        summary["status"] = "ok"
+        summary["exit_code"] = 0
+        return 0
+    except UfvmError as e:
+        from ufvm.errors import DivergenceError, Interrupted
+
+        partial = getattr(e, "summary", None)
+        if isinstance(partial, dict):
+            summary.update({k: v for k, v in partial.items() if k not in summary})
+        summary["status"] = ("diverged" if isinstance(e, DivergenceError) else
+                             "interrupted" if isinstance(e, Interrupted) else "failed")
+        summary["exit_code"] = e.exit_code
+        summary["error"] = (e.as_dict() if isinstance(e, DivergenceError) else
+                            {"type": type(e).__name__, "message": e.one_line()})
+        log.error("%s: %s", e.kind, e.one_line(), extra=FILE_ONLY)
+        raise
+    except KeyboardInterrupt:
+        summary["status"] = "interrupted"
+        summary["exit_code"] = 130
+        summary["error"] = {"type": "KeyboardInterrupt", "message": "interrupted (Ctrl-C)"}
+        raise
+    except Exception as e:  # a bug: record it, keep the traceback
+        summary["error"] = {"type": type(e).__name__, "message": str(e)}
+        log.exception("internal error", extra=FILE_ONLY)
+        raise
+    finally:
+        summary["finished_utc"] = _now()
+        summary["wall_s"] = round(time.perf_counter() - t0, 3)
+        try:
+            _write_json(out / "summary.json", summary)
+        finally:
+            teardown_logging()
+
+
+# --------------------------------------------------------------------------------------
+# study / bench
+
+
+def _cmd_study(args) -> int:
+    path = Path(args.study)
+    if not path.is_file():
+        raise CaseError("study file not found", file=str(path))
+    mod = _optional_module("ufvm.study", "ufvm study is not implemented yet")
+    fn = getattr(mod, "run_study", None)
+    if fn is None:
+        raise FeatureUnavailable("ufvm study is not implemented yet (no ufvm.study.run_study)")
+    kwargs: dict[str, Any] = {}
+    if args.out:
+        kwargs["out_dir"] = Path(args.out)
+    if args.set:
+        kwargs["overrides"] = list(args.set)
+    result = fn(path, **kwargs)
+    return int(result) if isinstance(result, int) else 0
+
+
+def _cmd_bench(args) -> int:
+    import ufvm
+
+    script = Path(ufvm.__file__).resolve().parents[1] / "benchmarks" / "run_all.py"
+    if not script.is_file():
+        raise FeatureUnavailable(f"ufvm bench is not implemented yet ({script} is missing)")
+    return subprocess.call([sys.executable, str(script), *args.bench_args])
+
+
+# --------------------------------------------------------------------------------------
+# parser
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", default=[],
+                   help="override a case key (value parsed as TOML; bare words are "
+                        "strings); repeatable, e.g. --set time.end=0.5")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="ufvm",
+        description="Unstructured finite-volume Euler-Lagrange solver for bubbly vortical "
+                    "flows (Finn, Shams & Apte 2010).",
+        epilog="Exit codes: 0 ok, 1 error, 2 usage, 3 case, 4 mesh, 5 divergence, "
+               "6 checkpoint, 7 not implemented yet, 143 SIGTERM.")
+    ap.add_argument("--version", action="version", version=f"ufvm {__version__}")
+    ap.add_argument("-v", "--verbose", action="store_true", help="log INFO to stderr")
+    ap.add_argument("--debug", action="store_true",
+                    help="show tracebacks for documented errors too")
+    sub = ap.add_subparsers(dest="verb", metavar="VERB")
+    sub.required = True
+
+    pm = sub.add_parser("mesh", help="build a shipped mesh or import a gmsh file",
+                        description="Meshes: build a shipped gmsh script, import a .msh to "
+                                    "the native .npz cache, or list the shipped meshes.")
+    msub = pm.add_subparsers(dest="mesh_verb", metavar="ACTION")
+    msub.required = True
+    pl = msub.add_parser("list", help="list the shipped meshes (meshes/*.py)",
+                         description="List the shipped mesh scripts.")
+    pl.set_defaults(func=_cmd_mesh_list)
+    pb = msub.add_parser("build", help="build a shipped mesh to .msh",
+                         description="Run meshes/NAME.py's build(resolution, path).")
+    pb.add_argument("name", metavar="NAME", help="shipped mesh name (see `ufvm mesh list`)")
+    pb.add_argument("--res", default=None, help="resolution (script-specific, e.g. 64x4)")
+    pb.add_argument("--out", default=None, help="output .msh (default NAME_RES.msh)")
+    pb.set_defaults(func=_cmd_mesh_build)
+    pi = msub.add_parser("import", help="convert a .msh to the native .npz cache",
+                         description="Read a gmsh .msh, build the connectivity (merging "
+                                     "periodic pairs), write the native .npz.")
+    pi.add_argument("file", metavar="FILE.msh")
+    pi.add_argument("--periodic", action="append", metavar="A:B", default=[],
+                    help="periodic patch pair; repeatable")
+    pi.add_argument("--out", default=None, help="output .npz (default FILE.npz)")
+    pi.set_defaults(func=_cmd_mesh_import)
+
+    pr = sub.add_parser("run", help="run a case",
+                        description="Run a case; writes DIR/summary.json, DIR/ufvm.log, "
+                                    "DIR/case.json, VTK output and checkpoints.")
+    pr.add_argument("case", metavar="CASE.toml")
+    _add_set(pr)
+    pr.add_argument("--out", default=None, metavar="DIR",
+                    help="output folder (default runs/<case name>)")
+    pr.add_argument("--restart", default=None, metavar="PATH",
+                    help="checkpoint file, checkpoint folder or previous run folder")
+    pr.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    pr.set_defaults(func=_cmd_run)
+
+    pc = sub.add_parser("check", help="validate a case and its mesh without running",
+                        description="Validate a case file (keys, types, ranges, names) and "
+                                    "check that its mesh has every boundary group it names.")
+    pc.add_argument("case", metavar="CASE.toml")
+    _add_set(pc)
+    pc.add_argument("--no-mesh", action="store_true", help="do not load the mesh")
+    pc.set_defaults(func=_cmd_check)
+
+    ps = sub.add_parser("study", help="run a parameter study",
+                        description="Run a study file (dispatches to ufvm.study.run_study).")
+    ps.add_argument("study", metavar="STUDY.toml")
+    ps.add_argument("--out", default=None, metavar="DIR")
+    _add_set(ps)
+    ps.set_defaults(func=_cmd_study)
+
+    pbn = sub.add_parser("bench", help="run the benchmarks (benchmarks/run_all.py)",
+                         description="Run benchmarks/run_all.py; extra arguments are passed "
+                                     "on.")
+    pbn.add_argument("bench_args", nargs=argparse.REMAINDER, metavar="ARGS")
+    pbn.set_defaults(func=_cmd_bench)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``ufvm`` console script; returns the exit code."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UfvmError as e:
+        if args.debug:
+            raise
+        print(f"ufvm: {e.kind}: {e.one_line()}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("ufvm: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        from ufvm.registry import UnknownNameError
+
+        if isinstance(e, UnknownNameError) and not args.debug:
+            print(f"ufvm: case error: {e}", file=sys.stderr)
+            return CaseError.exit_code
+        raise
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,249 @@
+"""Checkpoints: the run's state (numpy arrays) plus JSON metadata in one file, written
+atomically, checksummed, and pruned to the newest K.
+
+File layout (``ckpt_<step:09d>.ufvmck``)::
+
+    b"UFVMCKP1"                     8-byte magic
+    uint64 little-endian            length of the JSON header in bytes
+    JSON header                     {"meta": {...}, "payload_bytes": n, "sha256": hex}
+    payload                         an uncompressed .npz (numpy savez) of the arrays
+
+``meta`` holds step, time, case_hash, ufvm_version, created (UTC) and any extra items.
+A file that is truncated, has a bad magic, a bad header or a checksum mismatch raises
+:class:`ufvm.errors.CheckpointError` naming the file.
+
+The state is a dict of numpy arrays; one level of nested dicts is allowed
+(``{"flow": {"u": ..., "p": ...}, "bubbles": {...}}``) and is stored as ``"flow/u"``.
+
+    path = write(out / "checkpoints", state, step=120, time=0.048, case_hash=h, keep=2)
+    state, meta = read(latest(out / "checkpoints"))
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import io
+import json
+import os
+import re
+import struct
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ufvm.errors import CheckpointError
+
+MAGIC = b"UFVMCKP1"
+SUFFIX = ".ufvmck"
+_NAME = re.compile(r"^ckpt_(\d+)" + re.escape(SUFFIX) + r"$")
+_SEP = "/"
+
+
+def checkpoint_name(step: int) -> str:
+    return f"ckpt_{int(step):09d}{SUFFIX}"
+
+
+def _flatten(state: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    flat: dict[str, np.ndarray] = {}
+    for k, v in state.items():
+        if not isinstance(k, str) or not k or _SEP in k:
+            raise CheckpointError(f"state key {k!r} must be a non-empty string without '/'")
+        if isinstance(v, Mapping):
+            for k2, v2 in v.items():
+                if not isinstance(k2, str) or not k2 or _SEP in k2:
+                    raise CheckpointError(f"state key {k}/{k2!r} must be a non-empty string "
+                                          "without '/'")
+                if isinstance(v2, Mapping):
+                    raise CheckpointError(f"state {k}/{k2}: only one level of nesting")
+                flat[f"{k}{_SEP}{k2}"] = _array(f"{k}/{k2}", v2)
+        else:
+            flat[k] = _array(k, v)
+    return flat
+
+
+def _array(name: str, v: Any) -> np.ndarray:
+    a = np.asarray(v)
+    if a.dtype == object:
+        raise CheckpointError(f"state {name}: object arrays cannot be checkpointed")
+    return a
+
+
+def _unflatten(flat: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in flat.items():
+        if _SEP in k:
+            a, b = k.split(_SEP, 1)
+            out.setdefault(a, {})[b] = v
+        else:
+            out[k] = v
+    return out
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, Path):
+        return str(v)
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+
+
+def encode(state: Mapping[str, Any], meta: Mapping[str, Any]) -> bytes:
+    """The bytes of a checkpoint file."""
+    buf = io.BytesIO()
+    np.savez(buf, **_flatten(state))
+    payload = buf.getvalue()
+    header = json.dumps({"meta": dict(meta), "payload_bytes": len(payload),
+                         "sha256": hashlib.sha256(payload).hexdigest()},
+                        default=_json_safe, sort_keys=True).encode()
+    return MAGIC + struct.pack("<Q", len(header)) + header + payload
+
+
+def decode(data: bytes, path: Any = "<bytes>") -> tuple[dict, dict]:
+    """(state, meta) from checkpoint bytes; CheckpointError naming ``path`` if damaged."""
+    if len(data) < len(MAGIC) + 8:
+        raise CheckpointError(f"truncated checkpoint ({len(data)} bytes)", path=path)
+    if data[: len(MAGIC)] != MAGIC:
+        raise CheckpointError("not a ufvm checkpoint (bad magic)", path=path)
+    (hlen,) = struct.unpack("<Q", data[len(MAGIC): len(MAGIC) + 8])
+    start = len(MAGIC) + 8
+    if hlen > len(data) - start:
+        raise CheckpointError("truncated checkpoint (header cut short)", path=path)
+    try:
+        header = json.loads(data[start: start + hlen].decode("utf-8"))
+        meta = header["meta"]
+        nbytes = int(header["payload_bytes"])
+        digest = str(header["sha256"])
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+        raise CheckpointError("corrupt checkpoint header", path=path) from None
+    payload = data[start + hlen:]
+    if len(payload) != nbytes:
+        raise CheckpointError(f"truncated checkpoint: payload {len(payload)} of {nbytes} "
+                              "bytes", path=path)
+    if hashlib.sha256(payload).hexdigest() != digest:
+        raise CheckpointError("corrupt checkpoint: checksum mismatch", path=path)
+    try:
+        with np.load(io.BytesIO(payload), allow_pickle=False) as z:
+            flat = {k: z[k] for k in z.files}
+    except Exception as e:  # checksum matched, so this is a writer bug; still be clear
+        raise CheckpointError(f"unreadable checkpoint payload ({e})", path=path) from None
+    return _unflatten(flat), meta
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically: a temporary file in the same folder, fsync,
+    ``os.replace``; the final name never holds a partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:  # make the rename durable
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:  # pragma: no cover - platforms without directory fsync
+        pass
+    return path
+
+
+def write(directory: str | Path, state: Mapping[str, Any], *, step: int, time: float,
+          case_hash: str = "", keep: int | None = 2, extra: Mapping[str, Any] | None = None
+          ) -> Path:
+    """Write ``state`` as checkpoint ``directory/ckpt_<step>.ufvmck``; keep the newest
+    ``keep`` (None: keep all).  Returns the path."""
+    from ufvm import __version__
+
+    meta = {
+        "step": int(step),
+        "time": float(time),
+        "case_hash": case_hash,
+        "ufvm_version": __version__,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+    if extra:
+        meta.update(extra)
+    directory = Path(directory)
+    path = atomic_write_bytes(directory / checkpoint_name(step), encode(state, meta))
+    if keep is not None:
+        prune(directory, keep)
+    return path
+
+
+def read(path: str | Path, *, case_hash: str | None = None) -> tuple[dict, dict]:
+    """(state, meta) of a checkpoint file.  With ``case_hash``, a checkpoint written for a
+    different case (physics) is a CheckpointError."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise CheckpointError("checkpoint not found", path=p) from None
+    except IsADirectoryError:
+        raise CheckpointError("is a directory, expected a checkpoint file", path=p) from None
+    except OSError as e:
+        raise CheckpointError(f"cannot read checkpoint: {e.strerror}", path=p) from None
+    state, meta = decode(data, p)
+    if case_hash is not None and meta.get("case_hash") and meta["case_hash"] != case_hash:
+        raise CheckpointError(f"written for a different case (case hash {meta['case_hash']}, "
+                              f"this case {case_hash})", path=p)
+    return state, meta
+
+
+def list_checkpoints(directory: str | Path) -> list[Path]:
+    """Checkpoint files in ``directory``, oldest (lowest step) first."""
+    d = Path(directory)
+    if not d.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in d.iterdir() if (m := _NAME.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def latest(directory: str | Path) -> Path | None:
+    """The newest checkpoint in ``directory`` (None if there is none)."""
+    found = list_checkpoints(directory)
+    return found[-1] if found else None
+
+
+def resolve(path: str | Path) -> Path:
+    """A checkpoint file from a file, a checkpoint folder, or a run folder (its
+    ``checkpoints/``); CheckpointError if there is none."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    if not p.exists():
+        raise CheckpointError("restart path not found", path=p)
+    for d in (p, p / "checkpoints"):
+        last = latest(d)
+        if last is not None:
+            return last
+    raise CheckpointError("no checkpoint (ckpt_*.ufvmck) found", path=p)
+
+
+def prune(directory: str | Path, keep: int) -> list[Path]:
+    """Delete all but the newest ``keep`` checkpoints; returns the deleted paths."""
+    if keep < 1:
+        raise ValueError("keep must be >= 1")
+    files = list_checkpoints(directory)
+    removed = files[:-keep]
+    for p in removed:
+        try:
+            p.unlink()
+        except FileNotFoundError:
+            pass
+    return removed

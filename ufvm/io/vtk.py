@@ -1,0 +1,185 @@
+"""VTK output for ParaView: cell fields on the mesh as VTU, bubbles as VTP (points with
+point data), and PVD collections that make a time series of either.
+
+    series = VTKSeries(out_dir, mesh)               # out_dir/fields.pvd, bubbles.pvd, vtk/
+    series.write(step, t, {"velocity": u, "pressure": p},
+                 bubbles={"x": xb, "velocity": ub, "diameter": db})
+
+Cell arrays are (n_cells,) scalars, (n_cells, 3) vectors ((n_cells, 2) are padded with a
+zero z), or (n_cells, 3, 3) tensors (written as 9 components).  Every file is written under
+a temporary name and renamed, so a viewer never opens a half-written file.
+"""
+
+from __future__ import annotations
+
+import os
+import weakref
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+_GRID_CACHE: "weakref.WeakKeyDictionary[Any, Any]" = weakref.WeakKeyDictionary()
+
+
+def _pv():
+    import pyvista
+
+    return pyvista
+
+
+def _as_vtk_array(name: str, a: Any, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.ndim == 0 or arr.shape[0] != n:
+        raise ValueError(f"{what} {name!r}: first dimension {arr.shape[:1]} != {n}")
+    if arr.dtype == bool:
+        arr = arr.astype(np.uint8)
+    if arr.ndim == 2 and arr.shape[1] == 2:
+        arr = np.column_stack([arr, np.zeros(n, arr.dtype)])
+    elif arr.ndim == 3:
+        arr = arr.reshape(n, -1)
+    elif arr.ndim > 3:
+        raise ValueError(f"{what} {name!r}: shape {arr.shape} not writable")
+    return np.ascontiguousarray(arr)
+
+
+def mesh_grid(mesh) -> Any:
+    """A ``pyvista.UnstructuredGrid`` of the mesh's cells (cached per mesh object)."""
+    try:
+        cached = _GRID_CACHE.get(mesh)
+    except TypeError:
+        cached = None
+    if cached is not None:
+        return cached.copy(deep=False)
+    pv = _pv()
+    ptr = np.asarray(mesh.cell_node_ptr, dtype=np.int64)
+    idx = np.asarray(mesh.cell_node_idx, dtype=np.int64)
+    counts = np.diff(ptr)
+    n = counts.size
+    cells = np.empty(n + idx.size, dtype=np.int64)
+    starts = ptr[:-1] + np.arange(n)  # position of each cell's count in the flat array
+    cells[starts] = counts
+    mask = np.ones(cells.size, bool)
+    mask[starts] = False
+    cells[mask] = idx
+    grid = pv.UnstructuredGrid(cells, np.asarray(mesh.cell_type, dtype=np.uint8),
+                               np.asarray(mesh.points, dtype=np.float64))
+    try:
+        _GRID_CACHE[mesh] = grid
+    except TypeError:
+        pass
+    return grid.copy(deep=False)
+
+
+def _save_atomic(obj: Any, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        obj.save(str(tmp), binary=True)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_vtu(path: str | Path, mesh, cell_data: Mapping[str, Any],
+              point_data: Mapping[str, Any] | None = None) -> Path:
+    """Write cell (and optional node) fields on ``mesh`` to a .vtu file."""
+    grid = mesh_grid(mesh)
+    n = int(np.asarray(mesh.cell_type).shape[0])
+    for name, a in cell_data.items():
+        grid.cell_data[name] = _as_vtk_array(name, a, n, "cell field")
+    for name, a in (point_data or {}).items():
+        grid.point_data[name] = _as_vtk_array(name, a, grid.n_points, "point field")
+    return _save_atomic(grid, Path(path))
+
+
+def write_vtp(path: str | Path, points: Any, point_data: Mapping[str, Any] | None = None
+              ) -> Path:
+    """Write points (e.g. bubble centres, (n, 3)) with point data to a .vtp file.
+    Zero points are fine (an empty file that ParaView still opens)."""
+    pv = _pv()
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    poly = pv.PolyData(pts)
+    for name, a in (point_data or {}).items():
+        poly.point_data[name] = _as_vtk_array(name, a, pts.shape[0], "bubble field")
+    return _save_atomic(poly, Path(path))
+
+
+class PVDWriter:
+    """A ParaView collection (.pvd): one ``DataSet`` per (time, file); rewritten after every
+    :meth:`add` so that a partial run is viewable.  An existing file is read back
+    (restarts append to it; :meth:`truncate_after` drops entries past the restart time)."""
+
+    def __init__(self, path: str | Path, resume: bool = True):
+        self.path = Path(path)
+        self.entries: list[tuple[float, int, str]] = []
+        if resume and self.path.is_file():
+            try:
+                root = ET.parse(self.path).getroot()
+                for ds in root.iter("DataSet"):
+                    self.entries.append((float(ds.get("timestep", 0.0)),
+                                         int(ds.get("part", 0)), ds.get("file", "")))
+            except (ET.ParseError, ValueError):
+                self.entries = []
+
+    def add(self, time: float, file: str | Path, part: int = 0) -> None:
+        f = Path(file)
+        try:
+            rel = os.path.relpath(f.resolve(), self.path.parent.resolve())
+        except ValueError:  # pragma: no cover - other drive on windows
+            rel = str(f)
+        self.entries.append((float(time), int(part), Path(rel).as_posix()))
+        self.write()
+
+    def truncate_after(self, time: float) -> None:
+        self.entries = [e for e in self.entries if e[0] <= time]
+        self.write()
+
+    def write(self) -> Path:
+        root = ET.Element("VTKFile", type="Collection", version="0.1",
+                          byte_order="LittleEndian")
+        coll = ET.SubElement(root, "Collection")
+        for t, part, f in self.entries:
+            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part=str(part), file=f)
+        ET.indent(root)
+        data = b'<?xml version="1.0"?>\n' + ET.tostring(root) + b"\n"
+        from ufvm.io.checkpoint import atomic_write_bytes
+
+        return atomic_write_bytes(self.path, data)
+
+
+class VTKSeries:
+    """Fields and bubbles of a run: ``out_dir/vtk/fields_<step>.vtu``,
+    ``out_dir/vtk/bubbles_<step>.vtp`` collected in ``out_dir/fields.pvd`` and
+    ``out_dir/bubbles.pvd``."""
+
+    def __init__(self, out_dir: str | Path, mesh=None, resume: bool = True):
+        self.out_dir = Path(out_dir)
+        self.mesh = mesh
+        self.fields = PVDWriter(self.out_dir / "fields.pvd", resume=resume)
+        self.bubbles = PVDWriter(self.out_dir / "bubbles.pvd", resume=resume)
+
+    def write(self, step: int, time: float, cell_data: Mapping[str, Any] | None = None,
+              bubbles: Mapping[str, Any] | None = None) -> list[Path]:
+        """Write this output step.  ``bubbles`` holds ``"x"`` (n_b, 3) and per-bubble
+        arrays.  Returns the files written."""
+        written = []
+        if cell_data is not None and self.mesh is not None:
+            p = write_vtu(self.out_dir / "vtk" / f"fields_{step:08d}.vtu", self.mesh, cell_data)
+            self.fields.add(time, p)
+            written.append(p)
+        if bubbles is not None:
+            data = dict(bubbles)
+            x = data.pop("x")
+            p = write_vtp(self.out_dir / "vtk" / f"bubbles_{step:08d}.vtp", x, data)
+            self.bubbles.add(time, p)
+            written.append(p)
+        return written
+
+    def truncate_after(self, time: float) -> None:
+        """On restart: forget outputs later than the restart time."""
+        self.fields.truncate_after(time)
+        self.bubbles.truncate_after(time)
