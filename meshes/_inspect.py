@@ -16,7 +16,8 @@ import sys
 import meshio
 import numpy as np
 
-# faces of each volume cell in meshio (= VTK) node order, all oriented the same way
+# faces of each volume cell in the node order meshio returns for gmsh files (VTK order,
+# except the wedge, which meshio passes through in gmsh order), all oriented the same way
 # (outward for a positively oriented cell)
 CELL_FACES = {
     "tetra": [(0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2)],
