@@ -166,17 +166,36 @@ def _cell_volumes(points, cell_node_ptr, cell_node_idx, lf_cell, lS, lC, nc):  #
     return vol, cen, clo, scale, x0
 
 
-def _face_keys(fn: np.ndarray, n_points: int) -> np.ndarray:
-    """An integer key per face from its sorted node ids (triangles padded with -1 first)."""
-    s = np.sort(fn, axis=1)  # -1 padding sorts first for triangles
-    a, b, c = s[:, 1], s[:, 2], s[:, 3]  # three largest ids identify a face in a conforming mesh
-    tri = s[:, 0] < 0
-    # for quads the smallest id also matters only for non-conforming meshes; include it via
-    # a check after grouping (nodes compared in full)
-    n = np.int64(n_points + 1)
-    if n**3 < 2**62:
-        return (a.astype(np.int64) * n + b) * n + c, s
-    raise MeshError(f"mesh too large for face keys ({n_points} points)")
+@numba.njit(cache=True)
+def _keys_kernel(fn, n):  # pragma: no cover - numba
+    """Key from the three largest node ids (they identify a face of a conforming mesh) and
+    the smallest id (-1 for a triangle), compared after grouping."""
+    L = fn.shape[0]
+    key = np.empty(L, np.int64)
+    low = np.empty(L, np.int64)
+    s = np.empty(4, np.int64)
+    for f in range(L):
+        for i in range(4):
+            s[i] = fn[f, i]
+        # insertion sort of 4
+        for i in range(1, 4):
+            v = s[i]
+            j = i - 1
+            while j >= 0 and s[j] > v:
+                s[j + 1] = s[j]
+                j -= 1
+            s[j + 1] = v
+        key[f] = (s[1] * n + s[2]) * n + s[3]
+        low[f] = s[0]
+    return key, low
+
+
+def _face_keys(fn: np.ndarray, n_points: int):
+    """An integer key per face (triangles padded with -1) and each face's lowest node id."""
+    n = n_points + 1
+    if float(n) ** 3 >= 2.0**62:
+        raise MeshError(f"mesh too large for 64-bit face keys ({n_points} points)")
+    return _keys_kernel(np.ascontiguousarray(fn), np.int64(n))
 
 
 def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", meta=None) -> Mesh:
@@ -217,7 +236,7 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
         cnodes_list.append(conn)
         cells = np.arange(offset, offset + n)
         for loc in LOCAL_FACES[tname]:
-            fn = np.full((n, 4), -1, np.int64)
+            fn = np.full((n, 4), -1, np.int32 if P < 2**31 else np.int64)
             fn[:, : len(loc)] = conn[:, loc]
             lf_nodes.append(fn)
             lf_cell.append(cells)
@@ -294,8 +313,8 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     if internal.any():
         a, b = first[internal], second[internal]
         # the key holds the three largest node ids; compare the remaining (smallest) one
-        if not np.array_equal(snodes[a, 0], snodes[b, 0]):
-            bad = np.nonzero(snodes[a, 0] != snodes[b, 0])[0][0]
+        if not np.array_equal(snodes[a], snodes[b]):
+            bad = np.nonzero(snodes[a] != snodes[b])[0][0]
             raise MeshError(f"{name}: non-conforming faces at {np.round(lC[a[bad]], 9).tolist()}")
     # owner = smaller cell id (OpenFOAM convention)
     fa, fb = first[internal], second[internal]
