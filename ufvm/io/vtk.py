@@ -44,6 +44,29 @@ def _as_vtk_array(name: str, a: Any, n: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
+def _vtk_oriented(idx: np.ndarray, ptr: np.ndarray, ctype: np.ndarray,
+                  pts: np.ndarray) -> np.ndarray:
+    """Node lists in VTK's orientation: a wedge's first triangle (0, 1, 2) turns counter-
+    clockwise seen from its opposite triangle (VTK's parametric wedge), a tetrahedron has
+    (p1-p0)x(p2-p0).(p3-p0) > 0.  Inverted cells are mirrored so that ParaView sees
+    positive volumes whatever orientation the mesh builder used."""
+    for vtk_type, n, swap in ((13, 6, ([1, 2, 4, 5], [2, 1, 5, 4])), (10, 4, ([1, 2], [2, 1]))):
+        cells = np.flatnonzero(ctype == vtk_type)
+        if cells.size == 0:
+            continue
+        nodes = idx[ptr[cells][:, None] + np.arange(n)]
+        x = pts[nodes]
+        apex = x[:, 3] if vtk_type == 10 else x[:, 3:].mean(axis=1)
+        orient = np.einsum("ij,ij->i", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]),
+                           apex - x[:, 0])
+        bad = orient < 0
+        if bad.any():
+            fixed = nodes[bad]
+            fixed[:, swap[0]] = nodes[bad][:, swap[1]]
+            idx[ptr[cells[bad]][:, None] + np.arange(n)] = fixed
+    return idx
+
+
 def mesh_grid(mesh) -> Any:
     """A ``pyvista.UnstructuredGrid`` of the mesh's cells (cached per mesh object)."""
     try:
@@ -62,7 +85,8 @@ def mesh_grid(mesh) -> Any:
     cells[starts] = counts
     mask = np.ones(cells.size, bool)
     mask[starts] = False
-    cells[mask] = idx
+    cells[mask] = _vtk_oriented(idx.copy(), ptr, np.asarray(mesh.cell_type),
+                                np.asarray(mesh.points, dtype=np.float64))
     grid = pv.UnstructuredGrid(cells, np.asarray(mesh.cell_type, dtype=np.uint8),
                                np.asarray(mesh.points, dtype=np.float64))
     try:

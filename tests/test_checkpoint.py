@@ -1,0 +1,111 @@
+"""Checkpoints: round trip, atomic writes, pruning, and clear errors for damaged files."""
+
+import os
+
+import numpy as np
+import pytest
+
+from ufvm.errors import CheckpointError
+from ufvm.io import checkpoint as ck
+
+
+def state():
+    rng = np.random.default_rng(1)
+    return {"flow": {"u": rng.normal(size=(10, 3)), "p": rng.normal(size=10)},
+            "bubbles": {"x": rng.normal(size=(3, 3)), "id": np.arange(3)},
+            "t_hist": np.linspace(0, 1, 5), "n": 7}
+
+
+def test_round_trip(tmp_path):
+    s = state()
+    p = ck.write(tmp_path, s, step=12, time=0.25, case_hash="abc", extra={"dt": 1e-3})
+    assert p.name == "ckpt_000000012.ufvmck"
+    r, meta = ck.read(p)
+    np.testing.assert_array_equal(r["flow"]["u"], s["flow"]["u"])
+    np.testing.assert_array_equal(r["bubbles"]["id"], s["bubbles"]["id"])
+    assert int(r["n"]) == 7
+    assert meta["step"] == 12 and meta["time"] == 0.25 and meta["case_hash"] == "abc"
+    assert meta["dt"] == 1e-3 and meta["ufvm_version"]
+
+
+def test_keep_last_k_and_latest(tmp_path):
+    for step in (5, 10, 15, 20):
+        ck.write(tmp_path, state(), step=step, time=step * 0.1, keep=2)
+    names = [p.name for p in ck.list_checkpoints(tmp_path)]
+    assert names == ["ckpt_000000015.ufvmck", "ckpt_000000020.ufvmck"]
+    assert ck.latest(tmp_path).name == "ckpt_000000020.ufvmck"
+    assert ck.latest(tmp_path / "none") is None
+    assert ck.resolve(tmp_path) == ck.latest(tmp_path)
+    run = tmp_path.parent / (tmp_path.name + "_run")
+    (run / "checkpoints").mkdir(parents=True)
+    ck.write(run / "checkpoints", state(), step=3, time=0.3)
+    assert ck.resolve(run).name == "ckpt_000000003.ufvmck"
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        ck.resolve(tmp_path / "empty")
+    with pytest.raises(CheckpointError, match="not found"):
+        ck.resolve(tmp_path / "missing")
+
+
+def test_truncated_file_names_file(tmp_path):
+    p = ck.write(tmp_path, state(), step=1, time=0.0)
+    data = p.read_bytes()
+    for cut in (3, 20, len(data) // 2, len(data) - 1):
+        p.write_bytes(data[:cut])
+        with pytest.raises(CheckpointError, match="truncated") as e:
+            ck.read(p)
+        assert str(p) in str(e.value)
+
+
+def test_corrupt_byte_is_checksum_error(tmp_path):
+    p = ck.write(tmp_path, state(), step=1, time=0.0)
+    data = bytearray(p.read_bytes())
+    data[-40] ^= 0xFF
+    p.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="checksum") as e:
+        ck.read(p)
+    assert p.name in str(e.value)
+
+
+def test_bad_magic_and_header(tmp_path):
+    p = tmp_path / "ckpt_000000001.ufvmck"
+    p.write_bytes(b"hello world, not a checkpoint at all")
+    with pytest.raises(CheckpointError, match="bad magic"):
+        ck.read(p)
+    p.write_bytes(ck.MAGIC + (5).to_bytes(8, "little") + b"{oops" + b"x" * 10)
+    with pytest.raises(CheckpointError, match="header"):
+        ck.read(p)
+
+
+def test_missing_and_other_case(tmp_path):
+    with pytest.raises(CheckpointError, match="not found"):
+        ck.read(tmp_path / "nope.ufvmck")
+    p = ck.write(tmp_path, state(), step=1, time=0.0, case_hash="aaa")
+    with pytest.raises(CheckpointError, match="different case"):
+        ck.read(p, case_hash="bbb")
+    ck.read(p, case_hash="aaa")
+
+
+def test_object_arrays_refused(tmp_path):
+    with pytest.raises(CheckpointError, match="object"):
+        ck.write(tmp_path, {"x": np.array([{}, 1], dtype=object)}, step=1, time=0)
+
+
+def test_atomic_write_never_leaves_partial_file(tmp_path, monkeypatch):
+    good = ck.write(tmp_path, state(), step=1, time=0.0, keep=None)
+    before = good.read_bytes()
+
+    # a crash after part of the data hit the disk: the final name must not appear
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "fsync", boom)
+    with pytest.raises(OSError):
+        ck.write(tmp_path, state(), step=2, time=0.1, keep=None)
+    with pytest.raises(OSError):
+        ck.write(tmp_path, {"other": np.zeros(3)}, step=1, time=0.0, keep=None)
+    monkeypatch.undo()
+    assert not (tmp_path / "ckpt_000000002.ufvmck").exists()
+    assert good.read_bytes() == before  # the old file under that name is intact
+    assert [p.name for p in tmp_path.iterdir()] == [good.name]  # no temp files left
+    ck.read(good)
