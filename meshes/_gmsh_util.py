@@ -175,6 +175,54 @@ def build_box(lo, hi, nx: int, ny: int, nz: int, kind: str = "hex",
     if kind == "prism":
         calibrate_triangles([s], n_tri)
     gmsh.model.mesh.generate(3)
+    if kind == "hex":
+        snap_to_lattice([lattice(lo[0], hi[0], nx), lattice(lo[1], hi[1], ny),
+                         lattice(lo[2], hi[2], nz)])
+    elif kind == "prism":
+        snap_to_lattice([[lo[0], hi[0]], [lo[1], hi[1]], lattice(lo[2], hi[2], nz)])
+    else:
+        snap_to_lattice([[lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]]])
+
+
+def snap_to_lattice(lattices, rtol: float = 1e-9) -> int:
+    """Move mesh nodes onto exact lattice coordinates (after ``generate``).
+
+    gmsh places transfinite / extruded nodes by numerical integration along the curves,
+    with round-off scatter of ~1e-12 relative; a periodic face pair then differs from the
+    internal faces next to it at that level, which shows up as a per-cell closure error
+    once the importer merges the pair.  ``lattices`` is one sorted array of admissible
+    values per axis (or None); each coordinate within rtol * extent of a lattice value
+    is replaced by it.  Returns the number of nodes moved.
+    """
+    import numpy as np
+
+    tags, xyz, _ = gmsh.model.mesh.getNodes()
+    xyz = xyz.reshape(-1, 3)
+    new = xyz.copy()
+    for ax, lat in enumerate(lattices):
+        if lat is None or len(lat) == 0:
+            continue
+        lat = np.asarray(sorted(lat), dtype=float)
+        ext = max(lat[-1] - lat[0], abs(lat[-1]), 1e-300)
+        i = np.clip(np.searchsorted(lat, xyz[:, ax]), 1, len(lat) - 1) if len(lat) > 1 \
+            else np.zeros(len(xyz), int)
+        if len(lat) > 1:
+            lo, hi = lat[i - 1], lat[i]
+            near = np.where(np.abs(xyz[:, ax] - lo) <= np.abs(xyz[:, ax] - hi), lo, hi)
+        else:
+            near = np.full(len(xyz), lat[0])
+        ok = np.abs(xyz[:, ax] - near) <= rtol * ext
+        new[ok, ax] = near[ok]
+    moved = np.nonzero(np.any(new != xyz, axis=1))[0]
+    for q in moved:
+        gmsh.model.mesh.setNode(int(tags[q]), new[q].tolist(), [])
+    return len(moved)
+
+
+def lattice(lo: float, hi: float, n: int):
+    import numpy as np
+
+    return lo + (hi - lo) * np.arange(n + 1) / n
 
 
 def calibrate_triangles(surfaces, n_target: float, tol: float = 0.02, iters: int = 6) -> int:

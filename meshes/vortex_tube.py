@@ -103,6 +103,11 @@ def build(resolution=DEFAULT_RES, path="vortex_tube.msh") -> pathlib.Path:
         U.physical(2, zmin, "zmin")
         U.physical(2, zmax, "zmax")
         gmsh.model.mesh.generate(3)
+        import numpy as np
+        U.snap_to_lattice([U.lattice(0, LX, nx),
+                           np.concatenate([U.lattice(Y_BOTTOM, Y_JET, ny_low),
+                                           U.lattice(Y_JET, 0, ny_jet)]),
+                           U.lattice(0, LZ, nz)])
         return U.write(path)
 
 
