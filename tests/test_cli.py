@@ -1,0 +1,225 @@
+"""The ufvm command: verbs, one-line errors with documented exit codes, summary.json."""
+
+import json
+import logging
+import subprocess
+import sys
+import textwrap
+import types
+
+import numpy as np
+import pytest
+
+from ufvm.cli import main
+from ufvm.errors import CFLError
+from ufvm.io import checkpoint
+
+CASE = textwrap.dedent(
+    """
+    [case]
+    name = "tiny"
+    [mesh]
+    generator = "box"
+    params = {nx = 4, ny = 4, nz = 1, periodic = "z"}
+    [time]
+    dt = 1e-3
+    end = 0.01
+    [boundary.xmin]
+    type = "wall"
+    [boundary.xmax]
+    type = "wall"
+    [boundary.ymin]
+    type = "wall"
+    [boundary.ymax]
+    type = "moving_wall"
+    velocity = [1, 0, 0]
+    """
+)
+
+
+@pytest.fixture
+def case(tmp_path):
+    p = tmp_path / "case.toml"
+    p.write_text(CASE)
+    return p
+
+
+def run(argv, capsys):
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def one_line_error(err):
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.mark.parametrize("verb", [[], ["mesh"], ["mesh", "build"], ["mesh", "import"],
+                                  ["mesh", "list"], ["run"], ["check"], ["study"], ["bench"]])
+def test_help(verb, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(verb + ["--help"])
+    assert e.value.code == 0
+    assert "usage: ufvm" in capsys.readouterr().out
+
+
+def test_module_entry_point():
+    r = subprocess.run([sys.executable, "-m", "ufvm", "--version"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and r.stdout.startswith("ufvm ")
+
+
+def test_check_ok(case, capsys):
+    rc, out, _ = run(["check", case], capsys)
+    assert rc == 0
+    assert "valid" in out and "16 cells" in out
+
+
+def test_check_missing_group(case, capsys):
+    rc, _, err = run(["check", case, "--set", "boundary.top.type=wall"], capsys)
+    assert rc == 4
+    line = one_line_error(err)
+    assert line.startswith("ufvm: mesh error:") and "'top'" in line
+
+
+def test_check_patch_without_bc(case, tmp_path, capsys):
+    case.write_text(CASE.replace('[boundary.xmin]\ntype = "wall"\n', ""))
+    rc, _, err = run(["check", case], capsys)
+    assert rc == 4 and "'xmin'" in one_line_error(err)
+
+
+def test_case_error_is_one_line(case, capsys):
+    rc, _, err = run(["check", case, "--set", "time.ed=3"], capsys)
+    assert rc == 3
+    line = one_line_error(err)
+    assert "time.ed" in line and "time.end" in line
+
+
+def test_missing_case_file(tmp_path, capsys):
+    rc, _, err = run(["run", tmp_path / "none.toml"], capsys)
+    assert rc == 3 and "not found" in one_line_error(err)
+
+
+def fake_loop(monkeypatch, fn):
+    mod = types.ModuleType("ufvm.loop")
+    mod.run_case = fn
+    monkeypatch.setitem(sys.modules, "ufvm.loop", mod)
+
+
+def test_run_writes_summary_and_log(case, tmp_path, capsys, monkeypatch):
+    seen = {}
+
+    def run_case(c, out_dir, restart):
+        seen.update(case=c, out=out_dir, restart=restart)
+        logging.getLogger("ufvm.flow.poisson").info("poisson: 7 iterations")
+        return {"steps": 10, "time": 0.01, "status": "ignored"}
+
+    fake_loop(monkeypatch, run_case)
+    out = tmp_path / "run"
+    rc, _, err = run(["run", case, "--out", out, "--set", "time.end=0.01", "-q"], capsys)
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["exit_code"] == 0 and s["steps"] == 10
+    assert s["case_name"] == "tiny" and s["overrides"] == ["time.end=0.01"]
+    assert s["error"] is None and s["wall_s"] >= 0
+    assert "poisson: 7 iterations" in (out / "ufvm.log").read_text()
+    assert json.loads((out / "case.json").read_text())["time"]["end"] == 0.01
+    assert seen["out"] == out and seen["restart"] is None
+    assert seen["case"]["boundary"]["ymax"]["velocity"] == [1.0, 0.0, 0.0]
+
+
+def test_run_divergence(case, tmp_path, capsys, monkeypatch):
+    def run_case(c, out_dir, restart):
+        raise CFLError("Courant number 3.2 exceeds 1", step=4, time=0.004, index=9,
+                       location=(0.1, 0.2, 0.0), quantity="cfl", value=3.2)
+
+    fake_loop(monkeypatch, run_case)
+    out = tmp_path / "run"
+    rc, _, err = run(["run", case, "--out", out], capsys)
+    assert rc == 5
+    assert "step 4" in one_line_error(err)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "diverged" and s["error"]["index"] == 9
+    assert s["error"]["location"] == [0.1, 0.2, 0.0] and s["error"]["type"] == "CFLError"
+
+
+def test_run_without_loop(case, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ufvm.loop", None)
+    out = tmp_path / "run"
+    rc, _, err = run(["run", case, "--out", out], capsys)
+    assert rc == 7 and "not implemented yet" in one_line_error(err)
+    assert json.loads((out / "summary.json").read_text())["status"] == "failed"
+
+
+def test_restart(case, tmp_path, capsys, monkeypatch):
+    from ufvm.case.loader import case_hash, load_case
+
+    got = {}
+    fake_loop(monkeypatch, lambda c, o, r: got.setdefault("restart", r) and {})
+    ckdir = tmp_path / "prev" / "checkpoints"
+    h = case_hash(load_case(case))
+    ck = checkpoint.write(ckdir, {"u": np.zeros(3)}, step=5, time=0.005, case_hash=h)
+    rc, _, err = run(["run", case, "--out", tmp_path / "r", "--restart", tmp_path / "prev",
+                      "--set", "time.end=0.02"], capsys)
+    assert rc == 0, err
+    assert got["restart"] == ck
+    # another case's checkpoint, and a corrupt one, are refused with the file named
+    rc, _, err = run(["run", case, "--out", tmp_path / "r", "--restart", ck,
+                      "--set", "fluid.mu=2e-3"], capsys)
+    assert rc == 6 and "different case" in one_line_error(err)
+    ck.write_bytes(ck.read_bytes()[:-10])
+    rc, _, err = run(["run", case, "--out", tmp_path / "r", "--restart", ck], capsys)
+    assert rc == 6 and str(ck) in one_line_error(err)
+
+
+def test_study_not_implemented(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ufvm.study", None)
+    (tmp_path / "s.toml").write_text("")
+    rc, _, err = run(["study", tmp_path / "s.toml"], capsys)
+    assert rc == 7 and "not implemented yet" in one_line_error(err)
+
+
+def test_mesh_list_and_unknown(capsys):
+    rc, out, _ = run(["mesh", "list"], capsys)
+    assert rc == 0
+    rc, _, err = run(["mesh", "build", "no_such_mesh_xyz"], capsys)
+    assert rc == 4 and "no shipped mesh" in one_line_error(err)
+
+
+def test_mesh_build_import_check(tmp_path, capsys):
+    pytest.importorskip("gmsh")
+    from ufvm.case.loader import shipped_meshes
+
+    if "gaussian_box" not in shipped_meshes():
+        pytest.skip("gaussian_box mesh script not shipped")
+    msh = tmp_path / "g.msh"
+    rc, out, err = run(["mesh", "build", "gaussian_box", "--res", "8x1", "--out", msh], capsys)
+    assert rc == 0, err
+    assert msh.is_file()
+    npz = tmp_path / "g.npz"
+    rc, out, err = run(["mesh", "import", msh, "--periodic", "zmin:zmax", "--out", npz],
+                       capsys)
+    assert rc == 0, err
+    assert "64 cells" in out and npz.is_file()
+    c = tmp_path / "c.toml"
+    c.write_text(textwrap.dedent(
+        """
+        [mesh]
+        file = "g.npz"
+        [time]
+        dt = 1e-3
+        end = 0.01
+        [boundary.xmin]
+        type = "wall"
+        [boundary.xmax]
+        type = "wall"
+        [boundary.ymin]
+        type = "wall"
+        [boundary.ymax]
+        type = "wall"
+        """))
+    rc, out, err = run(["check", c], capsys)
+    assert rc == 0, err
