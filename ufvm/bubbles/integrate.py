@@ -136,11 +136,16 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
     nsub = 0
     dts = []
     n_fixed = _n_substeps(t0, t1, dt_b) if dt_b is not None else 0
+    if getattr(fields_at, "uses_cells", False):  # mesh samplers walk from the known cells
+        def sample(xq, tq):
+            return fields_at(xq, tq, cells=cloud.cell[idx])
+    else:
+        sample = fields_at
     while idx.size and t < t1 - 1e-12 * span:
         if dt_b is not None:
             dt = span / n_fixed
         else:
-            ul0 = fields_at(x, t)[0]
+            ul0 = sample(x, t)[0]
             dt = min(dt_max, cfl * float(_tau_eff_batch(d, rb, u, ul0, phys).min()), t1 - t)
             if t1 - t - dt < 1e-9 * dt:
                 dt = t1 - t
@@ -155,7 +160,7 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
                 if tab.a[i, j] != 0.0:
                     xs += dt * tab.a[i, j] * kx[j]
                     us += dt * tab.a[i, j] * ku[j]
-            ul, wl, dul, gp = (np.ascontiguousarray(a, dtype=np.float64) for a in fields_at(xs, t + tab.c[i] * dt))
+            ul, wl, dul, gp = (np.ascontiguousarray(a, dtype=np.float64) for a in sample(xs, t + tab.c[i] * dt))
             rhs_batch(us, d, rb, ul, wl, dul, gp, phys, ku[i], fst)
             kx[i] = us
             fsum += (dt * tab.b[i]) * fst
