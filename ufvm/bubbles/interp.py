@@ -1,0 +1,123 @@
+"""Interpolation of liquid fields from cells to bubble positions.
+
+* :func:`interp_linear` (default, second order): phi(x) = phi_c + (grad phi)_c . (x - x_c) in
+  the cell c containing x (x mapped into c's frame across periodic faces by the search); the
+  cell gradients (least squares, ufvm.fv) are passed in by the caller.  Exact for linear
+  fields.
+* :func:`interp_gaussian` (alternative): the Gaussian kernel of eq. A.9,
+  phi(x) = sum_c G(x_c, x) V_c phi_c / sum_c G(x_c, x) V_c over cells within ``cutoff`` sigma
+  (the discrete normalisation A.10), found with a KD-tree.  Periodic images are not summed
+  (use it away from periodic faces or with sigma << period).
+* :class:`MeshFieldSampler` - the ``fields_at(x, t)`` callback of the bubble integrator for a
+  mesh-based flow: two fluid levels (t_a, t_b), each with cell values and gradients of
+  u, curl u, Du/Dt and grad p, interpolated in space as above and linearly in time.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ufvm.bubbles.search import CellTracker
+
+FIELD_NAMES = ("u", "curl_u", "DuDt", "grad_p")
+
+
+@nb.njit(cache=True, parallel=True)
+def _linear_kernel(vals, grads, centroid, cells, x, out):
+    for i in nb.prange(x.shape[0]):
+        c = cells[i]
+        r0 = x[i, 0] - centroid[c, 0]
+        r1 = x[i, 1] - centroid[c, 1]
+        r2 = x[i, 2] - centroid[c, 2]
+        for k in range(vals.shape[1]):
+            out[i, k] = vals[c, k] + grads[c, k, 0] * r0 + grads[c, k, 1] * r1 + grads[c, k, 2] * r2
+
+
+def interp_linear(values, grads, centroid, cells, x):
+    """values (n_cells, k) or (n_cells,), grads (n_cells, k, 3) or (n_cells, 3) -> (n, k)."""
+    v = np.asarray(values, dtype=np.float64)
+    g = np.asarray(grads, dtype=np.float64)
+    scalar = v.ndim == 1
+    if scalar:
+        v = v[:, None]
+        g = g[:, None, :]
+    x = np.ascontiguousarray(np.atleast_2d(x), dtype=np.float64)
+    out = np.empty((x.shape[0], v.shape[1]))
+    _linear_kernel(np.ascontiguousarray(v), np.ascontiguousarray(g), np.ascontiguousarray(centroid, dtype=np.float64),
+                   np.ascontiguousarray(cells, dtype=np.int64), x, out)
+    return out[:, 0] if scalar else out
+
+
+def gaussian_weights(d2, sigma):
+    """Eq. A.9: G = (sigma sqrt(2 pi))^-3 exp(-|x - x_b|^2 / (2 sigma^2))."""
+    return np.exp(-0.5 * d2 / sigma**2) / (sigma * np.sqrt(2 * np.pi)) ** 3
+
+
+def interp_gaussian(values, centroid, volume, x, sigma, cutoff: float = 3.0, tree=None):
+    """Gaussian-kernel interpolation (A.9, normalised as A.10) of cell values to points x."""
+    v = np.asarray(values, dtype=np.float64)
+    scalar = v.ndim == 1
+    if scalar:
+        v = v[:, None]
+    x = np.atleast_2d(x)
+    tree = tree or cKDTree(centroid)
+    out = np.zeros((x.shape[0], v.shape[1]))
+    for i, nbrs in enumerate(tree.query_ball_point(x, cutoff * sigma)):
+        nbrs = np.asarray(nbrs, dtype=np.int64)
+        if nbrs.size == 0:
+            out[i] = np.nan
+            continue
+        w = gaussian_weights(((centroid[nbrs] - x[i]) ** 2).sum(axis=1), sigma) * volume[nbrs]
+        out[i] = w @ v[nbrs] / w.sum()
+    return out[:, 0] if scalar else out
+
+
+class MeshFieldSampler:
+    """``fields_at(x, t, cells=...)`` for the bubble integrator on a mesh.
+
+    ``set_level(which, t, fields, grads)`` stores a fluid level ("a" = t_n, "b" = t_n+1):
+    fields/grads are dicts over FIELD_NAMES of (n_cells, 3) values and (n_cells, 3, 3)
+    gradients d(phi_k)/d(x_j) (a missing gradient means piecewise-constant in that cell).
+    With one level only, the fields are frozen in time.
+    """
+
+    uses_cells = True
+
+    def __init__(self, mesh, tracker: CellTracker | None = None):
+        self.mesh = mesh
+        self.tracker = tracker or CellTracker(mesh)
+        self.centroid = np.ascontiguousarray(mesh.cell_centroid, dtype=np.float64)
+        self.levels: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+
+    def set_level(self, which: str, t: float, fields: dict, grads: dict | None = None):
+        n = self.mesh.n_cells
+        vals = np.zeros((n, 12))
+        gr = np.zeros((n, 12, 3))
+        for k, name in enumerate(FIELD_NAMES):
+            if name in fields:
+                vals[:, 3 * k:3 * k + 3] = fields[name]
+            if grads and name in grads and grads[name] is not None:
+                gr[:, 3 * k:3 * k + 3, :] = grads[name]
+        self.levels[which] = (float(t), vals, gr)
+
+    def shift(self):
+        """Level b becomes level a (after the fluid step)."""
+        self.levels["a"] = self.levels.pop("b")
+
+    def sample(self, x, t, cells=None):
+        """(n, 12) [u, curl u, Du/Dt, grad p] at x, t."""
+        cells, xm, _inside = self.tracker.locate(x, cells)
+        ta, va, ga = self.levels["a"]
+        out = interp_linear(va, ga, self.centroid, cells, xm)
+        if "b" in self.levels:
+            tb, vb, gb = self.levels["b"]
+            w = 0.0 if tb == ta else (t - ta) / (tb - ta)
+            if w != 0.0:
+                out = (1 - w) * out + w * interp_linear(vb, gb, self.centroid, cells, xm)
+        return out
+
+    def __call__(self, x, t, cells=None):
+        out = self.sample(x, t, cells)
+        return out[:, 0:3], out[:, 3:6], out[:, 6:9], out[:, 9:12]
