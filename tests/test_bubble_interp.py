@@ -114,3 +114,54 @@ def test_gaussian_kernel_A9():
         got = interp_gaussian(phi, m.cell_centroid, m.cell_volume, x, sigma=1.0 / n)
         errs.append(np.abs(got - np.sin(2 * x[:, 0]) * np.cos(x[:, 1])).max())
     assert errs[1] < errs[0] / 3
+
+
+def _sampled_vortex(flow, mesh):
+    """Sampler holding the analytic fields and their (central-difference) gradients."""
+    c = mesh.cell_centroid
+    h = 1e-7
+    f0 = flow.fields(c)
+    J = [np.zeros((mesh.n_cells, 3, 3)) for _ in range(4)]
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        fp, fm = flow.fields(c + e), flow.fields(c - e)
+        for k in range(4):
+            J[k][:, :, j] = (fp[k] - fm[k]) / (2 * h)
+    s = MeshFieldSampler(mesh)
+    s.set_level("a", 0.0, dict(zip(FIELD_NAMES, f0)), dict(zip(FIELD_NAMES, J)))
+    return s
+
+
+def test_mesh_trajectory_converges_to_direct_integration():
+    """Table I case 10 bubble in the Gaussian vortex: tracked through a z-periodic hex mesh
+    with second-order interpolation, its trajectory approaches the direct integration
+    (analytic liquid at the bubble) at second order in the grid spacing (cf. Figs 6-7)."""
+    from ufvm.bubbles.cloud import BubbleCloud
+    from ufvm.bubbles.integrate import advance, advance_analytic
+
+    flow = GaussianVortex(gamma0=0.04)
+    L = 3.5 * flow.rc
+    lo, hi = np.array([-L, -L, 0.0]), np.array([L, L, 0.4 * flow.rc])
+    x0 = flow.point(flow.rc, 0.0, z=0.1 * flow.rc)[None]
+    ts = np.linspace(0.0, 0.15, 16)
+    ref = BubbleCloud.create(x0, flow.velocity(x0), d=1100e-6)
+    ref_x = []
+    for k in range(15):
+        advance_analytic(ref, flow, ts[k], ts[k + 1], dt_b=5e-4)
+        ref_x.append(ref.x[0, :2].copy())
+    errs, hs = [], []
+    for n in (16, 32, 64):
+        mesh = box(n, n, 2, lo=lo, hi=hi, periodic="z", kind="hex")
+        s = _sampled_vortex(flow, mesh)
+        c = BubbleCloud.create(x0, flow.velocity(x0), d=1100e-6)
+        s.tracker.seed(c)
+        e = 0.0
+        for k in range(15):
+            advance(c, s, ts[k], ts[k + 1], dt_b=5e-4, tracker=s.tracker)
+            e = max(e, np.linalg.norm(c.x[0, :2] - ref_x[k]) / flow.rc)  # r_err-like, max in time
+        assert c.status[0] == 0
+        errs.append(e)
+        hs.append(2 * L / n)
+    p = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert errs[-1] < 3e-3 and p > 1.8, (errs, p)
