@@ -71,8 +71,11 @@ def foam_dir() -> str | None:
 
 
 def available() -> bool:
-    """True when icoFoam, gmshToFoam, createPatch and postProcess can be run."""
-    if foam_dir() is None:
+    """True when icoFoam, gmshToFoam, createPatch and postProcess can be run.
+
+    UFVM_NO_OPENFOAM=1 in the environment forces False (to exercise the skip path).
+    """
+    if os.environ.get("UFVM_NO_OPENFOAM", "") not in ("", "0") or foam_dir() is None:
         return False
     return all(shutil.which(a, path=foam_env()["PATH"])
                for a in ("icoFoam", "gmshToFoam", "createPatch", "postProcess"))
@@ -152,20 +155,27 @@ def read_internal_field(path) -> np.ndarray:
         raise ValueError(f"{path}: cannot parse internalField")
     kind, n = m.group(1), int(m.group(2))
     start = i + len("internalField") + m.end()
-    end = text.find("\n)", start)
-    # inline form "N(a b c)" for short lists: match parentheses instead
-    if end < 0 or "\n" not in text[start:start + 200].strip()[:1] and n <= 10:
-        depth, j = 1, start
-        while depth:
-            c = text[j]
-            depth += (c == "(") - (c == ")")
-            j += 1
-        end = j - 1
-    body = text[start:end].replace("(", " ").replace(")", " ")
-    vals = np.array(body.split(), dtype=float)
     ncomp = {"scalar": 1, "vector": 3, "symmTensor": 6, "tensor": 9}.get(kind)
     if ncomp is None:
         raise ValueError(f"{path}: unsupported List<{kind}>")
+
+    def values(end):
+        body = text[start:end].replace("(", " ").replace(")", " ")
+        try:
+            return np.array(body.split(), dtype=float)
+        except ValueError:  # ran past the list into words
+            return np.empty(0)
+
+    # block form: entries one per line, the list closes with ")" at a line start
+    end = text.find("\n)", start)
+    vals = values(end) if end >= 0 else np.empty(0)
+    if vals.size != n * ncomp:
+        # inline form "N(a b c)" (short lists): match parentheses
+        depth, j = 1, start
+        while depth and j < len(text):
+            depth += (text[j] == "(") - (text[j] == ")")
+            j += 1
+        vals = values(j - 1)
     if vals.size != n * ncomp:
         raise ValueError(f"{path}: expected {n}x{ncomp} values, got {vals.size}")
     return vals if ncomp == 1 else vals.reshape(n, ncomp)
@@ -342,9 +352,15 @@ def _boundary_block(z_bc):
 
 
 def _decomposepar(np_):
+    # "simple" (geometric) needs no third-party library: the Debian build's scotch /
+    # metis decomposition methods are dummy stubs.  Split x by nx, y by ny (nx*ny = np).
+    ny = max(d for d in range(1, int(math.isqrt(np_)) + 1) if np_ % d == 0)
+    nx = np_ // ny
     return HEADER.format(cls="dictionary", obj="decomposeParDict") + f"""
 numberOfSubdomains {np_};
-method          scotch;
+method          simple;
+coeffs          {{ n ({nx} {ny} 1); delta 0.001; }}
+simpleCoeffs    {{ n ({nx} {ny} 1); delta 0.001; }}
 """
 
 
@@ -475,7 +491,7 @@ def run_taylor_green(msh_path, dt: float, t_end: float, nu: float, p_tol: float,
     dt, t_end  fixed time step and end time (t_end must be a multiple of dt)
     nu         kinematic viscosity
     p_tol      absolute tolerance of the pressure solver (relTol 0)
-    n_threads  MPI ranks: 1 = serial; >1 = decomposePar (scotch) + mpirun -np n
+    n_threads  MPI ranks: 1 = serial; >1 = decomposePar (simple) + mpirun -np n
     workdir    case directory (wiped); default: a new temp directory
     ddt        "Euler" (icoFoam default), "CrankNicolson 0.9", "backward", ...
     z_bc       "empty" (2D, one layer, hex/prism), "cyclic", or "auto" (cyclic for tets)
