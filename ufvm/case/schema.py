@@ -68,6 +68,7 @@ class Key:
     max_inclusive: bool = True
     check: Callable[[Any], str | None] | None = None
     choices_doc: str = ""  # where the names come from (for the reference)
+    list_names_in_doc: bool = True  # False: the reference gives only choices_doc
 
     def allowed_names(self) -> list[str] | None:
         if self.choices is None:
@@ -552,7 +553,8 @@ def _build_default_schema() -> None:
           "file)"),
         K("generator", "str", None, "shipped mesh (meshes/<name>.py) or structured "
           "generator (ufvm.mesh.generate)", choices=_mesh_generators,
-          choices_doc="meshes/*.py and ufvm.mesh.generate"),
+          choices_doc="a name listed by `ufvm mesh list`, or a function of "
+          "ufvm.mesh.generate (e.g. `box`)", list_names_in_doc=False),
         K("resolution", "str|int", None, "resolution passed to the generator (name or cell "
           "count)"),
         K("params", "table", {}, "extra keyword arguments for a ufvm.mesh.generate "
@@ -785,11 +787,13 @@ def _default_text(key: Key) -> str:
 
 def _allowed_text(key: Key) -> str:
     parts = []
-    names = key.allowed_names()
+    names = key.allowed_names() if key.list_names_in_doc else None
     if names is not None:
         parts.append(", ".join(f"`{n}`" for n in names))
         if key.choices_doc:
             parts.append(f"({key.choices_doc})")
+    elif key.choices is not None and key.choices_doc:
+        parts.append(key.choices_doc)
     if key.range_text():
         parts.append(key.range_text())
     return " ".join(parts)
