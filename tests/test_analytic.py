@@ -135,3 +135,15 @@ def test_constants_cite_table_I():
     assert len(C.TABLE_I) == 14
     for d, g0, st in C.TABLE_I.values():  # St_b = omega_bar d^2/(36 nu) reproduces Table I
         assert C.stokes_number(d, g0) == pytest.approx(st, abs=0.011)
+
+
+def test_make_flow_from_case_params():
+    from ufvm.analytic.flows import make_flow
+
+    f = make_flow("gaussian", {"gamma": 0.04, "r_c": 0.01, "center": [0.1, 0.2, 0.0], "sense": "clockwise"},
+                  rho_l=998.0)
+    assert isinstance(f, GaussianVortex) and f.gamma0 == 0.04 and f.rc == 0.01 and f.sense == -1.0
+    assert f.center == (0.1, 0.2) and f.rho_l == 998.0
+    assert make_flow("solid_body", {"omega": 2.0}).omega0 == 2.0
+    with pytest.raises(KeyError, match="gama"):
+        make_flow("rankine", {"gama": 1.0})

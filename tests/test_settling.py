@@ -117,3 +117,21 @@ def test_rankine_core_settling():
     assert s.r_s < flow.rc
     r, th, _ = _settle(flow, C.RANKINE_D_B, r0=0.95 * flow.rc, t_end=0.5)
     assert abs(r - s.r_s) / flow.rc < 1e-4 and abs(th - s.theta_s) < 0.01
+
+
+def test_gaussian_direct_case_file():
+    """cases/gaussian_direct/case.toml (Table I case 10) loads, runs bubble-only and settles
+    at the theory's point."""
+    from pathlib import Path
+
+    from ufvm.bubbles.direct import run_case
+    from ufvm.case.loader import load_case
+
+    case = load_case(Path(__file__).parents[1] / "cases" / "gaussian_direct" / "case.toml")
+    tr = run_case(case, record_dt=0.05)
+    d, gamma0, _ = C.TABLE_I[10]
+    flow = GaussianVortex(gamma0=gamma0)
+    s = settling_location(flow, d)
+    r, th = flow.polar(tr.x[-1])
+    assert tr.t[-1] == pytest.approx(3.0)
+    assert abs(r[0] - s.r_s) / flow.rc < 0.005 and abs(th[0] - s.theta_s) < 0.01

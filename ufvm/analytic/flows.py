@@ -261,3 +261,37 @@ class SolidBody(AnalyticFlow):
 
     def _specific(self):
         return self.omega0, 1.0, 1.0, 0.0
+
+
+# ------------------------------------------------------------------ from a case file
+_ALIASES = {
+    "gamma": "gamma0", "gamma_0": "gamma0", "Gamma": "gamma0", "Gamma_0": "gamma0",
+    "r_c": "rc", "eta_1": "eta1", "omega": "omega0", "Omega": "omega0", "rho": "rho_l", "mu": "mu_l",
+}
+
+
+def make_flow(name: str, params: dict | None = None, **defaults) -> AnalyticFlow:
+    """Analytic flow ``name`` (ANALYTIC_FLOWS) from case-file parameters.
+
+    Accepted spellings: gamma/gamma0/Gamma_0, r_c/rc, eta_1/eta1, omega/omega0 (solid body),
+    center [x, y] (or [x, y, z]), sense = -1/+1 or "clockwise"/"counter-clockwise",
+    rho_l/rho, mu_l/mu, t_offset (lamb_oseen).  ``defaults`` (e.g. rho_l, mu_l from [fluid])
+    apply unless params override them.  An unknown parameter is an error naming it."""
+    import dataclasses
+    import difflib
+
+    cls = ANALYTIC_FLOWS.get(name)
+    allowed = {f.name for f in dataclasses.fields(cls) if f.init}
+    kw = {k: v for k, v in defaults.items() if k in allowed}
+    for k, v in (params or {}).items():
+        key = _ALIASES.get(k, k)
+        if key not in allowed:
+            close = difflib.get_close_matches(key, sorted(allowed) + sorted(_ALIASES), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise KeyError(f"analytic flow {name!r} has no parameter {k!r}{hint} (known: {', '.join(sorted(allowed))})")
+        if key == "sense" and isinstance(v, str):
+            v = {"clockwise": -1.0, "cw": -1.0, "counter-clockwise": 1.0, "counterclockwise": 1.0, "ccw": 1.0}[v.lower()]
+        if key == "center":
+            v = (float(v[0]), float(v[1]))
+        kw[key] = v
+    return cls(**kw)

@@ -66,3 +66,51 @@ def rankine_reference_cloud(flow: RankineVortex | None = None) -> BubbleCloud:
     x0 = flow.point(C.RANKINE_R0_OVER_RC * flow.rc, 0.0)[None, :]
     u0 = flow.velocity(x0)
     return BubbleCloud.create(x0, u0, d=C.RANKINE_D_B, rho=C.RANKINE_RHO_B)
+
+
+def physics_from_case(case: dict) -> BubblePhysics:
+    """BubblePhysics from a validated case dict ([fluid], [physics], [bubbles])."""
+    b = case["bubbles"]
+    return BubblePhysics(rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"], g=tuple(case["physics"]["gravity"]),
+                         c_am=b["C_AM"], drag=b["drag"], lift=b["lift"], c_l=b["C_L"])
+
+
+def cloud_from_case(case: dict, flow) -> BubbleCloud:
+    """Bubbles of the [[bubbles.inject]] tables released at t = 0 (count copies each,
+    ``spread`` a random offset in the x-y plane; velocity "fluid" = the liquid there)."""
+    rng = np.random.default_rng(case["bubbles"].get("seed", 0))
+    xs, us, ds, rs = [], [], [], []
+    for inj in case["bubbles"]["inject"]:
+        if inj.get("time", 0.0) > 0.0:
+            raise NotImplementedError("run_case releases bubbles at t = 0 only")
+        for _ in range(inj["count"]):
+            x = np.array(inj["position"], dtype=float)
+            if inj["spread"] > 0:
+                a, r = rng.uniform(0, 2 * np.pi), inj["spread"] * np.sqrt(rng.uniform())
+                x[:2] += r * np.array([np.cos(a), np.sin(a)])
+            u = flow(x[None], 0.0)[0][0] if inj["velocity"] == "fluid" else np.asarray(inj["velocity"], float)
+            xs.append(x)
+            us.append(u)
+            ds.append(inj["diameter"])
+            rs.append(inj["density"])
+    return BubbleCloud.create(np.array(xs), np.array(us), d=np.array(ds), rho=np.array(rs))
+
+
+def run_case(case: dict, record_dt: float | None = None) -> Trajectories:
+    """Bubble-only run of a case with ``flow.mode = "analytic"`` (e.g. cases/gaussian_direct)."""
+    from ufvm.analytic.flows import make_flow
+
+    if case["flow"]["mode"] != "analytic":
+        raise ValueError("run_case needs flow.mode = \"analytic\"")
+    an = case["flow"]["analytic"]
+    flow = make_flow(an["name"], an["params"], rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"])
+    cloud = cloud_from_case(case, flow)
+    b = case["bubbles"]
+    dt_b = None if (b["adaptive"] and b["dt"] is None) else b["dt"]
+    interval = record_dt or case["time"]["dt"] or case["time"]["end"] / 100
+    if dt_b is None:
+        return run_direct(flow, cloud, case["time"]["end"], dt_b=None, scheme=b["integrator"],
+                          physics=physics_from_case(case), record_dt=interval)
+    every = max(1, int(round(interval / dt_b)))
+    return run_direct(flow, cloud, case["time"]["end"], dt_b=dt_b, record_every=every, scheme=b["integrator"],
+                      physics=physics_from_case(case))
