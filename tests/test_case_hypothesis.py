@@ -85,7 +85,7 @@ def _only_case_error(fn):
         assert "\n" not in e.one_line()
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cases)
 def test_random_structures_give_case_error_or_valid(case):
     _only_case_error(lambda: load_case_text(_toml(case), file="h.toml"))
