@@ -135,3 +135,24 @@ def test_gaussian_direct_case_file():
     r, th = flow.polar(tr.x[-1])
     assert tr.t[-1] == pytest.approx(3.0)
     assert abs(r[0] - s.r_s) / flow.rc < 0.005 and abs(th[0] - s.theta_s) < 0.01
+
+
+@pytest.mark.parametrize("case", [1, 7, 14])
+def test_settled_reaction_eqs_39_44(case):
+    """At the settling point the force model gives f_b->l = F_G (eq. 39) and the reaction
+    Delta R of eq. 40 whose polar components are eqs 41-42 (diagnostics closed form)."""
+    from ufvm.analytic.reaction import settled_reaction
+    from ufvm.diagnostics.reaction import reaction_force
+
+    d, gamma0, _ = C.TABLE_I[case]
+    flow = GaussianVortex(gamma0=gamma0)
+    s = settling_location(flow, d)
+    rx = settled_reaction(flow, s, d, n_b=8)
+    fg = rx.forces["gravity"]
+    assert np.allclose(rx.f_b_to_l, fg, rtol=1e-8, atol=1e-9 * np.abs(rx.forces["pressure"]).max())
+    ref = reaction_force(s.r_s, s.theta_s, d, gamma0, rc=flow.rc, n_b=8)
+    assert rx.R_r == pytest.approx(ref.R_r, rel=1e-8)
+    assert rx.R_theta == pytest.approx(ref.R_theta, rel=1e-8)
+    assert rx.R_net == pytest.approx(ref.R_net, rel=1e-8)
+    assert np.isclose(np.mod(rx.theta_R - ref.theta_R, 2 * np.pi), 0, atol=1e-8)
+    assert np.pi / 2 < rx.theta_R < np.pi  # "up and to the left" of the settling point (section V)
