@@ -1,0 +1,481 @@
+"""FlowSolver: the variable-density fractional-step finite-volume solver of the appendix
+(Finn, Shams & Apte 2010, Steps 2-7, eqs A.1-A.8, time staggering of Fig. 22).
+
+Storage (Fig. 22): u (cells), u_N (faces) and p at t^n; rho = rho_l Theta_l at t^{n+1/2}
+(and the previous t^{n-1/2}); rho^n = (rho^{n-1/2} + rho^{n+1/2})/2, rho^{n+1} likewise.
+
+One ``step(dt)`` from t^n to t^{n+1}:
+  A.1  Crank-Nicolson momentum predictor u*: convection with the arithmetic-mean face
+       velocity (Mahesh et al. 2004, kinetic-energy conserving) advected by
+       u_N^{n+1/2} = 1.5 u_N^n - 0.5 u_N^{n-1} (second order, discretely divergence free);
+       viscous mu_f (grad u).N A half implicit / half explicit, transpose term and the
+       non-orthogonal correction explicit (extrapolated to n+1/2); old pressure gradient and
+       body force f^{n+1/2} explicit.  The three components share one matrix, solved by
+       BiCGSTAB with a Jacobi preconditioner (docs/decisions.md "Momentum solver").
+  A.2  u^ = u* + dt/rho^{n+1} grad p^n
+  A.3/4 u^_N = mean(u^).N on faces; dp/dN = (p_nb - p_cv)/dn  (+ deferred non-orthogonal
+       correction k.grad p, k = N - d/dn, with grad p extrapolated to n+1)
+  A.5  sum_f dt dp/dN A = sum_f rho_f^{n+1} u^_N A + V (rho^{n+3/2} - rho^{n+1/2})/dt, a
+       constant-coefficient Laplacian: pyamg hierarchy once, CG + V-cycle every step
+  A.6  cell grad p from the face-normal gradients by area-weighted least squares
+  A.7  u_N^{n+1} = u^_N - dt/rho_f dp/dN        A.8  u^{n+1} = u^ - dt/rho^{n+1} grad p^{n+1}
+
+API
+---
+``FlowSolver(mesh, rho_l, mu_l, bcs, poisson_tol=1e-10, amg="smoothed_aggregation",
+momentum_tol=1e-12, nonorth="corrected", transpose=True)``
+  bcs: {patch name: BC object | name | table {"type": ..., ...}}; every boundary patch of the
+  mesh needs one (patches merged as periodic need none).
+  nonorth: "corrected" (deferred correction, default) or "none" (plain two-point A.4).
+Attributes (current time level t^n): ``u`` (n,3), ``p`` (n,) dynamic pressure, ``uN`` (F,)
+face-normal velocity, ``grad_p`` (n,3), ``theta`` (n,) and ``rho`` (n,) at t^{n+1/2},
+``t``, ``nstep``; ``geom`` (fv Geometry).
+Methods: ``step(dt, t=None, theta_new=None, body_force=None) -> StepInfo``,
+``cfl(dt)``, ``dt_for_cfl(cfl, dt_max=inf)``, ``kinetic_energy()``, ``continuity_residual()``,
+``state()`` / ``set_state(d)`` (bitwise restart), ``set_initial(name_or_callable, **params)``,
+``interp_fields()``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ufvm.fv.fvc import Geometry
+from ufvm.fv.fvm import Pattern, face_pair_matrix, neg_laplacian
+from ufvm.flow.bc import make_bc
+from ufvm.flow.poisson import PoissonSolver
+
+log = logging.getLogger("ufvm.flow")
+
+DIRICHLET, SLIP, PRESSURE = 0, 1, 2
+_KIND = {"dirichlet": DIRICHLET, "slip": SLIP, "pressure": PRESSURE}
+
+
+@dataclass
+class StepInfo:
+    t: float  # time reached t^{n+1}
+    dt: float
+    momentum_iterations: list  # BiCGSTAB iterations per component
+    momentum_residual: float  # max relative residual of the three solves
+    poisson_iterations: int
+    poisson_residual: float  # ||b - A p|| / ||b||
+    continuity_residual: float  # max_c |sum_f rho_f u_N A + V drho/dt| / max_c sum_f |rho_f u^_N A|
+    cfl: float
+    timings: dict = field(default_factory=dict)  # seconds: momentum, poisson, gradients, total
+
+
+class FlowSolver:
+    __doc__ = __doc__
+
+    def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
+                 nonorth="corrected", transpose=True, poisson_maxiter=300):
+        if nonorth not in ("corrected", "none"):
+            raise ValueError(f"nonorth must be 'corrected' or 'none', not {nonorth!r}")
+        self.mesh = mesh
+        self.geom = g = Geometry(mesh)
+        self.rho_l = float(rho_l)  # liquid density [kg/m^3]
+        self.mu_l = float(mu_l)  # liquid dynamic viscosity [Pa s]
+        self.momentum_tol = float(momentum_tol)
+        self.nonorth = nonorth if not g.orthogonal else "none"
+        self.transpose = bool(transpose)
+        n, F, ni = g.n, g.F, g.ni
+        nb = F - ni
+        # ---- boundary conditions per patch
+        bcs = dict(bcs or {})
+        self.bcs = {}
+        self.bkind = np.full(nb, -1, dtype=np.int64)  # per boundary face: DIRICHLET/SLIP/PRESSURE
+        self.p_bnd = np.zeros(nb)  # Dirichlet pressure value on "pressure" faces
+        for name, (a, b) in mesh.patch_slices.items():
+            if b == a:
+                continue
+            if name not in bcs:
+                raise ValueError(f"no boundary condition for patch {name!r} (patches: {', '.join(mesh.patch_names)})")
+            bc = make_bc(bcs[name])
+            if bc.kind == "periodic":
+                raise ValueError(f"patch {name!r} is 'periodic' but the mesh has unmerged faces there; load the mesh with periodic=[...]")
+            self.bcs[name] = bc
+            self.bkind[a - ni : b - ni] = _KIND[bc.kind]
+            if bc.kind == "pressure":
+                self.p_bnd[a - ni : b - ni] = bc.p_value
+        for name in bcs:
+            if name not in mesh.patch_slices and make_bc(bcs[name]).kind != "periodic":
+                raise ValueError(f"boundary condition for unknown patch {name!r} (patches: {', '.join(mesh.patch_names)})")
+        self.is_dir = self.bkind == DIRICHLET
+        self.is_slip = self.bkind == SLIP
+        self.is_pres = self.bkind == PRESSURE
+        # ---- operators built once
+        self.pattern = Pattern(g)
+        self.coef = g.area / g.dn  # A_f / dn_f
+        self.lap = neg_laplacian(self.pattern, g, self.coef[:ni], np.where(self.is_pres, self.coef[ni:], 0.0))
+        self.singular = not self.is_pres.any()
+        self.poisson = PoissonSolver(self.lap, self.singular, tol=poisson_tol, amg=amg, maxiter=poisson_maxiter)
+        # ---- state at t^n
+        self.t = 0.0
+        self.nstep = 0
+        self.u = np.zeros((n, 3))
+        self.u_prev = np.zeros((n, 3))  # u^{n-1} (for Du/Dt)
+        self.uN = np.zeros(F)
+        self.uN_old = np.zeros(F)
+        self.p = np.zeros(n)
+        self.grad_p = np.zeros((n, 3))
+        self.grad_p_old = np.zeros((n, 3))
+        self.grad_u_old = np.zeros((n, 3, 3))
+        self.theta = np.ones(n)  # Theta_l at t^{n+1/2}
+        self.rho = self.rho_l * self.theta  # rho at t^{n+1/2}
+        self.rho_old = self.rho.copy()  # rho at t^{n-1/2}
+        self.rho_n1 = self.rho.copy()  # rho^{n+1} during a step
+        self.body_force = np.zeros((n, 3))
+        self.last_dt = None
+        self.ub = self.boundary_velocity(0.0)  # face velocity at t^n (boundary faces)
+
+    # ------------------------------------------------------------------ helpers
+    def _faces(self, name):
+        a, b = self.mesh.patch_slices[name]
+        return np.arange(a, b)
+
+    def boundary_velocity(self, t):
+        """(F-ni, 3) boundary face velocities at time t (slip/pressure from the current cells)."""
+        ni = self.geom.ni
+        ub = np.zeros((self.geom.F - ni, 3))
+        for name, bc in self.bcs.items():
+            f = self._faces(name)
+            ub[f - ni] = bc.velocity(t, self, f)
+        return ub
+
+    def _face_rho(self, rho):
+        g = self.geom
+        rf = np.empty(g.F)
+        rf[: g.ni] = 0.5 * (rho[g.owner[: g.ni]] + rho[g.neigh[: g.ni]])
+        rf[g.ni :] = rho[g.owner[g.ni :]]
+        return rf
+
+    def boundary_mass_flux(self, t, exclude=None):
+        """Net outgoing mass flux sum rho_b u_b.N A through the Dirichlet patches except ``exclude``."""
+        tot = 0.0
+        ni = self.geom.ni
+        for name, bc in self.bcs.items():
+            if bc is exclude or bc.kind != "dirichlet":
+                continue
+            f = self._faces(name)
+            ubf = bc.velocity(t, self, f)
+            tot += float(np.sum(self.rho_n1[self.geom.owner[f]] * np.einsum("fi,fi->f", ubf, self.geom.normal[f]) * self.geom.area[f]))
+        return tot
+
+    def mass_source(self):
+        """sum_c V (rho^{n+3/2} - rho^{n+1/2}) / dt during a step (0 outside)."""
+        return getattr(self, "_mass_source", 0.0)
+
+    def _grad_u(self, u, ub):
+        return self.geom.grad(u, ub)
+
+    def _pressure_face_grad(self, p, g_corr):
+        """Face-normal pressure gradient along +N (A.4): internal and pressure faces
+        (p_other - p_own)/dn (+ k.grad p); other boundary faces N . grad_int p (one-sided
+        least squares from neighbour cells), used only by the A.6 reconstruction."""
+        g = self.geom
+        ni = g.ni
+        gN = np.empty(g.F)
+        gN[:ni] = (p[g.neigh[:ni]] - p[g.owner[:ni]]) / g.dn[:ni]
+        pb = np.where(self.is_pres, self.p_bnd, 0.0)
+        own_b = g.owner[ni:]
+        gN[ni:] = (pb - p[own_b]) / g.dn[ni:]
+        if self.nonorth == "corrected" and g_corr is not None:
+            c = g.corr(g_corr)
+            gN[:ni] += c[:ni]
+            gN[ni:] += np.where(self.is_pres, c[ni:], 0.0)
+        other = ~self.is_pres
+        if other.any():
+            gi = g.grad_int(p)
+            gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
+        return gN
+
+    # ------------------------------------------------------------------ public API
+    def cfl(self, dt, uN=None):
+        """Courant number max_c dt/(2V) sum_f |u_N| A."""
+        uN = self.uN if uN is None else uN
+        s = self.geom.div(np.abs(uN) * self.geom.area) if False else self._abs_sum(np.abs(uN) * self.geom.area)
+        return float(dt * np.max(s / (2.0 * self.geom.volume)))
+
+    def _abs_sum(self, flux):
+        g = self.geom
+        return np.bincount(g.owner, weights=flux, minlength=g.n) + np.bincount(g.neigh[: g.ni], weights=flux[: g.ni], minlength=g.n)
+
+    def dt_for_cfl(self, cfl, dt_max=np.inf):
+        """Largest dt with cfl(dt) <= cfl (CFL-adaptive time step)."""
+        c1 = self.cfl(1.0)
+        return float(min(dt_max, cfl / c1)) if c1 > 0 else float(dt_max)
+
+    def kinetic_energy(self):
+        """sum_c rho_c^n V_c |u_c|^2 / 2  [J]."""
+        rho_n = 0.5 * (self.rho_old + self.rho)
+        return float(0.5 * np.sum(rho_n * self.geom.volume * np.einsum("ci,ci->c", self.u, self.u)))
+
+    def continuity_residual(self, dt=None):
+        """Per-cell discrete continuity sum_f rho_f u_N A (+ V drho/dt), [kg/s]."""
+        g = self.geom
+        r = g.div(self._face_rho(self.rho_n1) * self.uN * g.area)
+        if dt is not None and getattr(self, "_drho", None) is not None:
+            r = r + g.volume * self._drho
+        return r
+
+    def set_initial(self, init, project=True, **params):
+        """Initial velocity (and pressure if the flow gives one) from a named initial
+        condition (ufvm.flow.initial) or a callable ``f(x (n,3)) -> (u (n,3), p (n,) or None)``.
+        The face velocity is interpolated and, if ``project``, made discretely divergence free
+        by one projection (which also corrects the cell velocity, not the pressure)."""
+        from ufvm.flow.initial import INITIAL_CONDITIONS
+
+        f = init if callable(init) else INITIAL_CONDITIONS.get(init)(**params)
+        x = self.mesh.cell_centroid
+        u, p = f(x)
+        g = self.geom
+        self.u = np.array(u, float).reshape(g.n, 3)
+        self.u_prev = self.u.copy()
+        self.p = np.zeros(g.n) if p is None else np.array(p, float).reshape(g.n)
+        if not self.singular:
+            pass
+        elif p is not None:
+            self.p -= self.p.mean()
+        self.ub = self.boundary_velocity(self.t)
+        self.uN = self._interp_uN(self.u, self.ub)
+        if project:
+            self._initial_projection()
+        self.uN_old = self.uN.copy()
+        gp0 = g.grad_int(self.p)
+        self.grad_p = g.reconstruct(self._pressure_face_grad(self.p, gp0))
+        self.grad_p_old = self.grad_p.copy()
+        self.grad_u_old = self._grad_u(self.u, self.ub)
+
+    def _interp_uN(self, u, ub):
+        g = self.geom
+        uN = g.face_normal(u, ub)
+        ni = g.ni
+        bn = uN[ni:]
+        bn[self.is_slip] = 0.0
+        if self.is_pres.any():
+            own = g.owner[ni:][self.is_pres]
+            bn[self.is_pres] = np.einsum("fi,fi->f", u[own], g.normal[ni:][self.is_pres])
+        return uN
+
+    def _initial_projection(self):
+        g = self.geom
+        rf = self._face_rho(self.rho)
+        b = g.div(rf * self.uN * g.area)
+        phi, info = self.poisson.solve(b)  # -L phi = b  <=> L phi = -b ; here phi = -dt p / rho-ish
+        # L phi = -div  => u_N + snGrad(phi)/rho_f... with -L phi = b:  div(rho u_N) + L phi = 0
+        gN = self._phi_face_grad(phi)
+        ni = g.ni
+        free = np.ones(g.F, bool)
+        free[ni:] = self.is_pres
+        self.uN = np.where(free, self.uN + gN / rf, self.uN)
+        gc = g.reconstruct(np.where(free, gN, 0.0))
+        self.u = self.u + gc / self.rho[:, None]
+        log.info("initial projection: %d its, max |div| before %.3e", info.iterations, np.abs(b).max())
+
+    def _phi_face_grad(self, phi):
+        g = self.geom
+        ni = g.ni
+        gN = np.zeros(g.F)
+        gN[:ni] = (phi[g.neigh[:ni]] - phi[g.owner[:ni]]) / g.dn[:ni]
+        gN[ni:] = np.where(self.is_pres, -phi[g.owner[ni:]] / g.dn[ni:], 0.0)
+        return gN
+
+    # ------------------------------------------------------------------ the step
+    def step(self, dt, t=None, theta_new=None, body_force=None):
+        """Advance u, u_N, p from t^n to t^{n+1} = t + dt (Steps 2-7).
+        theta_new: Theta_l at t^{n+3/2} (default: unchanged); body_force: f^{n+1/2} (n,3) or
+        (3,) [N/m^3] (interphase force + buoyancy -Theta_b rho_l g)."""
+        T0 = time.perf_counter()
+        g = self.geom
+        n, F, ni = g.n, g.F, g.ni
+        t = self.t if t is None else float(t)
+        dt = float(dt)
+        V = g.volume
+        A = g.area
+        # ---- densities (Fig. 22)
+        theta_new = self.theta if theta_new is None else np.asarray(theta_new, float)
+        rho_new = self.rho_l * theta_new  # t^{n+3/2}
+        rho_n = 0.5 * (self.rho_old + self.rho)  # t^n
+        rho_n1 = 0.5 * (self.rho + rho_new)  # t^{n+1}
+        self.rho_n1 = rho_n1
+        self._drho = (rho_new - self.rho) / dt
+        self._mass_source = float(np.sum(V * self._drho))
+        rf_n = self._face_rho(rho_n)
+        rf_n1 = self._face_rho(rho_n1)
+        theta_f = self._face_rho(self.theta)  # Theta_l at n+1/2 on faces (arithmetic mean)
+        mu_f = self.mu_l * theta_f
+        if body_force is not None:
+            self.body_force = np.broadcast_to(np.asarray(body_force, float), (n, 3)).copy()
+        for name, bc in self.bcs.items():
+            bc.advance(dt, t, self, self._faces(name))
+        # ---- boundary face velocities at t^n, t^{n+1/2}, t^{n+1}
+        ub_n = self.ub
+        ub_h = self.boundary_velocity(t + 0.5 * dt)
+        ub_n1 = self.boundary_velocity(t + dt)
+        # ---- advecting face velocity u_N^{n+1/2} (extrapolated; boundary: prescribed)
+        uNh = 1.5 * self.uN - 0.5 * self.uN_old
+        bh = uNh[ni:]
+        bh[self.is_dir] = np.einsum("fi,fi->f", ub_h[self.is_dir], g.normal[ni:][self.is_dir])
+        bh[self.is_slip] = 0.0
+        m = uNh * A  # volumetric flux out of the owner
+        # ---- gradients of u^n
+        Tg = time.perf_counter()
+        Gu = self._grad_u(self.u, ub_n)
+        Gu_h = 1.5 * Gu - 0.5 * self.grad_u_old if self.nstep > 0 else Gu
+        tg = time.perf_counter() - Tg
+        # ---- A.1 matrix (same for the three components)
+        Tm = time.perf_counter()
+        conv = 0.25 * rf_n1[:ni] * m[:ni]
+        visc = 0.5 * mu_f[:ni] * self.coef[:ni]
+        visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
+        d_bnd = np.where(self.is_dir, visc_b, 0.0) + np.where(self.is_pres, 0.5 * rf_n1[ni:] * m[ni:], 0.0)
+        M = face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd)
+        M = M + sp.diags(rho_n1 * V / dt, format="csr")
+        # ---- explicit face fluxes (out of the owner), per component
+        ubar = g.face_mean(self.u, np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n))
+        Fx = -0.5 * (rf_n * m)[:, None] * ubar
+        du = np.empty((F, 3))
+        du[:ni] = self.u[g.neigh[:ni]] - self.u[g.owner[:ni]]
+        du[ni:] = ub_n - self.u[g.owner[ni:]]
+        wv = 0.5 * mu_f * self.coef
+        wv[ni:] = np.where(self.is_dir, wv[ni:], np.where(self.is_slip, 2.0 * wv[ni:], 0.0))
+        Fx += wv[:, None] * du
+        if self.nonorth == "corrected":
+            cu = g.corr(Gu_h)  # (F,3): k . grad u_i
+            cu[ni:][self.is_pres | self.is_slip] = 0.0
+            Fx += (mu_f * A)[:, None] * cu
+        if self.transpose:
+            Gf = np.empty((F, 3, 3))
+            Gf[:ni] = 0.5 * (Gu_h[g.owner[:ni]] + Gu_h[g.neigh[:ni]])
+            Gf[ni:] = Gu_h[g.owner[ni:]]
+            Fx += (mu_f * A)[:, None] * np.einsum("fji,fj->fi", Gf, g.normal)
+        rhs = (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
+        # known boundary values at n+1 (Dirichlet faces)
+        kb = np.where(self.is_dir[:, None], (visc_b - 0.5 * rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
+        rhs += np.stack([np.bincount(g.owner[ni:], weights=kb[:, i], minlength=n) for i in range(3)], axis=1)
+        # ---- solve
+        dinv = 1.0 / M.diagonal()
+        P = spla.LinearOperator(M.shape, matvec=lambda x: dinv * x, dtype=float)
+        ustar = np.empty((n, 3))
+        its = []
+        mres = 0.0
+        x0 = 2.0 * self.u - self.u_prev if self.nstep > 0 else self.u
+        for i in range(3):
+            bi = rhs[:, i]
+            bn = np.linalg.norm(bi)
+            if bn == 0.0:
+                ustar[:, i] = 0.0
+                its.append(0)
+                continue
+            cnt = [0]
+
+            def cb(xk, cnt=cnt):
+                cnt[0] += 1
+
+            xi, info = spla.bicgstab(M, bi, x0=x0[:, i], rtol=self.momentum_tol, atol=0.0, maxiter=500, M=P, callback=cb)
+            ustar[:, i] = xi
+            its.append(cnt[0])
+            mres = max(mres, float(np.linalg.norm(bi - M @ xi) / bn))
+        tm = time.perf_counter() - Tm
+        # ---- A.2 remove the old pressure gradient
+        uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
+        # ---- A.3/A.4 face-normal predicted velocity
+        uhN = self._interp_uN(uhat, ub_n1)
+        # ---- A.5 pressure Poisson equation
+        Tp = time.perf_counter()
+        flux = rf_n1 * uhN * A
+        src = g.div(flux) + V * self._drho  # sum rho u^_N A + V drho/dt
+        rhsL = src / dt
+        Gp_ext = 2.0 * self.grad_p - self.grad_p_old if self.nstep > 0 else self.grad_p
+        if self.nonorth == "corrected":
+            c = g.corr(Gp_ext)
+            c[ni:] = np.where(self.is_pres, c[ni:], 0.0)
+            rhsL = rhsL - g.div(A * c)
+        if self.is_pres.any():
+            rhsL = rhsL - np.bincount(g.owner[ni:], weights=np.where(self.is_pres, self.coef[ni:] * self.p_bnd, 0.0), minlength=n)
+        # L p = rhsL  <=>  (-L) p = -rhsL
+        p_new, pinfo = self.poisson.solve(-rhsL, x0=self.p)
+        tp = time.perf_counter() - Tp
+        # ---- A.6 cell pressure gradient; A.7-A.8 velocity updates
+        Tg2 = time.perf_counter()
+        gN = self._pressure_face_grad(p_new, Gp_ext)
+        Gp = g.reconstruct(gN)
+        tg += time.perf_counter() - Tg2
+        free = np.ones(F, bool)
+        free[ni:] = self.is_pres
+        uN_new = np.where(free, uhN - dt / rf_n1 * gN, uhN)
+        u_new = uhat - (dt / rho_n1)[:, None] * Gp
+        # ---- continuity residual (every cell)
+        cres = g.div(rf_n1 * uN_new * A) + V * self._drho
+        scale = self._abs_sum(np.abs(flux))
+        cr = float(np.max(np.abs(cres)) / max(np.max(scale), 1e-300))
+        # ---- commit
+        self.u_prev = self.u
+        self.u = u_new
+        self.uN_old = self.uN
+        self.uN = uN_new
+        self.p = p_new
+        self.grad_p_old = self.grad_p
+        self.grad_p = Gp
+        self.grad_u_old = Gu
+        self.rho_old = self.rho
+        self.rho = rho_new
+        self.theta = theta_new
+        self.ub = ub_n1
+        self.ub[self.is_slip | self.is_pres] = self.boundary_velocity(t + dt)[self.is_slip | self.is_pres]
+        self.t = t + dt
+        self.nstep += 1
+        self.last_dt = dt
+        self.last_continuity = cres
+        info = StepInfo(self.t, dt, its, mres, pinfo.iterations, pinfo.residual / max(pinfo.rhs_norm, 1e-300), cr,
+                        self.cfl(dt), {"momentum": tm, "poisson": tp, "gradients": tg, "total": time.perf_counter() - T0})
+        log.debug("step %d t=%.6g dt=%.3g: momentum its %s res %.2e, poisson %d its res %.2e, continuity %.2e, CFL %.3f",
+                  self.nstep, self.t, dt, its, mres, pinfo.iterations, info.poisson_residual, cr, info.cfl)
+        return info
+
+    # ------------------------------------------------------------------ checkpoints
+    _STATE = ("u", "u_prev", "uN", "uN_old", "p", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force")
+
+    def state(self):
+        """All arrays needed for a bitwise restart (plus t, nstep, last_dt, BC states)."""
+        d = {k: np.array(getattr(self, k), copy=True) for k in self._STATE}
+        d["t"] = np.array(self.t)
+        d["nstep"] = np.array(self.nstep)
+        d["last_dt"] = np.array(np.nan if self.last_dt is None else self.last_dt)
+        for name, bc in self.bcs.items():
+            if getattr(bc, "ub", None) is not None:
+                d[f"bc:{name}:ub"] = np.array(bc.ub, copy=True)
+        return d
+
+    def set_state(self, d):
+        for k in self._STATE:
+            setattr(self, k, np.array(d[k], copy=True))
+        self.t = float(d["t"])
+        self.nstep = int(d["nstep"])
+        ld = float(d["last_dt"])
+        self.last_dt = None if np.isnan(ld) else ld
+        for name, bc in self.bcs.items():
+            key = f"bc:{name}:ub"
+            if key in d:
+                bc.ub = np.array(d[key], copy=True)
+
+    # ------------------------------------------------------------------ for the bubbles
+    def interp_fields(self):
+        """Fields the bubble code interpolates, at t^n: u, curl u, Du/Dt, grad p (n,3) each,
+        and their least-squares cell gradients grad_<name> (n,3,3) [i, j] = d field_i / dx_j.
+        Du/Dt = (u^n - u^{n-1})/dt + (grad u) u."""
+        g = self.geom
+        Gu = g.grad(self.u, self.ub)
+        curl = np.stack([Gu[:, 2, 1] - Gu[:, 1, 2], Gu[:, 0, 2] - Gu[:, 2, 0], Gu[:, 1, 0] - Gu[:, 0, 1]], axis=1)
+        dudt = (self.u - self.u_prev) / self.last_dt if self.last_dt else np.zeros_like(self.u)
+        DuDt = dudt + np.einsum("cij,cj->ci", Gu, self.u)
+        out = {"u": self.u, "curl_u": curl, "DuDt": DuDt, "grad_p": self.grad_p, "grad_u": Gu}
+        for k in ("curl_u", "DuDt", "grad_p"):
+            out["grad_" + k] = g.grad_int(out[k])
+        return out

@@ -1,0 +1,131 @@
+"""Explicit finite-volume operators (fields in, fields out), OpenFOAM ``fvc``-style.
+
+``Geometry(mesh)`` precomputes, once per mesh, everything the operators reuse:
+  d_f      owner -> neighbour-image vector (face_shift applied) or owner -> face centroid
+  dn_f     d_f . N_f  (> 0), the distance used by the face-normal two-point gradient
+  k_f      N_f - d_f / dn_f, the non-orthogonal part (zero on orthogonal meshes)
+  Minv     per-cell pseudo-inverse of the area-weighted least-squares matrix
+           sum_f w_f d_f d_f^T,  w_f = A_f / |d_f|^2 (cell-value gradient; boundary faces in)
+  Minv_int the same over internal faces only (pressure: no boundary values)
+  Ninv     per-cell inverse of sum_f A_f N_f N_f^T (A.6 reconstruction)
+
+Operators:
+  grad(phi, phib)           least-squares cell gradient, exact for linear phi (with exact phib)
+  grad_int(phi)             the same without boundary faces (pseudo-inverse where deficient)
+  reconstruct(gN)           A.6: cell gradient from face-normal gradients
+  face_mean(phi, phib)      arithmetic-mean face interpolation (Mahesh et al. 2004)
+  face_normal(u, ub)        u_N = mean(u) . N  (A.4 interpolation)
+  div(flux)                 sum_f s_cf flux_f   (not divided by volume)
+  snGrad(phi, phib, g)      face-normal gradient (phi_nb - phi_c)/dn + k . mean(g)  (A.4 +
+                            deferred correction; g=None gives the plain two-point A.4)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ufvm.fv import kernels as K
+
+
+def _as2d(a):
+    a = np.asarray(a, float)
+    return a[:, None] if a.ndim == 1 else a
+
+
+class Geometry:
+    """Per-mesh precomputed operator data (see module docstring)."""
+
+    def __init__(self, mesh):
+        m = mesh
+        self.mesh = m
+        self.n = m.n_cells
+        self.F = m.n_faces
+        self.ni = m.n_internal
+        self.owner = np.ascontiguousarray(m.face_owner, dtype=np.int64)
+        self.neigh = np.ascontiguousarray(m.face_neighbour, dtype=np.int64)
+        self.cfp = np.ascontiguousarray(m.cell_face_ptr, dtype=np.int64)
+        self.cfi = np.ascontiguousarray(m.cell_face_idx, dtype=np.int64)
+        self.cfs = np.ascontiguousarray(m.cell_face_sign, dtype=np.float64)
+        self.area = np.ascontiguousarray(m.face_area, dtype=np.float64)
+        self.normal = np.ascontiguousarray(m.face_normal, dtype=np.float64)
+        self.volume = np.ascontiguousarray(m.cell_volume, dtype=np.float64)
+        self.d = np.ascontiguousarray(m.face_delta())
+        self.dn = np.einsum("fi,fi->f", self.d, self.normal)
+        if np.any(self.dn <= 0):
+            bad = int(np.argmin(self.dn))
+            raise ValueError(f"face {bad}: centroid distance . normal = {self.dn[bad]:.3e} <= 0 (inverted or badly skewed cell)")
+        self.dlen = np.linalg.norm(self.d, axis=1)
+        self.kvec = self.normal - self.d / self.dn[:, None]
+        # non-orthogonality angle between d and N per face [deg]
+        self.nonorth_deg = np.degrees(np.arccos(np.clip(self.dn / self.dlen, -1, 1)))
+        self.w = self.area / self.dlen**2
+        nb_ = self.F - self.ni
+        self.all_bnd = np.ones(nb_, dtype=np.bool_)
+        self.no_bnd = np.zeros(nb_, dtype=np.bool_)
+        self.Minv = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.all_bnd, self.ni, self.n))
+        self.Minv_int = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.no_bnd, self.ni, self.n))
+        # A.6 normal matrix sum A N N^T: same kernel with d := N, w := A
+        self.Ninv = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.normal, self.area, self.all_bnd, self.ni, self.n))
+
+    @staticmethod
+    def _pinv(M):
+        out = np.empty_like(M)
+        K.inv3_sym_pinv(M, out)
+        return out
+
+    @property
+    def orthogonal(self) -> bool:
+        return float(self.nonorth_deg.max()) < 1e-6
+
+    # ---------------------------------------------------------------- operators
+    def grad(self, phi, phib):
+        """LSQ gradient (n,) -> (n,3) or (n,k) -> (n,k,3), boundary values phib (F-ni[,k])."""
+        p2 = _as2d(phi)
+        pb = _as2d(phib)
+        g = K.lsq_grad(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.Minv, p2, pb, self.all_bnd, self.ni)
+        return g[:, 0, :] if np.ndim(phi) == 1 else g
+
+    def grad_int(self, phi):
+        """LSQ gradient from neighbour cells only (no boundary values)."""
+        p2 = _as2d(phi)
+        pb = np.zeros((self.F - self.ni, p2.shape[1]))
+        g = K.lsq_grad(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.Minv_int, p2, pb, self.no_bnd, self.ni)
+        return g[:, 0, :] if np.ndim(phi) == 1 else g
+
+    def reconstruct(self, gN):
+        """A.6: cell gradient from face-normal gradients gN (F,) -> (n,3) or (F,k) -> (n,k,3)."""
+        g = K.normal_grad_reconstruct(self.cfp, self.cfi, self.cfs, self.area, self.normal, self.Ninv, _as2d(gN))
+        return g[:, 0, :] if np.ndim(gN) == 1 else g
+
+    def face_mean(self, phi, phib):
+        out = K.face_mean(self.owner, self.neigh, _as2d(phi), _as2d(phib), self.ni)
+        return out[:, 0] if np.ndim(phi) == 1 else out
+
+    def face_normal(self, u, ub):
+        """Face-normal component of the arithmetic-mean face vector, boundary value on boundary."""
+        return K.face_normal_dot(self.owner, self.neigh, np.ascontiguousarray(u), np.ascontiguousarray(ub), self.normal, self.ni)
+
+    def div(self, flux):
+        """Cell sums sum_f s_cf flux_f (flux out of the owner); (F,) -> (n,), (F,k) -> (n,k)."""
+        out = K.cell_sum(self.cfp, self.cfi, self.cfs, _as2d(flux))
+        return out[:, 0] if np.ndim(flux) == 1 else out
+
+    def snGrad(self, phi, phib=None, gcell=None):
+        """Face-normal gradient along +N_f: internal (phi_nb - phi_own)/dn, boundary
+        (phib - phi_own)/dn (0 where phib is None), plus k_f . mean(gcell) if gcell is given."""
+        phi = np.asarray(phi, float)
+        g = np.zeros(self.F)
+        ni = self.ni
+        g[:ni] = (phi[self.neigh[:ni]] - phi[self.owner[:ni]]) / self.dn[:ni]
+        if phib is not None:
+            g[ni:] = (phib - phi[self.owner[ni:]]) / self.dn[ni:]
+        if gcell is not None:
+            g += self.corr(gcell)
+        return g
+
+    def corr(self, gcell):
+        """Deferred non-orthogonal correction k_f . mean(grad) on every face; (n,3) -> (F,)
+        or (n,k,3) -> (F,k)."""
+        g3 = gcell[:, None, :] if gcell.ndim == 2 else gcell
+        out = K.face_grad_corr(self.owner, self.neigh, self.kvec, np.ascontiguousarray(g3), self.ni)
+        return out[:, 0] if gcell.ndim == 2 else out

@@ -1,0 +1,68 @@
+"""Implicit finite-volume operators: sparse matrices on the cell adjacency (OpenFOAM
+``fvm``-style).
+
+``Pattern(geom)`` builds the CSR sparsity (diagonal + one (own,nb) and (nb,own) entry per
+internal face, duplicates and periodic self-faces merged) once per mesh, with the slot of each
+face's entries, so that a matrix with new coefficients is filled in O(F) without re-sorting.
+
+Sign convention: each matrix is written for the cell balance  sum over faces of the cell
+(out of the cell) = sources, i.e. row c holds the coefficients of the *outgoing* face terms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ufvm.fv import kernels as K
+
+
+class Pattern:
+    """CSR pattern of the cell adjacency, with per-face slots."""
+
+    def __init__(self, geom):
+        n, ni = geom.n, geom.ni
+        own = geom.owner[:ni]
+        nb = geom.neigh[:ni]
+        rows = np.concatenate([own, nb, np.arange(n)])
+        cols = np.concatenate([nb, own, np.arange(n)])
+        key = rows * n + cols
+        uniq, inv = np.unique(key, return_inverse=True)
+        self.n = n
+        self.ni = ni
+        self.indices = (uniq % n).astype(np.int32)
+        r = uniq // n
+        self.indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(r, minlength=n), out=self.indptr[1:])
+        self.nnz = uniq.size
+        self.slot_on = np.ascontiguousarray(inv[:ni], dtype=np.int64)
+        self.slot_no = np.ascontiguousarray(inv[ni : 2 * ni], dtype=np.int64)
+        self.diag_slot = np.ascontiguousarray(inv[2 * ni :], dtype=np.int64)
+        self.owner = geom.owner
+        self.neigh = geom.neigh
+
+    def matrix(self, a_on, a_no, diag):
+        """CSR matrix with (own,nb) += a_on[f], (nb,own) += a_no[f] (internal faces), diag."""
+        data = K.scatter_matrix(self.owner, self.neigh, self.ni, self.slot_on, self.slot_no, self.diag_slot,
+                                np.ascontiguousarray(a_on, float), np.ascontiguousarray(a_no, float),
+                                np.ascontiguousarray(diag, float), self.nnz)
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+
+
+def face_pair_matrix(pat, geom, c_on, c_no, d_own, d_nb, d_bnd=None):
+    """Generic face-pair operator.  For internal face f with owner a and neighbour b:
+    row a gets d_own[f] on a and c_on[f] on b; row b gets d_nb[f] on b and c_no[f] on a.
+    Boundary faces add d_bnd[f - ni] to their owner's diagonal."""
+    ni = geom.ni
+    n = geom.n
+    diag = np.bincount(geom.owner[:ni], weights=d_own, minlength=n) + np.bincount(geom.neigh[:ni], weights=d_nb, minlength=n)
+    if d_bnd is not None:
+        diag += np.bincount(geom.owner[ni:], weights=d_bnd, minlength=n)
+    return pat.matrix(c_on, c_no, diag)
+
+
+def neg_laplacian(pat, geom, coef_int, coef_bnd_dirichlet=None):
+    """-L with L phi_c = sum_f coef_f (phi_other - phi_c): the SPD (or semi-definite)
+    constant-coefficient operator of A.5 (coef_f = A_f/dn_f).  ``coef_bnd_dirichlet``
+    (F-ni,) adds coef to the owner diagonal of Dirichlet boundary faces (0 elsewhere)."""
+    return face_pair_matrix(pat, geom, -coef_int, -coef_int, coef_int, coef_int, coef_bnd_dirichlet)
