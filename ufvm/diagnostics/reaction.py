@@ -82,8 +82,10 @@ def reaction_force(r_s, theta_s, d_b, gamma0, rc=RC_TUBE, n_b=N_BUBBLES, rho_l=R
     buoy = g * (rho_l - rho_b)
     R_r = n_b * vb * (buoy * np.sin(theta_s) - rho_l * ut * ut / r_s)
     R_t = n_b * vb * buoy * np.cos(theta_s)
+    with np.errstate(divide="ignore"):
+        eq44 = theta_s + np.pi / 2 + np.arctan(R_r / R_t)
     return Reaction(float(R_r), float(R_t), float(np.hypot(R_r, R_t)), float(theta_s + np.arctan2(R_t, R_r)),
-                    float(theta_s + np.pi / 2 + np.arctan(R_r / R_t)))
+                    float(eq44))
 
 
 # -------------------------------------------------------------------- eqs 45-47
