@@ -94,7 +94,7 @@ def test_unknown_model_lists_allowed():
 
 
 def test_variant_key_only_for_its_type():
-    msg = err(BASE.replace('type = "wall"', 'type = "wall"\nu_conv = 1.0'))
+    msg = err(BASE.replace('type = "wall"', 'type = "wall"\nU = 1.0'))
     assert "only valid when type is one of 'convective_outlet'" in msg
 
 
@@ -253,3 +253,28 @@ def test_registry_names_fallback_and_lookup():
     assert fn() == ["a", "b"]
     drag = schema.registry_names(["ufvm.bubbles.forces"], ["drag"], ["zzz"])()
     assert "schiller_naumann" in drag or drag == ["zzz"]
+
+
+def test_boundary_tables_build_the_registered_conditions():
+    """The schema's BC keys are the constructor arguments of ufvm.flow.bc's classes."""
+    bc = pytest.importorskip("ufvm.flow.bc")
+    from ufvm.case.loader import model_kwargs
+
+    text = BASE + textwrap.dedent(
+        """
+        [boundary.inlet]
+        type = "velocity_inlet"
+        profile = "expression"
+        expression = "0.1*sin(t)"
+        direction = [1, 0, 0]
+        [boundary.outlet]
+        type = "convective_outlet"
+        [boundary.top]
+        type = "pressure_reference"
+        value = 2.0
+        """
+    )
+    c = load(text)
+    for name, spec in c["boundary"].items():
+        obj = bc.make_bc({"type": spec["type"], **model_kwargs(spec)})
+        assert obj.name in (spec["type"], "slip")

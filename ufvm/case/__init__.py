@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 
 _LOADER = ("load_case", "load_case_text", "validate_dict", "parse_override",
-           "apply_overrides", "case_hash", "load_case_mesh", "check_case_mesh", "read_mesh",
+           "apply_overrides", "case_hash", "model_kwargs", "load_case_mesh", "check_case_mesh", "read_mesh",
            "build_shipped_mesh", "shipped_meshes", "meshes_dir")
 _SCHEMA = ("Key", "Section", "REQUIRED", "register_section", "register_key",
            "register_variant", "register_check", "registry_names", "validate", "to_markdown")

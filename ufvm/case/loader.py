@@ -161,6 +161,14 @@ def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>"
     return case
 
 
+def model_kwargs(table: dict, drop: Sequence[str] = ("type",)) -> dict:
+    """The keys of a validated model table that were given or have a default, as keyword
+    arguments: unset keys (None) and ``drop`` are left out.
+
+        bc = make_bc({"type": spec["type"], **model_kwargs(spec)})"""
+    return {k: v for k, v in table.items() if v is not None and k not in drop}
+
+
 _HASH_EXCLUDE = ("case", "output", "checkpoint", "monitors", "_source")
 _HASH_EXCLUDE_TIME = ("end", "max_steps")
 

@@ -179,7 +179,7 @@ def register_variant(section: str, value: str, items: Iterable[Union[Key, Sectio
 _checks: list[Callable[[dict, "Context"], None]] = []
 
 EXTENSION_MODULES = [
-    "ufvm.flow.bc", "ufvm.flow", "ufvm.analytic.flows", "ufvm.bubbles.forces",
+    "ufvm.flow.bc", "ufvm.flow.initial", "ufvm.flow", "ufvm.analytic.flows", "ufvm.bubbles.forces",
     "ufvm.bubbles.integrate", "ufvm.coupling.modes", "ufvm.coupling.kernel", "ufvm.loop",
 ]
 """Modules that may extend the schema when imported; imported (if they exist) before
@@ -523,6 +523,9 @@ def _mesh_generators() -> list[str]:
     return sorted(names)
 
 
+_INITIAL = registry_names(["ufvm.flow.initial", "ufvm.analytic.flows"],
+                          ["initial", "analytic flow"],
+                          ["quiescent", "taylor_green", "gaussian", "rankine", "lamb_oseen"])
 _ANALYTIC = registry_names(["ufvm.analytic.flows", "ufvm.analytic"], ["flow", "analytic"],
                            ["quiescent", "solid_body", "gaussian", "rankine", "lamb_oseen",
                             "taylor_green"])
@@ -583,9 +586,10 @@ def _build_default_schema() -> None:
         K("max_steps", "int", None, "stop after this many steps (safety limit)", min=1),
     ])
     register_section("initial", "Initial condition of the flow: an analytic flow by name.", [
-        K("type", "str", "quiescent", "initial-condition / analytic flow name",
-          choices=_ANALYTIC, choices_doc="ufvm.analytic flow registry"),
-        K("params", "table", {}, "parameters of the initial flow (e.g. gamma, r_c, center)"),
+        K("type", "str", "quiescent", "initial-condition name",
+          choices=_INITIAL, choices_doc="ufvm.flow.initial registry"),
+        K("params", "table", {}, "keyword arguments of the initial condition (e.g. gamma, "
+          "r_c, center)"),
     ], discriminator="type")
     register_section("boundary", "Boundary condition of each mesh patch "
                      "([boundary.<patch>], patch = physical group name).", [
@@ -599,21 +603,24 @@ def _build_default_schema() -> None:
     register_variant("boundary", "symmetry", [], "symmetry plane")
     register_variant("boundary", "periodic", [], "periodic (pair listed in mesh.periodic)")
     register_variant("boundary", "velocity_inlet", [
-        K("velocity", "vec3", None, "inlet velocity (uniform profile, or the direction and "
-          "scale of a profile)", unit="m/s"),
-        K("profile", "str", "uniform", "velocity profile", choices=["uniform", "polynomial",
-                                                                     "expression"]),
-        K("coefficients", "list[float]", [], "polynomial profile: u = velocity * "
-          "sum_k c_k s^k with s the coordinate along axis", unit="1/m^k"),
-        K("axis", "int", 1, "polynomial profile: coordinate index s (0=x, 1=y, 2=z)", min=0,
-          max=2),
-        K("expression", "str", "", "expression profile: Python expression in x, y, z, t "
-          "giving the velocity vector, e.g. '(4*y*(1-y), 0, 0)'"),
-    ], "prescribed inflow velocity")
+        K("profile", "str", "constant", "inflow speed U(t, x): constant value, polynomial in "
+          "t (Table IV) or an expression", choices=["constant", "polynomial", "expression"]),
+        K("value", "float", 0.0, "constant profile: inflow speed U", unit="m/s"),
+        K("coefficients", "list[float]", None, "polynomial profile: U(t) = C sum_i a_i "
+          "t^(n-i), coefficients [a_1..a_n] highest power first (default: Table IV)"),
+        K("C", "float", 1.0, "polynomial profile: scale factor C"),
+        K("t_end", "float", None, "polynomial profile: U = 0 after this time (default: never)",
+          unit="s", min=0.0),
+        K("expression", "str", None, "expression profile: U of t, x, y, z with numpy "
+          "functions, e.g. \"0.1*sin(t)\""),
+        K("direction", "vec3", None, "inflow direction (default: the inward normal)"),
+        K("mask", "str", None, "expression of x, y, z, t multiplying the profile, e.g. "
+          "\"y < 0.1\""),
+    ], "prescribed inflow velocity U(t, x) * direction")
     register_variant("boundary", "convective_outlet", [
-        K("u_conv", "float", None, "convective velocity U_c of du/dt + U_c du/dn = 0 "
-          "(default: mean outflow velocity)", unit="m/s", min=0.0),
-    ], "convective outflow")
+        K("U", "float", None, "convective velocity U_c of du/dt + U_c du/dn = 0 "
+          "(default: the mean outflow velocity)", unit="m/s", min=0.0),
+    ], "convective outflow with a global mass-balance correction")
     register_variant("boundary", "pressure_reference", [
         K("value", "float", 0.0, "reference (dynamic) pressure", unit="Pa"),
     ], "fixed pressure; zero-gradient velocity")
