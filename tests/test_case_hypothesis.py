@@ -81,7 +81,8 @@ def _only_case_error(fn):
     try:
         fn()
     except CaseError as e:
-        assert str(e)  # a message, naming something
+        msg = str(e)
+        assert msg.startswith(("h.toml: ", "--set: ")), msg  # names its source
         assert "\n" not in e.one_line()
 
 

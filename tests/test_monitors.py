@@ -137,3 +137,29 @@ def test_sigterm_sets_flag_and_restores_handler():
         os.kill(os.getpid(), signal.SIGTERM)
         assert stop and stop.signum == signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+def test_stop_requested_and_nesting():
+    from ufvm.monitors import stop_requested
+
+    assert not stop_requested()
+    with graceful_termination():
+        with graceful_termination() as inner:
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert inner and stop_requested()
+        assert not stop_requested()  # the outer flag saw nothing: the inner handler ran
+    assert not stop_requested()
+
+
+def test_cadence():
+    from ufvm.monitors import Cadence
+
+    c = Cadence(every_steps=3)
+    assert [s for s in range(1, 10) if c.due(s, s * 0.1)] == [3, 6, 9]
+    c = Cadence(every_time=0.25)
+    dt = 0.1
+    fired = [round(k * dt, 10) for k in range(1, 13) if c.due(k, k * dt)]
+    assert fired == [0.3, 0.5, 0.8, 1.0]  # targets 0.25, 0.5, 0.75, 1.0 (1.25 not reached)
+    c = Cadence(every_time=0.1)
+    assert [k for k in range(1, 6) if c.due(k, k * 0.1)] == [1, 2, 3, 4, 5]  # round-off
+    assert not any(Cadence().due(k, k * 1.0) for k in range(1, 5))

@@ -198,7 +198,10 @@ def _cmd_run(args) -> int:
         loop = _optional_module("ufvm.loop", "ufvm run needs the time loop")
         if not hasattr(loop, "run_case"):
             raise FeatureUnavailable("ufvm run needs ufvm.loop.run_case (not there yet)")
-        result = loop.run_case(case, out, restart) or {}
+        from ufvm.monitors import graceful_termination
+
+        with graceful_termination():  # the loop polls ufvm.monitors.stop_requested()
+            result = loop.run_case(case, out, restart) or {}
         # the loop's keys (docs/summary-keys.md); the CLI's own keys take precedence
         summary.update({k: v for k, v in dict(result).items() if k not in summary})
         summary["status"] = "ok"

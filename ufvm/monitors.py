@@ -26,6 +26,10 @@ name               shape         meaning
     monitors = MonitorSet.from_case(case)
     for step ...:
         monitors(MonitorState(step, t, dt, mesh, {"u": u, "p": p, "phi": phi}))
+        if stop_requested():      # SIGTERM: write a final checkpoint, raise Interrupted
+            ...
+
+:class:`Cadence` says when output/checkpoint plugins fire (every N steps or every dt_out).
 """
 
 from __future__ import annotations
@@ -296,6 +300,46 @@ class MonitorSet:
         return cls(mons)
 
 
+class Cadence:
+    """When a plugin (output, checkpoint, monitor) fires: every ``every_steps`` steps or
+    every ``every_time`` seconds of simulated time (neither: never, except when forced).
+
+        out = Cadence(case["output"]["every_steps"], case["output"]["every_time"])
+        if out.due(step, t): write(...)
+    """
+
+    def __init__(self, every_steps: int | None = None, every_time: float | None = None,
+                 t0: float = 0.0):
+        if every_steps is not None and every_steps < 0:
+            raise ValueError("every_steps must be >= 0")
+        if every_time is not None and every_time <= 0:
+            raise ValueError("every_time must be > 0")
+        self.every_steps = every_steps or None
+        self.every_time = every_time
+        self._next_t = None if every_time is None else t0 + every_time
+
+    def due(self, step: int, time: float) -> bool:
+        """True if the plugin fires after ``step`` reaching ``time`` (advances the next time
+        when it does).  A relative tolerance of 1e-9 absorbs round-off in t."""
+        if self.every_steps is not None:
+            return step % self.every_steps == 0
+        if self._next_t is not None and time >= self._next_t - 1e-9 * max(self.every_time,
+                                                                            abs(time)):
+            while self._next_t <= time + 1e-9 * max(self.every_time, abs(time)):
+                self._next_t += self.every_time
+            return True
+        return False
+
+
+_ACTIVE_FLAGS: list["TerminationFlag"] = []
+
+
+def stop_requested() -> bool:
+    """True when a signal arrived inside any active :class:`graceful_termination` (the CLI
+    wraps ``run_case`` in one, so the loop can just poll this)."""
+    return any(f.requested for f in _ACTIVE_FLAGS)
+
+
 class TerminationFlag:
     """Set when SIGTERM (or another caught signal) arrives; the loop polls ``requested``."""
 
@@ -337,6 +381,7 @@ class graceful_termination:
         self.flag.set(signum)
 
     def __enter__(self) -> TerminationFlag:
+        _ACTIVE_FLAGS.append(self.flag)
         for s in self.signals:
             try:
                 self._old[s] = signal.signal(s, self._handler)
@@ -348,3 +393,5 @@ class graceful_termination:
         for s, old in self._old.items():
             signal.signal(s, old if old is not None else signal.SIG_DFL)
         self._old.clear()
+        if self.flag in _ACTIVE_FLAGS:
+            _ACTIVE_FLAGS.remove(self.flag)
