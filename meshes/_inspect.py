@@ -37,7 +37,7 @@ def vector_area(pts: np.ndarray) -> np.ndarray:
 class MeshInfo:
     def __init__(self, path):
         self.path = str(path)
-        m = meshio.read(self.path)
+        m = meshio.read(self.path, file_format="gmsh")  # (".msh" would try ansys first)
         self.m = m
         self.points = m.points
         names = {int(v[0]): k for k, v in m.field_data.items()}

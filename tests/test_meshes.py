@@ -228,16 +228,21 @@ def test_cli_writes_file(tmp_path):
 
 
 @pytest.mark.parametrize("msh", sorted(MESHES.glob("*.msh")), ids=lambda p: p.name)
-def test_committed_msh_files(msh):
-    """Committed .msh files (named <script>-<res>.msh) are valid and current."""
-    name = msh.stem.split("-", 1)[0]
+def test_committed_msh_files(msh, tmp_path):
+    """Committed .msh files (named <script>-<res>.msh) are valid and what the script builds."""
+    name, res = msh.stem.split("-", 1)
     mod = script(name)
     mi = I.MeshInfo(msh)
     assert {n for n, d in mi.dim_of.items() if d == 2} == set(mod.PATCHES)
     v, closure, _ = mi.cell_geometry()
     assert v.min() > 0 and closure.max() < 1e-12
+    assert mi.boundary_coverage() == (0, 0, 0)
     for a, b in mod.PERIODIC:
         assert mi.periodic_mismatch(a, b)[0] == 0
+    fresh = I.MeshInfo(mod.build(res, tmp_path / msh.name))
+    assert fresh.cell_counts() == mi.cell_counts()
+    assert fresh.group_face_counts() == mi.group_face_counts()
+    assert np.allclose(fresh.points, mi.points, rtol=0, atol=1e-12 * np.ptp(mi.points))
 
 
 # ----------------------------------------------------------------------------- importer
