@@ -172,3 +172,18 @@ def test_peak_vorticity_and_measure_vortex(tube_mesh):
     assert abs(snap.r_core - R_UMAX) < 0.3 * h
     assert abs(snap.gamma - GAM) / GAM < 0.02
     assert snap.l_vx > 0
+
+
+@pytest.mark.parametrize("kind", ["hex", "prism"])
+def test_measure_vortex_on_the_paper_grid(kind):
+    # the paper's vortex-tube grid: h = h_jet/80 = 1.25 mm (about r_c/9), L_z = 5 mm over 4 cells
+    h = 1.25e-3
+    m = box(48, 40, 4, (0.50, -0.15, 0.0), (0.50 + 48 * h, -0.15 + 40 * h, LZ), periodic="z", kind=kind)
+    x, vol = m.cell_centroid, m.cell_volume
+    x0, y0 = 0.50 + 24.3 * h, -0.15 + 21.6 * h
+    om, u = gauss_fields(x, x0, y0, gamma0=0.0207)
+    s = V.measure_vortex(0.0, x, vol, om, u, seed=(x0 - 5 * h, y0 + 4 * h), window_radius=3 * RC, core_r=RC,
+                         thickness=LZ, walls=[(1, -0.15)], wall_margin=3 * h)
+    assert np.hypot(s.xc - x0, s.yc - y0) < 0.05 * h
+    assert abs(s.r_core - RC) < h
+    assert abs(V.gamma0_gaussian(s.gamma, 3 * RC, RC) - 0.0207) / 0.0207 < 0.03

@@ -348,9 +348,13 @@ def measure_vortex(t, centroid, volume, omega, u, seed, window_radius, core_r, t
     lvx = angular_momentum(x, u, volume, c, core_r, rho, sense, plane, base)
     rcore = np.nan
     if measure_core:
-        nb = n_bins or 40
+        r_max = min(window_radius, 3 * core_r)
+        if n_bins is None:  # annuli about one cell wide (cell size from the in-plane area V/L_z)
+            near = base & window_mask(x, c, r_max, plane=plane)
+            h = float(np.median(np.sqrt(np.asarray(volume, dtype=float)[near] / thickness)))
+            n_bins = int(np.clip(round(r_max / h), 8, 200))
         try:
-            rcore = core_radius(x, u, c, min(window_radius, 3 * core_r), nb, volume, sense, plane, base)
+            rcore = core_radius(x, u, c, r_max, n_bins, volume, sense, plane, base)
         except ValueError:
             pass
     return VortexSnapshot(float(t), xc, yc, wp, lvx, gam, rcore)
