@@ -101,8 +101,18 @@ def _cmd_mesh_import(args) -> int:
     src = Path(args.file)
     if not src.is_file():
         raise MeshError(f"mesh file not found: {src}")
-    mesh = read_mesh(src, args.periodic or ())
     out = Path(args.out) if args.out else src.with_suffix(".npz")
+    mesh_mod = _optional_module("ufvm.mesh", "ufvm mesh import needs ufvm.mesh")
+    if src.suffix != ".npz" and hasattr(mesh_mod, "import_msh"):  # no side cache: --out is it
+        pairs = []
+        for p in args.periodic:
+            a, sep, b = p.partition(":")
+            if not sep or not a or not b:
+                raise MeshError(f"periodic pair {p!r} must be written a:b")
+            pairs.append((a, b))
+        mesh = mesh_mod.import_msh(src, periodic=pairs)
+    else:
+        mesh = read_mesh(src, args.periodic or ())
     native = _optional_module("ufvm.mesh.native", "the native mesh cache is not available")
     try:
         native.save(mesh, out)
