@@ -187,3 +187,30 @@ def test_measure_vortex_on_the_paper_grid(kind):
     assert np.hypot(s.xc - x0, s.yc - y0) < 0.05 * h
     assert abs(s.r_core - RC) < h
     assert abs(V.gamma0_gaussian(s.gamma, 3 * RC, RC) - 0.0207) / 0.0207 < 0.03
+
+
+_GRID = None
+
+
+def _grid():
+    global _GRID
+    if _GRID is None:
+        h = RC / 8
+        g = (np.arange(64) + 0.5) * h
+        X, Y = np.meshgrid(g, g, indexing="ij")
+        _GRID = (np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1), h)
+    return _GRID
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(fx=st.floats(0.0, 1.0), fy=st.floats(0.0, 1.0), rw=st.floats(2.5, 3.5))
+def test_centroid_subcell_for_any_offset(fx, fy, rw):
+    x, h = _grid()
+    x0, y0 = (32 + fx) * h, (30 + fy) * h
+    om, _ = gauss_fields(x, x0, y0)
+    xc, yc = V.vorticity_centroid(x, om, seed=(x0 + h, y0 - h), radius=rw * RC, sign=-1)
+    assert abs(xc - x0) < 0.02 * h and abs(yc - y0) < 0.02 * h
