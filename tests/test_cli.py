@@ -223,3 +223,15 @@ def test_mesh_build_import_check(tmp_path, capsys):
         """))
     rc, out, err = run(["check", c], capsys)
     assert rc == 0, err
+
+
+def test_mesh_import_unreadable(tmp_path, capsys):
+    bad = tmp_path / "bad.msh"
+    bad.write_text("not a mesh\n")
+    rc, out, err = run(["mesh", "import", bad], capsys)
+    assert rc == 4 and str(bad) in one_line_error(err)
+    assert out == ""
+    rc, _, err = run(["mesh", "import", tmp_path / "none.msh"], capsys)
+    assert rc == 4 and "not found" in one_line_error(err)
+    rc, _, err = run(["mesh", "import", bad, "--periodic", "zmin"], capsys)
+    assert rc == 4 and "a:b" in one_line_error(err)

@@ -110,7 +110,9 @@ def _cmd_mesh_import(args) -> int:
             if not sep or not a or not b:
                 raise MeshError(f"periodic pair {p!r} must be written a:b")
             pairs.append((a, b))
-        mesh = mesh_mod.import_msh(src, periodic=pairs)
+        from ufvm.case.loader import call_mesh_reader
+
+        mesh = call_mesh_reader(mesh_mod.import_msh, src, periodic=pairs)
     else:
         mesh = read_mesh(src, args.periodic or ())
     native = _optional_module("ufvm.mesh.native", "the native mesh cache is not available")

@@ -13,6 +13,7 @@ import hashlib
 import importlib
 import importlib.util
 import json
+import logging
 import re
 import tomllib
 from pathlib import Path
@@ -266,6 +267,30 @@ def _mesh_api():
         raise FeatureUnavailable(f"ufvm.mesh is not available yet ({e})") from None
 
 
+def call_mesh_reader(fn, path, *args, **kwargs):
+    """``fn(path, ...)``, turning meshio's ``sys.exit(1)`` on an unreadable file (and its
+    ReadError) into a MeshError naming the file."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):
+            return fn(path, *args, **kwargs)
+    except SystemExit:
+        said = " ".join(buf.getvalue().split())
+        raise MeshError(f"{path}: not a mesh file meshio can read"
+                        + (f" ({said})" if said else "")) from None
+    except Exception as e:
+        if type(e).__name__ == "ReadError":
+            raise MeshError(f"{path}: {e}") from None
+        raise
+    finally:
+        out = buf.getvalue()
+        if out.strip():
+            logging.getLogger("ufvm.mesh").debug("mesh reader said: %s", out.strip())
+
+
 def read_mesh(path: str | Path, periodic: Sequence[str] = ()):
     """A Mesh from a .msh (via ``ufvm.mesh.load``) or a native .npz cache."""
     p = Path(path)
@@ -279,7 +304,7 @@ def read_mesh(path: str | Path, periodic: Sequence[str] = ()):
         load = getattr(mesh_mod, "load", None)
         if load is None:
             raise FeatureUnavailable("ufvm.mesh.load is not available yet")
-        return load(p, periodic=_periodic_pairs(periodic))
+        return call_mesh_reader(load, p, periodic=_periodic_pairs(periodic))
     except (MeshError, FeatureUnavailable):
         raise
     except ImportError as e:
