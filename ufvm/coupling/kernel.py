@@ -1,0 +1,359 @@
+"""Lagrangian -> Eulerian Gaussian kernel, eqs A.9-A.11 of Finn, Shams & Apte (2010).
+
+For bubble b at x_b with width sigma_b (eq. A.9)
+
+    G(x, x_b) = exp(-|x - x_b|^2 / (2 sigma_b^2)) / (sigma_b sqrt(2 pi))^3
+
+is evaluated at the cell centroids x_c within the cutoff radius R_b = ``cutoff`` sigma_b
+(cells found with a scipy cKDTree over the centroids, built once per mesh) and normalised
+discretely as eq. A.10 over the cells it reaches:
+
+    w_bc = V_c G(x_c, x_b) / sum_c' V_c' G(x_c', x_b),        sum_c w_bc = 1 exactly.
+
+``w_bc`` ("V_cv G" with the normalised G) is stored as CSR (:class:`KernelWeights`) and reused
+for both Eulerian fields of the coupling:
+
+    Theta_l,c = 1 - sum_b V_b w_bc / V_c                      (eq. A.11)
+    f_c       = - sum_b w_bc F_b / V_c                        (eq. 13, force density N/m^3)
+
+so that sum_c V_c (1 - Theta_l,c) = sum_b V_b and sum_c V_c f_c = -sum_b F_b to round-off,
+wherever the bubbles are (see docs/equations_coupling.md).
+
+Periodicity: the mesh's periodic translations t_p (``mesh.periodic[pair]["translation"]``)
+give the image points x_b + sum_p k_p t_p, k_p in {-K..K} (K = 1 unless the cutoff exceeds a
+period); the distance of a cell reached through an image is measured to that image.  Images
+whose cutoff ball misses the domain's bounding box are not queried.  A cell reached through
+two images (period shorter than 2 R) gets both contributions (the periodic kernel sum).
+
+Walls: only cells inside the domain exist, so the kernel is truncated at walls and A.10
+renormalises it (the bubble's volume and force are kept, pushed into the domain).
+
+Width (``unit``): "cells" - sigma_b = width * h_b, h_b = V^(1/3) of the bubble's cell (the
+default, width 1: docs/decisions.md "Coupling kernel width"); "m" - absolute; "diameters" -
+sigma_b = width * d_b.  A kernel narrower than ``min_ratio`` h_b puts nearly all of the bubble
+in one cell and raises :class:`KernelWidthError` naming the bubble.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ufvm.errors import CaseError
+
+WIDTH_UNITS = ("m", "cells", "diameters")
+DEFAULT_WIDTH = 1.0  # sigma = 1 local cell size (docs/decisions.md "Coupling kernel width")
+DEFAULT_UNIT = "cells"
+DEFAULT_CUTOFF = 3.0  # cutoff radius in sigma: exp(-9/2) = 1.1e-2 of the peak is dropped
+TAPERS = ("shift", "none")
+DEFAULT_TAPER = "shift"
+MIN_RATIO = 0.5  # sigma / h below this: the kernel is (nearly) one cell, see decisions.md
+
+_INV_SQRT_2PI3 = 1.0 / (2.0 * math.pi) ** 1.5
+
+
+class KernelWidthError(CaseError):
+    """The Gaussian kernel is narrower than the mesh can represent (sigma < min_ratio h)."""
+
+    def __init__(self, message: str, *, bubble: int, bubble_id: int, position, ratio: float,
+                 min_ratio: float, key: str = "bubbles.kernel_width"):
+        self.bubble = int(bubble)
+        self.bubble_id = int(bubble_id)
+        self.position = tuple(float(v) for v in position)
+        self.ratio = float(ratio)
+        self.min_ratio = float(min_ratio)
+        super().__init__(message, key=key)
+
+
+# ------------------------------------------------------------------------ the sparse result
+@dataclass
+class KernelWeights:
+    """CSR kernel weights: bubble i (row i, cloud index ``rows[i]``) reaches cells
+    ``cell[ptr[i]:ptr[i+1]]`` (sorted, unique) with weights ``w`` = V_c G (sum 1 per row)."""
+
+    ptr: np.ndarray  # (nb+1,) int64
+    cell: np.ndarray  # (nnz,) int64
+    w: np.ndarray  # (nnz,) float64, normalised V_c G (A.10)
+    rows: np.ndarray  # (nb,) index of each row in the cloud arrays
+    sigma: np.ndarray  # (nb,) kernel width [m]
+    h: np.ndarray  # (nb,) local cell size V^(1/3) of the bubble's cell [m]
+    home: np.ndarray  # (nb,) the bubble's cell (given or nearest centroid)
+    mass: np.ndarray  # (nb,) sum_c V_c G before normalisation (inside: 0.89 shift / 0.97 none
+    #                     taper at 3 sigma; about half of that on a wall)
+    m1: np.ndarray  # (nb, 3) sum_c w_bc (x_c - x_b): offset of the discrete kernel centroid
+    x: np.ndarray  # (nb, 3) bubble positions used (wrapped into the periodic box)
+    n_cells: int
+
+    @property
+    def n_bubbles(self) -> int:
+        return int(self.rows.shape[0])
+
+    @property
+    def nnz(self) -> int:
+        return int(self.cell.shape[0])
+
+    def row_of_entry(self) -> np.ndarray:
+        """(nnz,) row index of every entry."""
+        return np.repeat(np.arange(self.n_bubbles), np.diff(self.ptr))
+
+    def row_sums(self) -> np.ndarray:
+        return np.add.reduceat(self.w, self.ptr[:-1]) if self.nnz else np.zeros(self.n_bubbles)
+
+    def max_fraction(self) -> np.ndarray:
+        """(nb,) largest single-cell weight of each bubble (1 = the kernel is one cell)."""
+        return np.maximum.reduceat(self.w, self.ptr[:-1]) if self.nnz else np.zeros(self.n_bubbles)
+
+    def scatter(self, q: np.ndarray) -> np.ndarray:
+        """sum_b w_bc q_b for per-row values q (nb,) or (nb, k) -> (n_cells,) or (n_cells, k).
+        An integral quantity per cell (divide by V_c for a density)."""
+        q = np.asarray(q, dtype=np.float64)
+        scalar = q.ndim == 1
+        q2 = np.ascontiguousarray(q[:, None] if scalar else q)
+        out = np.zeros((self.n_cells, q2.shape[1]))
+        _scatter(self.ptr, self.cell, self.w, q2, out)
+        return out[:, 0] if scalar else out
+
+    def gather(self, phi: np.ndarray) -> np.ndarray:
+        """sum_c w_bc phi_c: kernel interpolation of cell values (n_cells,) or (n_cells, k)
+        to the bubbles -> (nb,) or (nb, k)."""
+        phi = np.asarray(phi, dtype=np.float64)
+        scalar = phi.ndim == 1
+        p2 = np.ascontiguousarray(phi[:, None] if scalar else phi)
+        out = np.zeros((self.n_bubbles, p2.shape[1]))
+        _gather(self.ptr, self.cell, self.w, p2, out)
+        return out[:, 0] if scalar else out
+
+
+@nb.njit(cache=True)
+def _scatter(ptr, cell, w, q, out):
+    for i in range(ptr.shape[0] - 1):
+        for j in range(ptr[i], ptr[i + 1]):
+            c = cell[j]
+            for k in range(q.shape[1]):
+                out[c, k] += w[j] * q[i, k]
+
+
+@nb.njit(cache=True, parallel=True)
+def _gather(ptr, cell, w, phi, out):
+    for i in nb.prange(ptr.shape[0] - 1):
+        for j in range(ptr[i], ptr[i + 1]):
+            c = cell[j]
+            for k in range(phi.shape[1]):
+                out[i, k] += w[j] * phi[c, k]
+
+
+@nb.njit(cache=True, parallel=True)
+def _raw_weights(qbub, qcell, qshift, x, shifts, sigma, centroid, volume, gcut, g, r):
+    """Unnormalised V_c (G - gcut G(0)) for every (query, cell) entry (gcut = exp(-cutoff^2/2)
+    for the continuous "shift" taper, 0 for the hard cut), and r = x_c - (x_b + s)."""
+    for e in nb.prange(qbub.shape[0]):
+        b = qbub[e]
+        c = qcell[e]
+        s = qshift[e]
+        d2 = 0.0
+        for k in range(3):
+            rk = centroid[c, k] - (x[b, k] + shifts[s, k])
+            r[e, k] = rk
+            d2 += rk * rk
+        sg = sigma[b]
+        val = math.exp(-0.5 * d2 / (sg * sg)) - gcut
+        if val < 0.0:
+            val = 0.0
+        g[e] = volume[c] * _INV_SQRT_2PI3 / (sg * sg * sg) * val
+
+
+# ------------------------------------------------------------------------ the kernel
+class GaussianKernel:
+    """The A.9 kernel on one mesh (KD-tree and periodic images prepared once)."""
+
+    def __init__(self, mesh, width: float = DEFAULT_WIDTH, unit: str = DEFAULT_UNIT,
+                 cutoff: float = DEFAULT_CUTOFF, min_ratio: float = MIN_RATIO,
+                 taper: str = DEFAULT_TAPER):
+        if taper not in TAPERS:
+            raise CaseError(f"unknown kernel taper {taper!r} (one of {', '.join(TAPERS)})")
+        self.taper = taper
+        if unit not in WIDTH_UNITS:
+            raise CaseError(f"unknown kernel width unit {unit!r} (one of {', '.join(WIDTH_UNITS)})",
+                            key="bubbles.kernel_width_unit")
+        if not (width > 0 and math.isfinite(width)):
+            raise CaseError(f"kernel width must be > 0, got {width!r}", key="bubbles.kernel_width")
+        if not cutoff > 0:
+            raise CaseError(f"kernel cutoff must be > 0 sigma, got {cutoff!r}")
+        self.mesh = mesh
+        self.width = float(width)
+        self.unit = unit
+        self.cutoff = float(cutoff)
+        self.min_ratio = float(min_ratio)
+        self.centroid = np.ascontiguousarray(mesh.cell_centroid, dtype=np.float64)
+        self.volume = np.ascontiguousarray(mesh.cell_volume, dtype=np.float64)
+        self.h = np.cbrt(self.volume)
+        self.tree = cKDTree(self.centroid)
+        self.bbox = np.asarray(mesh.bbox, dtype=np.float64)
+        self.translations = np.array([np.asarray(v["translation"], dtype=np.float64)
+                                      for v in (mesh.periodic or {}).values()]).reshape(-1, 3)
+
+    # -- geometry helpers --------------------------------------------------------------
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        """Map points into the periodic box (along each translation whose length equals the
+        bounding box extent in that direction); other coordinates unchanged."""
+        x = np.array(np.atleast_2d(x), dtype=np.float64)
+        lo, hi = self.bbox
+        for t in self.translations:
+            tt = float(t @ t)
+            ext = float(np.abs(hi - lo) @ np.abs(t)) / math.sqrt(tt)
+            if abs(ext - math.sqrt(tt)) > 1e-9 * math.sqrt(tt):
+                continue  # not a box period: leave to the tracker
+            s = np.floor((x - lo) @ t / tt)
+            x -= s[:, None] * t
+        return x
+
+    def midpoint(self, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
+        """Mid positions 0.5 (xa + xb) with xa moved to the periodic image nearest xb (a
+        bubble that wrapped during the interval), wrapped into the box."""
+        xa = np.array(np.atleast_2d(xa), dtype=np.float64)
+        xb = np.asarray(np.atleast_2d(xb), dtype=np.float64)
+        for t in self.translations:
+            k = np.rint((xb - xa) @ t / float(t @ t))
+            xa += k[:, None] * t
+        return self.wrap(0.5 * (xa + xb))
+
+    def _shifts(self, rmax: float) -> np.ndarray:
+        """All image translations sum_p k_p t_p with |k_p| <= floor(rmax/|t_p|) + 1."""
+        if self.translations.shape[0] == 0:
+            return np.zeros((1, 3))
+        ranges = []
+        for t in self.translations:
+            kmax = int(math.floor(rmax / math.sqrt(float(t @ t)))) + 1
+            ranges.append(range(-kmax, kmax + 1))
+        ks = np.array(list(itertools.product(*ranges)), dtype=np.float64)
+        s = ks @ self.translations
+        order = np.argsort(np.abs(ks).sum(axis=1), kind="stable")  # k = 0 first
+        return np.ascontiguousarray(s[order])
+
+    def home_cells(self, x: np.ndarray, cells=None) -> np.ndarray:
+        """The bubbles' cells: ``cells`` where given (>= 0), else the nearest centroid."""
+        n = x.shape[0]
+        home = np.full(n, -1, np.int64) if cells is None else np.array(cells, dtype=np.int64).reshape(n)
+        miss = home < 0
+        if miss.any():
+            _, home[miss] = self.tree.query(x[miss])
+        return home
+
+    def sigma_of(self, h: np.ndarray, d: np.ndarray | None) -> np.ndarray:
+        if self.unit == "cells":
+            return self.width * h
+        if self.unit == "m":
+            return np.full(h.shape, self.width)
+        if d is None:
+            raise CaseError("kernel width in diameters needs the bubble diameters",
+                            key="bubbles.kernel_width_unit")
+        return self.width * np.broadcast_to(np.asarray(d, dtype=np.float64), h.shape)
+
+    # -- the weights -------------------------------------------------------------------
+    def weights(self, x, d=None, cells=None, ids=None, rows=None) -> KernelWeights:
+        """Kernel weights of bubbles at ``x`` (nb, 3) with diameters ``d`` (for the
+        "diameters" unit), known cells ``cells`` (-1 = unknown), persistent ``ids`` (for
+        messages) and cloud row indices ``rows`` (stored in the result)."""
+        x = self.wrap(x)
+        nb_ = x.shape[0]
+        ids = np.arange(nb_) if ids is None else np.asarray(ids)
+        rows = np.arange(nb_) if rows is None else np.asarray(rows, dtype=np.int64)
+        home = self.home_cells(x, cells)
+        h = self.h[home]
+        sigma = np.ascontiguousarray(self.sigma_of(h, d), dtype=np.float64)
+        ratio = sigma / h
+        bad = np.flatnonzero(~(ratio >= self.min_ratio))
+        if bad.size:
+            i = int(bad[np.argmin(ratio[bad])])
+            p = ", ".join(f"{v:.6g}" for v in x[i])
+            raise KernelWidthError(
+                f"Gaussian kernel too narrow for the mesh: bubble id {int(ids[i])} (row {i}) "
+                f"at ({p}) m has sigma = {sigma[i]:.4g} m = {ratio[i]:.3g} x the local cell size "
+                f"h = V^(1/3) = {h[i]:.4g} m of cell {int(home[i])}; the minimum is "
+                f"{self.min_ratio:g} x h (below it nearly all of the bubble lands in one cell); "
+                f"{bad.size} bubble(s) affected - widen the kernel",
+                bubble=i, bubble_id=int(ids[i]), position=x[i], ratio=ratio[i],
+                min_ratio=self.min_ratio)
+        if nb_ == 0:
+            return KernelWeights(np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0), rows,
+                                 sigma, h, home, np.zeros(0), np.zeros((0, 3)), x, self.mesh.n_cells)
+        R = self.cutoff * sigma
+        shifts = self._shifts(float(R.max()))
+        lo, hi = self.bbox
+        qb, qc, qs = [], [], []
+        for si, s in enumerate(shifts):
+            q = x + s
+            if si == 0:
+                sel = np.arange(nb_)
+            else:
+                gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+                sel = np.flatnonzero((gap * gap).sum(axis=1) <= R * R)
+                if sel.size == 0:
+                    continue
+            res = self.tree.query_ball_point(q[sel], R[sel], return_sorted=False)
+            lens = np.fromiter((len(a) for a in res), dtype=np.int64, count=len(res))
+            tot = int(lens.sum())
+            if tot == 0:
+                continue
+            qc.append(np.fromiter(itertools.chain.from_iterable(res), dtype=np.int64, count=tot))
+            qb.append(np.repeat(sel, lens))
+            qs.append(np.full(tot, si, np.int64))
+        if qb:
+            qbub = np.concatenate(qb)
+            qcell = np.concatenate(qc)
+            qshift = np.concatenate(qs)
+        else:
+            qbub = qcell = qshift = np.zeros(0, np.int64)
+        g = np.empty(qbub.shape[0])
+        r = np.empty((qbub.shape[0], 3))
+        gcut = math.exp(-0.5 * self.cutoff**2) if self.taper == "shift" else 0.0
+        _raw_weights(qbub, qcell, qshift, x, shifts, sigma, self.centroid, self.volume, gcut, g, r)
+        mass = np.bincount(qbub, weights=g, minlength=nb_)
+        empty = np.flatnonzero(~(mass > 0))
+        if empty.size:
+            # no centroid within the cutoff (a very narrow kernel in a large cell): the
+            # sigma -> 0 limit of A.10, all of the bubble in its own cell
+            qbub = np.concatenate([qbub, empty])
+            qcell = np.concatenate([qcell, home[empty]])
+            g = np.concatenate([g, np.ones(empty.size)])
+            r = np.concatenate([r, self.centroid[home[empty]] - x[empty]])
+            mass[empty] = 0.0
+            mass_n = mass.copy()
+            mass_n[empty] = 1.0
+        else:
+            mass_n = mass
+        wn = g / mass_n[qbub]
+        m1 = np.stack([np.bincount(qbub, weights=wn * r[:, k], minlength=nb_) for k in range(3)], axis=1)
+        # sort by (bubble, cell) and merge cells reached through two images
+        order = np.lexsort((qcell, qbub))
+        qbub, qcell, wn = qbub[order], qcell[order], wn[order]
+        new = np.ones(qbub.shape[0], bool)
+        new[1:] = (qbub[1:] != qbub[:-1]) | (qcell[1:] != qcell[:-1])
+        if not new.all():
+            starts = np.flatnonzero(new)
+            wn = np.add.reduceat(wn, starts)
+            qbub, qcell = qbub[starts], qcell[starts]
+        ptr = np.zeros(nb_ + 1, np.int64)
+        np.cumsum(np.bincount(qbub, minlength=nb_), out=ptr[1:])
+        return KernelWeights(ptr, np.ascontiguousarray(qcell), np.ascontiguousarray(wn), rows, sigma,
+                             h, home, mass, m1, x, self.mesh.n_cells)
+
+    def for_cloud(self, cloud, mask=None) -> KernelWeights:
+        """Weights of the cloud's bubbles selected by ``mask`` (default: the active ones)."""
+        rows = np.flatnonzero(cloud.active if mask is None else mask)
+        return self.weights(cloud.x[rows], d=cloud.d[rows], cells=cloud.cell[rows],
+                            ids=cloud.id[rows], rows=rows)
+
+    def describe(self) -> str:
+        return (f"Gaussian kernel A.9: sigma = {self.width:g} {self.unit}, cutoff {self.cutoff:g} sigma, "
+                f"min sigma/h {self.min_ratio:g}, {self.translations.shape[0]} periodic translation(s)")
+
+
+def make_kernel(mesh, width: float = DEFAULT_WIDTH, unit: str = DEFAULT_UNIT, **kw) -> GaussianKernel:
+    """Convenience constructor (case keys bubbles.kernel_width / kernel_width_unit)."""
+    return GaussianKernel(mesh, width=width, unit=unit, **kw)
