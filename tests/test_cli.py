@@ -235,3 +235,51 @@ def test_mesh_import_unreadable(tmp_path, capsys):
     assert rc == 4 and "not found" in one_line_error(err)
     rc, _, err = run(["mesh", "import", bad, "--periodic", "zmin"], capsys)
     assert rc == 4 and "a:b" in one_line_error(err)
+
+
+DRIVER = textwrap.dedent(
+    """
+    import sys, time, types
+    import numpy as np
+    from ufvm.errors import Interrupted
+    from ufvm.io import checkpoint
+    from ufvm.monitors import stop_requested
+
+    def run_case(case, out_dir, restart):
+        # the pattern ufvm.loop.run_case follows on SIGTERM
+        print("running", flush=True)
+        for step in range(1, 100000):
+            time.sleep(0.01)
+            if stop_requested():
+                checkpoint.write(out_dir / "checkpoints", {"u": np.zeros(3)}, step=step,
+                                 time=step * 1e-3)
+                raise Interrupted(f"SIGTERM at step {step}; final checkpoint written")
+        return {}
+
+    mod = types.ModuleType("ufvm.loop")
+    mod.run_case = run_case
+    sys.modules["ufvm.loop"] = mod
+    from ufvm.cli import main
+    sys.exit(main(sys.argv[1:]))
+    """
+)
+
+
+def test_sigterm_writes_checkpoint_and_exits_143(case, tmp_path):
+    import signal as _signal
+
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-c", DRIVER, "run", str(case), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "running"
+        p.send_signal(_signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, err
+    assert "ufvm: interrupted: SIGTERM at step" in err and "Traceback" not in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and s["exit_code"] == 143
+    assert checkpoint.latest(out / "checkpoints") is not None

@@ -218,6 +218,11 @@ def _cmd_run(args) -> int:
         summary.update({k: v for k, v in dict(result).items() if k not in summary})
         summary["status"] = "ok"
         summary["exit_code"] = 0
+        done = [f"{summary['steps']} steps" if "steps" in summary else "",
+                f"t = {summary['time']:.6g} s" if isinstance(summary.get("time"), (int, float))
+                else ""]
+        print(f"ufvm: done{': ' + ', '.join(d for d in done if d) if any(done) else ''}; "
+              f"results in {out} (summary.json, ufvm.log)")
         return 0
     except UfvmError as e:
         from ufvm.errors import DivergenceError, Interrupted
