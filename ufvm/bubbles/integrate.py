@@ -99,11 +99,25 @@ def _tau_eff_batch(d, rho_b, u, ul, phys):
 
 
 # ------------------------------------------------------------------- vectorised stage
+PARALLEL_MIN = 512  # below this many bubbles the serial kernels win (thread start-up ~1 ms)
+
+
 @nb.njit(cache=True, parallel=True)
-def rhs_batch(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
-    """bubble_rhs over n bubbles: acc (n, 3), forces (n, 5, 3)."""
+def _rhs_batch_par(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
     for i in nb.prange(u.shape[0]):
         bubble_rhs(u[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, acc[i], forces[i])
+
+
+@nb.njit(cache=True)
+def _rhs_batch_ser(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
+    for i in range(u.shape[0]):
+        bubble_rhs(u[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, acc[i], forces[i])
+
+
+def rhs_batch(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
+    """bubble_rhs over n bubbles: acc (n, 3), forces (n, 5, 3)."""
+    k = _rhs_batch_par if u.shape[0] >= PARALLEL_MIN else _rhs_batch_ser
+    k(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces)
 
 
 def _n_substeps(t0, t1, dt_b):
@@ -248,8 +262,18 @@ def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt
 
 
 @nb.njit(cache=True, parallel=True)
-def _advance_analytic_kernel(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub):
+def _advance_analytic_par(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub):
     for i in nb.prange(x.shape[0]):
+        if status[i] != 0:
+            nsub[i] = 0
+            continue
+        nsub[i] = _advance_one(x[i], u[i], d[i], rb[i], phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl,
+                               dt_max, favg[i])
+
+
+@nb.njit(cache=True)
+def _advance_analytic_ser(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub):
+    for i in range(x.shape[0]):
         if status[i] != 0:
             nsub[i] = 0
             continue
@@ -267,7 +291,8 @@ def advance_analytic(cloud: BubbleCloud, flow: AnalyticFlow, t0: float, t1: floa
     tab = INTEGRATORS.get(scheme)
     favg = np.zeros((cloud.n, 5, 3))
     nsub = np.zeros(cloud.n, np.int64)
-    _advance_analytic_kernel(cloud.x, cloud.u, cloud.d, cloud.rho, cloud.status, phys.array(),
+    kern = _advance_analytic_par if cloud.n >= 64 else _advance_analytic_ser
+    kern(cloud.x, cloud.u, cloud.d, cloud.rho, cloud.status, phys.array(),
                              flow.flow_id, flow.params, tab.a, tab.b, tab.c, float(t0), float(t1),
                              float(dt_b or 0.0), float(cfl), float(dt_max), favg, nsub)
     cloud.set_force_avg(favg)

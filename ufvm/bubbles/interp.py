@@ -24,15 +24,32 @@ from ufvm.bubbles.search import CellTracker
 FIELD_NAMES = ("u", "curl_u", "DuDt", "grad_p")
 
 
+PARALLEL_MIN = 512  # below this many points the serial kernel wins (thread start-up)
+
+
+@nb.njit(cache=True, inline="always")
+def _linear_one(vals, grads, centroid, c, x, out):
+    r0 = x[0] - centroid[c, 0]
+    r1 = x[1] - centroid[c, 1]
+    r2 = x[2] - centroid[c, 2]
+    for k in range(vals.shape[1]):
+        out[k] = vals[c, k] + grads[c, k, 0] * r0 + grads[c, k, 1] * r1 + grads[c, k, 2] * r2
+
+
 @nb.njit(cache=True, parallel=True)
-def _linear_kernel(vals, grads, centroid, cells, x, out):
+def _linear_par(vals, grads, centroid, cells, x, out):
     for i in nb.prange(x.shape[0]):
-        c = cells[i]
-        r0 = x[i, 0] - centroid[c, 0]
-        r1 = x[i, 1] - centroid[c, 1]
-        r2 = x[i, 2] - centroid[c, 2]
-        for k in range(vals.shape[1]):
-            out[i, k] = vals[c, k] + grads[c, k, 0] * r0 + grads[c, k, 1] * r1 + grads[c, k, 2] * r2
+        _linear_one(vals, grads, centroid, cells[i], x[i], out[i])
+
+
+@nb.njit(cache=True)
+def _linear_ser(vals, grads, centroid, cells, x, out):
+    for i in range(x.shape[0]):
+        _linear_one(vals, grads, centroid, cells[i], x[i], out[i])
+
+
+def _linear_kernel(vals, grads, centroid, cells, x, out):
+    (_linear_par if x.shape[0] >= PARALLEL_MIN else _linear_ser)(vals, grads, centroid, cells, x, out)
 
 
 def interp_linear(values, grads, centroid, cells, x):

@@ -89,12 +89,27 @@ def _locate_one(x, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk):
     return c, 2
 
 
+PARALLEL_MIN = 512  # below this many points the serial kernels win (thread start-up)
+
+
 @nb.njit(cache=True, parallel=True)
-def locate_kernel(x, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk, codes):
+def _locate_par(x, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk, codes):
     for i in nb.prange(x.shape[0]):
         c, code = _locate_one(x[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk)
         cells[i] = c
         codes[i] = code
+
+
+@nb.njit(cache=True)
+def _locate_ser(x, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk, codes):
+    for i in range(x.shape[0]):
+        c, code = _locate_one(x[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk)
+        cells[i] = c
+        codes[i] = code
+
+
+def locate_kernel(x, cells, *args):
+    (_locate_par if x.shape[0] >= PARALLEL_MIN else _locate_ser)(x, cells, *args)
 
 
 @nb.njit(cache=True)
@@ -167,7 +182,7 @@ def _track_one(xo, xn, u, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, 
 
 
 @nb.njit(cache=True, parallel=True)
-def track_kernel(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk, status, nwrap, nrefl):
+def _track_par(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk, status, nwrap, nrefl):
     for i in nb.prange(xo.shape[0]):
         c, st, nw, nr = _track_one(xo[i], xn[i], u[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact,
                                    max_walk)
@@ -175,6 +190,21 @@ def track_kernel(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, 
         status[i] = st
         nwrap[i] = nw
         nrefl[i] = nr
+
+
+@nb.njit(cache=True)
+def _track_ser(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk, status, nwrap, nrefl):
+    for i in range(xo.shape[0]):
+        c, st, nw, nr = _track_one(xo[i], xn[i], u[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact,
+                                   max_walk)
+        cells[i] = c
+        status[i] = st
+        nwrap[i] = nw
+        nrefl[i] = nr
+
+
+def track_kernel(xo, *args):
+    (_track_par if xo.shape[0] >= PARALLEL_MIN else _track_ser)(xo, *args)
 
 
 @nb.njit(cache=True)

@@ -1,0 +1,151 @@
+"""Bubble-phase throughput (issue #4): bubble sub-steps per second for 8 and 1e4 bubbles,
+and the cost of the cell search per bubble move.
+
+Run:  python benchmarks/bench_bubbles.py [--fluid-steps 3] [--n 8 10000]
+
+* analytic  - RK3 in the stationary Gaussian vortex (case 10) entirely in numba
+              (``advance_analytic``), the paper's dt_b = 2e-6 s inside dt = 4e-4 s fluid steps;
+* mesh      - RK3 with the liquid interpolated from the paper's 64 x 64 x 4 hex mesh
+              (``MeshFieldSampler``: walk + second-order interpolation at every stage) and
+              the segment tracker after every sub-step (``advance(..., tracker=)``);
+* search    - ``CellTracker.move`` for bubbles displaced by 0.3 cell sizes (one sub-step of a
+              fast bubble), and ``CellTracker.locate`` from the KD-tree seed.
+Writes results/benchmarks/bubbles.{json,csv}.  Numba compilation is excluded (warm-up).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _commit() -> str:
+    try:
+        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True).strip()
+    except Exception:
+        return "unknown"
+
+
+def _cloud(flow, n, d, rng):
+    from ufvm.bubbles.cloud import BubbleCloud
+
+    r = flow.rc * np.sqrt(rng.uniform(0.01, 4.0, n))
+    th = rng.uniform(0, 2 * np.pi, n)
+    x = np.stack([flow.center[0] + r * np.cos(th), flow.center[1] + r * np.sin(th),
+                  rng.uniform(0.05, 0.35, n) * flow.rc], axis=1)
+    return BubbleCloud.create(x, flow.velocity(x), d=d, rho=1.2)
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[8, 10000], help="bubble counts")
+    ap.add_argument("--fluid-steps", type=int, default=3, help="fluid steps (4e-4 s) timed per run")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
+    args = ap.parse_args(argv)
+
+    import numba
+
+    from ufvm import constants as C
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.bubbles.integrate import advance, advance_analytic
+    from ufvm.bubbles.interp import FIELD_NAMES, MeshFieldSampler
+    from ufvm.mesh.generate import box
+
+    rng = np.random.default_rng(0)
+    d, gamma0, _ = C.TABLE_I[10]
+    flow = GaussianVortex(gamma0=gamma0)
+    L = 3.5 * flow.rc
+    nx, ny, nz = C.GAUSS_NGRID
+    mesh = box(nx, ny, nz, lo=(-L, -L, 0.0), hi=(L, L, 0.4 * flow.rc), periodic="z", kind="hex")
+    fl = flow.fields(mesh.cell_centroid)
+    sampler = MeshFieldSampler(mesh)
+    grads = {k: np.zeros((mesh.n_cells, 3, 3)) for k in FIELD_NAMES}  # values only matter for timing
+    sampler.set_level("a", 0.0, dict(zip(FIELD_NAMES, fl)), grads)
+    sampler.set_level("b", C.GAUSS_DT, dict(zip(FIELD_NAMES, fl)), grads)
+    tracker = sampler.tracker
+    dt, dtb = C.GAUSS_DT, C.GAUSS_DT_B
+    rows = []
+
+    # warm-up (compile)
+    w = _cloud(flow, 4, d, rng)
+    advance_analytic(w, flow, 0.0, 1e-5, dt_b=dtb)
+    tracker.seed(w)
+    advance(w, sampler, 0.0, 1e-5, dt_b=dtb, tracker=tracker)
+
+    for n in args.n:
+        c = _cloud(flow, n, d, rng)
+        t = time.perf_counter()
+        for k in range(args.fluid_steps):
+            advance_analytic(c, flow, k * dt, (k + 1) * dt, dt_b=dtb)
+        el = time.perf_counter() - t
+        sub = args.fluid_steps * round(dt / dtb)
+        rows.append({"bench": "analytic_rk3", "bubbles": n, "substeps": sub, "seconds": el,
+                     "bubble_substeps_per_s": n * sub / el, "substeps_per_s": sub / el})
+
+        c = _cloud(flow, n, d, rng)
+        tracker.seed(c)
+        steps = max(1, args.fluid_steps if n <= 1000 else 1)
+        t = time.perf_counter()
+        for k in range(steps):
+            sampler.levels["a"] = (k * dt,) + sampler.levels["a"][1:]
+            sampler.levels["b"] = ((k + 1) * dt,) + sampler.levels["b"][1:]
+            advance(c, sampler, k * dt, (k + 1) * dt, dt_b=dtb, tracker=tracker)
+        el = time.perf_counter() - t
+        sub = steps * round(dt / dtb)
+        rows.append({"bench": "mesh_rk3_64x64x4", "bubbles": n, "substeps": sub, "seconds": el,
+                     "bubble_substeps_per_s": n * sub / el, "substeps_per_s": sub / el,
+                     "active_after": int((c.status == 0).sum())})
+
+    # cell search per move
+    h = np.cbrt(mesh.cell_volume.mean())
+    for n in args.n:
+        c = _cloud(flow, n, d, rng)
+        tracker.seed(c)
+        reps = 50 if n <= 1000 else 10
+        idx = np.arange(n)
+        t_move = 0.0
+        for _ in range(reps):
+            step = rng.normal(size=(n, 3)) * 0.3 * h / np.sqrt(3)
+            xn = c.x + step
+            t = time.perf_counter()
+            c.x, c.u, alive = tracker.move(c, idx, c.x, xn, c.u)
+            t_move += time.perf_counter() - t
+        t = time.perf_counter()
+        for _ in range(reps):
+            tracker.locate(c.x, c.cell)
+        t_loc = time.perf_counter() - t
+        t = time.perf_counter()
+        tracker.locate(c.x)
+        t_seed = time.perf_counter() - t
+        rows.append({"bench": "search", "bubbles": n, "move_us_per_bubble": t_move / reps / n * 1e6,
+                     "locate_from_cell_us_per_bubble": t_loc / reps / n * 1e6,
+                     "locate_from_kdtree_us_per_bubble": t_seed / n * 1e6})
+
+    meta = {"commit": _commit(), "machine": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
+            "load_average_1min": os.getloadavg()[0], "mesh": mesh.summary(), "dt": dt, "dt_b": dtb}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bubbles.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    keys = sorted({k for r in rows for k in r}, key=lambda k: (k != "bench", k != "bubbles", k))
+    with (args.out / "bubbles.csv").open("w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=keys)
+        wr.writeheader()
+        wr.writerows(rows)
+    for r in rows:
+        print("  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items()))
+    print(f"wrote {args.out / 'bubbles.json'}")
+    return {"meta": meta, "rows": rows}
+
+
+if __name__ == "__main__":
+    main()
