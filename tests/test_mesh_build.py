@@ -117,3 +117,14 @@ def test_degenerate_cell():
     bnd = _boundary_from_blocks(pts, [("hexahedron", conn)], (0, 0, 0), (1, 1, 1))
     with pytest.raises(MeshError, match="degenerate"):
         build_mesh(pts, [("hexahedron", conn)], bnd)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_cell_volumes_agree_with_vtk(kind):
+    """Our node orderings are VTK's: VTK's own cell volumes are positive and equal ours."""
+    pv = pytest.importorskip("pyvista")
+    m = box(3, 2, 2, periodic="", kind=kind, jitter=0.2)
+    counts = np.diff(m.cell_node_ptr)
+    cells = np.insert(m.cell_node_idx, m.cell_node_ptr[:-1], counts)
+    grid = pv.UnstructuredGrid(cells, m.cell_type.astype(np.uint8), m.points)
+    np.testing.assert_allclose(grid.compute_cell_sizes()["Volume"], m.cell_volume, rtol=1e-10)

@@ -2,8 +2,7 @@
 
 Input: points, volume cell blocks [(meshio type name, (n, k) node array)], named boundary
 face blocks {patch name: [(n, 3 or 4) node arrays]}, periodic patch pairs.  Output: a checked
-``Mesh``.  Node orderings are VTK's (what meshio uses), except gmsh's wedge, which
-``from_meshio`` reorders (see ``GMSH_TO_VTK``).
+``Mesh``.  Node orderings are VTK's, which for linear cells are also gmsh's and meshio's.
 """
 
 from __future__ import annotations
@@ -22,15 +21,17 @@ from ufvm.mesh.mesh import VTK_HEXAHEDRON, VTK_PYRAMID, VTK_TETRA, VTK_WEDGE, Me
 LOCAL_FACES = {
     "tetra": [(0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2)],
     "pyramid": [(0, 3, 2, 1), (0, 1, 4), (1, 2, 4), (2, 3, 4), (3, 0, 4)],
-    "wedge": [(0, 1, 2), (3, 5, 4), (0, 3, 4, 1), (1, 4, 5, 2), (2, 5, 3, 0)],
+    "wedge": [(0, 2, 1), (3, 4, 5), (0, 1, 4, 3), (1, 2, 5, 4), (2, 0, 3, 5)],
     "hexahedron": [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)],
 }
 VTK_IDS = {"tetra": VTK_TETRA, "pyramid": VTK_PYRAMID, "wedge": VTK_WEDGE, "hexahedron": VTK_HEXAHEDRON}
 NODES_PER_CELL = {"tetra": 4, "pyramid": 5, "wedge": 6, "hexahedron": 8}
 
-#: gmsh numbers a prism's first triangle so that its normal points *into* the prism, VTK so
-#: that it points out (vtkWedge docs); meshio passes gmsh's order through, so reorder.
-GMSH_TO_VTK = {"wedge": np.array([0, 2, 1, 3, 5, 4])}
+#: node reorderings from gmsh (as meshio passes it) to VTK.  None are needed for linear cells:
+#: VTK's wedge has its first triangle (0, 1, 2) turning counter-clockwise seen from the second
+#: (3, 4, 5), as gmsh's prism does (checked against VTK's own cell volume in
+#: tests/test_mesh_build.py, whatever vtkWedge's documentation says).
+GMSH_TO_VTK: dict = {}
 
 #: closedness tolerance: |sum_f S_f| <= CLOSED_RTOL * sum_f |S_f| per cell (round-off)
 CLOSED_RTOL = 1e-10

@@ -49,9 +49,10 @@ def box(nx, ny, nz, lo=(0, 0, 0), hi=(1, 1, 1), periodic="z", kind="hex", altern
         blocks = [("hexahedron", hexes)]
     elif kind == "prism":
         flip = ((I + J) % 2 == 1) if alternate else np.zeros(I.size, bool)
-        # diagonal 0-2 (default) or 1-3 (flipped); VTK wedge: (a,b,c) bottom with normal -z
-        a = np.where(flip[:, None], hexes[:, [0, 3, 1, 4, 7, 5]], hexes[:, [0, 3, 2, 4, 7, 6]])
-        b = np.where(flip[:, None], hexes[:, [1, 3, 2, 5, 7, 6]], hexes[:, [0, 2, 1, 4, 6, 5]])
+        # diagonal 0-2 (default) or 1-3 (flipped); VTK wedge: bottom triangle counter-clockwise
+        # seen from the top one
+        a = np.where(flip[:, None], hexes[:, [0, 1, 3, 4, 5, 7]], hexes[:, [0, 2, 3, 4, 6, 7]])
+        b = np.where(flip[:, None], hexes[:, [1, 2, 3, 5, 6, 7]], hexes[:, [0, 1, 2, 4, 5, 6]])
         blocks = [("wedge", np.concatenate([a, b]))]
     elif kind == "tet":
         # Kuhn: the six paths from corner 0 to corner 6 along the axes
