@@ -54,6 +54,7 @@ def build(resolution=DEFAULT_RES, path="tet_pipe.msh") -> pathlib.Path:
             vol = occ.addCylinder(0, 0, 0, L, 0, 0, R)
             occ.synchronize()
             gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+            gmsh.option.setNumber("Mesh.OptimizeNetgen", 1)  # better face orthogonality
             sc = 2 * R
             inlet = U.entities_in_box(2, (0, -R, -R), (0, R, R), sc)
             outlet = U.entities_in_box(2, (L, -R, -R), (L, R, R), sc)
