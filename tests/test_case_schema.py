@@ -278,3 +278,19 @@ def test_boundary_tables_build_the_registered_conditions():
     for name, spec in c["boundary"].items():
         obj = bc.make_bc({"type": spec["type"], **model_kwargs(spec)})
         assert obj.name in (spec["type"], "slip")
+
+
+def test_model_params_checked():
+    pytest.importorskip("ufvm.analytic.flows")
+    text = ('[time]\ndt = 1e-3\nend = 1.0\n[flow]\nmode = "analytic"\n[flow.analytic]\n'
+            'name = "gaussian"\nparams = {gama = 0.03}\n')
+    msg = err(text)
+    assert "flow.analytic.params" in msg and "gama" in msg
+    load(text.replace("gama", "gamma"))
+
+
+def test_initial_params_checked():
+    pytest.importorskip("ufvm.flow.initial")
+    msg = err(BASE + '[initial]\ntype = "taylor_green"\nparams = {UU = 1.0}\n')
+    assert "initial.params" in msg and "UU" in msg
+    load(BASE + '[initial]\ntype = "taylor_green"\nparams = {U = 1.0}\n')

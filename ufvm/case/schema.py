@@ -762,6 +762,40 @@ def _check_periodic(case: dict, ctx: Context) -> None:
                             f"{case['boundary'][p]['type']!r}", f"boundary.{p}.type")
 
 
+def _exc_text(e: BaseException) -> str:
+    return str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
+
+
+@register_check
+def _check_model_params(case: dict, ctx: Context) -> None:
+    """Build the analytic flow / initial condition from its params once, so that a
+    misspelled parameter is a case error now rather than a traceback later."""
+    flow = case["flow"]
+    if flow["mode"] == "analytic" and flow["analytic"]["name"]:
+        try:
+            make_flow = importlib.import_module("ufvm.analytic.flows").make_flow
+        except Exception:
+            make_flow = None
+        if make_flow is not None:
+            try:
+                make_flow(flow["analytic"]["name"], flow["analytic"]["params"],
+                          rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"])
+            except Exception as e:
+                raise ctx.error(_exc_text(e), "flow.analytic.params") from None
+    if flow["mode"] == "navier_stokes":
+        try:
+            reg = importlib.import_module("ufvm.flow.initial").INITIAL_CONDITIONS
+        except Exception:
+            reg = None
+        name = case["initial"]["type"]
+        if reg is not None and name in reg:
+            try:
+                reg.get(name)(**case["initial"]["params"])
+            except Exception as e:
+                raise ctx.error(f"initial condition {name!r}: {_exc_text(e)}",
+                                "initial.params") from None
+
+
 @register_check
 def _check_bubbles(case: dict, ctx: Context) -> None:
     b = case["bubbles"]
