@@ -27,3 +27,11 @@ def _walk(sec: Section):
 def test_every_key_documented():
     for k in _walk(SCHEMA):
         assert k.doc, f"key {k.name!r} has no doc"
+
+
+def test_example_is_valid():
+    from ufvm.case.loader import load_case_text
+    from ufvm.case.schema import EXAMPLE
+
+    case = load_case_text(EXAMPLE, file="example.toml")
+    assert case["bubbles"]["inject"][0]["velocity"] == "fluid"

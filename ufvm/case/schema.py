@@ -870,6 +870,52 @@ def _section_md(sec: Section, lines: list[str]) -> None:
         _section_md(child, lines)
 
 
+EXAMPLE = """\
+[case]
+name = "bubble_in_vortex"
+description = "one air bubble entrained by a Gaussian vortex (eq 16), fluid solved"
+reproduces = "section III.A, Table I case 10"
+
+[mesh]
+generator = "gaussian_box"        # meshes/gaussian_box.py; `ufvm mesh list`
+resolution = "32x2"
+periodic = ["zmin:zmax"]
+
+[time]
+dt = 4.0e-4
+end = 1.0
+
+[initial]
+type = "gaussian"
+params = { gamma0 = 0.04 }
+
+[boundary.xmin]
+type = "wall"
+[boundary.xmax]
+type = "wall"
+[boundary.ymin]
+type = "wall"
+[boundary.ymax]
+type = "wall"
+[boundary.zmin]
+type = "periodic"
+[boundary.zmax]
+type = "periodic"
+
+[bubbles]
+enabled = true
+coupling = "volumetric"
+
+[[bubbles.inject]]
+position = [0.01145, 0.0, 0.002]
+diameter = 1100e-6
+
+[output]
+every_time = 0.05
+"""
+"""An example case (shown in the reference; tests validate it)."""
+
+
 def to_markdown() -> str:
     """The case-file reference (docs/case-reference.md), generated from the schema."""
     load_extensions()
@@ -884,6 +930,12 @@ def to_markdown() -> str:
         "relative to the case file. Any key can be overridden on the command line:",
         "`ufvm run case.toml --set time.end=0.5 --set boundary.top.type=slip`",
         "(values are TOML; bare words are strings).",
+        "",
+        "An example:",
+        "",
+        "```toml",
+        EXAMPLE.rstrip(),
+        "```",
         "",
     ]
     _section_md(SCHEMA, lines)
