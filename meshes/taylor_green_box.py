@@ -1,4 +1,4 @@
-"""Doubly periodic box for Taylor-Green-vortex convergence studies (verification mesh).
+"""Periodic (x, y, z) box for Taylor-Green-vortex convergence studies (verification mesh).
 
 [0, 2 pi] x [0, 2 pi] x [0, L_z] with N cells per side in x, y and L_z = n_z * 2 pi / N
 (cubic cells for hex), periodic in x, y and z (three node-for-node matched pairs).

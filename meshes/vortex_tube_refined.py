@@ -1,5 +1,4 @@
-"""Vortex-tube channel (Table IV, Fig. 8) with an unstructured mesh refined along the
-vortex's path only.
+"""Vortex-tube channel (Table IV, Fig. 8), unstructured, refined along the vortex path only.
 
 Same half domain and patches as ``vortex_tube`` (X in [0, 1], Y in [-0.15, 0],
 Z in [0, 0.005] m; inlet -0.05 < Y < 0 at X = 0 exact, a mesh node at Y = -0.05).
