@@ -246,11 +246,9 @@ def test_committed_msh_files(msh, tmp_path):
 
 
 # ----------------------------------------------------------------------------- importer
-mesh_pkg = pytest.importorskip("ufvm.mesh")
-
-
 @pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_importer(built, case):
+    mesh_pkg = pytest.importorskip("ufvm.mesh")
     name, res, counts, vol, areas = case
     mod, path, mi = built(name, res)
     m = mesh_pkg.load(path, periodic=mod.PERIODIC, cache=False)
