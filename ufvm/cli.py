@@ -142,10 +142,7 @@ def _cmd_check(args) -> int:
     if case["flow"]["mode"] == "analytic":
         lines.append(f"flow: analytic {case['flow']['analytic']['name']!r} (no mesh needed)")
     elif not args.no_mesh:
-        import tempfile
-
-        with tempfile.TemporaryDirectory(prefix="ufvm-check-") as tmp:
-            mesh = load_case_mesh(case, work_dir=Path(tmp))
+        mesh = load_case_mesh(case)
         check_case_mesh(case, mesh)
         lines.append(f"mesh {_mesh_summary(mesh)}")
         lines.append(f"boundaries: {len(case['boundary'])} conditions match the mesh patches")

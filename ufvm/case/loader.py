@@ -250,6 +250,49 @@ def build_shipped_mesh(name: str, resolution: str | int | None, out: Path) -> Pa
     return result
 
 
+def _scripts_hash(name: str) -> str:
+    """Hash of meshes/<name>.py and the shared helpers (meshes/_*.py)."""
+    h = hashlib.sha256()
+    d = meshes_dir()
+    for p in [d / f"{name}.py", *sorted(d.glob("_*.py"))]:
+        try:
+            h.update(p.read_bytes())
+        except OSError:
+            pass
+    return h.hexdigest()[:10]
+
+
+def cached_shipped_mesh(name: str, resolution: str | int | None,
+                        cache_dir: Path | None = None) -> Path:
+    """The .msh of a shipped mesh, built once into ``meshes/cache/`` (or ``cache_dir``) and
+    reused while the script is unchanged; built under a temporary name and renamed, so
+    concurrent runs never read a half-written file."""
+    import os
+    import tempfile
+
+    _load_script(name)  # a clear MeshError for an unknown name before touching the cache
+    res = "default" if resolution is None else re.sub(r"[^A-Za-z0-9_.-]", "_", str(resolution))
+    d = Path(cache_dir) if cache_dir is not None else meshes_dir() / "cache"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=d, delete=True)
+        probe.close()
+    except OSError:  # read-only install: a private temporary folder
+        d = Path(tempfile.mkdtemp(prefix="ufvm-mesh-"))
+    final = d / f"{name}_{res}_{_scripts_hash(name)}.msh"
+    if final.is_file():
+        return final
+    fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=".msh", dir=d)
+    os.close(fd)
+    try:
+        built = build_shipped_mesh(name, resolution, Path(tmp))
+        os.replace(built, final)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return final
+
+
 def _periodic_pairs(pairs: Sequence[str]) -> list[tuple[str, str]]:
     out = []
     for p in pairs:
@@ -316,8 +359,8 @@ def read_mesh(path: str | Path, periodic: Sequence[str] = ()):
 def load_case_mesh(case: dict, work_dir: Path | None = None):
     """The case's Mesh (None for flow.mode = "analytic").
 
-    mesh.file: read it; mesh.generator: a shipped gmsh script (built into ``work_dir``,
-    default a temporary folder) or a ``ufvm.mesh.generate`` function called with
+    mesh.file: read it; mesh.generator: a shipped gmsh script (built once into
+    ``work_dir``, default ``meshes/cache/``) or a ``ufvm.mesh.generate`` function called with
     ``params`` as keyword arguments (e.g. ``generator = "box"``,
     ``params = {nx = 8, ny = 8, nz = 1, periodic = "z"}``)."""
     if case["flow"]["mode"] == "analytic":
@@ -327,10 +370,7 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
         return read_mesh(m["file"], m["periodic"])
     name = m["generator"]
     if name in shipped_meshes():
-        import tempfile
-
-        wd = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="ufvm-"))
-        msh = build_shipped_mesh(name, m["resolution"], wd / f"{name}.msh")
+        msh = cached_shipped_mesh(name, m["resolution"], work_dir)
         return read_mesh(msh, m["periodic"])
     try:
         gen = importlib.import_module("ufvm.mesh.generate")
