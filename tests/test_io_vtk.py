@@ -77,3 +77,15 @@ def test_pvd_writer_standalone(tmp_path):
     w.add(0.5, tmp_path / "x.vtu", part=1)
     ds = ET.parse(tmp_path / "a.pvd").getroot().find("./Collection/DataSet")
     assert ds.get("part") == "1" and ds.get("file") == "x.vtu"
+
+
+def test_orientation_fix_leaves_correct_cells_alone():
+    from ufvm.io.vtk import _vtk_oriented
+
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [0, 1, 1]], float)
+    good = np.array([0, 1, 2, 3, 4, 5, 0, 1, 2, 3])  # a VTK wedge, then a VTK tet
+    ptr = np.array([0, 6, 10])
+    ctype = np.array([13, 10])
+    np.testing.assert_array_equal(_vtk_oriented(good.copy(), ptr, ctype, pts), good)
+    bad = np.array([0, 2, 1, 3, 5, 4, 0, 2, 1, 3])
+    np.testing.assert_array_equal(_vtk_oriented(bad.copy(), ptr, ctype, pts), good)
