@@ -167,6 +167,43 @@ def _raw_weights(qbub, qcell, qshift, x, shifts, sigma, centroid, volume, gcut, 
         g[e] = volume[c] * _INV_SQRT_2PI3 / (sg * sg * sg) * val
 
 
+@nb.njit(cache=True)
+def _assemble(qbub, qcell, w, nrows):
+    """Counting sort of the entries by row, then per row: sort by cell, merge duplicates."""
+    cnt = np.zeros(nrows + 1, np.int64)
+    for e in range(qbub.shape[0]):
+        cnt[qbub[e] + 1] += 1
+    for i in range(nrows):
+        cnt[i + 1] += cnt[i]
+    pos = cnt[:-1].copy()
+    cs = np.empty(qbub.shape[0], np.int64)
+    ws = np.empty(qbub.shape[0], np.float64)
+    for e in range(qbub.shape[0]):
+        j = pos[qbub[e]]
+        cs[j] = qcell[e]
+        ws[j] = w[e]
+        pos[qbub[e]] = j + 1
+    ptr = np.zeros(nrows + 1, np.int64)
+    out_c = np.empty(qbub.shape[0], np.int64)
+    out_w = np.empty(qbub.shape[0], np.float64)
+    k = 0
+    for i in range(nrows):
+        a, b = cnt[i], cnt[i + 1]
+        order = np.argsort(cs[a:b])
+        last = -1
+        for t in range(b - a):
+            j = a + order[t]
+            if cs[j] == last:
+                out_w[k - 1] += ws[j]
+            else:
+                out_c[k] = cs[j]
+                out_w[k] = ws[j]
+                last = cs[j]
+                k += 1
+        ptr[i + 1] = k
+    return ptr, out_c[:k].copy(), out_w[:k].copy()
+
+
 # ------------------------------------------------------------------------ the kernel
 class GaussianKernel:
     """The A.9 kernel on one mesh (KD-tree and periodic images prepared once)."""
@@ -329,17 +366,8 @@ class GaussianKernel:
             mass_n = mass
         wn = g / mass_n[qbub]
         m1 = np.stack([np.bincount(qbub, weights=wn * r[:, k], minlength=nb_) for k in range(3)], axis=1)
-        # sort by (bubble, cell) and merge cells reached through two images
-        order = np.lexsort((qcell, qbub))
-        qbub, qcell, wn = qbub[order], qcell[order], wn[order]
-        new = np.ones(qbub.shape[0], bool)
-        new[1:] = (qbub[1:] != qbub[:-1]) | (qcell[1:] != qcell[:-1])
-        if not new.all():
-            starts = np.flatnonzero(new)
-            wn = np.add.reduceat(wn, starts)
-            qbub, qcell = qbub[starts], qcell[starts]
-        ptr = np.zeros(nb_ + 1, np.int64)
-        np.cumsum(np.bincount(qbub, minlength=nb_), out=ptr[1:])
+        # CSR by bubble, cells sorted, cells reached through two images merged
+        ptr, qcell, wn = _assemble(qbub, qcell, wn, nb_)
         return KernelWeights(ptr, np.ascontiguousarray(qcell), np.ascontiguousarray(wn), rows, sigma,
                              h, home, mass, m1, x, self.mesh.n_cells)
 
