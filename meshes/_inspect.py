@@ -16,9 +16,9 @@ import sys
 import meshio
 import numpy as np
 
-# faces of each volume cell in the node order meshio returns for gmsh files (VTK order,
-# except the wedge, which meshio passes through in gmsh order), all oriented the same way
-# (outward for a positively oriented cell)
+# faces of each volume cell in the node order meshio returns for gmsh files (gmsh's order,
+# which for these linear cells is VTK's), each listed so that its right-hand normal points
+# out of a positively oriented cell
 CELL_FACES = {
     "tetra": [(0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2)],
     "pyramid": [(0, 3, 2, 1), (0, 1, 4), (1, 2, 4), (2, 3, 4), (3, 0, 4)],
