@@ -585,7 +585,7 @@ def _build_default_schema() -> None:
           min_inclusive=False),
         K("max_steps", "int", None, "stop after this many steps (safety limit)", min=1),
     ])
-    register_section("initial", "Initial condition of the flow: an analytic flow by name.", [
+    register_section("initial", "Initial condition of the flow (Navier-Stokes mode), by name.", [
         K("type", "str", "quiescent", "initial-condition name",
           choices=_INITIAL, choices_doc="ufvm.flow.initial registry"),
         K("params", "table", {}, "keyword arguments of the initial condition (e.g. gamma, "
@@ -598,7 +598,8 @@ def _build_default_schema() -> None:
     ], kind="named", discriminator="type", entry_name="patch")
     register_variant("boundary", "wall", [], "no-slip wall, u = 0")
     register_variant("boundary", "moving_wall", [
-        K("velocity", "vec3", REQUIRED, "wall velocity", unit="m/s")], "no-slip moving wall")
+        K("velocity", "vec3", REQUIRED, "wall velocity", unit="m/s")],
+        "no-slip wall moving with a constant velocity (tangential part used)")
     register_variant("boundary", "slip", [], "free slip: u.n = 0, zero shear")
     register_variant("boundary", "symmetry", [], "symmetry plane")
     register_variant("boundary", "periodic", [], "periodic (pair listed in mesh.periodic)")
