@@ -146,3 +146,35 @@ def test_integrator_with_tracker_rising_bubbles():
     assert (cloud.status == REMOVED_OUTLET).all() and cloud.counts["removed_outlet"] == 3
     assert np.allclose(cloud.x[:, 1], 0.05)
     assert cloud.counts["wrapped"] >= 1  # bubble 2 drifts ~0.35 mm in z (0.05 m/s, damped) across z = 0.3
+
+
+def test_parallel_kernels_match_serial(monkeypatch):
+    """The prange kernels (used above PARALLEL_MIN bubbles) give the serial results."""
+    import ufvm.bubbles.integrate as I
+    import ufvm.bubbles.interp as P
+    import ufvm.bubbles.search as S
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.bubbles.interp import FIELD_NAMES, MeshFieldSampler
+
+    flow = GaussianVortex(gamma0=0.04, center=(0.5, 0.4))
+    mesh = box(8, 8, 2, lo=LO, hi=HI, periodic="z", kind="prism")
+    s = MeshFieldSampler(mesh, CellTracker(mesh, default="reflect"))
+    s.set_level("a", 0.0, dict(zip(FIELD_NAMES, flow.fields(mesh.cell_centroid))))
+    x0 = _inside_pts(64, 11, margin=0.05)
+    out = []
+    for pmin in (10**9, 1):
+        for mod in (I, P, S):
+            monkeypatch.setattr(mod, "PARALLEL_MIN", pmin)
+        c = BubbleCloud.create(x0, flow.velocity(x0), d=1e-3)
+        s.tracker.seed(c)
+        advance(c, s, 0.0, 2e-3, dt_b=5e-4, tracker=s.tracker)
+        out.append((c.x.copy(), c.u.copy(), c.cell.copy(), c.force_avg_array()))
+    for a, b in zip(*out):
+        assert np.array_equal(a, b)
+    ca = BubbleCloud.create(np.repeat(x0[:1], 300, axis=0), flow.velocity(x0[:1]), d=1e-3)
+    cb = ca.copy()
+    I.advance_analytic(ca, flow, 0.0, 1e-3, dt_b=1e-4)  # 300 >= 256: parallel driver
+    I._advance_analytic_ser(cb.x, cb.u, cb.d, cb.rho, cb.status, I.BubblePhysics().array(), flow.flow_id,
+                            flow.params, *(lambda t: (t.a, t.b, t.c))(I.INTEGRATORS.get("rk3")), 0.0, 1e-3, 1e-4,
+                            0.5, np.inf, np.zeros((300, 5, 3)), np.zeros(300, np.int64))
+    assert np.array_equal(ca.x, cb.x)

@@ -99,7 +99,7 @@ def _tau_eff_batch(d, rho_b, u, ul, phys):
 
 
 # ------------------------------------------------------------------- vectorised stage
-PARALLEL_MIN = 512  # below this many bubbles the serial kernels win (thread start-up ~1 ms)
+PARALLEL_MIN = 20000  # prange only above this many bubbles (docs/decisions.md "Serial below ...")
 
 
 @nb.njit(cache=True, parallel=True)
@@ -291,7 +291,7 @@ def advance_analytic(cloud: BubbleCloud, flow: AnalyticFlow, t0: float, t1: floa
     tab = INTEGRATORS.get(scheme)
     favg = np.zeros((cloud.n, 5, 3))
     nsub = np.zeros(cloud.n, np.int64)
-    kern = _advance_analytic_par if cloud.n >= 64 else _advance_analytic_ser
+    kern = _advance_analytic_par if cloud.n >= 256 else _advance_analytic_ser
     kern(cloud.x, cloud.u, cloud.d, cloud.rho, cloud.status, phys.array(),
                              flow.flow_id, flow.params, tab.a, tab.b, tab.c, float(t0), float(t1),
                              float(dt_b or 0.0), float(cfl), float(dt_max), favg, nsub)

@@ -24,7 +24,7 @@ from ufvm.bubbles.search import CellTracker
 FIELD_NAMES = ("u", "curl_u", "DuDt", "grad_p")
 
 
-PARALLEL_MIN = 512  # below this many points the serial kernel wins (thread start-up)
+PARALLEL_MIN = 20000  # prange only above this many bubbles (docs/decisions.md "Serial below ...")
 
 
 @nb.njit(cache=True, inline="always")

@@ -89,7 +89,7 @@ def _locate_one(x, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk):
     return c, 2
 
 
-PARALLEL_MIN = 512  # below this many points the serial kernels win (thread start-up)
+PARALLEL_MIN = 20000  # prange only above this many bubbles (docs/decisions.md "Serial below ...")
 
 
 @nb.njit(cache=True, parallel=True)
