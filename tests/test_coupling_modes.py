@@ -151,3 +151,25 @@ def test_empty_cloud(meshes):
     out = make_coupling("volumetric", m).evaluate(cloud)
     assert np.all(out.theta == 1.0) and np.all(out.f == 0.0)
     assert set(FORCE_NAMES) == set(cloud.force_avg)
+
+
+def test_snapshot_midpoint_matched_by_id(meshes):
+    m = meshes["hex"]
+    cloud = _cloud()
+    mode = make_coupling("two-way", m)
+    snap = mode.snapshot(cloud)
+    cloud.x[:] += 0.01
+    cloud.x[1, 2] = 0.004  # wrapped through z (was 0.995)
+    # an injected bubble appended after the snapshot keeps its own position
+    new = BubbleCloud.create([[0.3, 0.3, 0.3]], d=0.04, ids=[999])
+    for k in ("x", "u", "d", "rho", "cell", "status", "id"):
+        setattr(cloud, k, np.concatenate([getattr(cloud, k), getattr(new, k)]))
+    cloud.force_avg = {k: np.concatenate([v, np.ones((1, 3)) * 1e-6]) for k, v in cloud.force_avg.items()}
+    xm = mode.mid_positions(cloud, snap)
+    assert np.allclose(xm[0], snap[1][0] + 0.005)
+    assert np.allclose(xm[1], [snap[1][1, 0] + 0.005, snap[1][1, 1] + 0.005, 0.9995])
+    assert np.allclose(xm[-1], [0.3, 0.3, 0.3])
+    out = mode.evaluate(cloud, start=snap)
+    assert np.allclose(out.weights_force.x, xm[out.weights_force.rows])
+    R = cloud.reaction().sum(axis=0)
+    assert np.allclose(out.total_force, R, rtol=0, atol=1e-13 * np.abs(R).max())

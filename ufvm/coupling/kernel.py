@@ -138,20 +138,20 @@ def _scatter(ptr, cell, w, q, out):
                 out[c, k] += w[j] * q[i, k]
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _gather(ptr, cell, w, phi, out):
-    for i in nb.prange(ptr.shape[0] - 1):
+    for i in range(ptr.shape[0] - 1):
         for j in range(ptr[i], ptr[i + 1]):
             c = cell[j]
             for k in range(phi.shape[1]):
                 out[i, k] += w[j] * phi[c, k]
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _raw_weights(qbub, qcell, qshift, x, shifts, sigma, centroid, volume, gcut, g, r):
     """Unnormalised V_c (G - gcut G(0)) for every (query, cell) entry (gcut = exp(-cutoff^2/2)
     for the continuous "shift" taper, 0 for the hard cut), and r = x_c - (x_b + s)."""
-    for e in nb.prange(qbub.shape[0]):
+    for e in range(qbub.shape[0]):
         b = qbub[e]
         c = qcell[e]
         s = qshift[e]

@@ -135,9 +135,33 @@ class CouplingMode:
         W = self._weights(cloud, np.flatnonzero(self._force_rows(cloud)), x)
         return self.force_from(W, cloud)
 
-    def evaluate(self, cloud, x_theta=None, x_force=None, *, step=None, time=None) -> CouplingFields:
+    @staticmethod
+    def snapshot(cloud):
+        """(ids, positions) copy of the cloud, taken before Step 1 and passed back to
+        :meth:`evaluate` as ``start`` to distribute f at the mid-interval positions."""
+        return cloud.id.copy(), cloud.x.copy()
+
+    def mid_positions(self, cloud, start) -> np.ndarray:
+        """(n_cloud, 3): midpoint between the ``start`` snapshot and cloud.x (periodic
+        minimal image), matched by bubble id; bubbles not in the snapshot (injected during
+        the interval) keep cloud.x."""
+        ids0, x0 = start
+        xs = cloud.x.copy()
+        if len(ids0) == 0 or cloud.n == 0:
+            return xs
+        order = np.argsort(ids0, kind="stable")
+        k = np.searchsorted(ids0[order], cloud.id)
+        k = np.minimum(k, len(ids0) - 1)
+        hit = ids0[order][k] == cloud.id
+        xs[hit] = x0[order][k[hit]]
+        return np.where(hit[:, None], self.kernel.midpoint(xs, cloud.x), cloud.x)
+
+    def evaluate(self, cloud, x_theta=None, x_force=None, *, start=None, step=None,
+                 time=None) -> CouplingFields:
         """Theta_l with the bubbles at ``x_theta`` and f distributed at ``x_force`` (each
         (n_cloud, 3), default cloud.x; one kernel evaluation when both are the default).
+        ``start`` (a :meth:`snapshot` from before the bubble advance) sets x_force to the
+        mid-interval positions, the second-order location of the interval-averaged forces.
 
         Rows used: Theta_l - the active bubbles; f - the active bubbles and those with a
         non-zero force average (a bubble that left during the last advance still returns
@@ -146,6 +170,8 @@ class CouplingMode:
         out = CouplingFields(theta=np.ones(n), f=np.zeros((n, 3)))
         if not (self.volumetric or self.two_way):
             return out
+        if start is not None and self.two_way:
+            x_force = self.mid_positions(cloud, start)
         frows = np.flatnonzero(self._force_rows(cloud)) if self.two_way else np.zeros(0, np.int64)
         trows = np.flatnonzero(cloud.active) if self.volumetric else np.zeros(0, np.int64)
         shared = x_theta is None and x_force is None
