@@ -60,23 +60,23 @@ def _vortex(flow, t=0.0, with_pressure=True, pressure=None):
 
 @INITIAL_CONDITIONS.register("gaussian")
 def gaussian(t=0.0, **params):
-    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.analytic.flows import make_flow  # same parameter names as [flow.analytic]
 
-    return _vortex(GaussianVortex(**params), t)
+    return _vortex(make_flow("gaussian", params), t)
 
 
 @INITIAL_CONDITIONS.register("lamb_oseen")
 def lamb_oseen(t=0.0, **params):
-    from ufvm.analytic.flows import LambOseenVortex
+    from ufvm.analytic.flows import make_flow
 
-    return _vortex(LambOseenVortex(**params), t)
+    return _vortex(make_flow("lamb_oseen", params), t)
 
 
 @INITIAL_CONDITIONS.register("rankine")
 def rankine(**params):
-    from ufvm.analytic.flows import RankineVortex
+    from ufvm.analytic.flows import make_flow
 
-    fl = RankineVortex(**params)
+    fl = make_flow("rankine", params)
     return _vortex(fl, 0.0, pressure=fl.pressure)
 
 

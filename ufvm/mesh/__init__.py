@@ -39,7 +39,7 @@ def import_msh(path, periodic=(), name=None) -> Mesh:
     if not path.exists():
         raise MeshError(f"{path}: mesh file not found")
     try:
-        m = meshio.read(path)
+        m = meshio.read(path, file_format="gmsh")
     except Exception as exc:
         raise MeshError(f"{path}: meshio cannot read it ({exc.__class__.__name__}: {exc})") from None
     try:

@@ -1,0 +1,529 @@
+"""The coupled time loop: the appendix's Step 1 (bubbles, Theta_l) then Steps 2-7 (flow).
+
+``run_case(case, out_dir, restart=None) -> summary dict`` is what ``ufvm run`` calls.
+
+One flow step t^n -> t^{n+1} (``Simulation.step``), following the time staggering of Fig. 22:
+
+* one-way coupling: the flow is advanced first (Steps 2-7), then the bubbles over
+  [t^n, t^{n+1}] with the liquid fields interpolated linearly in time between the two
+  known flow levels (the bubbles cannot change the flow, so nothing is lost);
+* two-way / volumetric coupling (the appendix's order): Step 1 advances the bubbles, which
+  live at t^{n+1/2}, to t^{n+3/2} with the liquid fields extrapolated linearly from the flow
+  levels t^{n-1}, t^n; Theta_l^{n+3/2} follows from the new positions (A.11); the reaction
+  force of eq. 13 is the time average of the forces the bubbles felt over that interval;
+  Steps 2-7 then advance the flow with the density source
+  (rho^{n+3/2} - rho^{n+1/2}) / dt of A.5.  Each bubble impulse is handed to the liquid in
+  exactly one flow step, so liquid (t^{n+1}) plus bubble (t^{n+3/2}) momentum is conserved
+  (docs/decisions.md "Loop: time levels of the coupling").
+
+With ``flow.mode = "analytic"`` there is no flow solve: the bubbles are integrated in the
+prescribed flow (the paper's "direct integration"), with no mesh.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ufvm.errors import CaseError, DivergenceError, Interrupted
+
+log = logging.getLogger("ufvm.loop")
+
+
+# --------------------------------------------------------------------------- helpers
+def _progress(total: float, desc: str):
+    try:
+        from ufvm.progress import progress_bar
+
+        return progress_bar(total=total, desc=desc)
+    except Exception:  # progress is optional
+        return None
+
+
+def _vorticity(solver) -> np.ndarray:
+    Gu = solver.geom.grad(solver.u, solver.ub)
+    return np.stack([Gu[:, 2, 1] - Gu[:, 1, 2], Gu[:, 0, 2] - Gu[:, 2, 0], Gu[:, 1, 0] - Gu[:, 0, 1]], axis=1)
+
+
+class _Injector:
+    """Releases the bubbles of the [[bubbles.inject]] tables at their times."""
+
+    def __init__(self, case: dict):
+        b = case["bubbles"]
+        self.rng = np.random.default_rng(b.get("seed", 0))
+        ev = []
+        for k, inj in enumerate(b["inject"]):
+            for j in range(inj["count"]):
+                ev.append((inj["time"] + j * inj["interval"], k))
+        ev.sort()
+        self.events = ev
+        self.tables = b["inject"]
+        self.next = 0
+        self.next_id = 0
+
+    def due(self, t_end: float) -> list[tuple[float, dict]]:
+        out = []
+        while self.next < len(self.events) and self.events[self.next][0] <= t_end + 1e-12:
+            t_rel, k = self.events[self.next]
+            out.append((t_rel, self.tables[k]))
+            self.next += 1
+        return out
+
+    def position(self, inj: dict) -> np.ndarray:
+        x = np.array(inj["position"], dtype=float)
+        if inj["spread"] > 0:
+            a, r = self.rng.uniform(0, 2 * np.pi), inj["spread"] * np.sqrt(self.rng.uniform())
+            x[:2] += r * np.array([np.cos(a), np.sin(a)])
+        return x
+
+
+# --------------------------------------------------------------------------- simulation
+class Simulation:
+    """A flow solver and a bubble cloud side by side, coupled in :meth:`step`."""
+
+    def __init__(self, case: dict, out_dir: Path | None = None):
+        from ufvm.case.loader import check_case_mesh, load_case_mesh
+
+        self.case = case
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.rho_l = case["fluid"]["rho"]
+        self.mu_l = case["fluid"]["mu"]
+        self.g = np.asarray(case["physics"]["gravity"], float)
+        self.mesh = load_case_mesh(case, self.out_dir)
+        check_case_mesh(case, self.mesh)
+        log.info("%s", self.mesh.summary())
+        from ufvm.flow.solver import FlowSolver
+
+        s = case["solver"]
+        bcs = {p: {k: v for k, v in tbl.items()} for p, tbl in case["boundary"].items()
+               if tbl["type"] != "periodic"}
+        self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
+                                 amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"])
+        init = case["initial"]
+        self.solver.set_initial(init["type"], **dict(init["params"]))
+        self.t = 0.0
+        self.step_no = 0
+        self.dt = case["time"]["dt"]
+        # bubbles
+        self.bub = case["bubbles"]
+        self.cloud = None
+        if self.bub["enabled"]:
+            self._setup_bubbles()
+        from ufvm.monitors import MonitorSet
+
+        self.monitors = MonitorSet.from_case(case)
+        self.stats = {"poisson_iterations": [], "momentum_iterations": [], "continuity_residual": 0.0,
+                      "timings": {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "flow_total": 0.0, "bubbles": 0.0,
+                                  "coupling": 0.0, "output": 0.0}}
+
+    # ---- bubbles ---------------------------------------------------------------------
+    def _setup_bubbles(self):
+        from ufvm.bubbles.cloud import BubbleCloud
+        from ufvm.bubbles.direct import physics_from_case
+        from ufvm.bubbles.interp import MeshFieldSampler
+        from ufvm.bubbles.search import CellTracker
+        from ufvm.coupling.modes import make_coupling
+
+        b = self.bub
+        actions = {}
+        for p, tbl in self.case["boundary"].items():
+            if p in self.mesh.patch_names:
+                actions[p] = "outlet" if tbl["type"] in ("convective_outlet", "pressure_reference") else "stick"
+        self.tracker = CellTracker(self.mesh, actions=actions, default="stick")
+        self.sampler = MeshFieldSampler(self.mesh, self.tracker)
+        self.physics = physics_from_case(self.case)
+        self.cloud = BubbleCloud.create(np.zeros((0, 3)))
+        self.injector = _Injector(self.case)
+        self.coupling = make_coupling(b["coupling"], self.mesh, width=b["kernel_width"], unit=b["kernel_width_unit"],
+                                      theta_min=self.case["monitors"]["theta_l_min"] or 0.0)
+        self.staggered = b["coupling"] != "one-way"
+        self.dt_b = None if (b["adaptive"] and b["dt"] is None) else b["dt"]
+        self.t_b = 0.0  # time level of the bubble state
+        self.f_couple = np.zeros((self.mesh.n_cells, 3))
+        fl = self.solver.interp_fields()
+        self._level_prev = (0.0, fl)
+        self.sampler.set_level("a", 0.0, {k: fl[k] for k in ("u", "curl_u", "DuDt", "grad_p")},
+                               {"u": fl["grad_u"], "curl_u": fl["grad_curl_u"], "DuDt": fl["grad_DuDt"],
+                                "grad_p": fl["grad_grad_p"]})
+        self._inject(0.0)
+
+    @staticmethod
+    def _level(fl):
+        vals = {k: fl[k] for k in ("u", "curl_u", "DuDt", "grad_p")}
+        grads = {"u": fl["grad_u"], "curl_u": fl["grad_curl_u"], "DuDt": fl["grad_DuDt"], "grad_p": fl["grad_grad_p"]}
+        return vals, grads
+
+    def _inject(self, t_to: float):
+        """Add the bubbles released up to t_to, each advanced from its release time to the
+        cloud's time level t_b (their first sub-interval)."""
+        from ufvm.bubbles.cloud import BubbleCloud
+        from ufvm.bubbles.integrate import advance
+
+        new = self.injector.due(t_to)
+        if not new:
+            return
+        for t_rel, inj in new:
+            x = self.injector.position(inj)[None, :]
+            if inj["velocity"] == "fluid":
+                u = self.sampler(x, t_rel)[0]
+            else:
+                u = np.asarray(inj["velocity"], float)[None, :]
+            c = BubbleCloud.create(x, u, d=inj["diameter"], rho=inj["density"], ids=[self.injector.next_id])
+            self.injector.next_id += 1
+            ok = self.tracker.seed(c)
+            if not ok:
+                raise CaseError(
+                    f"bubble injected at {x[0].tolist()} m (t = {t_rel:.6g} s) is outside the mesh",
+                    key="bubbles.inject.position")
+            if t_rel < self.t_b - 1e-14:
+                advance(c, self.sampler, t_rel, self.t_b, dt_b=self.dt_b, scheme=self.bub["integrator"],
+                        physics=self.physics, tracker=self.tracker)
+            self._append(c)
+
+    def _append(self, c):
+        from ufvm.bubbles.cloud import BubbleCloud
+
+        a = self.cloud
+        if a.n == 0:
+            counts = a.counts
+            self.cloud = c
+            self.cloud.counts = {k: counts.get(k, 0) + c.counts.get(k, 0) for k in set(counts) | set(c.counts)}
+            return
+        m = BubbleCloud(np.vstack([a.x, c.x]), np.vstack([a.u, c.u]), np.concatenate([a.d, c.d]),
+                        np.concatenate([a.rho, c.rho]), np.concatenate([a.cell, c.cell]),
+                        np.concatenate([a.status, c.status]), np.concatenate([a.id, c.id]))
+        m.force_avg = {k: np.vstack([a.force_avg[k], c.force_avg[k]]) for k in a.force_avg}
+        m.counts = {k: a.counts.get(k, 0) + c.counts.get(k, 0) for k in set(a.counts) | set(c.counts)}
+        self.cloud = m
+
+    def _advance_bubbles(self, t0: float, t1: float):
+        from ufvm.bubbles.integrate import advance
+
+        T = time.perf_counter()
+        if self.cloud.n:
+            advance(self.cloud, self.sampler, t0, t1, dt_b=self.dt_b, scheme=self.bub["integrator"],
+                    physics=self.physics, tracker=self.tracker)
+        self.t_b = t1
+        self._inject(t1)
+        self.stats["timings"]["bubbles"] += time.perf_counter() - T
+
+    # ---- one step ---------------------------------------------------------------------
+    def step(self, dt: float):
+        s = self.solver
+        t0 = self.t
+        theta_new = None
+        body = None
+        if self.cloud is not None and self.staggered:
+            # Step 1: bubbles t^{n+1/2} -> t^{n+3/2} with the liquid extrapolated from t^{n-1}, t^n
+            if self.step_no == 0 and self.t_b == 0.0:
+                self._advance_bubbles(0.0, 0.5 * dt)  # stagger: bubbles to t^{1/2}
+                T = time.perf_counter()
+                cf = self.coupling.evaluate(self.cloud, step=self.step_no, time=self.t)
+                s.theta = cf.theta.copy()
+                s.rho = self.rho_l * s.theta
+                s.rho_old = s.rho.copy()
+                self.stats["timings"]["coupling"] += time.perf_counter() - T
+            self._advance_bubbles(self.t_b, t0 + 1.5 * dt)
+            T = time.perf_counter()
+            cf = self.coupling.evaluate(self.cloud, step=self.step_no, time=self.t_b)
+            theta_new = cf.theta if self.coupling.volumetric else None
+            from ufvm.coupling.modes import body_force
+
+            body = body_force(self.mesh, s.theta, cf.f, self.rho_l, self.g)
+            self.last_coupling = cf
+            self.stats["timings"]["coupling"] += time.perf_counter() - T
+        info = s.step(dt, t0, theta_new=theta_new, body_force=body)
+        self.t = info.t
+        self.step_no += 1
+        for k in ("momentum", "poisson", "gradients"):
+            self.stats["timings"][k] += info.timings.get(k, 0.0)
+        self.stats["timings"]["flow_total"] += info.timings.get("total", 0.0)
+        self.stats["poisson_iterations"].append(info.poisson_iterations)
+        self.stats["momentum_iterations"].append(int(np.sum(info.momentum_iterations)))
+        self.stats["continuity_residual"] = max(self.stats["continuity_residual"], info.continuity_residual)
+        self.last_info = info
+        if self.cloud is not None:
+            fl = s.interp_fields()
+            vals, grads = self._level(fl)
+            T = time.perf_counter()
+            if self.staggered:
+                # the sampler extrapolates from the two newest flow levels
+                tprev, flp = self._level_prev
+                pv, pg = self._level(flp)
+                self.sampler.set_level("a", tprev, pv, pg)
+                self.sampler.set_level("b", self.t, vals, grads)
+                self._level_prev = (self.t, fl)
+            else:
+                self.sampler.set_level("b", self.t, vals, grads)
+                self.stats["timings"]["bubbles"] += time.perf_counter() - T
+                self._advance_bubbles(t0, self.t)
+                T = time.perf_counter()
+                self.sampler.shift()
+            self.stats["timings"]["bubbles"] += time.perf_counter() - T
+        return info
+
+    # ---- monitors, output, checkpoints ---------------------------------------------------
+    def monitor_state(self):
+        from ufvm.monitors import MonitorState
+
+        s = self.solver
+        fields = {"u": s.u, "p": s.p, "cfl": self._cell_cfl()}
+        if self.cloud is not None and self.cloud.n:
+            fields["bubble_x"] = self.cloud.x
+            fields["bubble_cell"] = np.where(self.cloud.status == 3, -1, self.cloud.cell)
+            fields["bubble_active"] = self.cloud.status == 0
+            if self.coupling.volumetric:
+                fields["theta_l"] = s.theta
+        info = {}
+        li = getattr(self, "last_info", None)
+        if li is not None:
+            info["poisson"] = {"converged": bool(li.poisson_residual <= self.case["solver"]["poisson_tol"] * 1.0001),
+                               "iterations": li.poisson_iterations, "residual": li.poisson_residual,
+                               "tol": self.case["solver"]["poisson_tol"]}
+        return MonitorState(self.step_no, self.t, self.dt or 0.0, self.mesh, fields, info)
+
+    def _cell_cfl(self):
+        s = self.solver
+        m = self.mesh
+        flux = np.abs(s.uN) * m.face_area
+        acc = np.zeros(m.n_cells)
+        np.add.at(acc, m.face_owner, flux)
+        np.add.at(acc, m.face_neighbour[: m.n_internal], flux[: m.n_internal])
+        return 0.5 * acc * (self.dt or 0.0) / m.cell_volume
+
+    def cell_data(self):
+        s = self.solver
+        out = {}
+        want = self.case["output"]["fields"]
+        if "velocity" in want:
+            out["velocity"] = s.u
+        if "pressure" in want:
+            out["pressure"] = s.p
+        if "vorticity" in want:
+            out["vorticity"] = _vorticity(s)
+        if "theta_l" in want:
+            out["theta_l"] = s.theta
+        if "grad_p" in want:
+            out["grad_p"] = s.grad_p
+        return out
+
+    def bubble_data(self):
+        c = self.cloud
+        if c is None or c.n == 0:
+            return None
+        return {"x": c.x, "velocity": c.u, "diameter": c.d, "id": c.id, "status": c.status.astype(np.int32),
+                "cell": c.cell}
+
+    def state(self) -> dict:
+        st = {"flow": self.solver.state(), "t": np.array(self.t), "step": np.array(self.step_no)}
+        if self.cloud is not None:
+            c = self.cloud
+            st["bubbles"] = {"x": c.x, "u": c.u, "d": c.d, "rho": c.rho, "cell": c.cell, "status": c.status, "id": c.id,
+                             "force_avg": c.force_avg_array(), "t_b": np.array(self.t_b),
+                             "inj_next": np.array(self.injector.next), "inj_id": np.array(self.injector.next_id),
+                             "rng": np.frombuffer(json.dumps(self.injector.rng.bit_generator.state).encode(), np.uint8),
+                             "counts": np.frombuffer(json.dumps(c.counts).encode(), np.uint8)}
+            lv = {}
+            for which, (tl, vals, gr) in self.sampler.levels.items():
+                lv.update({f"{which}_t": np.array(tl), f"{which}_vals": vals, f"{which}_grads": gr})
+            st["levels"] = lv
+            if self.staggered:
+                tprev, fl = self._level_prev
+                st["prev_level"] = {"t": np.array(tprev), **{k: v for k, v in fl.items()}}
+        return st
+
+    def set_state(self, st: dict):
+        from ufvm.bubbles.cloud import BubbleCloud
+
+        self.solver.set_state(st["flow"])
+        self.t = float(st["t"])
+        self.step_no = int(st["step"])
+        if self.cloud is not None and "bubbles" in st:
+            b = st["bubbles"]
+            c = BubbleCloud(np.array(b["x"]), np.array(b["u"]), np.array(b["d"]), np.array(b["rho"]),
+                            np.array(b["cell"]), np.array(b["status"]), np.array(b["id"]))
+            c.set_force_avg(np.array(b["force_avg"]).reshape(c.n, 5, 3))
+            c.counts = json.loads(bytes(np.asarray(b["counts"], np.uint8)).decode())
+            self.cloud = c
+            self.t_b = float(b["t_b"])
+            self.injector.next = int(b["inj_next"])
+            self.injector.next_id = int(b["inj_id"])
+            self.injector.rng.bit_generator.state = json.loads(bytes(np.asarray(b["rng"], np.uint8)).decode())
+            self.sampler.levels = {}
+            lv = st.get("levels", {})
+            for which in ("a", "b"):
+                if f"{which}_t" in lv:
+                    self.sampler.levels[which] = (float(lv[f"{which}_t"]), np.array(lv[f"{which}_vals"]),
+                                                  np.array(lv[f"{which}_grads"]))
+            if "prev_level" in st:
+                pr = dict(st["prev_level"])
+                tprev = float(pr.pop("t"))
+                self._level_prev = (tprev, {k: np.array(v) for k, v in pr.items()})
+
+    def summary(self) -> dict:
+        s = self.solver
+        m = self.mesh
+        pit = np.array(self.stats["poisson_iterations"] or [0])
+        tim = self.stats["timings"]
+        cells_steps = max(1, m.n_cells * max(1, self.step_no))
+        out = {
+            "steps": self.step_no,
+            "time": self.t,
+            "cells": m.n_cells,
+            "mesh": m.name,
+            "kinetic_energy": float(s.kinetic_energy()),
+            "max_velocity": float(np.sqrt((s.u**2).sum(1)).max()),
+            "liquid_momentum": (self.rho_l * (s.theta * m.cell_volume)[:, None] * s.u).sum(0).tolist(),
+            "max_continuity_residual": self.stats["continuity_residual"],
+            "poisson_iterations_mean": float(pit.mean()),
+            "poisson_iterations_max": int(pit.max()),
+            "timings_s": {k: round(v, 4) for k, v in tim.items()},
+            "time_per_cell_step_s": tim["flow_total"] / cells_steps,
+        }
+        w = _vorticity(s)[:, 2]
+        out["max_abs_vorticity_z"] = float(np.abs(w).max())
+        if self.cloud is not None:
+            c = self.cloud
+            out["coupling"] = self.bub["coupling"]
+            out["bubbles"] = {
+                "n": int(c.n),
+                "active": int((c.status == 0).sum()),
+                "counts": {k: int(v) for k, v in c.counts.items()},
+                "x": c.x.tolist(),
+                "u": c.u.tolist(),
+                "diameter": c.d.tolist(),
+                "time_level": self.t_b,
+            }
+            if self.coupling.volumetric:
+                out["theta_l_min"] = float(s.theta.min())
+                out["displaced_volume"] = float(m.cell_volume @ (1 - s.theta))
+            out["bubble_momentum"] = (c.rho * c.volume)[:, None].__mul__(c.u).sum(0).tolist() if c.n else [0.0] * 3
+        return out
+
+
+# --------------------------------------------------------------------------- run
+def _dt_for(sim: Simulation, case: dict) -> float:
+    tm = case["time"]
+    if tm["adaptive"]:
+        dt_max = tm["dt_max"] or tm["dt"] or np.inf
+        dt = sim.solver.dt_for_cfl(tm["cfl"], dt_max=dt_max)
+        if not np.isfinite(dt):
+            raise CaseError("adaptive time step: the flow is at rest; give time.dt_max", key="time.dt_max")
+        return dt
+    if tm["dt"] is None:
+        raise CaseError("time.dt is required unless time.adaptive = true", key="time.dt")
+    return tm["dt"]
+
+
+def run_case(case: dict, out_dir, restart=None) -> dict:
+    """Run a validated case; write VTU/PVD, checkpoints and return the summary dict."""
+    out_dir = Path(out_dir)
+    if case["flow"]["mode"] == "analytic":
+        return _run_analytic(case, out_dir)
+    from ufvm.case.loader import case_hash
+    from ufvm.io import checkpoint
+    from ufvm.io.vtk import VTKSeries
+    from ufvm.monitors import Cadence, stop_requested
+
+    sim = Simulation(case, out_dir)
+    h = case_hash(case)
+    ck_dir = out_dir / "checkpoints"
+    if restart is not None:
+        st, meta = checkpoint.read(restart, case_hash=h)
+        sim.set_state(st)
+        log.info("restarted from %s at step %d, t = %.6g s", restart, sim.step_no, sim.t)
+    o = case["output"]
+    series = VTKSeries(out_dir, sim.mesh, resume=restart is not None) if o["vtk"] else None
+    if series is not None and restart is not None:
+        series.truncate_after(sim.t)
+    out_cad = Cadence(o["every_steps"], o["every_time"], t0=sim.t)
+    ck = case["checkpoint"]
+    t_end = case["time"]["end"]
+    max_steps = case["time"]["max_steps"]
+
+    def write_output():
+        if series is None:
+            return
+        T = time.perf_counter()
+        series.write(sim.step_no, sim.t, sim.cell_data(), sim.bubble_data())
+        sim.stats["timings"]["output"] += time.perf_counter() - T
+
+    def write_checkpoint():
+        return checkpoint.write(ck_dir, sim.state(), step=sim.step_no, time=sim.t, case_hash=h, keep=ck["keep"])
+
+    if restart is None:
+        write_output()
+    last_good = None
+    bar = _progress(t_end - sim.t, case["case"]["name"] or "run")
+    T0 = time.perf_counter()
+    try:
+        while sim.t < t_end * (1 - 1e-12) and (max_steps is None or sim.step_no < max_steps):
+            dt = min(_dt_for(sim, case), t_end - sim.t)
+            sim.dt = dt
+            t_before = sim.t
+            sim.step(dt)
+            try:
+                sim.monitors(sim.monitor_state())
+            except DivergenceError as e:
+                e.summary = sim.summary()
+                if last_good is not None:
+                    log.error("stopped: %s; last good checkpoint %s", e, last_good)
+                    e.summary["last_good_checkpoint"] = str(last_good)
+                raise
+            log.debug("step %d t=%.6g dt=%.3g poisson %d it res %.2e cont %.2e", sim.step_no, sim.t, dt,
+                      sim.last_info.poisson_iterations, sim.last_info.poisson_residual,
+                      sim.last_info.continuity_residual)
+            if bar is not None:
+                bar.update(sim.t - t_before)
+            if out_cad.due(sim.step_no, sim.t):
+                write_output()
+            if ck["every_steps"] and sim.step_no % ck["every_steps"] == 0:
+                last_good = write_checkpoint()
+            if stop_requested():
+                p = write_checkpoint()
+                err = Interrupted(f"stopped by a signal at step {sim.step_no}, t = {sim.t:.6g} s; checkpoint {p}")
+                err.summary = sim.summary()
+                raise err
+    finally:
+        if bar is not None:
+            bar.close()
+    final = write_checkpoint()
+    if series is not None and not out_cad.due(sim.step_no, sim.t) and (o["every_steps"] or o["every_time"]):
+        pass
+    summ = sim.summary()
+    summ["wall_loop_s"] = round(time.perf_counter() - T0, 3)
+    summ["final_checkpoint"] = str(final)
+    return summ
+
+
+def _run_analytic(case: dict, out_dir: Path) -> dict:
+    """Bubble-only run in a prescribed analytic flow (no mesh): the paper's direct
+    integration.  Writes bubbles.csv (trajectories) and, with output.vtk, a VTP series."""
+    from ufvm.bubbles.direct import run_case as run_direct_case
+
+    T0 = time.perf_counter()
+    tr = run_direct_case(case, record_dt=case["output"]["every_time"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "bubbles.csv", "w") as fh:
+        fh.write("t,bubble,x,y,z,u,v,w,status\n")
+        for k in range(tr.t.size):
+            for b in range(tr.x.shape[1]):
+                x, u = tr.x[k, b], tr.u[k, b]
+                fh.write(f"{tr.t[k]:.9g},{b},{x[0]:.9g},{x[1]:.9g},{x[2]:.9g},{u[0]:.9g},{u[1]:.9g},{u[2]:.9g},{int(tr.status[k, b])}\n")
+    if case["output"]["vtk"]:
+        from ufvm.io.vtk import VTKSeries
+
+        series = VTKSeries(out_dir, None, resume=False)
+        for k in range(tr.t.size):
+            series.write(k, float(tr.t[k]), None, {"x": tr.x[k], "velocity": tr.u[k], "status": tr.status[k].astype(np.int32)})
+    return {
+        "steps": int(tr.t.size - 1),
+        "time": float(tr.t[-1]),
+        "flow": case["flow"]["analytic"]["name"],
+        "bubbles": {"n": int(tr.x.shape[1]), "x": tr.x[-1].tolist(), "u": tr.u[-1].tolist()},
+        "wall_loop_s": round(time.perf_counter() - T0, 3),
+    }
