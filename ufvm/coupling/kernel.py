@@ -245,7 +245,7 @@ class GaussianKernel:
             ext = float(np.abs(hi - lo) @ np.abs(t)) / math.sqrt(tt)
             if abs(ext - math.sqrt(tt)) > 1e-9 * math.sqrt(tt):
                 continue  # not a box period: leave to the tracker
-            s = np.floor((x - lo) @ t / tt)
+            s = np.floor(((x - lo) * t).sum(axis=1) / tt)  # (no BLAS: thread start-up)
             x -= s[:, None] * t
         return x
 
@@ -255,7 +255,7 @@ class GaussianKernel:
         xa = np.array(np.atleast_2d(xa), dtype=np.float64)
         xb = np.asarray(np.atleast_2d(xb), dtype=np.float64)
         for t in self.translations:
-            k = np.rint((xb - xa) @ t / float(t @ t))
+            k = np.rint(((xb - xa) * t).sum(axis=1) / float(t @ t))
             xa += k[:, None] * t
         return self.wrap(0.5 * (xa + xb))
 

@@ -186,11 +186,11 @@ class CouplingMode:
         if Wt is not None:
             out.theta = self.theta_from(Wt, cloud, step, time)
             out.theta_min = float(out.theta.min()) if n else 1.0
-            out.displaced_volume = float(self.mesh.cell_volume @ (1.0 - out.theta))
+            out.displaced_volume = float(np.sum(self.mesh.cell_volume * (1.0 - out.theta)))  # no BLAS
             out.weights_theta = Wt
         if Wf is not None:
             out.f = self.force_from(Wf, cloud)
-            out.total_force = self.mesh.cell_volume @ out.f
+            out.total_force = np.einsum("i,ij->j", self.mesh.cell_volume, out.f)
             out.weights_force = Wf
         return out
 
