@@ -74,7 +74,7 @@ class FlowSolver:
     __doc__ = __doc__
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
-                 nonorth="corrected", transpose=True, poisson_maxiter=300):
+                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None):
         if nonorth not in ("corrected", "none"):
             raise ValueError(f"nonorth must be 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -84,6 +84,9 @@ class FlowSolver:
         self.momentum_tol = float(momentum_tol)
         self.nonorth = nonorth if not g.orthogonal else "none"
         self.transpose = bool(transpose)
+        # skewness correction of the A.4 interpolation (default: on where midpoints miss
+        # the face centroids by more than 1e-8 of the cell distance)
+        self.skew = bool(g.skewed) if skew is None else bool(skew)
         n, F, ni = g.n, g.F, g.ni
         nb = F - ni
         # ---- boundary conditions per patch
@@ -252,9 +255,14 @@ class FlowSolver:
         self.grad_p_old = self.grad_p.copy()
         self.grad_u_old = self._grad_u(self.u, self.ub)
 
-    def _interp_uN(self, u, ub):
+    def _interp_uN(self, u, ub, Gu=None):
+        """A.4 face-normal velocity: mean(u).N, plus the skewness correction
+        (x_f - x_mid).grad u . N (x_mid: midpoint of the two centroids) when Gu is given."""
         g = self.geom
         uN = g.face_normal(u, ub)
+        if Gu is not None:
+            c = g.skew_corr(Gu)  # (F,3): r_f . grad u_q
+            uN[: g.ni] += np.einsum("fq,fq->f", c[: g.ni], g.normal[: g.ni])
         ni = g.ni
         bn = uN[ni:]
         bn[self.is_slip] = 0.0
@@ -386,13 +394,20 @@ class FlowSolver:
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
-        uhN = self._interp_uN(uhat, ub_n1)
+        Guh = None
+        if self.skew:
+            Tg2 = time.perf_counter()
+            Guh = g.grad(uhat, np.where(self.is_dir[:, None], ub_n1, uhat[g.owner[ni:]]))
+            tg += time.perf_counter() - Tg2
+        uhN = self._interp_uN(uhat, ub_n1, Guh)
         # ---- A.5 pressure Poisson equation
         Tp = time.perf_counter()
         flux = rf_n1 * uhN * A
         src = g.div(flux) + V * self._drho  # sum rho u^_N A + V drho/dt
         rhsL = src / dt
-        Gp_ext = 2.0 * self.grad_p - self.grad_p_old if self.nstep > 0 else self.grad_p
+        # non-orthogonal correction with the lagged gradient grad p^n (extrapolating it to
+        # n+1 is unstable on skewed cells, docs/decisions.md "Non-orthogonal correction")
+        Gp_ext = self.grad_p
         if self.nonorth == "corrected":
             c = g.corr(Gp_ext)
             c[ni:] = np.where(self.is_pres, c[ni:], 0.0)

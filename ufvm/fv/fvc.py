@@ -58,6 +58,11 @@ class Geometry:
         self.kvec = self.normal - self.d / self.dn[:, None]
         # non-orthogonality angle between d and N per face [deg]
         self.nonorth_deg = np.degrees(np.arccos(np.clip(self.dn / self.dlen, -1, 1)))
+        # skewness vector: face centroid minus the midpoint of the two centroids
+        mid = self.mesh.cell_centroid[self.owner] + 0.5 * self.d
+        self.rskew = self.mesh.face_centroid - mid
+        self.rskew[self.ni :] = 0.0
+        self.skewed = bool(np.max(np.linalg.norm(self.rskew, axis=1) / self.dlen) > 1e-8)
         self.w = self.area / self.dlen**2
         nb_ = self.F - self.ni
         self.all_bnd = np.ones(nb_, dtype=np.bool_)
@@ -122,6 +127,12 @@ class Geometry:
         if gcell is not None:
             g += self.corr(gcell)
         return g
+
+    def skew_corr(self, gcell):
+        """r_f . mean(grad) on every face (r_f = x_f - x_mid; zero on boundary faces)."""
+        g3 = gcell[:, None, :] if gcell.ndim == 2 else gcell
+        out = K.face_grad_corr(self.owner, self.neigh, self.rskew, np.ascontiguousarray(g3), self.ni)
+        return out[:, 0] if gcell.ndim == 2 else out
 
     def corr(self, gcell):
         """Deferred non-orthogonal correction k_f . mean(grad) on every face; (n,3) -> (F,)

@@ -1,0 +1,44 @@
+"""Exact-solution runs shared by the tests, the case scripts and the benchmarks.
+
+Each returns plain numbers so that a test asserts on them and a script prints/saves them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ufvm.flow.initial import taylor_green
+from ufvm.flow.solver import FlowSolver
+from ufvm.mesh.generate import box
+
+L_TG = 2 * np.pi
+
+
+def tg_mesh(N, kind="hex", jitter=0.0, seed=0):
+    """Periodic [0, 2 pi]^2 box, one cell thick (periodic z), N x N columns."""
+    return box(N, N, 1, (0, 0, 0), (L_TG, L_TG, L_TG / N), periodic="xyz", kind=kind, jitter=jitter, seed=seed)
+
+
+def l2(a, b, vol):
+    """Volume-weighted RMS norm of a - b ((n,3) or (n,))."""
+    d = np.asarray(a) - np.asarray(b)
+    d2 = (d * d).sum(axis=1) if d.ndim == 2 else d * d
+    return float(np.sqrt(np.sum(d2 * vol) / np.sum(vol)))
+
+
+def run_tg(mesh, nu, dt, T, U=1.0, return_solver=False, **solver_kw):
+    """Taylor-Green vortex from t=0 to T with fixed dt; L2 velocity error vs the exact decay."""
+    s = FlowSolver(mesh, 1.0, nu, {}, **solver_kw)
+    s.set_initial("taylor_green", U=U, nu=nu)
+    nst = int(round(T / dt))
+    infos = [s.step(dt) for _ in range(nst)]
+    ue, _ = taylor_green(U=U, nu=nu, t=s.t)(mesh.cell_centroid)
+    err = l2(s.u, ue, mesh.cell_volume)
+    return (err, s, infos) if return_solver else err
+
+
+def observed_orders(h, e):
+    """Pairwise log-log slopes of e over h (h decreasing)."""
+    h = np.asarray(h, float)
+    e = np.asarray(e, float)
+    return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])
