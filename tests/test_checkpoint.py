@@ -109,3 +109,27 @@ def test_atomic_write_never_leaves_partial_file(tmp_path, monkeypatch):
     assert good.read_bytes() == before  # the old file under that name is intact
     assert [p.name for p in tmp_path.iterdir()] == [good.name]  # no temp files left
     ck.read(good)
+
+
+def test_checkpointer(tmp_path):
+    from ufvm.case.loader import load_case_text
+
+    case = load_case_text('[mesh]\ngenerator = "box"\n[time]\ndt = 1e-3\nend = 1.0\n'
+                          '[checkpoint]\nevery_steps = 3\nkeep = 2\n', file="c.toml")
+    ckp = ck.Checkpointer.from_case(case, tmp_path)
+    calls = []
+
+    def make():
+        calls.append(1)
+        return {"u": np.full(2, len(calls))}
+
+    for step in range(1, 11):
+        ckp.maybe_write(step, step * 1e-3, make)
+    assert len(calls) == 3  # steps 3, 6, 9: the state is only built when due
+    assert [p.name for p in ckp.kept()] == ["ckpt_000000006.ufvmck", "ckpt_000000009.ufvmck"]
+    final = ckp.write(10, 0.01, {"u": np.zeros(2)}, reason="end")
+    state, meta = ckp.restore(tmp_path)  # a run folder resolves to its newest checkpoint
+    assert meta["step"] == 10 and meta["reason"] == "end" and ckp.last == final
+    other = ck.Checkpointer(tmp_path / "checkpoints", case_hash="different")
+    with pytest.raises(CheckpointError, match="different case"):
+        other.restore(final)

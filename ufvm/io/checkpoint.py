@@ -247,3 +247,51 @@ def prune(directory: str | Path, keep: int) -> list[Path]:
         except FileNotFoundError:
             pass
     return removed
+
+
+class Checkpointer:
+    """The run's checkpoint plugin: writes every ``every_steps`` steps (0 = only when asked:
+    at the end, on SIGTERM, after a divergence with the last good state) into
+    ``directory``, keeping the newest ``keep``.
+
+        ck = Checkpointer.from_case(case, out_dir)
+        state, meta = ck.restore(restart)            # restart: a path from the CLI
+        ...
+        ck.maybe_write(step, t, lambda: {"flow": solver.state(), "bubbles": cloud.state()})
+    """
+
+    def __init__(self, directory: str | Path, case_hash: str = "", every_steps: int = 0,
+                 keep: int = 2):
+        self.directory = Path(directory)
+        self.case_hash = case_hash
+        self.every_steps = int(every_steps)
+        self.keep = int(keep)
+        self.last: Path | None = None
+
+    @classmethod
+    def from_case(cls, case: Mapping[str, Any], out_dir: str | Path) -> "Checkpointer":
+        from ufvm.case.loader import case_hash
+
+        c = case["checkpoint"]
+        return cls(Path(out_dir) / "checkpoints", case_hash(case), c["every_steps"], c["keep"])
+
+    def due(self, step: int) -> bool:
+        return self.every_steps > 0 and step > 0 and step % self.every_steps == 0
+
+    def maybe_write(self, step: int, time: float, state, **extra) -> Path | None:
+        """Write if due; ``state`` may be a callable returning the state (only called then)."""
+        if not self.due(step):
+            return None
+        return self.write(step, time, state() if callable(state) else state, **extra)
+
+    def write(self, step: int, time: float, state: Mapping[str, Any], **extra) -> Path:
+        self.last = write(self.directory, state, step=step, time=time,
+                          case_hash=self.case_hash, keep=self.keep, extra=extra or None)
+        return self.last
+
+    def restore(self, path: str | Path) -> tuple[dict, dict]:
+        """(state, meta) from a checkpoint file or folder, checked against this case."""
+        return read(resolve(path), case_hash=self.case_hash or None)
+
+    def kept(self) -> list[Path]:
+        return list_checkpoints(self.directory)
