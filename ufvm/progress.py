@@ -77,3 +77,7 @@ def progress(total: float, desc: str = "", unit: str = "s", enabled: bool | None
     if enabled is None:
         enabled = interactive()
     return _Bar(total, desc, unit) if enabled else _Quiet()
+
+
+progress_bar = progress
+"""Alias of :func:`progress` (``progress_bar(total=..., desc=...)``)."""
