@@ -124,6 +124,7 @@ def test_run_writes_summary_and_log(case, tmp_path, capsys, monkeypatch):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["exit_code"] == 0 and s["steps"] == 10
     assert s["case_name"] == "tiny" and s["overrides"] == ["time.end=0.01"]
+    assert s["command"][:2] == ["ufvm", "run"] and "--out" in s["command"]
     assert s["error"] is None and s["wall_s"] >= 0
     assert "poisson: 7 iterations" in (out / "ufvm.log").read_text()
     assert json.loads((out / "case.json").read_text())["time"]["end"] == 0.01

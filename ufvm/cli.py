@@ -180,7 +180,7 @@ def _cmd_run(args) -> int:
         "ufvm_version": __version__,
         "python": platform.python_version(),
         "host": platform.node(),
-        "command": ["ufvm", *sys.argv[1:]] if sys.argv else ["ufvm", "run"],
+        "command": ["ufvm", *args.argv],
         "case_name": case["case"]["name"],
         "case_file": str(Path(args.case).resolve()),
         "case_hash": h,
@@ -367,7 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ufvm`` console script; returns the exit code."""
     ap = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = ap.parse_args(argv)
+    args.argv = argv
     try:
         return int(args.func(args) or 0)
     except UfvmError as e:
