@@ -235,17 +235,17 @@ def test_register_key_section_variant():
                                                  choices=lambda: ["jacobi", "gs"]))
         schema.register_section("plugin_x", "a test plugin", [
             schema.Key("level", "int", 1, "level", min=0, max=3)])
-        schema.register_variant("boundary", "wall", [schema.Key("roughness", "float", 0.0,
-                                                                "test", unit="m")])
+        schema.register_variant("initial", "quiescent", [schema.Key("note", "str", "",
+                                                                    "test")])
         c = load(BASE + "\n[plugin_x]\nlevel = 2\n[solver]\nsmoother = \"gs\"\n")
         assert c["plugin_x"]["level"] == 2 and c["solver"]["smoother"] == "gs"
-        assert c["boundary"]["xmin"]["roughness"] == 0.0
+        assert c["initial"]["note"] == ""
         assert "[0, 3]" in err(BASE + "\n[plugin_x]\nlevel = 7\n")
         assert "allowed: jacobi, gs" in err(BASE + "\n[solver]\nsmoother = \"sor\"\n")
     finally:
         schema.SCHEMA.sections.pop("plugin_x", None)
         schema.get_section("solver").keys.pop("smoother", None)
-        schema.get_section("boundary").variants["wall"] = []
+        schema.get_section("initial").variants.pop("quiescent", None)
 
 
 def test_registry_names_fallback_and_lookup():
@@ -294,3 +294,12 @@ def test_initial_params_checked():
     msg = err(BASE + '[initial]\ntype = "taylor_green"\nparams = {UU = 1.0}\n')
     assert "initial.params" in msg and "UU" in msg
     load(BASE + '[initial]\ntype = "taylor_green"\nparams = {U = 1.0}\n')
+
+
+def test_boundary_condition_built_at_validation():
+    pytest.importorskip("ufvm.flow.bc")
+    msg = err(BASE + '[boundary.inlet]\ntype = "velocity_inlet"\nprofile = "expression"\n')
+    assert "boundary.inlet" in msg and "expression" in msg
+    msg = err(BASE + '[boundary.inlet]\ntype = "velocity_inlet"\nprofile = "expression"\n'
+              'expression = "import os"\n')
+    assert "boundary.inlet" in msg

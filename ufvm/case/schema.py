@@ -785,6 +785,17 @@ def _check_model_params(case: dict, ctx: Context) -> None:
                 raise ctx.error(_exc_text(e), "flow.analytic.params") from None
     if flow["mode"] == "navier_stokes":
         try:
+            make_bc = importlib.import_module("ufvm.flow.bc").make_bc
+        except Exception:
+            make_bc = None
+        for patch, spec in case["boundary"].items() if make_bc is not None else ():
+            kwargs = {k: v for k, v in spec.items() if v is not None and k != "type"}
+            try:
+                make_bc({"type": spec["type"], **kwargs})
+            except Exception as e:
+                raise ctx.error(f"boundary condition {spec['type']!r}: {_exc_text(e)}",
+                                f"boundary.{patch}") from None
+        try:
             reg = importlib.import_module("ufvm.flow.initial").INITIAL_CONDITIONS
         except Exception:
             reg = None
