@@ -114,8 +114,12 @@ def test_width_units(meshes):
     m = meshes["hex", "z"]
     x = POSITIONS[:2]
     d = np.array([0.05, 0.08])
-    Wc = GaussianKernel(m, width=1.5, unit="cells").weights(x, d=d)
+    Wc = GaussianKernel(m, width=1.5, unit="cells", cell_size="cell").weights(x, d=d)
     assert np.allclose(Wc.sigma, 1.5 * Wc.h)
+    Ws = GaussianKernel(m, width=1.5, unit="cells").weights(x, d=d)  # smoothed size
+    assert np.all(np.abs(Ws.sigma / (1.5 * Ws.h) - 1) < 0.2)
+    Wu = GaussianKernel(meshes["uniform", "xyz"], width=1.5).weights(x, d=d)
+    assert np.allclose(Wu.sigma, 1.5 * 0.1, rtol=1e-12)  # = V^(1/3) on a uniform mesh
     Wm = GaussianKernel(m, width=0.12, unit="m").weights(x, d=d)
     assert np.allclose(Wm.sigma, 0.12)
     Wd = GaussianKernel(m, width=2.0, unit="diameters").weights(x, d=d)
@@ -234,3 +238,17 @@ def test_midpoint_across_period(meshes):
     assert np.allclose(K.midpoint(xa, xb), [[0.5, 0.5, 0.0]], atol=1e-15) or \
         np.allclose(K.midpoint(xa, xb), [[0.5, 0.5, 1.0]], atol=1e-15)
     assert math.isclose(K.midpoint(xa, xa + [[0, 0, 0.01]])[0, 2], 0.985)
+
+
+def test_smooth_cell_size_is_continuous():
+    """Unit "cells" on a jittered mesh: with the bubble's own V^(1/3) sigma jumps by ~15 %
+    when the bubble crosses a face; the smoothed size (default) changes by < 2 % per step of
+    0.1 h along the same path (continuous), which crosses the z period (z 0.1 -> 1.3)."""
+    m = box(12, 12, 4, periodic="z", kind="hex", jitter=0.25, seed=2)
+    xs = np.array([0.3, 0.42, 0.1]) + np.linspace(0, 0.4, 161)[:, None] * np.array([1.0, 0.37, 3.0])
+    rel = {}
+    for cs in ("cell", "smooth"):
+        sig = GaussianKernel(m, cell_size=cs).weights(xs).sigma
+        rel[cs] = np.abs(np.diff(sig) / sig[1:]).max()
+    assert rel["cell"] > 0.05
+    assert rel["smooth"] < 0.02

@@ -51,6 +51,9 @@ DEFAULT_WIDTH = 1.0  # sigma = 1 local cell size (docs/decisions.md "Coupling ke
 DEFAULT_UNIT = "cells"
 DEFAULT_CUTOFF = 3.0  # cutoff radius in sigma: exp(-9/2) = 1.1e-2 of the peak is dropped
 TAPERS = ("shift", "none")
+CELL_SIZES = ("smooth", "cell")  # h for unit "cells": smoothed (continuous) or the bubble's cell
+DEFAULT_CELL_SIZE = "smooth"
+SMOOTH_K = 12  # centroids in the smoothed cell size
 DEFAULT_TAPER = "shift"
 MIN_RATIO = 0.5  # sigma / h below this: the kernel is (nearly) one cell, see decisions.md
 
@@ -210,7 +213,10 @@ class GaussianKernel:
 
     def __init__(self, mesh, width: float = DEFAULT_WIDTH, unit: str = DEFAULT_UNIT,
                  cutoff: float = DEFAULT_CUTOFF, min_ratio: float = MIN_RATIO,
-                 taper: str = DEFAULT_TAPER):
+                 taper: str = DEFAULT_TAPER, cell_size: str = DEFAULT_CELL_SIZE):
+        if cell_size not in CELL_SIZES:
+            raise CaseError(f"unknown cell size definition {cell_size!r} (one of {', '.join(CELL_SIZES)})")
+        self.cell_size = cell_size
         if taper not in TAPERS:
             raise CaseError(f"unknown kernel taper {taper!r} (one of {', '.join(TAPERS)})")
         self.taper = taper
@@ -281,6 +287,40 @@ class GaussianKernel:
             _, home[miss] = self.tree.query(x[miss])
         return home
 
+    def smooth_size(self, x: np.ndarray) -> np.ndarray:
+        """Cell size continuous in x: sum_i phi_i h_i / sum_i phi_i over the ``SMOOTH_K``
+        nearest centroids (periodic images included), phi_i = 1 - d_i^2 / D^2 with D the
+        distance of the next nearest one, so a centroid enters/leaves with weight 0.  Equals
+        h on a uniform mesh."""
+        k = min(SMOOTH_K, self.mesh.n_cells - 1)
+        if k < 1:
+            return self.h[np.zeros(x.shape[0], np.int64)]
+        dist, idx = self.tree.query(x, k=k + 1)
+        hmax = float(self.h.max())
+        lo, hi = self.bbox
+        shifts = self._shifts(0.0)
+        if shifts.shape[0] > 1:
+            reach = dist[:, -1]
+            dd, ii = [dist], [idx]
+            for s in shifts[1:]:
+                q = x + s
+                gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+                sel = np.flatnonzero((gap * gap).sum(axis=1) <= (reach + hmax) ** 2)
+                di = np.full(dist.shape, np.inf)
+                ix = np.zeros(idx.shape, np.int64)
+                if sel.size:
+                    di[sel], ix[sel] = self.tree.query(q[sel], k=k + 1)
+                dd.append(di)
+                ii.append(ix)
+            dist = np.concatenate(dd, axis=1)
+            idx = np.concatenate(ii, axis=1)
+            o = np.argsort(dist, axis=1, kind="stable")[:, :k + 1]
+            dist = np.take_along_axis(dist, o, axis=1)
+            idx = np.take_along_axis(idx, o, axis=1)
+        D2 = dist[:, -1:] ** 2
+        phi = np.maximum(1.0 - dist[:, :-1] ** 2 / D2, 0.0)
+        return (phi * self.h[idx[:, :-1]]).sum(axis=1) / phi.sum(axis=1)
+
     def sigma_of(self, h: np.ndarray, d: np.ndarray | None) -> np.ndarray:
         if self.unit == "cells":
             return self.width * h
@@ -302,7 +342,8 @@ class GaussianKernel:
         rows = np.arange(nb_) if rows is None else np.asarray(rows, dtype=np.int64)
         home = self.home_cells(x, cells)
         h = self.h[home]
-        sigma = np.ascontiguousarray(self.sigma_of(h, d), dtype=np.float64)
+        hs = self.smooth_size(x) if (self.cell_size == "smooth" and self.unit == "cells" and nb_) else h
+        sigma = np.ascontiguousarray(self.sigma_of(hs, d), dtype=np.float64)
         ratio = sigma / h
         bad = np.flatnonzero(~(ratio >= self.min_ratio))
         if bad.size:
