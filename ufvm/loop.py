@@ -99,6 +99,10 @@ class Simulation:
         from ufvm.flow.solver import FlowSolver
 
         s = case["solver"]
+        if s["threads"]:
+            import numba
+
+            numba.set_num_threads(max(1, min(int(s["threads"]), numba.config.NUMBA_NUM_THREADS)))
         bcs = {p: {k: v for k, v in tbl.items()} for p, tbl in case["boundary"].items()
                if tbl["type"] != "periodic"}
         self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
