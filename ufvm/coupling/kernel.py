@@ -235,6 +235,8 @@ class GaussianKernel:
         self.centroid = np.ascontiguousarray(mesh.cell_centroid, dtype=np.float64)
         self.volume = np.ascontiguousarray(mesh.cell_volume, dtype=np.float64)
         self.h = np.cbrt(self.volume)
+        # all cells of one size: the smoothed size is h itself (skip the k-NN queries)
+        self.uniform = bool(self.h.size and np.ptp(self.h) <= 1e-12 * self.h.max())
         self.tree = cKDTree(self.centroid)
         self.bbox = np.asarray(mesh.bbox, dtype=np.float64)
         self.translations = np.array([np.asarray(v["translation"], dtype=np.float64)
@@ -342,7 +344,8 @@ class GaussianKernel:
         rows = np.arange(nb_) if rows is None else np.asarray(rows, dtype=np.int64)
         home = self.home_cells(x, cells)
         h = self.h[home]
-        hs = self.smooth_size(x) if (self.cell_size == "smooth" and self.unit == "cells" and nb_) else h
+        smooth = self.cell_size == "smooth" and self.unit == "cells" and nb_ and not self.uniform
+        hs = self.smooth_size(x) if smooth else h
         sigma = np.ascontiguousarray(self.sigma_of(hs, d), dtype=np.float64)
         ratio = sigma / h
         bad = np.flatnonzero(~(ratio >= self.min_ratio))
