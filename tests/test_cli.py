@@ -2,9 +2,12 @@
 
 import json
 import logging
+import re
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 import types
 
 import numpy as np
@@ -284,3 +287,95 @@ def test_sigterm_writes_checkpoint_and_exits_143(case, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["exit_code"] == 143
     assert checkpoint.latest(out / "checkpoints") is not None
+
+
+# ---- end to end with the real time loop (ufvm.loop) on a tiny box ----------------------
+
+E2E_CASE = textwrap.dedent(
+    """
+    [case]
+    name = "e2e"
+    [mesh]
+    generator = "box"
+    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
+    [initial]
+    type = "taylor_green"
+    params = {U = 0.01, L = 0.01}
+    [time]
+    dt = 1e-3
+    end = 0.003
+    [boundary.xmin]
+    type = "slip"
+    [boundary.xmax]
+    type = "slip"
+    [boundary.ymin]
+    type = "slip"
+    [boundary.ymax]
+    type = "slip"
+    [output]
+    every_steps = 1
+    """
+)
+
+
+def ufvm_cmd(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "ufvm", *map(str, args)], capture_output=True,
+                          text=True, timeout=300, **kw)
+
+
+@pytest.mark.slow
+def test_e2e_run_writes_readable_output(tmp_path):
+    pytest.importorskip("ufvm.loop")
+    pv = pytest.importorskip("pyvista")
+    case = tmp_path / "case.toml"
+    case.write_text(E2E_CASE)
+    out = tmp_path / "run"
+    r = ufvm_cmd("run", case, "--out", out)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["steps"] == 3 and abs(s["time"] - 0.003) < 1e-12
+    reader = pv.get_reader(str(out / "fields.pvd"))
+    assert len(reader.time_values) == 4
+    reader.set_active_time_value(reader.time_values[-1])
+    grid = reader.read()[0]
+    assert grid.n_cells == 16
+    assert np.isfinite(np.asarray(grid.cell_data[grid.cell_data.keys()[0]])).all()
+    assert "poisson" in (out / "ufvm.log").read_text().lower()
+
+
+@pytest.mark.slow
+def test_e2e_sigterm_then_restart(tmp_path):
+    pytest.importorskip("ufvm.loop")
+    case = tmp_path / "case.toml"
+    case.write_text(E2E_CASE.replace("end = 0.003", "end = 1000.0")
+                    .replace("every_steps = 1", "every_steps = 1000000"))
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        log = out / "ufvm.log"
+        deadline = time.time() + 120
+        while time.time() < deadline:  # wait until the loop has taken a few steps
+            if log.is_file() and re.search(r"step 3\b", log.read_text()):
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the run never reached step 3")
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, err
+    assert err.strip().splitlines()[-1].startswith("ufvm: interrupted:")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted"
+    steps_done = s["steps"]
+    assert steps_done >= 3
+    # continue from the final checkpoint to a near end time
+    end = (steps_done + 2) * 1e-3
+    r = ufvm_cmd("run", case, "--out", tmp_path / "run2", "--restart", out,
+             "--set", f"time.end={end}")
+    assert r.returncode == 0, r.stderr
+    s2 = json.loads((tmp_path / "run2" / "summary.json").read_text())
+    assert s2["status"] == "ok" and s2["restart"] and s2["steps"] == steps_done + 2
