@@ -173,3 +173,19 @@ def test_snapshot_midpoint_matched_by_id(meshes):
     assert np.allclose(out.weights_force.x, xm[out.weights_force.rows])
     R = cloud.reaction().sum(axis=0)
     assert np.allclose(out.total_force, R, rtol=0, atol=1e-13 * np.abs(R).max())
+
+
+@pytest.mark.parametrize("kind", ["hex", "tet"])
+def test_a5_source_integrates_to_zero(meshes, kind):
+    """The A.5 source V (rho^{n+3/2} - rho^{n+1/2}) / dt sums to zero over the domain when
+    the bubbles move (near walls, across the period): the Poisson problem with walls and
+    periodic faces only stays solvable."""
+    m = meshes[kind]
+    cloud = _cloud()
+    mode = make_coupling("volumetric", m)
+    th_old = mode.theta(cloud)
+    cloud.x[:] += np.array([-0.03, 0.02, 0.04])  # bubble 0 pushed against the wall, 1 wraps
+    th_new = mode.theta(cloud)
+    src = m.cell_volume * 1000.0 * (th_new - th_old)
+    assert np.abs(src).max() > 1e-4 * 1000 * cloud.volume.max()
+    assert abs(src.sum()) < 1e-12 * 1000.0 * cloud.volume.sum()
