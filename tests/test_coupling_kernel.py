@@ -252,3 +252,12 @@ def test_smooth_cell_size_is_continuous():
         rel[cs] = np.abs(np.diff(sig) / sig[1:]).max()
     assert rel["cell"] > 0.05
     assert rel["smooth"] < 0.02
+
+
+def test_non_finite_position_names_bubble(meshes):
+    from ufvm.errors import NonFiniteError
+
+    x = POSITIONS[:2].copy()
+    x[1, 0] = np.nan
+    with pytest.raises(NonFiniteError, match="bubble id 8"):
+        GaussianKernel(meshes["hex", "z"]).weights(x, ids=[4, 8])

@@ -28,10 +28,15 @@ two images (period shorter than 2 R) gets both contributions (the periodic kerne
 Walls: only cells inside the domain exist, so the kernel is truncated at walls and A.10
 renormalises it (the bubble's volume and force are kept, pushed into the domain).
 
-Width (``unit``): "cells" - sigma_b = width * h_b, h_b = V^(1/3) of the bubble's cell (the
-default, width 1: docs/decisions.md "Coupling kernel width"); "m" - absolute; "diameters" -
-sigma_b = width * d_b.  A kernel narrower than ``min_ratio`` h_b puts nearly all of the bubble
-in one cell and raises :class:`KernelWidthError` naming the bubble.
+Taper (``taper``): "shift" (default) uses G - G(R_b) inside the ball, so a cell enters the
+kernel with weight 0 and Theta_l, f are continuous in x_b; "none" is the hard cut of A.9.
+
+Width (``unit``): "cells" - sigma_b = width * h(x_b), h the local cell size (default
+``cell_size="smooth"``: a continuous average of V^(1/3) over the 12 nearest centroids, equal to
+V^(1/3) on uniform meshes; ``"cell"``: V^(1/3) of the bubble's cell); "m" - absolute;
+"diameters" - sigma_b = width * d_b.  Default: 1 cell (docs/decisions.md, "Coupling").  A kernel
+narrower than ``min_ratio`` h_b (h_b = V^(1/3) of the bubble's own cell) puts nearly all of
+the bubble in one cell and raises :class:`KernelWidthError` naming the bubble.
 """
 
 from __future__ import annotations
@@ -44,7 +49,7 @@ import numba as nb
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ufvm.errors import CaseError
+from ufvm.errors import CaseError, NonFiniteError
 
 WIDTH_UNITS = ("m", "cells", "diameters")
 DEFAULT_WIDTH = 1.0  # sigma = 1 local cell size (docs/decisions.md "Coupling kernel width")
@@ -341,6 +346,12 @@ class GaussianKernel:
         x = self.wrap(x)
         nb_ = x.shape[0]
         ids = np.arange(nb_) if ids is None else np.asarray(ids)
+        bad_x = np.flatnonzero(~np.isfinite(x).all(axis=1))
+        if bad_x.size:
+            i = int(bad_x[0])
+            raise NonFiniteError(f"bubble id {int(ids[i])} (row {i}) has a non-finite position "
+                                 f"({', '.join(f'{v:.6g}' for v in x[i])}) in the coupling kernel",
+                                 index=int(ids[i]), quantity="bubble position")
         rows = np.arange(nb_) if rows is None else np.asarray(rows, dtype=np.int64)
         home = self.home_cells(x, cells)
         h = self.h[home]
@@ -409,6 +420,9 @@ class GaussianKernel:
         else:
             mass_n = mass
         wn = g / mass_n[qbub]
+        keep = wn > 0.0  # cells exactly on the tapered edge carry nothing
+        if not keep.all():
+            qbub, qcell, wn, r = qbub[keep], qcell[keep], wn[keep], r[keep]
         m1 = np.stack([np.bincount(qbub, weights=wn * r[:, k], minlength=nb_) for k in range(3)], axis=1)
         # CSR by bubble, cells sorted, cells reached through two images merged
         ptr, qcell, wn = _assemble(qbub, qcell, wn, nb_)
