@@ -303,3 +303,13 @@ def test_boundary_condition_built_at_validation():
     msg = err(BASE + '[boundary.inlet]\ntype = "velocity_inlet"\nprofile = "expression"\n'
               'expression = "import os"\n')
     assert "boundary.inlet" in msg
+
+
+def test_unset_bc_keys_left_out():
+    c = load(BASE + '[boundary.inlet]\ntype = "velocity_inlet"\nprofile = "polynomial"\n'
+             'coefficients = [1.0, 0.0]\n')
+    inlet = c["boundary"]["inlet"]
+    assert "t_end" not in inlet and "direction" not in inlet
+    assert inlet["C"] == 1.0 and inlet["coefficients"] == [1.0, 0.0]
+    bc = pytest.importorskip("ufvm.flow.bc")
+    bc.make_bc(inlet)  # the validated table is the constructor's keyword arguments

@@ -102,6 +102,7 @@ class Section:
     variants: dict[str, list[Union[Key, "Section"]]] = field(default_factory=dict)
     variant_docs: dict[str, str] = field(default_factory=dict)
     entry_name: str = "name"  # what the names of a ``named`` section stand for
+    omit_unset: bool = False  # leave out keys that are unset (None): tables become kwargs
 
     @property
     def name(self) -> str:
@@ -140,6 +141,7 @@ def register_section(
     kind: str = "table",
     discriminator: str | None = None,
     entry_name: str = "name",
+    omit_unset: bool = False,
 ) -> Section:
     """Add a section at dotted ``path`` (its parent must exist); returns it.
 
@@ -151,7 +153,8 @@ def register_section(
     if name in parent.sections:
         sec = parent.sections[name]
     else:
-        sec = Section(path, doc, kind=kind, discriminator=discriminator, entry_name=entry_name)
+        sec = Section(path, doc, kind=kind, discriminator=discriminator, entry_name=entry_name,
+                      omit_unset=omit_unset)
         parent.sections[name] = sec
     for k in keys:
         sec.add(k)
@@ -428,6 +431,8 @@ def _validate_table(sec: Section, data: Any, dotted: str, ctx: Context) -> dict:
                 out[name] = check_value(item, data[name], full, ctx)
             elif item.default is REQUIRED:
                 raise ctx.error(f"missing required key {full!r} ({item.doc})", full)
+            elif item.default is None and sec.omit_unset:
+                continue
             else:
                 out[name] = copy.deepcopy(item.default)
         else:
@@ -592,10 +597,12 @@ def _build_default_schema() -> None:
           "r_c, center)"),
     ], discriminator="type")
     register_section("boundary", "Boundary condition of each mesh patch "
-                     "([boundary.<patch>], patch = physical group name).", [
+                     "([boundary.<patch>], patch = physical group name). The keys are the "
+                     "arguments of the condition in ufvm.flow.bc; keys left unset are left "
+                     "out of the validated table, so the condition's own default applies.", [
         K("type", "str", REQUIRED, "boundary-condition name", choices=_BCS,
           choices_doc="ufvm.flow.bc registry"),
-    ], kind="named", discriminator="type", entry_name="patch")
+    ], kind="named", discriminator="type", entry_name="patch", omit_unset=True)
     register_variant("boundary", "wall", [], "no-slip wall, u = 0")
     register_variant("boundary", "moving_wall", [
         K("velocity", "vec3", REQUIRED, "wall velocity", unit="m/s")],
