@@ -67,3 +67,26 @@ def test_rankine_torque_image_aware_on_periodic_mesh():
     rel[:, 2] = 0
     direct = (m.cell_volume[:, None] * np.cross(rel, out.f)).sum(axis=0)
     assert np.allclose(direct[2], r["torque_mesh"][2], rtol=1e-10, atol=1e-30)
+
+
+def test_rankine_reaction_on_the_rankine_disc_mesh():
+    """The shipped rankine-tiny mesh (prisms, 59^2 x 2, periodic z shorter than the kernel):
+    conservation to round-off; the symmetry (centroid) and L2 errors fall with sigma / h."""
+    from pathlib import Path
+
+    import pytest
+
+    from ufvm.mesh import import_msh
+
+    path = Path(__file__).resolve().parents[1] / "meshes" / "rankine-tiny.msh"
+    if not path.exists():
+        pytest.skip("meshes/rankine-tiny.msh not present")
+    m = import_msh(path, periodic=[("zmin", "zmax")])
+    r1 = rankine_reaction_check(m, width=1.0, unit="cells", mode="volumetric")
+    r2 = rankine_reaction_check(m, width=2.0, unit="cells", mode="volumetric")
+    for r in (r1, r2):
+        assert r["total_error"] < 1e-13
+        assert r["torque_error"] < 1e-4
+    # measured: centroid 8.5e-3 -> 7.0e-4, L2 9.6e-4 -> 6.3e-5
+    assert r1["centroid_error"] < 1.5e-2 and r2["centroid_error"] < r1["centroid_error"] / 4
+    assert r1["l2_error"] < 3e-3 and r2["l2_error"] < r1["l2_error"] / 4

@@ -13,8 +13,9 @@ F_AM) (eq. 13) on the mesh.  Measured:
 * ``centroid_error`` |m1| / sigma, the offset of the discrete kernel centroid from x_b;
 * ``l2_error``       || f - f_cont || / || f_cont || over the cells, f_cont = R G_cont(x_c)
                      with G_cont the continuum limit of the kernel used (same cutoff and taper,
-                     normalised by the integral): the discretisation error of the kernel,
-                     which converges with sigma / h at fixed sigma.
+                     normalised by the integral, summed over periodic images): the
+                     discretisation error of the kernel, which converges with sigma / h at
+                     fixed sigma.
 
 :func:`rankine_reaction_study` runs this over mesh resolutions (sigma / h) and kernel widths.
 """
@@ -110,8 +111,11 @@ def rankine_reaction_check(mesh, flow: RankineVortex | None = None, x_b=None,
     else:
         t_mesh = (V[:, None] * np.cross(rel, out.f)).sum(axis=0)
     sigma = float(W.sigma[0])
-    d2 = ((mesh.cell_centroid - W.x[0]) ** 2).sum(axis=1)
-    f_cont = continuum_kernel(d2, sigma, kern.cutoff, kern.taper)[:, None] * R[None, :]
+    g_cont = np.zeros(mesh.n_cells)
+    for s in kern._shifts(kern.cutoff * sigma):  # periodic images, as the discrete kernel
+        d2 = ((mesh.cell_centroid - (W.x[0] + s)) ** 2).sum(axis=1)
+        g_cont += continuum_kernel(d2, sigma, kern.cutoff, kern.taper)
+    f_cont = g_cont[:, None] * R[None, :]
     l2 = math.sqrt(float(V @ ((out.f - f_cont) ** 2).sum(axis=1)) / float(V @ (f_cont**2).sum(axis=1)))
     return {
         "x_b": x_b[0], "reaction": R, "forces": forces[0], "mesh_total": total,
