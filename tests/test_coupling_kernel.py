@@ -261,3 +261,32 @@ def test_non_finite_position_names_bubble(meshes):
     x[1, 0] = np.nan
     with pytest.raises(NonFiniteError, match="bubble id 8"):
         GaussianKernel(meshes["hex", "z"]).weights(x, ids=[4, 8])
+
+
+def test_mixed_cell_types_volume_and_continuity(tmp_path):
+    """Mixed mesh (wedge | hex | pyramid | tet quarters, meshes/mixed_box.py): displaced
+    volume exact along a path through all four cell types; with unit "cells" the bubble's
+    own V^(1/3) makes sigma jump by ~80 % at the type interfaces (hex -> 12 tets), the
+    smoothed size by < 6 % per step of 0.03 h (measured 4.5 %)."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("gmsh")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "meshes"))
+    try:
+        import mixed_box
+    finally:
+        sys.path.pop(0)
+    from ufvm.mesh import import_msh
+
+    m = import_msh(mixed_box.build("16x4", tmp_path / "mixed.msh"), periodic=[("zmin", "zmax")])
+    xs = np.array([0.1, 0.43, 0.05]) + np.linspace(0, 0.8, 401)[:, None] * np.array([1.0, 0.1, 0.3])
+    vb = 1e-5
+    rel = {}
+    for cs in ("cell", "smooth"):
+        W = GaussianKernel(m, cell_size=cs).weights(xs)
+        theta = 1.0 - W.scatter(np.full(len(xs), vb)) / m.cell_volume
+        assert abs(m.cell_volume @ (1.0 - theta) - len(xs) * vb) <= 1e-12 * len(xs) * vb
+        rel[cs] = np.abs(np.diff(W.sigma) / W.sigma[1:]).max()
+    assert rel["cell"] > 0.5
+    assert rel["smooth"] < 0.06
