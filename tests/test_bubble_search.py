@@ -178,3 +178,47 @@ def test_parallel_kernels_match_serial(monkeypatch):
                             flow.params, *(lambda t: (t.a, t.b, t.c))(I.INTEGRATORS.get("rk3")), 0.0, 1e-3, 1e-4,
                             0.5, np.inf, np.zeros((300, 5, 3)), np.zeros(300, np.int64))
     assert np.array_equal(ca.x, cb.x)
+
+
+@pytest.fixture(scope="module")
+def rankine_mesh():
+    from pathlib import Path
+
+    import ufvm.mesh
+
+    path = Path(__file__).parents[1] / "meshes" / "rankine-tiny.msh"
+    if not path.exists():
+        pytest.skip("meshes/rankine-tiny.msh not present")
+    return ufvm.mesh.load(path, periodic=[("zmin", "zmax")], cache=False)
+
+
+def test_gmsh_rankine_disc_search(rankine_mesh):
+    """Unstructured gmsh wedges (Fig. 4 disc, polygonal wall): walk == brute force for
+    random points, z-periodic wrap, bubbles driven into the curved wall stick on it."""
+    m = rankine_mesh
+    R = m.bbox[1, 0]
+    lz = m.bbox[1, 2]
+    rng = np.random.default_rng(12)
+    n = 300
+    r = 0.97 * R * np.sqrt(rng.uniform(size=n))
+    th = rng.uniform(0, 2 * np.pi, n)
+    x = np.stack([r * np.cos(th), r * np.sin(th), rng.uniform(0, lz, n)], axis=1)
+    tr = CellTracker(m)
+    ref = brute_force_all(m, x)
+    keep = ref >= 0  # the polygonal wall cuts off slivers of the circle
+    assert keep.mean() > 0.99
+    c, _, ok = tr.locate(x[keep])
+    assert ok.all() and all(tr_contains(m, p, ci) for p, ci in zip(x[keep], c))
+    cloud = BubbleCloud.create(x[keep])
+    tr.seed(cloud)
+    k = cloud.n
+    step = np.zeros((k, 3))
+    step[:, 2] = 2.3 * lz  # wraps twice in z
+    step[: k // 2, :2] = 2.5 * R * np.stack([np.cos(th[keep][: k // 2]), np.sin(th[keep][: k // 2])], axis=1)
+    xn, u, alive = tr.move(cloud, np.arange(k), cloud.x.copy(), cloud.x + step, np.ones((k, 3)))
+    assert (cloud.status[: k // 2] == STUCK_WALL).all() and (cloud.status[k // 2:] == ACTIVE).all()
+    rw = np.hypot(xn[: k // 2, 0], xn[: k // 2, 1])
+    assert np.all(rw > 0.99 * R) and np.all(rw <= R * (1 + 1e-12))
+    assert np.all(u[: k // 2] == 0)
+    assert np.all((xn[:, 2] >= -1e-12) & (xn[:, 2] <= lz + 1e-12))
+    assert all(tr_contains(m, p, ci, tol=1e-7) for p, ci in zip(xn, cloud.cell))

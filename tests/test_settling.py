@@ -156,3 +156,8 @@ def test_settled_reaction_eqs_39_44(case):
     assert rx.R_net == pytest.approx(ref.R_net, rel=1e-8)
     assert np.isclose(np.mod(rx.theta_R - ref.theta_R, 2 * np.pi), 0, atol=1e-8)
     assert np.pi / 2 < rx.theta_R < np.pi  # "up and to the left" of the settling point (section V)
+
+
+def test_settling_unpacks_as_tuple():
+    r_s, theta_s = settling_location(GaussianVortex(gamma0=0.04), 900e-6)
+    assert 0 < r_s < GaussianVortex().rc and 0 < theta_s < np.pi / 2

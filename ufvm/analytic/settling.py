@@ -48,6 +48,9 @@ class Settling:
     c_d: float = 0.0
     c_l: float = 0.0
 
+    def __iter__(self):  # r_s, theta_s = settling_location(...)
+        return iter((self.r_s, self.theta_s))
+
 
 def _balance_terms(vortex, r, d_b, rho_b, rho_l, mu_l, g, drag, lift, c_am, c_l, cl_max):
     U = np.asarray(vortex.u_theta(r), dtype=float)

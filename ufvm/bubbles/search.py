@@ -2,8 +2,10 @@
 pyramid), coded against the Mesh contract (docs/architecture.md).
 
 * point in cell: x is inside cell c when (x - x_f) . n_f <= tol for every face f of c, with
-  n_f the unit normal oriented out of c (face_normal * cell_face_sign); planar faces exact,
-  warped quads within tol = ``TOL_REL`` * cell size.
+  n_f the unit normal oriented out of c (face_normal * cell_face_sign); planar faces exact.
+  A warped quad is replaced by the plane through its area centroid with its mean normal;
+  both cells sharing the face use the same plane, so the approximated cells still tile space
+  (no gap where a point would belong to no cell); tol = ``TOL_REL`` * cell size.
 * :func:`locate` (visibility walk): from a start cell step through the face with the largest
   positive (x - x_f) . n_out until x is inside.  Crossing a periodic face maps the point into
   the next cell's frame (x -= face_shift when leaving the owner, += when leaving the
