@@ -14,12 +14,13 @@ from ufvm.bubbles.integrate import advance_analytic
 T_SETTLE = 3.0  # s; the paper averages over 0.1 s starting 1.8 s after injection
 
 
-def _settle(flow, d, physics=None, cfl=0.5, t_end=T_SETTLE, r0=None):
-    """Release at r = r_c, theta = 0 with the local liquid velocity; integrate to t_end and
-    average (r, theta) over the last 0.1 s (as the paper does)."""
+def _settle(flow, d, physics=None, cfl=0.5, t_end=T_SETTLE, r0=None, release="fluid"):
+    """Release at r = r_c, theta = 0 with the local liquid velocity (or at rest); integrate to
+    t_end and average (r, theta) over the last 0.1 s (as the paper does)."""
     r0 = flow.rc if r0 is None else r0
     x0 = flow.point(r0, 0.0 if flow.sense < 0 else np.pi)[None]
-    c = BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR)
+    u0 = flow.velocity(x0) if release == "fluid" else np.zeros((1, 3))
+    c = BubbleCloud.create(x0, u0, d=d, rho=C.RHO_AIR)
     advance_analytic(c, flow, 0.0, t_end - 0.1, dt_b=None, cfl=cfl, physics=physics)
     rs, ths = [], []
     for k in range(10):
@@ -30,12 +31,13 @@ def _settle(flow, d, physics=None, cfl=0.5, t_end=T_SETTLE, r0=None):
     return np.mean(rs), np.mean(ths), c
 
 
+@pytest.mark.parametrize("release", ["fluid", "rest"])
 @pytest.mark.parametrize("case", sorted(C.TABLE_I))
-def test_table_I_settling(case):
+def test_table_I_settling(case, release):
     d, gamma0, _ = C.TABLE_I[case]
     flow = GaussianVortex(gamma0=gamma0)
     s = settling_location(flow, d)
-    r, th, c = _settle(flow, d)
+    r, th, c = _settle(flow, d, release=release)
     assert abs(r - s.r_s) / flow.rc <= 0.005
     assert abs(th - s.theta_s) <= 0.01
     assert 0 < s.theta_s < np.pi / 2  # first quadrant of the clockwise vortex (Fig. 1)
