@@ -4,7 +4,7 @@ conservation of the reaction force, body force, Theta_l bound."""
 import numpy as np
 import pytest
 
-from ufvm.bubbles.cloud import REMOVED_OUTLET, BubbleCloud
+from ufvm.bubbles.cloud import LOST, REMOVED_OUTLET, STUCK_WALL, BubbleCloud
 from ufvm.bubbles.forces import FORCE_NAMES
 from ufvm.coupling import COUPLING, THETA_MIN, GaussianKernel, body_force, make_coupling
 from ufvm.errors import VolumeFractionError
@@ -189,3 +189,14 @@ def test_a5_source_integrates_to_zero(meshes, kind):
     src = m.cell_volume * 1000.0 * (th_new - th_old)
     assert np.abs(src).max() > 1e-4 * 1000 * cloud.volume.max()
     assert abs(src.sum()) < 1e-12 * 1000.0 * cloud.volume.sum()
+
+
+def test_stuck_bubbles_keep_their_volume_lost_ones_do_not(meshes):
+    m = meshes["hex"]
+    cloud = _cloud()
+    cloud.status[0] = STUCK_WALL  # on the wall: still displaces liquid
+    cloud.status[3] = LOST
+    out = make_coupling("volumetric", m).evaluate(cloud)
+    keep = np.ones(cloud.n, bool)
+    keep[3] = False
+    assert abs(out.displaced_volume - cloud.volume[keep].sum()) <= 1e-12 * cloud.volume.sum()

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ufvm.bubbles.cloud import ACTIVE, STUCK_WALL
 from ufvm.coupling.kernel import GaussianKernel, KernelWeights
 from ufvm.errors import VolumeFractionError
 from ufvm.registry import Registry
@@ -49,7 +50,7 @@ class CouplingFields:
     weights_theta: KernelWeights | None = None
     weights_force: KernelWeights | None = None
     theta_min: float = 1.0  # smallest Theta_l found
-    displaced_volume: float = 0.0  # sum_c V_c (1 - Theta_l) = sum of active V_b
+    displaced_volume: float = 0.0  # sum_c V_c (1 - Theta_l) = sum of V_b (active + stuck)
     total_force: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sum_c V_c f [N]
 
 
@@ -97,6 +98,12 @@ class CouplingMode:
         return self._kernel
 
     # -- the two fields ---------------------------------------------------------------
+    @staticmethod
+    def occupies(cloud) -> np.ndarray:
+        """Bubbles whose volume is in Theta_l: active and stuck on a wall (still in the
+        liquid; dropping them would put a spurious -rho_l V_b / dt into the A.5 source)."""
+        return (cloud.status == ACTIVE) | (cloud.status == STUCK_WALL)
+
     def _force_rows(self, cloud) -> np.ndarray:
         r = cloud.reaction()
         return cloud.active | np.any(r != 0.0, axis=1)
@@ -107,8 +114,8 @@ class CouplingMode:
         return self.kernel.weights(xx, d=cloud.d[rows], cells=cells, ids=cloud.id[rows], rows=rows)
 
     def theta_from(self, W: KernelWeights, cloud, step=None, time=None) -> np.ndarray:
-        """Theta_l = 1 - sum_b V_b w_bc / V_c over the active bubbles among W's rows."""
-        vb = np.where(cloud.active[W.rows], cloud.volume[W.rows], 0.0)
+        """Theta_l = 1 - sum_b V_b w_bc / V_c over the occupying bubbles among W's rows."""
+        vb = np.where(self.occupies(cloud)[W.rows], cloud.volume[W.rows], 0.0)
         theta = 1.0 - W.scatter(vb) / self.mesh.cell_volume
         self.check_theta(theta, W, cloud, step=step, time=time)
         if self.theta_clip > 0:
@@ -121,10 +128,10 @@ class CouplingMode:
         return W.scatter(R) / self.mesh.cell_volume[:, None]
 
     def theta(self, cloud, x=None, *, step=None, time=None) -> np.ndarray:
-        """Theta_l (n_cells,) with the active bubbles at ``x`` (default cloud.x)."""
+        """Theta_l (n_cells,) with the active and wall-stuck bubbles at ``x`` (default cloud.x)."""
         if not self.volumetric:
             return np.ones(self.mesh.n_cells)
-        W = self._weights(cloud, np.flatnonzero(cloud.active), x)
+        W = self._weights(cloud, np.flatnonzero(self.occupies(cloud)), x)
         return self.theta_from(W, cloud, step, time)
 
     def force_density(self, cloud, x=None) -> np.ndarray:
@@ -163,7 +170,8 @@ class CouplingMode:
         ``start`` (a :meth:`snapshot` from before the bubble advance) sets x_force to the
         mid-interval positions, the second-order location of the interval-averaged forces.
 
-        Rows used: Theta_l - the active bubbles; f - the active bubbles and those with a
+        Rows used: Theta_l - the active and wall-stuck bubbles (:meth:`occupies`); f - the
+        active bubbles and those with a
         non-zero force average (a bubble that left during the last advance still returns
         the momentum it exchanged before it left, at its exit point)."""
         n = self.mesh.n_cells
@@ -173,7 +181,7 @@ class CouplingMode:
         if start is not None and self.two_way:
             x_force = self.mid_positions(cloud, start)
         frows = np.flatnonzero(self._force_rows(cloud)) if self.two_way else np.zeros(0, np.int64)
-        trows = np.flatnonzero(cloud.active) if self.volumetric else np.zeros(0, np.int64)
+        trows = np.flatnonzero(self.occupies(cloud)) if self.volumetric else np.zeros(0, np.int64)
         shared = x_theta is None and x_force is None
         if shared:
             rows = np.union1d(frows, trows)
