@@ -7,38 +7,45 @@ import pytest
 from scipy.optimize import brentq
 
 from ufvm import constants as C
-from ufvm.analytic.flows import GaussianVortex, Quiescent, RankineVortex
+from ufvm.analytic.flows import GaussianVortex, LambOseenVortex, Quiescent, RankineVortex
 from ufvm.bubbles.cloud import BubbleCloud
 from ufvm.bubbles.direct import rankine_reference_cloud, run_direct
 from ufvm.bubbles.forces import FORCE_NAMES, BubblePhysics, response_time
 from ufvm.bubbles.integrate import INTEGRATORS, advance, advance_analytic
 
 FLOW = GaussianVortex(gamma0=0.04)
+# unsteady: nu = 2e-3 m^2/s (flow only) doubles r_c^2 within T_ORDER; checks the stage times c_i
+DECAYING = LambOseenVortex(gamma0=0.04, mu_l=2.0)
+WATER = BubblePhysics()
 T_ORDER = 0.02
 
 
-def _final_state(n_steps, scheme, generic=False):
-    x0 = FLOW.point(FLOW.rc, 0.0)[None]
+def _final_state(n_steps, scheme, generic=False, flow=FLOW):
+    x0 = flow.point(flow.rc, 0.0)[None]
     c = BubbleCloud.create(x0, [0, 0, 0], d=700e-6, rho=C.RHO_AIR)
-    (advance if generic else advance_analytic)(c, FLOW, 0.0, T_ORDER, dt_b=T_ORDER / n_steps, scheme=scheme)
-    return np.concatenate([c.x[0] / FLOW.rc, c.u[0] / FLOW.u_c])
+    (advance if generic else advance_analytic)(c, flow, 0.0, T_ORDER, dt_b=T_ORDER / n_steps, scheme=scheme,
+                                               physics=WATER)
+    return np.concatenate([c.x[0] / flow.rc, c.u[0] / FLOW.u_c])
 
 
+@pytest.mark.parametrize("flow", [FLOW, DECAYING], ids=["gaussian", "lamb_oseen"])
 @pytest.mark.parametrize("scheme", INTEGRATORS.names())
-def test_observed_order(scheme):
+def test_observed_order(scheme, flow):
     """Released at rest at r = r_c in the Gaussian vortex (smooth, strongly curved, drag-
-    dominated trajectory); error vs a fine RK4 solution; log-log slope = tableau order."""
+    dominated trajectory) and in a fast-decaying Lamb-Oseen vortex (time-dependent liquid);
+    error vs a fine RK4 solution; log-log slope = tableau order."""
     order = INTEGRATORS.get(scheme).order
-    ref = _final_state(20000, "rk4")
+    ref = _final_state(20000, "rk4", flow=flow)
     ns = np.array([200, 400, 800])
-    err = np.array([np.linalg.norm(_final_state(n, scheme) - ref) for n in ns])
+    err = np.array([np.linalg.norm(_final_state(n, scheme, flow=flow) - ref) for n in ns])
     slope = np.polyfit(np.log(1.0 / ns), np.log(err), 1)[0]
     assert abs(slope - order) < 0.2, (scheme, err, slope)
 
 
-def test_generic_driver_equals_numba_driver():
-    a = _final_state(80, "rk3", generic=True)
-    b = _final_state(80, "rk3", generic=False)
+@pytest.mark.parametrize("flow", [FLOW, DECAYING], ids=["gaussian", "lamb_oseen"])
+def test_generic_driver_equals_numba_driver(flow):
+    a = _final_state(80, "rk3", generic=True, flow=flow)
+    b = _final_state(80, "rk3", generic=False, flow=flow)
     assert np.abs(a - b).max() < 1e-12
 
 
