@@ -165,3 +165,15 @@ def test_mesh_trajectory_converges_to_direct_integration():
         hs.append(2 * L / n)
     p = np.polyfit(np.log(hs), np.log(errs), 1)[0]
     assert errs[-1] < 3e-3 and p > 1.8, (errs, p)
+
+
+def test_sampler_gaussian_method():
+    mesh = box(12, 10, 4, lo=LO, hi=HI, periodic="", kind="hex")
+    s = MeshFieldSampler(mesh, method="gaussian", sigma=0.05)
+    vals = np.tile(np.arange(12.0), (mesh.n_cells, 1))
+    s.set_level("a", 0.0, {k: vals[:, 3 * i:3 * i + 3] for i, k in enumerate(FIELD_NAMES)})
+    x = _pts(10, 13, LO + 0.2, HI - np.array([0.2, 0.2, 0.1]))
+    got = np.hstack(s(x, 0.0))
+    assert np.allclose(got, np.arange(12.0), rtol=1e-13)
+    with pytest.raises(KeyError, match="linear"):
+        MeshFieldSampler(mesh, method="lineer")

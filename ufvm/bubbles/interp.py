@@ -20,8 +20,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ufvm.bubbles.search import CellTracker
+from ufvm.registry import Registry
 
 FIELD_NAMES = ("u", "curl_u", "DuDt", "grad_p")
+INTERPOLATION: Registry[str] = Registry("bubble interpolation")
+INTERPOLATION.register("linear")("cell value + gradient . (x - x_c), second order")
+INTERPOLATION.register("gaussian")("Gaussian kernel A.9 normalised as A.10")
 
 
 PARALLEL_MIN = 20000  # prange only above this many bubbles (docs/decisions.md "Serial below ...")
@@ -98,15 +102,23 @@ class MeshFieldSampler:
     fields/grads are dicts over FIELD_NAMES of (n_cells, 3) values and (n_cells, 3, 3)
     gradients d(phi_k)/d(x_j) (a missing gradient means piecewise-constant in that cell).
     With one level only, the fields are frozen in time.
+
+    ``method`` (INTERPOLATION): "linear" (default) or "gaussian" (kernel width ``sigma`` [m],
+    default the mean cell size, summed over ``cutoff`` sigma; gradients unused).
     """
 
     uses_cells = True
 
-    def __init__(self, mesh, tracker: CellTracker | None = None):
+    def __init__(self, mesh, tracker: CellTracker | None = None, method: str = "linear",
+                 sigma: float | None = None, cutoff: float = 3.0):
+        INTERPOLATION.get(method)
         self.mesh = mesh
         self.tracker = tracker or CellTracker(mesh)
         self.centroid = np.ascontiguousarray(mesh.cell_centroid, dtype=np.float64)
         self.levels: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+        self.method = method
+        self.sigma = float(sigma) if sigma else float(np.cbrt(mesh.cell_volume.mean()))
+        self.cutoff = cutoff
 
     def set_level(self, which: str, t: float, fields: dict, grads: dict | None = None):
         n = self.mesh.n_cells
@@ -126,13 +138,20 @@ class MeshFieldSampler:
     def sample(self, x, t, cells=None):
         """(n, 12) [u, curl u, Du/Dt, grad p] at x, t."""
         cells, xm, _inside = self.tracker.locate(x, cells)
+
+        def space(vals, grads):
+            if self.method == "linear":
+                return interp_linear(vals, grads, self.centroid, cells, xm)
+            return interp_gaussian(vals, self.centroid, self.mesh.cell_volume, xm, self.sigma, self.cutoff,
+                                   tree=self.tracker.tree)
+
         ta, va, ga = self.levels["a"]
-        out = interp_linear(va, ga, self.centroid, cells, xm)
+        out = space(va, ga)
         if "b" in self.levels:
             tb, vb, gb = self.levels["b"]
             w = 0.0 if tb == ta else (t - ta) / (tb - ta)
             if w != 0.0:
-                out = (1 - w) * out + w * interp_linear(vb, gb, self.centroid, cells, xm)
+                out = (1 - w) * out + w * space(vb, gb)
         return out
 
     def __call__(self, x, t, cells=None):
