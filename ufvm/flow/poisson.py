@@ -46,15 +46,26 @@ class PoissonSolver:
     def setup(self, A):
         t0 = time.perf_counter()
         self.A = A.tocsr()
+        # pyamg estimates spectral radii from random vectors drawn from numpy's global RNG:
+        # seed it for the setup (and restore it) so that the hierarchy, hence every result,
+        # is reproducible bit for bit (restarts, thread counts)
+        rng_state = np.random.get_state()
+        np.random.seed(12345)
+        try:
+            self._build()
+        finally:
+            np.random.set_state(rng_state)
+        self.M = self.ml.aspreconditioner(cycle="V")
+        self.setup_seconds = time.perf_counter() - t0
+        log.info("poisson setup: %s, %d levels, %d unknowns, %.3f s", self.amg, len(self.ml.levels), A.shape[0], self.setup_seconds)
+
+    def _build(self):
         if self.amg == "smoothed_aggregation":
             self.ml = pyamg.smoothed_aggregation_solver(self.A, symmetry="symmetric", max_coarse=500)
         elif self.amg == "ruge_stuben":
             self.ml = pyamg.ruge_stuben_solver(self.A, max_coarse=500)
         else:
             raise ValueError(f"unknown amg {self.amg!r} (smoothed_aggregation, ruge_stuben)")
-        self.M = self.ml.aspreconditioner(cycle="V")
-        self.setup_seconds = time.perf_counter() - t0
-        log.info("poisson setup: %s, %d levels, %d unknowns, %.3f s", self.amg, len(self.ml.levels), A.shape[0], self.setup_seconds)
 
     def _pcg(self, b, x, atol):
         """CG preconditioned by one AMG V-cycle; stops on the true residual ||b - A x||_2."""

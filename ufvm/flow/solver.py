@@ -74,7 +74,7 @@ class FlowSolver:
     __doc__ = __doc__
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
-                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None):
+                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="compact"):
         if nonorth not in ("corrected", "none"):
             raise ValueError(f"nonorth must be 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -84,6 +84,9 @@ class FlowSolver:
         self.momentum_tol = float(momentum_tol)
         self.nonorth = nonorth if not g.orthogonal else "none"
         self.transpose = bool(transpose)
+        if face_interp not in ("paper", "compact", "increment"):
+            raise ValueError(f"face_interp must be 'paper', 'compact' or 'increment', not {face_interp!r}")
+        self.face_interp = face_interp
         # skewness correction of the A.4 interpolation (default: on where midpoints miss
         # the face centroids by more than 1e-8 of the cell distance)
         self.skew = bool(g.skewed) if skew is None else bool(skew)
@@ -129,6 +132,7 @@ class FlowSolver:
         self.grad_p = np.zeros((n, 3))
         self.grad_p_old = np.zeros((n, 3))
         self.grad_u_old = np.zeros((n, 3, 3))
+        self.gN = np.zeros(F)  # face-normal pressure gradient dp^n/dN of the last projection
         self.theta = np.ones(n)  # Theta_l at t^{n+1/2}
         self.rho = self.rho_l * self.theta  # rho at t^{n+1/2}
         self.rho_old = self.rho.copy()  # rho at t^{n-1/2}
@@ -254,6 +258,7 @@ class FlowSolver:
         self.grad_p = g.reconstruct(self._pressure_face_grad(self.p, gp0))
         self.grad_p_old = self.grad_p.copy()
         self.grad_u_old = self._grad_u(self.u, self.ub)
+        self.gN = self._pressure_face_grad(self.p, gp0 if self.nonorth == "corrected" else None)
 
     def _interp_uN(self, u, ub, Gu=None):
         """A.4 face-normal velocity: mean(u).N, plus the skewness correction
@@ -395,11 +400,34 @@ class FlowSolver:
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
         Guh = None
-        if self.skew:
+        if self.skew and self.face_interp == "paper":
             Tg2 = time.perf_counter()
             Guh = g.grad(uhat, np.where(self.is_dir[:, None], ub_n1, uhat[g.owner[ni:]]))
             tg += time.perf_counter() - Tg2
-        uhN = self._interp_uN(uhat, ub_n1, Guh)
+        free_f = np.ones(F, bool)
+        free_f[ni:] = self.is_pres
+        if self.face_interp == "increment":
+            # u^_N = u_N^n + mean(u* - u^n).N + dt/rho_f dp^n/dN
+            du_c = ustar - self.u
+            du_b = ub_n1 - ub_n
+            Gus = None
+            if self.skew:
+                Tg2 = time.perf_counter()
+                Gus = g.grad(du_c, np.where(self.is_dir[:, None], du_b, du_c[g.owner[ni:]]))
+                tg += time.perf_counter() - Tg2
+            inc = self._interp_uN(du_c, du_b, Gus)
+            uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
+        elif self.face_interp == "compact":
+            # u^_N = mean(u*).N + dt/rho_f dp^n/dN: the old pressure gradient removed at the
+            # face with the compact gradient that A.7 adds back (docs/decisions.md)
+            Gus = None
+            if self.skew:
+                Tg2 = time.perf_counter()
+                Gus = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
+                tg += time.perf_counter() - Tg2
+            uhN = np.where(free_f, self._interp_uN(ustar, ub_n1, Gus) + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
+        else:
+            uhN = self._interp_uN(uhat, ub_n1, Guh)
         # ---- A.5 pressure Poisson equation
         Tp = time.perf_counter()
         flux = rf_n1 * uhN * A
@@ -438,6 +466,7 @@ class FlowSolver:
         self.p = p_new
         self.grad_p_old = self.grad_p
         self.grad_p = Gp
+        self.gN = gN
         self.grad_u_old = Gu
         self.rho_old = self.rho
         self.rho = rho_new
@@ -455,7 +484,7 @@ class FlowSolver:
         return info
 
     # ------------------------------------------------------------------ checkpoints
-    _STATE = ("u", "u_prev", "uN", "uN_old", "p", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force")
+    _STATE = ("u", "u_prev", "uN", "uN_old", "p", "gN", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force")
 
     def state(self):
         """All arrays needed for a bitwise restart (plus t, nstep, last_dt, BC states)."""

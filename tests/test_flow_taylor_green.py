@@ -1,0 +1,103 @@
+"""2D Taylor-Green vortex (periodic): spatial and temporal order of the L2 velocity error,
+kinetic-energy drift of the inviscid vortex, per-cell continuity after every projection,
+bitwise restart and thread independence of a solver step."""
+
+import logging
+
+import numba
+import numpy as np
+import pytest
+
+from ufvm.flow import FlowSolver
+from ufvm.flow.verification import l2, observed_orders, run_tg, tg_mesh
+
+
+@pytest.mark.parametrize("kind,Ns,min_order", [("hex", (8, 16, 32), 1.9), ("prism", (8, 16, 32), 1.8)])
+def test_space_order(kind, Ns, min_order):
+    nu, T = 0.05, 0.25
+    errs = [run_tg(tg_mesh(N, kind), nu, 0.1 / N, T) for N in Ns]  # dt ~ h/10: time error negligible
+    orders = observed_orders([1 / N for N in Ns], errs)
+    print(f"TG space {kind}: errors {errs}, orders {orders}")
+    assert np.all(orders >= min_order)
+
+
+def test_time_order_hex():
+    """Errors against a dt/16 reference on the same mesh (spatial error removed)."""
+    m = tg_mesh(24, "hex")
+    nu, T = 0.02, 1.0
+    ref = run_tg(m, nu, T / 128, T, return_solver=True)[1].u
+    errs = []
+    for n in (8, 16, 32):
+        _, s, infos = run_tg(m, nu, T / n, T, return_solver=True)
+        errs.append(l2(s.u, ref, m.cell_volume))
+    orders = observed_orders([1 / 8, 1 / 16, 1 / 32], errs)
+    print(f"TG time hex: errors {errs}, orders {orders}")
+    assert np.all(orders >= 1.9)
+
+
+def test_inviscid_energy_drift_hex():
+    m = tg_mesh(24, "hex")
+    T = 1.0
+    s0 = FlowSolver(m, 1.0, 0.0, {})
+    s0.set_initial("taylor_green")
+    E0 = s0.kinetic_energy()
+    drift, cfl = [], []
+    for n in (8, 16, 32):
+        _, s, infos = run_tg(m, 0.0, T / n, T, return_solver=True)
+        drift.append(abs(s.kinetic_energy() / E0 - 1.0))
+        cfl.append(infos[-1].cfl)
+    orders = observed_orders([1 / 8, 1 / 16, 1 / 32], drift)
+    print(f"TG inviscid drift |E(T)/E0 - 1|: {drift} at CFL {cfl}, orders {orders}")
+    assert np.all(orders >= 1.8)
+    assert drift[0] < 1e-3  # CFL ~0.47
+
+
+@pytest.mark.parametrize("kind", ["hex", "prism", "tet"])
+def test_continuity_every_cell_every_step(kind, caplog):
+    m = tg_mesh(10, kind)
+    s = FlowSolver(m, 1.0, 0.01, {}, poisson_tol=1e-10)
+    s.set_initial("taylor_green")
+    with caplog.at_level(logging.DEBUG, logger="ufvm.flow"):
+        for _ in range(5):
+            info = s.step(0.05)
+            # the per-cell continuity defect equals dt times the Poisson residual
+            res_abs = info.poisson_residual * np.linalg.norm(s.poisson.A @ s.p) + 1e-300
+            assert np.abs(s.last_continuity).max() <= 2.0 * 0.05 * max(res_abs, 1e-10 * np.abs(s.last_continuity).max()) + 1e-14
+            assert info.continuity_residual < 1e-9
+            assert info.poisson_residual <= 1e-10
+    assert any("poisson solve" in r.message for r in caplog.records)
+
+
+def test_checkpoint_restart_is_bitwise():
+    m = tg_mesh(8, "prism")
+    a = FlowSolver(m, 1.0, 0.01, {})
+    a.set_initial("taylor_green")
+    for _ in range(3):
+        a.step(0.05)
+    st = a.state()
+    for _ in range(2):
+        a.step(0.05)
+    b = FlowSolver(m, 1.0, 0.01, {})
+    b.set_state(st)
+    for _ in range(2):
+        b.step(0.05)
+    assert np.array_equal(a.u, b.u) and np.array_equal(a.p, b.p) and np.array_equal(a.uN, b.uN)
+    assert a.t == b.t
+
+
+def test_step_identical_on_one_and_two_threads():
+    m = tg_mesh(12, "tet")
+    nt = numba.get_num_threads()
+    res = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            s = FlowSolver(m, 1.0, 0.01, {})
+            s.set_initial("taylor_green")
+            for _ in range(3):
+                s.step(0.05)
+            res.append((s.u.copy(), s.p.copy(), s.uN.copy()))
+    finally:
+        numba.set_num_threads(nt)
+    for x, y in zip(*res):
+        assert np.array_equal(x, y)
