@@ -75,6 +75,10 @@ def test_bad_magic_and_header(tmp_path):
     p.write_bytes(ck.MAGIC + (5).to_bytes(8, "little") + b"{oops" + b"x" * 10)
     with pytest.raises(CheckpointError, match="header"):
         ck.read(p)
+    good = ck.encode({"u": np.zeros(2)}, {"step": 1})
+    p.write_bytes(good + b"extra")
+    with pytest.raises(CheckpointError, match="trailing"):
+        ck.read(p)
 
 
 def test_missing_and_other_case(tmp_path):
@@ -133,3 +137,34 @@ def test_checkpointer(tmp_path):
     other = ck.Checkpointer(tmp_path / "checkpoints", case_hash="different")
     with pytest.raises(CheckpointError, match="different case"):
         other.restore(final)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_GOOD = ck.encode({"u": np.arange(6.0).reshape(2, 3)}, {"step": 1, "time": 0.0})
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=300))
+def test_random_bytes_are_checkpoint_errors(data):
+    with pytest.raises(CheckpointError):
+        ck.decode(data, "x.ufvmck")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, len(_GOOD) - 1), st.integers(1, 255), st.booleans())
+def test_any_flipped_byte_or_cut_is_detected(pos, flip, cut):
+    data = bytearray(_GOOD)
+    if cut:
+        data = data[:pos]
+    else:
+        data[pos] ^= flip
+    try:
+        state, meta = ck.decode(bytes(data), "x.ufvmck")
+    except CheckpointError:
+        return
+    # only a harmless flip in the small header (e.g. one whitespace for another) can pass:
+    # then data and metadata are intact
+    np.testing.assert_array_equal(state["u"], np.arange(6.0).reshape(2, 3))
+    assert meta == {"step": 1, "time": 0.0}

@@ -3,10 +3,13 @@ atomically, checksummed, and pruned to the newest K.
 
 File layout (``ckpt_<step:09d>.ufvmck``)::
 
-    b"UFVMCKP1"                     8-byte magic
+    b"UFVMCKP2"                     8-byte magic
     uint64 little-endian            length of the JSON header in bytes
-    JSON header                     {"meta": {...}, "payload_bytes": n, "sha256": hex}
-    payload                         an uncompressed .npz (numpy savez) of the arrays
+    JSON header                     {"meta_bytes": m, "payload_bytes": n, "sha256": hex}
+    meta                            m bytes of JSON (the metadata)
+    payload                         n bytes: an uncompressed .npz (numpy savez) of the arrays
+
+The sha256 covers meta and payload, so any damage to the data is detected.
 
 ``meta`` holds step, time, case_hash, ufvm_version, created (UTC) and any extra items.
 A file that is truncated, has a bad magic, a bad header or a checksum mismatch raises
@@ -36,7 +39,7 @@ import numpy as np
 
 from ufvm.errors import CheckpointError
 
-MAGIC = b"UFVMCKP1"
+MAGIC = b"UFVMCKP2"
 SUFFIX = ".ufvmck"
 _NAME = re.compile(r"^ckpt_(\d+)" + re.escape(SUFFIX) + r"$")
 _SEP = "/"
@@ -97,10 +100,11 @@ def encode(state: Mapping[str, Any], meta: Mapping[str, Any]) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **_flatten(state))
     payload = buf.getvalue()
-    header = json.dumps({"meta": dict(meta), "payload_bytes": len(payload),
-                         "sha256": hashlib.sha256(payload).hexdigest()},
-                        default=_json_safe, sort_keys=True).encode()
-    return MAGIC + struct.pack("<Q", len(header)) + header + payload
+    meta_b = json.dumps(dict(meta), default=_json_safe, sort_keys=True).encode()
+    header = json.dumps({"meta_bytes": len(meta_b), "payload_bytes": len(payload),
+                         "sha256": hashlib.sha256(meta_b + payload).hexdigest()},
+                        sort_keys=True).encode()
+    return MAGIC + struct.pack("<Q", len(header)) + header + meta_b + payload
 
 
 def decode(data: bytes, path: Any = "<bytes>") -> tuple[dict, dict]:
@@ -115,17 +119,26 @@ def decode(data: bytes, path: Any = "<bytes>") -> tuple[dict, dict]:
         raise CheckpointError("truncated checkpoint (header cut short)", path=path)
     try:
         header = json.loads(data[start: start + hlen].decode("utf-8"))
-        meta = header["meta"]
+        mbytes = int(header["meta_bytes"])
         nbytes = int(header["payload_bytes"])
         digest = str(header["sha256"])
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+        if mbytes < 0 or nbytes < 0:
+            raise ValueError
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError, OverflowError):
         raise CheckpointError("corrupt checkpoint header", path=path) from None
-    payload = data[start + hlen:]
-    if len(payload) != nbytes:
-        raise CheckpointError(f"truncated checkpoint: payload {len(payload)} of {nbytes} "
-                              "bytes", path=path)
-    if hashlib.sha256(payload).hexdigest() != digest:
+    body = data[start + hlen:]
+    if len(body) < mbytes + nbytes:
+        raise CheckpointError(f"truncated checkpoint: {len(body)} of {mbytes + nbytes} "
+                              "bytes of data", path=path)
+    if len(body) > mbytes + nbytes:
+        raise CheckpointError("corrupt checkpoint: trailing bytes", path=path)
+    if hashlib.sha256(body).hexdigest() != digest:
         raise CheckpointError("corrupt checkpoint: checksum mismatch", path=path)
+    try:
+        meta = json.loads(body[:mbytes].decode("utf-8"))
+    except (ValueError, UnicodeDecodeError):  # pragma: no cover - checksum matched
+        raise CheckpointError("corrupt checkpoint metadata", path=path) from None
+    payload = body[mbytes:]
     try:
         with np.load(io.BytesIO(payload), allow_pickle=False) as z:
             flat = {k: z[k] for k in z.files}
