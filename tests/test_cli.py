@@ -379,3 +379,25 @@ def test_e2e_sigterm_then_restart(tmp_path):
     assert r.returncode == 0, r.stderr
     s2 = json.loads((tmp_path / "run2" / "summary.json").read_text())
     assert s2["status"] == "ok" and s2["restart"] and s2["steps"] == steps_done + 2
+
+
+def test_study_dispatch(tmp_path, capsys, monkeypatch):
+    got = {}
+    mod = types.ModuleType("ufvm.study")
+
+    def run_study(path, out_dir=None, overrides=None, quick=None, workers=None):
+        got.update(path=path, out_dir=out_dir, overrides=overrides, quick=quick,
+                   workers=workers)
+        return 0
+
+    mod.run_study = run_study
+    monkeypatch.setitem(sys.modules, "ufvm.study", mod)
+    (tmp_path / "s.toml").write_text("")
+    rc, _, err = run(["study", tmp_path / "s.toml", "--quick", "--workers", "2", "--set",
+                      "study.x=1"], capsys)
+    assert rc == 0, err
+    assert got["quick"] is True and got["workers"] == 2 and got["overrides"] == ["study.x=1"]
+    rc, _, err = run(["study", tmp_path / "s.toml", "--max-runs", "1"], capsys)
+    assert rc == 7 and "max_runs" in one_line_error(err)
+    rc, _, err = run(["study", tmp_path / "none.toml"], capsys)
+    assert rc == 3

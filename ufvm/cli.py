@@ -264,12 +264,26 @@ def _cmd_study(args) -> int:
     fn = getattr(mod, "run_study", None)
     if fn is None:
         raise FeatureUnavailable("ufvm study is not implemented yet (no ufvm.study.run_study)")
-    kwargs: dict[str, Any] = {}
+    import inspect
+
+    wanted: dict[str, Any] = {}
     if args.out:
-        kwargs["out_dir"] = Path(args.out)
+        wanted["out_dir"] = Path(args.out)
     if args.set:
-        kwargs["overrides"] = list(args.set)
-    result = fn(path, **kwargs)
+        wanted["overrides"] = list(args.set)
+    if args.quick:
+        wanted["quick"] = True
+    if args.workers is not None:
+        wanted["workers"] = args.workers
+    if args.max_runs is not None:
+        wanted["max_runs"] = args.max_runs
+    params = inspect.signature(fn).parameters
+    takes_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
+    for k in wanted:
+        if k not in params and not takes_any:
+            raise FeatureUnavailable(f"ufvm study: option for {k!r} is not supported by "
+                                     "ufvm.study.run_study yet")
+    result = fn(path, **wanted)
     return int(result) if isinstance(result, int) else 0
 
 
@@ -352,7 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
     ps = sub.add_parser("study", help="run a parameter study",
                         description="Run a study file (dispatches to ufvm.study.run_study).")
     ps.add_argument("study", metavar="STUDY.toml")
-    ps.add_argument("--out", default=None, metavar="DIR")
+    ps.add_argument("--out", default=None, metavar="DIR", help="results folder")
+    ps.add_argument("--quick", action="store_true", help="the study's reduced configuration")
+    ps.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="runs in parallel (processes)")
+    ps.add_argument("--max-runs", type=int, default=None, metavar="N",
+                    help="start at most N runs this time (resume later)")
     _add_set(ps)
     ps.set_defaults(func=_cmd_study)
 
