@@ -163,3 +163,18 @@ def test_settled_reaction_eqs_39_44(case):
 def test_settling_unpacks_as_tuple():
     r_s, theta_s = settling_location(GaussianVortex(gamma0=0.04), 900e-6)
     assert 0 < r_s < GaussianVortex().rc and 0 < theta_s < np.pi / 2
+
+
+def test_settling_for_any_axisymmetric_profile():
+    """settling_location takes any object with u_theta(r) and omega(r) (no fields: no
+    stability check) and agrees with the GaussianVortex result."""
+    from types import SimpleNamespace
+
+    d, gamma0, _ = C.TABLE_I[9]
+    g = GaussianVortex(gamma0=gamma0)
+    prof = SimpleNamespace(
+        rc=g.rc,
+        u_theta=lambda r: gamma0 / (2 * np.pi * r) * (1 - np.exp(-g.eta1 * (r / g.rc) ** 2)),
+        omega=lambda r: gamma0 * g.eta1 / (np.pi * g.rc**2) * np.exp(-g.eta1 * (r / g.rc) ** 2))
+    a, b = settling_location(g, d), settling_location(prof, d)
+    assert b.r_s == pytest.approx(a.r_s, rel=1e-9) and b.theta_s == pytest.approx(a.theta_s, rel=1e-9)

@@ -8,6 +8,8 @@ over 0.1 s, 1.8 s after injection).  Writes results/gaussian_direct/settling.csv
 
     python cases/gaussian_direct/run.py            # ~5 s on 2 cores (numba compile included)
     python cases/gaussian_direct/run.py --dt 2e-6  # the paper's fixed bubble step (~20 s)
+    python cases/gaussian_direct/run.py --plot     # also settling.png (Fig. 3 layout)
+    python cases/gaussian_direct/run.py --gamma-factor 0.88  # the paper's theory curve (Gamma_0 - 12 %)
 """
 
 from __future__ import annotations
@@ -49,8 +51,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dt", type=float, default=None, help="fixed bubble step (default adaptive)")
     ap.add_argument("--out", default="results/gaussian_direct/settling.csv")
+    ap.add_argument("--gamma-factor", type=float, default=1.0, help="scale Gamma_0 (paper's theory: 0.88)")
+    ap.add_argument("--plot", action="store_true", help="write settling.png beside the CSV")
     a = ap.parse_args(argv)
-    rows = [run_case(k, dt_b=a.dt) for k in sorted(C.TABLE_I)]
+    rows = [run_case(k, dt_b=a.dt, gamma_factor=a.gamma_factor) for k in sorted(C.TABLE_I)]
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as fh:
@@ -62,6 +66,38 @@ def main(argv=None):
         print(f"{r['case']:4d} {r['d_b_um']:6.0f} {r['gamma0']:6.2f} {r['r_s_theory']:10.5f} {r['r_s_sim']:10.5f} "
               f"{r['theta_s_theory']:10.5f} {r['theta_s_sim']:10.5f} {r['dr_over_rc']:9.1e} {r['dtheta']:9.1e}")
     print(f"wrote {out}")
+    if a.plot:
+        print(f"wrote {plot(rows, out.with_suffix('.png'))}")
+
+
+def plot(rows, path):
+    """Settling points in the core, x/r_c vs y/r_c (layout of Fig. 3): theory (filled) and
+    direct integration (open)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 4.5))
+    for r in rows:
+        xt, yt = r["r_s_theory"] * np.cos(r["theta_s_theory"]), r["r_s_theory"] * np.sin(r["theta_s_theory"])
+        xs, ys = r["r_s_sim"] * np.cos(r["theta_s_sim"]), r["r_s_sim"] * np.sin(r["theta_s_sim"])
+        ax.plot(xt, yt, "ko", ms=5)
+        ax.plot(xs, ys, "o", mfc="none", mec="tab:red", ms=9)
+        ax.annotate(str(r["case"]), (xt, yt), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.plot([], [], "ko", label="theory, eqs 19-23 (sign corrected)")
+    ax.plot([], [], "o", mfc="none", mec="tab:red", label="direct integration, RK3")
+    ax.set_xlabel("x / r_c")
+    ax.set_ylabel("y / r_c")
+    ax.set_aspect("equal")
+    ax.set_xlim(0, 0.3)
+    ax.set_ylim(0, 0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title("Table I settling points, clockwise Gaussian vortex", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
 
 
 if __name__ == "__main__":

@@ -14,9 +14,10 @@ Dividing by rho_l V_b gives eqs 22-23 with the bracket [1 - rho_b/rho_l]; the pa
 
 We use the force balance directly: eliminating theta_s (sin = +sqrt(1 - cos^2), first
 quadrant for the clockwise vortex) leaves one equation h(r_s) = 0 solved with brentq on the
-sign changes of h over a radial grid; each root is checked for linear stability of the full
-bubble equations of motion (eigenvalues of the 4x4 Jacobian in (x, y, u, v)), and the stable
-root is returned.  theta_s is measured as in Fig. 1: from the horizontal, positive upward, on
+sign changes of h over a radial grid; a root is a candidate where h (the net outward force)
+falls through zero, and is checked for linear stability of the full bubble equations of
+motion (eigenvalues of the 4x4 Jacobian in (x, y, u, v)) when the vortex has ``fields``; the
+innermost stable root is returned.  theta_s is measured as in Fig. 1: from the horizontal, positive upward, on
 the side where the liquid moves downward (first quadrant of a clockwise vortex, second
 quadrant mirrored for a counter-clockwise one, see :func:`settling_point`).
 """
@@ -98,14 +99,17 @@ def settling_location(vortex, d_b: float, rho_b: float = C.RHO_AIR, rho_l: float
         if ok[i] and ok[i + 1] and np.sign(hv[i]) != np.sign(hv[i + 1]):
             r = brentq(lambda q: float(h(np.array([q]))[0]), rr[i], rr[i + 1], xtol=1e-14 * rc, rtol=1e-13)
             th = float(np.arccos(np.clip(cos_theta(np.array([r]))[0], -1, 1)))
-            stable = _is_stable(vortex, r, th, args) if check_stability else True
+            # radially stable only where the net outward force h falls through zero
+            stable = bool(hv[i] > 0 > hv[i + 1])
+            if stable and check_stability:
+                stable = _is_stable(vortex, r, th, args)
             roots.append((r, th, stable))
     good = [rt for rt in roots if rt[2]]
     if not good:
         raise NoSettlingPoint(
             f"no stable settling point for d_b={d_b:g} m (roots found: {roots}); "
             f"max cos(theta) needed = {np.nanmin(cos_theta(rr)):.3g} (must be <= 1)")
-    r, th, _ = good[-1] if len(good) > 1 else good[0]
+    r, th, _ = good[0]  # the innermost stable root
     B, D, L, cent, re, cl = _balance_terms(vortex, np.array([r]), *args)
     U = float(vortex.u_theta(np.array([r]))[0])
     cd = 24 / re[0] * DRAG.get(drag).correction(re)[0]
