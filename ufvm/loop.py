@@ -143,7 +143,8 @@ class Simulation:
         self.cloud = BubbleCloud.create(np.zeros((0, 3)))
         self.injector = _Injector(self.case)
         self.coupling = make_coupling(b["coupling"], self.mesh, width=b["kernel_width"], unit=b["kernel_width_unit"],
-                                      theta_min=self.case["monitors"]["theta_l_min"] or 0.0)
+                                      theta_min=self.case["monitors"]["theta_l_min"] or 0.0,
+                                      theta_clip=b["theta_min"])
         self.staggered = b["coupling"] != "one-way"
         self.dt_b = None if (b["adaptive"] and b["dt"] is None) else b["dt"]
         self.t_b = 0.0  # time level of the bubble state
@@ -231,9 +232,12 @@ class Simulation:
                 s.rho = self.rho_l * s.theta
                 s.rho_old = s.rho.copy()
                 self.stats["timings"]["coupling"] += time.perf_counter() - T
+            snap = self.coupling.snapshot(self.cloud)
             self._advance_bubbles(self.t_b, t0 + 1.5 * dt)
             T = time.perf_counter()
-            cf = self.coupling.evaluate(self.cloud, step=self.step_no, time=self.t_b)
+            # Theta_l at the new positions (t^{n+3/2}); f at the mid-interval positions,
+            # where the interval-averaged forces belong
+            cf = self.coupling.evaluate(self.cloud, start=snap, step=self.step_no, time=self.t_b)
             theta_new = cf.theta if self.coupling.volumetric else None
             from ufvm.coupling.modes import body_force
 
