@@ -714,7 +714,7 @@ def _build_default_schema() -> None:
           min_inclusive=False),
         K("poisson_must_converge", "bool", True, "stop when the Poisson solve misses its "
           "tolerance"),
-        K("theta_l_min", "float", 0.1, "stop when Theta_l falls below this", min=0.0,
+        K("theta_l_min", "float", 0.5, "stop when Theta_l falls below this (dilute model; docs/decisions.md \"Coupling: Theta_l bound\")", min=0.0,
           max=1.0),
         K("lost_bubbles", "bool", True, "stop when a bubble is in no cell (and did not "
           "leave through an outlet)"),
