@@ -390,11 +390,14 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
         kwargs.setdefault("resolution", m["resolution"])
     try:
         return fn(**kwargs)
+    except (MeshError, FeatureUnavailable):
+        raise
     except TypeError as e:
         raise CaseError(f"generator {name!r}: {e}", file=case["_source"]["file"],
                         key="mesh.params") from None
-    except ValueError as e:
-        raise MeshError(f"generator {name!r}: {e}") from e
+    except Exception as e:  # bad parameter values: a user error, not a traceback
+        raise MeshError(f"generator {name!r} with mesh.params {kwargs}: "
+                        f"{type(e).__name__}: {e}") from None
 
 
 def check_case_mesh(case: dict, mesh) -> None:
