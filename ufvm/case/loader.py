@@ -242,8 +242,9 @@ def build_shipped_mesh(name: str, resolution: str | int | None, out: Path) -> Pa
         result = mod.build(path=out) if resolution is None else mod.build(resolution, out)
     except MeshError:
         raise
-    except (ValueError, TypeError, KeyError) as e:
-        raise MeshError(f"mesh {name!r} resolution {resolution!r}: {e}") from e
+    except Exception as e:  # gmsh raises plain Exception; bad resolutions ValueError
+        raise MeshError(f"mesh {name!r} resolution {resolution!r}: {type(e).__name__}: "
+                        f"{e}") from None
     result = Path(result) if result is not None else out
     if not result.is_file():
         raise MeshError(f"mesh script {name!r} wrote no file at {result}")
