@@ -244,7 +244,7 @@ def build_shipped_mesh(name: str, resolution: str | int | None, out: Path) -> Pa
         raise
     except Exception as e:  # gmsh raises plain Exception; bad resolutions ValueError
         raise MeshError(f"mesh {name!r} resolution {resolution!r}: {type(e).__name__}: "
-                        f"{e}") from None
+                        f"{e}") from e  # `ufvm --debug` shows the script's traceback
     result = Path(result) if result is not None else out
     if not result.is_file():
         raise MeshError(f"mesh script {name!r} wrote no file at {result}")
@@ -398,7 +398,7 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
                         key="mesh.params") from None
     except Exception as e:  # bad parameter values: a user error, not a traceback
         raise MeshError(f"generator {name!r} with mesh.params {kwargs}: "
-                        f"{type(e).__name__}: {e}") from None
+                        f"{type(e).__name__}: {e}") from e
 
 
 def check_case_mesh(case: dict, mesh) -> None:
