@@ -401,3 +401,11 @@ def test_study_dispatch(tmp_path, capsys, monkeypatch):
     assert rc == 7 and "max_runs" in one_line_error(err)
     rc, _, err = run(["study", tmp_path / "none.toml"], capsys)
     assert rc == 3
+
+
+def test_run_case_error_still_writes_summary(case, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc, _, err = run(["run", case, "--out", out, "--set", "fluid.rho=-1"], capsys)
+    assert rc == 3 and "fluid.rho" in one_line_error(err)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "failed" and s["exit_code"] == 3 and s["error"]["type"] == "CaseError"

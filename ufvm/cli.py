@@ -166,7 +166,20 @@ def _cmd_run(args) -> int:
     from ufvm.io import checkpoint
     from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
 
-    case = _load(args)
+    try:
+        case = _load(args)
+    except UfvmError as e:  # still leave a summary where the caller said it would be
+        if args.out:
+            try:
+                Path(args.out).mkdir(parents=True, exist_ok=True)
+                _write_json(Path(args.out) / "summary.json", {
+                    "ufvm_version": __version__, "command": ["ufvm", *args.argv],
+                    "case_file": str(Path(args.case).resolve()), "status": "failed",
+                    "exit_code": e.exit_code, "started_utc": _now(), "finished_utc": _now(),
+                    "error": {"type": type(e).__name__, "message": e.one_line()}})
+            except OSError:
+                pass
+        raise
     out = Path(args.out) if args.out else Path("runs") / case["case"]["name"]
     try:
         out.mkdir(parents=True, exist_ok=True)
