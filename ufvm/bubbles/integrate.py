@@ -37,7 +37,7 @@ import numpy as np
 
 from ufvm.analytic.flows import AnalyticFlow, eval_flow_point
 from ufvm.bubbles.cloud import ACTIVE, BubbleCloud
-from ufvm.bubbles.forces import BubblePhysics, bubble_rhs, drag_correction
+from ufvm.bubbles.forces import BubblePhysics, bubble_rhs
 from ufvm.registry import Registry
 
 
