@@ -34,8 +34,8 @@ def test_locate_matches_brute_force(mesh):
     start = np.random.default_rng(2).integers(0, mesh.n_cells, x.shape[0])
     c2, _, ok2 = tr.locate(x, start)
     assert ok1.all() and ok2.all()
-    assert np.array_equal(c1, ref) or np.all([tr_contains(mesh, x[i], c1[i]) for i in range(len(x))])
-    assert np.array_equal(c1, c2) or np.all([tr_contains(mesh, x[i], c2[i]) for i in range(len(x))])
+    assert np.array_equal(c1, ref)  # random points: never on a face, the cell is unique
+    assert np.array_equal(c2, ref)
     assert np.array_equal(tr.brute_force(x), ref)
 
 
@@ -73,8 +73,7 @@ def test_track_wraps_and_counts(mesh):
     expect = x0.copy()
     expect[:, 2] = LO[2] + np.mod(x1[:, 2] - LO[2], HI[2] - LO[2])
     assert np.allclose(xn, expect, atol=1e-12)
-    assert np.array_equal(cloud.cell, brute_force_all(mesh, xn)) or all(
-        tr_contains(mesh, xn[i], cloud.cell[i]) for i in range(40))
+    assert np.array_equal(cloud.cell, brute_force_all(mesh, xn))
     n_wraps = np.floor((x1[:, 2] - LO[2]) / (HI[2] - LO[2])).sum()
     assert cloud.counts["wrapped"] == n_wraps
 
