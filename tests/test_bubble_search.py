@@ -207,7 +207,7 @@ def test_gmsh_rankine_disc_search(rankine_mesh):
     keep = ref >= 0  # the polygonal wall cuts off slivers of the circle
     assert keep.mean() > 0.99
     c, _, ok = tr.locate(x[keep])
-    assert ok.all() and all(tr_contains(m, p, ci) for p, ci in zip(x[keep], c))
+    assert ok.all() and np.array_equal(c, ref[keep])
     cloud = BubbleCloud.create(x[keep])
     tr.seed(cloud)
     k = cloud.n
