@@ -176,8 +176,8 @@ def theory(gamma0: float, d_b: float, rc: float = RC):
 
 
 COLUMNS = ["case", "d_b_um", "Gamma_0", "mesh", "n_samples", "rs_dem", "theta_dem", "rs_dem_std", "theta_dem_std",
-           "status", "rs_th12", "theta_th12", "rs_thmeas", "theta_thmeas", "Gamma_fit", "rc_fit_over_rc",
-           "Gamma_decay_pct", "drs_th12", "dtheta_th12", "drs_thmeas", "dtheta_thmeas",
+           "status", "rs_th0", "theta_th0", "rs_th12", "theta_th12", "rs_thmeas", "theta_thmeas", "Gamma_fit", "rc_fit_over_rc",
+           "Gamma_decay_pct", "uc_decay_pct", "drs_th12", "dtheta_th12", "drs_thmeas", "dtheta_thmeas",
            "dist_th12", "dist_thmeas", "centre_x_over_rc", "centre_y_over_rc"]
 
 
@@ -186,19 +186,23 @@ def assemble_rows(run: dict) -> list[dict]:
     t0, t1 = run["t_avg"]
     r, th, sr, sth, n = settling_average(run["t"], run["xb"], run["centre"], t0, t1)
     sel = (run["t"] >= t0 - 1e-9) & (run["t"] <= t1 + 1e-9)
-    g_fit = float(np.mean(run["gamma_fit"][sel]))
-    rc_fit = float(np.mean(run["rc_fit"][sel]))
+    # eq. 18 fitted to the binned profile is biased by the binning (~0.5 % in r_c on the
+    # 64 grid); the t = 0 sample is the exact eq. 16 field, so it calibrates the fit
+    g_fit = float(run["gamma"]) * float(np.mean(run["gamma_fit"][sel])) / float(run["gamma_fit"][0])
+    rc_fit = RC * float(np.mean(run["rc_fit"][sel])) / float(run["rc_fit"][0])
+    uc_decay = 100 * (1 - g_fit / float(run["gamma"]) * RC / rc_fit)
     cen = run["centre"][sel].mean(0)
     rows = []
     for j, (case, d) in enumerate(zip(run["case_ids"], run["d_b"])):
-        r12, t12 = theory(0.88 * float(run["gamma"]), float(d))
+        r0, t0_ = theory(float(run["gamma"]), float(d))
+        r12, t12 = theory((1 - REDUCTION) * float(run["gamma"]), float(d))
         rme, tme = theory(g_fit, float(d), rc_fit)
         rs, ths = r[j] / RC, th[j]
         row = dict(case=int(case), d_b_um=round(float(d) * 1e6), Gamma_0=float(run["gamma"]), mesh=str(run["mesh"]),
                    n_samples=n, rs_dem=rs, theta_dem=ths, rs_dem_std=sr[j] / RC, theta_dem_std=sth[j],
-                   status=int(run["status"][-1][j]), rs_th12=r12 / RC, theta_th12=t12,
+                   status=int(run["status"][-1][j]), rs_th0=r0 / RC, theta_th0=t0_, rs_th12=r12 / RC, theta_th12=t12,
                    rs_thmeas=rme / RC, theta_thmeas=tme, Gamma_fit=g_fit, rc_fit_over_rc=rc_fit / RC,
-                   Gamma_decay_pct=100 * (1 - g_fit / float(run["gamma"])),
+                   Gamma_decay_pct=100 * (1 - g_fit / float(run["gamma"])), uc_decay_pct=uc_decay,
                    drs_th12=rs - r12 / RC, dtheta_th12=ths - t12, drs_thmeas=rs - rme / RC, dtheta_thmeas=ths - tme,
                    centre_x_over_rc=cen[0] / RC, centre_y_over_rc=cen[1] / RC)
         # distance between the DEM and theory points in the plane, in r_c
@@ -228,12 +232,14 @@ def plot(rows: list[dict], path: Path, title: str):
         xy = lambda a, b: (np.array([x[a] * np.cos(x[b]) for x in rr]), np.array([x[a] * np.sin(x[b]) for x in rr]))
         ax.plot(*xy("rs_th12", "theta_th12"), "o", color=c, ms=7, label=f"theory, 0.88 $\\Gamma_0$ ($\\Gamma_0$={g})")
         ax.plot(*xy("rs_thmeas", "theta_thmeas"), "x", color=c, ms=7)
+        ax.plot(*xy("rs_th0", "theta_th0"), ".", color=c, ms=4, alpha=0.6)
         ax.plot(*xy("rs_dem", "theta_dem"), "o", mfc="none", color=c, ms=11)
         for x in rr:
             ax.annotate(str(x["case"]), (x["rs_dem"] * np.cos(x["theta_dem"]), x["rs_dem"] * np.sin(x["theta_dem"])),
                         fontsize=7, xytext=(5, 3), textcoords="offset points")
     ax.plot([], [], "ko", mfc="none", ms=11, label="DEM (one-way, NS vortex)")
     ax.plot([], [], "kx", label="theory, measured $\\Gamma_0$, $r_c$ (fit)")
+    ax.plot([], [], "k.", alpha=0.6, label="theory, initial $\\Gamma_0$ (no decay)")
     ax.plot(0, 0, "k+", ms=12)
     ax.set_aspect("equal")
     ax.set_xlabel("$x_s / r_c$ (from the vorticity centroid)")
@@ -286,7 +292,8 @@ def assemble(out: Path, mesh: str, runs: list[Path], meta: dict):
                    dist_th12_mean=float(np.nanmean(d12)), dist_th12_max=float(np.nanmax(d12)),
                    dist_thmeas_mean=float(np.nanmean(dme)), dist_thmeas_max=float(np.nanmax(dme)),
                    gamma_decay_pct={str(r["Gamma_0"]): r["Gamma_decay_pct"] for r in rows},
-                   rc_fit_over_rc={str(r["Gamma_0"]): r["rc_fit_over_rc"] for r in rows})
+                   rc_fit_over_rc={str(r["Gamma_0"]): r["rc_fit_over_rc"] for r in rows},
+                   uc_decay_pct={str(r["Gamma_0"]): r["uc_decay_pct"] for r in rows})
     (out / f"{stem}.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot(rows, out / f"{stem}.png", f"{mesh} mesh, dt = {meta.get('dt', 4e-4)} s, averaged over "
          f"t = {meta['t_avg'][0]}-{meta['t_avg'][1]} s; commit {summary['commit']}")
