@@ -40,8 +40,8 @@ def import_msh(path, periodic=(), name=None) -> Mesh:
         raise MeshError(f"{path}: mesh file not found")
     try:
         m = meshio.read(path, file_format="gmsh")
-    except Exception as exc:
-        raise MeshError(f"{path}: meshio cannot read it ({exc.__class__.__name__}: {exc})") from None
+    except (Exception, SystemExit) as exc:  # meshio calls sys.exit on some unreadable files
+        raise MeshError(f"{path}: meshio cannot read it as a gmsh file ({exc.__class__.__name__}: {exc})") from None
     try:
         return from_meshio(m, periodic=_norm_periodic(periodic), name=name or path.stem, meta={"source": str(path)})
     except MeshError as exc:
