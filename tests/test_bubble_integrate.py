@@ -156,3 +156,24 @@ def test_run_direct_rankine_reference():
     tr2 = run_direct(lambda x, t: flow.fields(x, t), rankine_reference_cloud(flow), t_end=0.0002,
                      dt_b=2e-6, record_every=50)
     assert np.allclose(tr2.x, tr.x[:3], rtol=0, atol=1e-12)
+
+
+def test_adaptive_step_resolves_fast_vortex():
+    """Rankine reference bubble (u_theta ~ 32 m/s at r_c, r/u_theta ~ 0.3 ms): the adaptive
+    step must follow the liquid's rate, not only tau_eff.  Adaptive (default cfl_flow) vs the
+    fixed 1e-6 s step over the 6 ms inward spiral: < 1e-5 r_c; drag-time step alone is wrong."""
+    flow = RankineVortex()
+
+    def track(**kw):  # positions every 1 ms
+        c = rankine_reference_cloud(flow)
+        out = []
+        for k in range(6):
+            advance_analytic(c, flow, 1e-3 * k, 1e-3 * (k + 1), **kw)
+            out.append(c.x[0, :2].copy())
+        return np.array(out)
+
+    ref = track(dt_b=1e-6)
+    err = np.linalg.norm(track(dt_b=None) - ref, axis=1).max() / flow.rc
+    err_tau = np.linalg.norm(track(dt_b=None, cfl_flow=np.inf) - ref, axis=1).max() / flow.rc
+    assert err < 1e-5
+    assert err_tau > 1e-2  # the drag-time bound alone does not resolve the orbit

@@ -175,7 +175,7 @@ def test_parallel_kernels_match_serial(monkeypatch):
     I.advance_analytic(ca, flow, 0.0, 1e-3, dt_b=1e-4)  # 300 >= 256: parallel driver
     I._advance_analytic_ser(cb.x, cb.u, cb.d, cb.rho, cb.status, I.BubblePhysics().array(), flow.flow_id,
                             flow.params, *(lambda t: (t.a, t.b, t.c))(I.INTEGRATORS.get("rk3")), 0.0, 1e-3, 1e-4,
-                            0.5, np.inf, np.zeros((300, 5, 3)), np.zeros(300, np.int64))
+                            0.5, np.inf, np.zeros((300, 5, 3)), np.zeros(300, np.int64), 0.02)
     assert np.array_equal(ca.x, cb.x)
 
 

@@ -15,11 +15,14 @@ Two drivers share the tableau and the per-bubble right-hand side:
   direct-integration reference and the settling tests.
 
 Sub-step size: fixed ``dt_b`` (shrunk so an integer number of sub-steps fills [t0, t1]) or
-adaptive, ``dt_b = min(dt_max, cfl * tau_eff)`` with the drag relaxation time
+adaptive, ``dt_b = min(dt_max, cfl * tau_eff, cfl_flow / Omega)`` with the drag relaxation time
     tau_eff = (rho_b + C_AM rho_l) d_b^2 / (18 mu_l f'(Re_b)),   f'(Re) = d(Re f(Re))/dRe,
 i.e. the Stokes response time tau_b = (rho_b + C_AM rho_l) d_b^2/(18 mu_l) shortened by the
-linearised Schiller-Naumann drag (f' = 1 + 0.15 * 1.687 Re^0.687).  See docs/decisions.md
-("Bubble time step") for the measured stability limit of fixed-step RK3 and the default cfl.
+linearised Schiller-Naumann drag (f' = 1 + 0.15 * 1.687 Re^0.687) - the stability bound - and
+the liquid's own rate at the bubble, Omega = max(|curl u_l|, |Du_l/Dt| / |u_l|) (vorticity, and
+the turning rate u_theta/r of the liquid velocity, which is nonzero in an irrotational free
+vortex) - the accuracy bound.  See docs/decisions.md ("Bubble time step") for the measured
+stability limit of fixed-step RK3 and the defaults.
 
 Force averages: over [t0, t1] each bubble's forces are averaged with the scheme's own
 quadrature, (1/(t1-t0)) sum_steps dt sum_i b_i F(stage i); F_AM uses the stage acceleration,
@@ -74,7 +77,8 @@ _tab("rk3", [[0, 0, 0], [0.5, 0, 0], [-1, 2, 0]], [1 / 6, 2 / 3, 1 / 6], 3)
 _tab("ssprk3", [[0, 0, 0], [1, 0, 0], [0.25, 0.25, 0]], [1 / 6, 1 / 6, 2 / 3], 3)
 _tab("rk4", [[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1, 0]], [1 / 6, 1 / 3, 1 / 3, 1 / 6], 4)
 
-DEFAULT_CFL = 0.5  # adaptive step = DEFAULT_CFL * tau_eff (docs/decisions.md "Bubble time step")
+DEFAULT_CFL = 0.5  # adaptive step <= DEFAULT_CFL * tau_eff (docs/decisions.md "Bubble time step")
+DEFAULT_CFL_FLOW = 0.02  # and <= DEFAULT_CFL_FLOW / Omega (liquid rotation per sub-step, rad)
 
 
 # ------------------------------------------------------------------------ step size
@@ -90,12 +94,27 @@ def _tau_eff(d, rho_b, sx, sy, sz, phys):
     return (rho_b + phys[5] * rho) * d * d / (18.0 * mu * fp)
 
 
+@nb.njit(cache=True, inline="always")
+def _dt_adaptive(d, rho_b, ub, ul, wl, dul, phys, cfl, cfl_flow):
+    """min(cfl * tau_eff, cfl_flow / Omega), Omega = max(|curl u_l|, |Du_l/Dt| / |u_l|)."""
+    dt = cfl * _tau_eff(d, rho_b, ub[0] - ul[0], ub[1] - ul[1], ub[2] - ul[2], phys)
+    om = math.sqrt(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2])
+    umag = math.sqrt(ul[0] * ul[0] + ul[1] * ul[1] + ul[2] * ul[2])
+    if umag > 0.0:
+        turn = math.sqrt(dul[0] * dul[0] + dul[1] * dul[1] + dul[2] * dul[2]) / umag
+        if turn > om:
+            om = turn
+    if om * dt > cfl_flow:
+        dt = cfl_flow / om
+    return dt
+
+
 @nb.njit(cache=True)
-def _tau_eff_batch(d, rho_b, u, ul, phys):
-    out = np.empty(d.shape[0])
+def _dt_adaptive_batch(d, rho_b, u, ul, wl, dul, phys, cfl, cfl_flow):
+    dt = np.inf
     for i in range(d.shape[0]):
-        out[i] = _tau_eff(d[i], rho_b[i], u[i, 0] - ul[i, 0], u[i, 1] - ul[i, 1], u[i, 2] - ul[i, 2], phys)
-    return out
+        dt = min(dt, _dt_adaptive(d[i], rho_b[i], u[i], ul[i], wl[i], dul[i], phys, cfl, cfl_flow))
+    return dt
 
 
 # ------------------------------------------------------------------- vectorised stage
@@ -126,11 +145,11 @@ def _n_substeps(t0, t1, dt_b):
 
 def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | None = None,
             scheme: str = "rk3", physics: BubblePhysics | None = None, cfl: float = DEFAULT_CFL,
-            dt_max: float = math.inf, tracker=None) -> dict:
+            dt_max: float = math.inf, tracker=None, cfl_flow: float = DEFAULT_CFL_FLOW) -> dict:
     """Advance the active bubbles of ``cloud`` from t0 to t1 (sub-cycled), in place.
 
     ``fields_at(x, t)`` returns (u_l, curl u_l, Du_l/Dt, grad p) at x (n, 3), each (n, 3).
-    ``dt_b`` fixed sub-step (None: adaptive, ``cfl`` * tau_eff, capped at dt_max).
+    ``dt_b`` fixed sub-step (None: adaptive, min(cfl tau_eff, cfl_flow/Omega, dt_max)).
     ``tracker`` (optional) has ``move(cloud, idx, x_old, x_new, u_new) -> (x, u, alive)``
     and is called after every sub-step (cell search, periodic wrap, outlets, walls).
     Fills ``cloud.force_avg`` and returns a small report (sub-steps, dt range).
@@ -159,8 +178,8 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
         if dt_b is not None:
             dt = span / n_fixed
         else:
-            ul0 = sample(x, t)[0]
-            dt = min(dt_max, cfl * float(_tau_eff_batch(d, rb, u, ul0, phys).min()), t1 - t)
+            f0 = [np.ascontiguousarray(a, dtype=np.float64) for a in sample(x, t)]
+            dt = min(dt_max, float(_dt_adaptive_batch(d, rb, u, f0[0], f0[1], f0[2], phys, cfl, cfl_flow)), t1 - t)
             if t1 - t - dt < 1e-9 * dt:
                 dt = t1 - t
         n = idx.size
@@ -201,7 +220,7 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
 
 # ----------------------------------------------------------- analytic flow, all in numba
 @nb.njit(cache=True)
-def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg):
+def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, cfl_flow):
     """Integrate one bubble from t0 to t1 in an analytic flow; returns sub-steps taken."""
     s = B.shape[0]
     kx = np.zeros((s, 3))
@@ -224,7 +243,7 @@ def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt
             dt = span / nfix
         else:
             eval_flow_point(fid, fp, x[0], x[1], t, fl)
-            dt = cfl * _tau_eff(d, rb, u[0] - fl[0], u[1] - fl[1], u[2] - fl[2], phys)
+            dt = _dt_adaptive(d, rb, u, fl[0:3], fl[3:6], fl[6:9], phys, cfl, cfl_flow)
             dt = min(dt, dt_max, t1 - t)
             if t1 - t - dt < 1e-9 * dt:
                 dt = t1 - t
@@ -262,29 +281,31 @@ def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt
 
 
 @nb.njit(cache=True, parallel=True)
-def _advance_analytic_par(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub):
+def _advance_analytic_par(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub,
+                          cfl_flow):
     for i in nb.prange(x.shape[0]):
         if status[i] != 0:
             nsub[i] = 0
             continue
         nsub[i] = _advance_one(x[i], u[i], d[i], rb[i], phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl,
-                               dt_max, favg[i])
+                               dt_max, favg[i], cfl_flow)
 
 
 @nb.njit(cache=True)
-def _advance_analytic_ser(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub):
+def _advance_analytic_ser(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub,
+                          cfl_flow):
     for i in range(x.shape[0]):
         if status[i] != 0:
             nsub[i] = 0
             continue
         nsub[i] = _advance_one(x[i], u[i], d[i], rb[i], phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl,
-                               dt_max, favg[i])
+                               dt_max, favg[i], cfl_flow)
 
 
 def advance_analytic(cloud: BubbleCloud, flow: AnalyticFlow, t0: float, t1: float,
                      dt_b: float | None = None, scheme: str = "rk3",
                      physics: BubblePhysics | None = None, cfl: float = DEFAULT_CFL,
-                     dt_max: float = math.inf) -> np.ndarray:
+                     dt_max: float = math.inf, cfl_flow: float = DEFAULT_CFL_FLOW) -> np.ndarray:
     """Like :func:`advance` for an analytic flow, entirely in numba; each bubble takes its
     own (fixed or adaptive) sub-steps.  Returns the number of sub-steps per bubble."""
     phys = physics or BubblePhysics(rho_l=flow.rho_l, mu_l=flow.mu_l)
@@ -294,6 +315,6 @@ def advance_analytic(cloud: BubbleCloud, flow: AnalyticFlow, t0: float, t1: floa
     kern = _advance_analytic_par if cloud.n >= 256 else _advance_analytic_ser
     kern(cloud.x, cloud.u, cloud.d, cloud.rho, cloud.status, phys.array(),
                              flow.flow_id, flow.params, tab.a, tab.b, tab.c, float(t0), float(t1),
-                             float(dt_b or 0.0), float(cfl), float(dt_max), favg, nsub)
+                             float(dt_b or 0.0), float(cfl), float(dt_max), favg, nsub, float(cfl_flow))
     cloud.set_force_avg(favg)
     return nsub
