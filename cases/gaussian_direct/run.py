@@ -3,8 +3,8 @@ the stationary Gaussian vortex (prescribed liquid, eqs 16-18) against the settli
 (eqs 19-23, corrected sign, docs/decisions.md).
 
 Released at r = r_c, theta = 0 with the local liquid velocity; RK3 with the adaptive
-sub-step (min(0.5 tau_eff, 0.02/Omega), docs/decisions.md "Bubble time step"); (r, theta) averaged over t = 2.9-3.0 s (the paper averages
-over 0.1 s, 1.8 s after injection).  Writes results/gaussian_direct/settling.csv.
+sub-step (min(0.5 tau_eff, 0.02/Omega), docs/decisions.md "Bubble time step"); (r, theta)
+averaged over t = 2.9-3.0 s (the paper averages over 0.1 s, 1.8 s after injection).  Writes results/gaussian_direct/settling.csv.
 
     python cases/gaussian_direct/run.py            # ~5 s on 2 cores (numba compile included)
     python cases/gaussian_direct/run.py --dt 2e-6  # the paper's fixed bubble step (~20 s)
