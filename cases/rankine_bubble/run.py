@@ -64,8 +64,10 @@ def choose_dt(dt_cfl: float, t_end: float) -> tuple[float, int]:
     return t_end / n, n
 
 
-def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = None, log=print) -> dict:
-    """Navier-Stokes run on one mesh; the bubble recorded at every flow step."""
+def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = None, log=print, save=None,
+           save_every: int = 10) -> dict:
+    """Navier-Stokes run on one mesh; the bubble recorded at every flow step.  ``save(d)`` is
+    called with the partial record every ``save_every`` steps (d["complete"] = False)."""
     from ufvm.loop import Simulation
 
     T0 = time.perf_counter()
@@ -84,6 +86,11 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
         U.append(sim.cloud.u[0].copy())
         S.append(int(sim.cloud.status[0]))
         tb.append(sim.t_b)
+        if save is not None and k % save_every == 0 and k < n:
+            save(dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
+                      coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
+                      status=np.array(S), t_b=np.array(tb), u_max_end=np.nan, wall_s=time.perf_counter() - T0,
+                      setup_s=t_setup, t_end=t_end, complete=False))
         if k % max(1, n // 10) == 0 or k == n:
             r = np.hypot(*X[-1][:2]) / 9.486e-3
             log(f"{level}: step {k}/{n} t={sim.t * 1e3:.3f} ms r/r_c={r:.4f} wall={time.perf_counter() - T0:.0f}s",
@@ -93,7 +100,7 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
     return dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
                 coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
                 status=np.array(S), t_b=np.array(tb), u_max_end=umax, wall_s=time.perf_counter() - T0,
-                setup_s=t_setup, t_end=t_end)
+                setup_s=t_setup, t_end=t_end, complete=True)
 
 
 def direct(times: np.ndarray, dt_b_target: float = 2e-6, bubble_lag: float = 0.0):
@@ -104,7 +111,7 @@ def direct(times: np.ndarray, dt_b_target: float = 2e-6, bubble_lag: float = 0.0
     from ufvm.bubbles.direct import rankine_reference_cloud, run_direct
 
     flow = RankineVortex()
-    dt = float(times[1] - times[0])
+    dt = 0.5 * float(times[1] - times[0])  # records at half flow steps: t^n and t^{n+1/2} exactly
     m = max(1, int(round(dt / dt_b_target)))
     c = rankine_reference_cloud(flow)
     tr = run_direct(flow, c, float(times[-1]) + bubble_lag, dt_b=dt / m, record_every=m)
@@ -154,11 +161,21 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
             runs[lv] = load_run(p)
     if not runs:
         raise SystemExit(f"no runs under {out / 'runs'}")
+    # a level still running (or stopped) is compared over the common time window
+    t_reached = {lv: float(run["t"][-1]) for lv, run in runs.items()}
+    complete = {lv: bool(run.get("complete", True)) for lv, run in runs.items()}
+    t_common = min(t_reached.values())
+    for lv, run in runs.items():
+        k = int(np.searchsorted(run["t"], t_common + 1e-12))
+        for key in ("t", "x", "u", "status"):
+            run[key] = run[key][:k]
+        run["t_b"] = run["t_b"][: max(0, k - 1)]
     res = {}
     refs = {}
     for lv, run in runs.items():
         lag = float(run["t_b"][-1] - run["t"][-1]) if len(run["t_b"]) else 0.0
-        run["t_bubble"] = run["t"] + lag
+        run["t_bubble"] = run["t"] + lag  # staggered couplings: the bubble lives at t^{n+1/2} ...
+        run["t_bubble"][0] = run["t"][0]  # ... except the release record
         tr = direct(run["t"], bubble_lag=lag)
         refs[lv] = tr
         res[lv] = errors(run, tr.t, tr.x[:, 0, :2], rc)
@@ -182,6 +199,7 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
                 w.writerow([lv, f"{e['t'][i]:.7g}", f"{run['x'][i, 0] / rc:.7g}", f"{run['x'][i, 1] / rc:.7g}",
                             f"{e['r_comp'][i]:.7g}", f"{xr[i, 0]:.7g}", f"{xr[i, 1]:.7g}", f"{e['r_dir'][i]:.7g}",
                             f"{e['r_err'][i]:.4e}", f"{e['pos_err'][i]:.4e}"])
+    meta = dict(meta, t_common=t_common, t_reached=t_reached, complete=complete)
     summary = dict(meta, commit=git_commit(), order=order, levels={
         lv: dict(cells=int(run["cells"]), n_xy=int(run["n_xy"]), dt=float(run["dt"]), steps=int(run["steps"]),
                  cfl=float(run["cfl"]), coupling=str(run["coupling"]), wall_s=round(float(run["wall_s"]), 1),
@@ -210,7 +228,7 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
     axs[0].set_title("(a) bubble trajectory, NS Rankine vortex vs direct integration")
     axs[1].set_title("(b) near the vortex centre")
     axs[0].legend(fontsize=8, loc="lower left")
-    fig.suptitle(f"d_b = 100 um, r_0 = 0.95 r_c, T = {meta['t_end'] * 1e3:g} ms; commit {summary['commit']}", fontsize=9)
+    fig.suptitle(f"d_b = 100 um, r_0 = 0.95 r_c, T = {t_common * 1e3:.3g} ms; commit {summary['commit']}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / f"{stem}fig6_trajectory.png", dpi=130)
     plt.close(fig)
@@ -270,12 +288,15 @@ def main(argv=None):
     rundir = out / "runs"
     rundir.mkdir(parents=True, exist_ok=True)
 
-    def one(lv):
-        res = ns_run(lv, t_end, a.cfl, a.coupling)
-        p = rundir / f"{lv}.npz"
-        tmp = rundir / f".{lv}.tmp.npz"
+    def save(res):
+        p = rundir / f"{res['level']}.npz"
+        tmp = rundir / f".{res['level']}.tmp.npz"
         np.savez(tmp, **res)
         os.replace(tmp, p)
+
+    def one(lv):
+        res = ns_run(lv, t_end, a.cfl, a.coupling, save=save)
+        save(res)
         print(f"{lv}: {res['steps']} steps of {res['dt']:.3e} s on {res['cells']} cells in {res['wall_s']:.0f} s", flush=True)
 
     if a.worker:
