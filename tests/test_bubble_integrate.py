@@ -177,3 +177,17 @@ def test_adaptive_step_resolves_fast_vortex():
     err_tau = np.linalg.norm(track(dt_b=None, cfl_flow=np.inf) - ref, axis=1).max() / flow.rc
     assert err < 1e-5
     assert err_tau > 1e-2  # the drag-time bound alone does not resolve the orbit
+
+
+def test_adaptive_step_does_not_stall_in_starting_flow():
+    """A liquid nearly at rest that accelerates (u = a (t + 1e-8 s)): |Du/Dt|/|u_l| = 1e8 /s
+    at t = 0; the step must not collapse (floor U = max(|u_l|, |u_b|, |g| tau_eff))."""
+    def starting(x, t):
+        n = x.shape[0]
+        a = np.array([0.5, 0.0, 0.0])
+        z = np.zeros((n, 3))
+        return np.broadcast_to(a * (t + 1e-8), (n, 3)), z, np.broadcast_to(a, (n, 3)), np.broadcast_to(C.RHO_WATER * -a, (n, 3))
+
+    c = BubbleCloud.create([[0.0, 0.0, 0.0]], [0, 0, 0], d=500e-6)
+    rep = advance(c, starting, 0.0, 4e-4)
+    assert rep["substeps"] < 50 and np.isfinite(c.x).all()

@@ -19,9 +19,9 @@ adaptive, ``dt_b = min(dt_max, cfl * tau_eff, cfl_flow / Omega)`` with the drag 
     tau_eff = (rho_b + C_AM rho_l) d_b^2 / (18 mu_l f'(Re_b)),   f'(Re) = d(Re f(Re))/dRe,
 i.e. the Stokes response time tau_b = (rho_b + C_AM rho_l) d_b^2/(18 mu_l) shortened by the
 linearised Schiller-Naumann drag (f' = 1 + 0.15 * 1.687 Re^0.687) - the stability bound - and
-the liquid's own rate at the bubble, Omega = max(|curl u_l|, |Du_l/Dt| / |u_l|) (vorticity, and
+the liquid's own rate at the bubble, Omega = max(|curl u_l|, |Du_l/Dt| / U) (vorticity, and
 the turning rate u_theta/r of the liquid velocity, which is nonzero in an irrotational free
-vortex) - the accuracy bound.  See docs/decisions.md ("Bubble time step") for the measured
+vortex; U = max(|u_l|, |u_b|, |g| tau_eff)) - the accuracy bound.  See docs/decisions.md ("Bubble time step") for the measured
 stability limit of fixed-step RK3 and the defaults.
 
 Force averages: over [t0, t1] each bubble's forces are averaged with the scheme's own
@@ -96,10 +96,15 @@ def _tau_eff(d, rho_b, sx, sy, sz, phys):
 
 @nb.njit(cache=True, inline="always")
 def _dt_adaptive(d, rho_b, ub, ul, wl, dul, phys, cfl, cfl_flow):
-    """min(cfl * tau_eff, cfl_flow / Omega), Omega = max(|curl u_l|, |Du_l/Dt| / |u_l|)."""
-    dt = cfl * _tau_eff(d, rho_b, ub[0] - ul[0], ub[1] - ul[1], ub[2] - ul[2], phys)
+    """min(cfl * tau_eff, cfl_flow / Omega), Omega = max(|curl u_l|, |Du_l/Dt| / U) with
+    U = max(|u_l|, |u_b|, |g| tau_eff): the liquid's turning rate, floored where the liquid is
+    nearly at rest (a start-up acceleration of a tiny velocity must not stall the step)."""
+    tau = _tau_eff(d, rho_b, ub[0] - ul[0], ub[1] - ul[1], ub[2] - ul[2], phys)
+    dt = cfl * tau
     om = math.sqrt(wl[0] * wl[0] + wl[1] * wl[1] + wl[2] * wl[2])
     umag = math.sqrt(ul[0] * ul[0] + ul[1] * ul[1] + ul[2] * ul[2])
+    umag = max(umag, math.sqrt(ub[0] * ub[0] + ub[1] * ub[1] + ub[2] * ub[2]),
+               math.sqrt(phys[2] * phys[2] + phys[3] * phys[3] + phys[4] * phys[4]) * tau)
     if umag > 0.0:
         turn = math.sqrt(dul[0] * dul[0] + dul[1] * dul[1] + dul[2] * dul[2]) / umag
         if turn > om:
