@@ -227,7 +227,7 @@ def plot(rows: list[dict], path: Path, title: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axs = plt.subplots(1, 2, figsize=(11, 5))
+    fig, axs = plt.subplots(1, 2, figsize=(12, 6))
     ax = axs[0]
     cols = {0.02: "C0", 0.03: "C1", 0.04: "C2", 0.05: "C3"}
     for g in sorted({r["Gamma_0"] for r in rows}):
@@ -249,7 +249,7 @@ def plot(rows: list[dict], path: Path, title: str):
     ax.set_xlabel("$x_s / r_c$ (from the vorticity centroid)")
     ax.set_ylabel("$y_s / r_c$")
     ax.set_title("settling locations (Fig. 3)")
-    ax.legend(fontsize=7, loc="lower left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=2)
     ax.grid(alpha=0.3)
     ax = axs[1]
     case = [r["case"] for r in rows]
@@ -292,6 +292,11 @@ def assemble(out: Path, mesh: str, runs: list[Path], meta: dict):
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
     d12 = np.array([r["dist_th12"] for r in rows])
     dme = np.array([r["dist_thmeas"] for r in rows])
+    prev = out / f"{stem}.json"
+    if "--assemble-only" in meta["command"] and prev.exists():  # keep the command that ran the flows
+        old = json.loads(prev.read_text())
+        meta = dict(meta, run_command=old.get("run_command", old.get("command")),
+                    run_commit=old.get("run_commit", old.get("commit")))
     summary = dict(meta, commit=git_commit(), runs=info, n_cases=len(rows),
                    dist_th12_mean=float(np.nanmean(d12)), dist_th12_max=float(np.nanmax(d12)),
                    dist_thmeas_mean=float(np.nanmean(dme)), dist_thmeas_max=float(np.nanmax(dme)),
