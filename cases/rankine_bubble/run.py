@@ -279,12 +279,15 @@ def main(argv=None):
     ap.add_argument("--serial", action="store_true")
     ap.add_argument("--out", default=None, help="default results/rankine_bubble")
     ap.add_argument("--assemble-only", action="store_true")
+    ap.add_argument("--run-command", action="append", default=None,
+                    help="with --assemble-only: the command(s) that ran the levels, recorded in errors.json")
+    ap.add_argument("--stem", default=None, help="prefix of the output names (default '', quick: 'quick_')")
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     levels = a.levels or (["tiny"] if a.quick else list(LEVELS))
     t_end = a.t_end or (5e-4 if a.quick else 5e-3)
     out = Path(a.out) if a.out else ROOT / "results" / "rankine_bubble"
-    stem = "quick_" if a.quick else ""
+    stem = a.stem if a.stem is not None else ("quick_" if a.quick else "")
     rundir = out / "runs"
     rundir.mkdir(parents=True, exist_ok=True)
 
@@ -327,7 +330,7 @@ def main(argv=None):
                         print(f"{lv} done ({time.time() - T0:.0f} s)", flush=True)
     cmd = "python cases/rankine_bubble/run.py " + " ".join(sys.argv[1:] if argv is None else argv)
     meta = dict(command=cmd.strip(), t_end=t_end, cfl_target=a.cfl, levels_requested=levels,
-                wall_s_total=round(time.time() - T0, 1),
+                wall_s_total=round(time.time() - T0, 1), run_commands=a.run_command or [cmd.strip()],
                 note="large (472^2 x 8, 1.8M cells) not run: does not fit the time budget on 2 shared cores")
     assemble(out, levels, meta, stem)
 
