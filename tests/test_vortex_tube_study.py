@@ -1,0 +1,129 @@
+"""The vortex-tube study driver (ufvm/study.py, issue #6): a reduced study end to end
+(precursor -> checkpoint -> restarted bubble runs under the three couplings -> diagnostics ->
+CSV/PNG) and resumability (an interrupted study picks up where it stopped)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ufvm import study
+
+STUDY = Path(__file__).resolve().parents[1] / "cases" / "vortex_tube" / "study.toml"
+
+
+def _over(tmp: Path, *extra):
+    return [f'study.runs="{tmp / "runs"}"', "study.strengths=[1.0]", "study.diameters_um=[1100]",
+            "study.t_max_precursor=0.45", "study.t_max_bubbles=0.12", "study.x_inject=0.3",
+            "study.x_stop=5.0", "study.checkpoint_every=4", *extra]
+
+
+def test_eq26_gamma_and_sqrt_scaling():
+    g = [study.gamma_eq26(study.inlet_scale(C, "sqrt")) for C in (1.0, 1.3, 1.6)]
+    assert g[0] == pytest.approx(0.01585, rel=1e-3)
+    assert g[1] / g[0] == pytest.approx(1.3, rel=1e-9) and g[2] / g[0] == pytest.approx(1.6, rel=1e-9)
+    # paper 159, 207, 254 cm^2/s
+    assert np.allclose(np.array(g) * 1e4, [159, 207, 254], atol=1.5)
+    gC = [study.gamma_eq26(study.inlet_scale(C, "C")) for C in (1.0, 1.3, 1.6)]
+    assert gC[2] / gC[0] == pytest.approx(2.56, rel=1e-9)
+
+
+def test_gaussian_tube_initial_satisfies_symmetry_plane():
+    f = study.gaussian_tube_initial(0.0159, 0.01145, 0.4, -0.027)
+    x = np.column_stack([np.linspace(0.3, 0.5, 11), np.zeros(11), np.zeros(11)])
+    u, _ = f(x)
+    assert np.abs(u[:, 1]).max() < 1e-12  # no flow through Y = 0
+    # clockwise at the core: u_x > 0 above the centre
+    u2, _ = f(np.array([[0.4, -0.027 + 0.005, 0.0]]))
+    assert u2[0, 0] > 0
+
+
+def test_plan_counts_table_v():
+    cfg = study.load_study(STUDY)
+    runs = study.plan(cfg)
+    assert len(runs) == 30  # 3 precursors + 3 x (1 one-way + 4 two-way + 4 volumetric)
+    assert sum(r["kind"] == "precursor" for r in runs) == 3
+    one = [r for r in runs if r.get("coupling") == "one-way"]
+    assert len(one) == 3 and all(r["diameters"] == [500, 700, 900, 1100] for r in one)
+
+
+def test_quick_study_end_to_end(tmp_path):
+    """tiny mesh, jet precursor, one strength, one size, three couplings: the whole pipeline."""
+    out = tmp_path / "results"
+    rc = study.run_study(STUDY, out_dir=out, overrides=_over(tmp_path), quick=True, workers=1)
+    assert rc == 0
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["complete"] and not summ["runs_failed"]
+    assert len(summ["runs_done"]) == 4
+    pre = summ["precursors"]["C1.0"]
+    assert pre["gamma0_eq26"] == pytest.approx(0.01585, rel=1e-3)
+    assert np.isfinite(pre["gamma_measured_at_inject"])
+    # the bubble runs restarted from the precursor's injection state
+    for name in ("C1.0_one-way", "C1.0_d1100_two-way", "C1.0_d1100_volumetric"):
+        d = json.loads((tmp_path / "runs" / name / "done.json").read_text())
+        assert d["t_inject"] == pytest.approx(pre["t_inject"])
+        assert d["t_end"] > d["t_inject"]
+        assert (tmp_path / "runs" / name / "bubbles.csv").stat().st_size > 100
+    for f in ("table_VI.csv", "table_VII.csv", "tables.md", "fig10_trajectory.csv", "fig15.csv", "fig21.csv",
+              "fig18.csv", "fig10_trajectory.png", "fig15.png", "fig18.png", "fig21.png", "fig16_17.png"):
+        assert (out / f).is_file(), f
+    assert "plot_error" not in summ
+    # case numbering against Table V
+    assert [c["case"] for c in summ["cases"]] == [10]
+
+
+def _read(p):
+    return np.genfromtxt(p, delimiter=",", skip_header=1)
+
+
+def test_interrupted_study_resumes(tmp_path):
+    """A run stopped mid-way (checkpoint) resumes from it and ends exactly where an
+    uninterrupted run ends; finished runs are skipped."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    extra = ['study.couplings=["one-way"]', "study.t_max_bubbles=0.2", "study.t_max_precursor=0.35"]
+    # reference, uninterrupted
+    assert study.run_study(STUDY, out_dir=a / "out", overrides=_over(a, *extra), quick=True, workers=1) == 0
+    # interrupted in the precursor
+    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra, "study.stop_after_steps=7"),
+                         quick=True, workers=1)
+    assert rc == 3
+    assert not (b / "runs" / "pre_C1.0" / "done.json").exists()
+    assert list((b / "runs" / "pre_C1.0" / "checkpoints").glob("ckpt_*"))
+    # resumed: the precursor finishes (max_runs=1: the bubble run is not started)
+    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1, max_runs=1)
+    assert rc == 3
+    assert (b / "runs" / "pre_C1.0" / "done.json").exists()
+    done_pre = (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns
+    # the bubble run is interrupted in its turn
+    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra, "study.stop_after_steps=3"),
+                         quick=True, workers=1)
+    assert rc == 3
+    assert not (b / "runs" / "C1.0_one-way" / "done.json").exists()
+    assert list((b / "runs" / "C1.0_one-way" / "checkpoints").glob("ckpt_*"))
+    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1)
+    assert rc == 0
+    assert (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns == done_pre  # skipped
+    for run, f in (("pre_C1.0", "track.csv"), ("C1.0_one-way", "track.csv"), ("C1.0_one-way", "bubbles.csv")):
+        ra, rb = _read(a / "runs" / run / f), _read(b / "runs" / run / f)
+        assert ra.shape == rb.shape, (run, f)
+        np.testing.assert_allclose(rb, ra, rtol=1e-10, atol=1e-14, err_msg=f"{run}/{f}")
+    # a completed study called again does nothing but re-analyse
+    assert study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1) == 0
+
+
+@pytest.mark.slow
+def test_parallel_workers_match_serial(tmp_path):
+    """Two worker processes give the same results as one."""
+    extra = ['study.couplings=["one-way", "volumetric"]', "study.t_max_precursor=0.3",
+             "study.t_max_bubbles=0.04"]
+    s1 = study.run_study(STUDY, out_dir=tmp_path / "s" / "out", overrides=_over(tmp_path / "s", *extra),
+                         quick=True, workers=1)
+    s2 = study.run_study(STUDY, out_dir=tmp_path / "p" / "out", overrides=_over(tmp_path / "p", *extra),
+                         quick=True, workers=2)
+    assert s1 == s2 == 0
+    for run in ("C1.0_one-way", "C1.0_d1100_volumetric"):
+        np.testing.assert_allclose(_read(tmp_path / "p" / "runs" / run / "bubbles.csv"),
+                                   _read(tmp_path / "s" / "runs" / run / "bubbles.csv"), rtol=1e-9, atol=1e-13)
