@@ -74,9 +74,9 @@ class FlowSolver:
     __doc__ = __doc__
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
-                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="compact"):
-        if nonorth not in ("corrected", "none"):
-            raise ValueError(f"nonorth must be 'corrected' or 'none', not {nonorth!r}")
+                 nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None, face_interp="compact", nonorth_iters=2, a6_boundary="neumann"):
+        if nonorth not in ("reconstruct", "corrected", "none"):
+            raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
         self.geom = g = Geometry(mesh)
         self.rho_l = float(rho_l)  # liquid density [kg/m^3]
@@ -87,6 +87,7 @@ class FlowSolver:
         if face_interp not in ("paper", "compact", "increment"):
             raise ValueError(f"face_interp must be 'paper', 'compact' or 'increment', not {face_interp!r}")
         self.face_interp = face_interp
+        self.nonorth_iters = int(nonorth_iters)
         # skewness correction of the A.4 interpolation (default: on where midpoints miss
         # the face centroids by more than 1e-8 of the cell distance)
         self.skew = bool(g.skewed) if skew is None else bool(skew)
@@ -115,6 +116,12 @@ class FlowSolver:
         self.is_dir = self.bkind == DIRICHLET
         self.is_slip = self.bkind == SLIP
         self.is_pres = self.bkind == PRESSURE
+        if a6_boundary == "drop":
+            # A.6 over the faces whose normal pressure gradient is known (internal, pressure)
+            g.set_reconstruct_faces(self.is_pres.copy())
+        elif a6_boundary not in ("lsq", "lagged", "neumann"):
+            raise ValueError(f"a6_boundary must be 'drop', 'lsq', 'lagged' or 'neumann', not {a6_boundary!r}")
+        self.a6_boundary = a6_boundary
         # ---- operators built once
         self.pattern = Pattern(g)
         self.coef = g.area / g.dn  # A_f / dn_f
@@ -181,6 +188,19 @@ class FlowSolver:
     def _grad_u(self, u, ub):
         return self.geom.grad(u, ub)
 
+    def _recon_input(self, gN, p):
+        """Face-normal gradients fed to the A.6 reconstruction.  nonorth="reconstruct": the
+        two-point gradients of the flux plus k . mean(grad_int p^{n+1}) (current cell LSQ
+        gradient, no feedback across steps), so that A.6 is exact for linear p."""
+        if self.nonorth != "reconstruct":
+            return gN
+        g = self.geom
+        c = g.corr(g.grad_int(p))
+        out = gN.copy()
+        out[: g.ni] += c[: g.ni]
+        out[g.ni :] += np.where(self.is_pres, c[g.ni :], 0.0)
+        return out
+
     def _pressure_face_grad(self, p, g_corr):
         """Face-normal pressure gradient along +N (A.4): internal and pressure faces
         (p_other - p_own)/dn (+ k.grad p); other boundary faces N . grad_int p (one-sided
@@ -198,7 +218,12 @@ class FlowSolver:
             gN[ni:] += np.where(self.is_pres, c[ni:], 0.0)
         other = ~self.is_pres
         if other.any():
-            gi = g.grad_int(p)
+            if self.a6_boundary == "lsq":
+                gi = g.grad_int(p)
+            elif self.a6_boundary == "lagged":
+                gi = self.grad_p
+            else:  # "neumann" / "drop": the projection's own wall value (u_N fixed)
+                gi = np.zeros((g.n, 3))
             gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
         return gN
 
@@ -255,10 +280,10 @@ class FlowSolver:
             self._initial_projection()
         self.uN_old = self.uN.copy()
         gp0 = g.grad_int(self.p)
-        self.grad_p = g.reconstruct(self._pressure_face_grad(self.p, gp0))
+        self.gN = self._pressure_face_grad(self.p, gp0)
+        self.grad_p = g.reconstruct(self._recon_input(self.gN, self.p))
         self.grad_p_old = self.grad_p.copy()
         self.grad_u_old = self._grad_u(self.u, self.ub)
-        self.gN = self._pressure_face_grad(self.p, gp0 if self.nonorth == "corrected" else None)
 
     def _interp_uN(self, u, ub, Gu=None):
         """A.4 face-normal velocity: mean(u).N, plus the skewness correction
@@ -298,6 +323,30 @@ class FlowSolver:
         gN[:ni] = (phi[g.neigh[:ni]] - phi[g.owner[:ni]]) / g.dn[:ni]
         gN[ni:] = np.where(self.is_pres, -phi[g.owner[ni:]] / g.dn[ni:], 0.0)
         return gN
+
+    def _solve3(self, M, rhs, x0, P):
+        """The three momentum components with one matrix: BiCGSTAB + Jacobi."""
+        n = rhs.shape[0]
+        out = np.empty((n, 3))
+        its = []
+        mres = 0.0
+        for i in range(3):
+            bi = rhs[:, i]
+            bn = np.linalg.norm(bi)
+            if bn == 0.0:
+                out[:, i] = 0.0
+                its.append(0)
+                continue
+            cnt = [0]
+
+            def cb(xk, cnt=cnt):
+                cnt[0] += 1
+
+            xi, info = spla.bicgstab(M, bi, x0=x0[:, i], rtol=self.momentum_tol, atol=0.0, maxiter=500, M=P, callback=cb)
+            out[:, i] = xi
+            its.append(cnt[0])
+            mres = max(mres, float(np.linalg.norm(bi - M @ xi) / bn))
+        return out, its, mres
 
     # ------------------------------------------------------------------ the step
     def step(self, dt, t=None, theta_new=None, body_force=None):
@@ -340,7 +389,6 @@ class FlowSolver:
         # ---- gradients of u^n
         Tg = time.perf_counter()
         Gu = self._grad_u(self.u, ub_n)
-        Gu_h = 1.5 * Gu - 0.5 * self.grad_u_old if self.nstep > 0 else Gu
         tg = time.perf_counter() - Tg
         # ---- A.1 matrix (same for the three components)
         Tm = time.perf_counter()
@@ -359,42 +407,54 @@ class FlowSolver:
         wv = 0.5 * mu_f * self.coef
         wv[ni:] = np.where(self.is_dir, wv[ni:], np.where(self.is_slip, 2.0 * wv[ni:], 0.0))
         Fx += wv[:, None] * du
-        if self.nonorth == "corrected":
-            cu = g.corr(Gu_h)  # (F,3): k . grad u_i
-            cu[ni:][self.is_pres | self.is_slip] = 0.0
-            Fx += (mu_f * A)[:, None] * cu
-        if self.transpose:
+        corr_mask = np.ones(F, bool)
+        corr_mask[ni:] = self.is_dir
+        corr_w = np.where(corr_mask, mu_f * A, 0.0)
+
+        def visc_corr(Gc):
+            # deferred non-orthogonal viscous correction  sum_f s mu_f A k_f . mean(grad u_i)
+            return g.div(corr_w[:, None] * g.corr(Gc))
+        # transpose term div(mu (grad u)^T) = grad(mu).(grad u)^T + mu grad(div u): the second
+        # part vanishes for the liquid (and, explicit, it is unstable at viscous CFL > 1/2), so
+        # the face flux carries (mu_f - mu_c) A (grad u)_f^T N: exactly zero for uniform
+        # Theta_l mu_l (docs/decisions.md "Viscous transpose term")
+        mu_c = self.mu_l * self.theta
+        if self.transpose and np.ptp(mu_c) > 0.0:
             Gf = np.empty((F, 3, 3))
-            Gf[:ni] = 0.5 * (Gu_h[g.owner[:ni]] + Gu_h[g.neigh[:ni]])
-            Gf[ni:] = Gu_h[g.owner[ni:]]
-            Fx += (mu_f * A)[:, None] * np.einsum("fji,fj->fi", Gf, g.normal)
-        rhs = (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
+            Gf[:ni] = 0.5 * (Gu[g.owner[:ni]] + Gu[g.neigh[:ni]])
+            Gf[ni:] = Gu[g.owner[ni:]]
+            tf = np.einsum("fji,fj->fi", Gf, g.normal) * A[:, None]
+            own_part = (mu_f - mu_c[g.owner])[:, None] * tf
+            nb_part = np.zeros_like(tf)
+            nb_part[:ni] = (mu_f[:ni] - mu_c[g.neigh[:ni]])[:, None] * tf[:ni]
+            rhs_t = np.stack([np.bincount(g.owner, weights=own_part[:, i], minlength=n)
+                              - np.bincount(g.neigh[:ni], weights=nb_part[:ni, i], minlength=n) for i in range(3)], axis=1)
+        else:
+            rhs_t = 0.0
+        rhs = rhs_t + (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
         # known boundary values at n+1 (Dirichlet faces)
         kb = np.where(self.is_dir[:, None], (visc_b - 0.5 * rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
         rhs += np.stack([np.bincount(g.owner[ni:], weights=kb[:, i], minlength=n) for i in range(3)], axis=1)
-        # ---- solve
+        # ---- solve; on non-orthogonal meshes the viscous correction is time-centred,
+        # k.grad((u* + u^n)/2), by ``nonorth_iters`` Picard passes (the first uses u^n:
+        # explicit; an explicit correction alone is unstable at large viscous CFL)
         dinv = 1.0 / M.diagonal()
         P = spla.LinearOperator(M.shape, matvec=lambda x: dinv * x, dtype=float)
-        ustar = np.empty((n, 3))
+        x0 = 2.0 * self.u - self.u_prev if self.nstep > 0 else self.u
         its = []
         mres = 0.0
-        x0 = 2.0 * self.u - self.u_prev if self.nstep > 0 else self.u
-        for i in range(3):
-            bi = rhs[:, i]
-            bn = np.linalg.norm(bi)
-            if bn == 0.0:
-                ustar[:, i] = 0.0
-                its.append(0)
-                continue
-            cnt = [0]
-
-            def cb(xk, cnt=cnt):
-                cnt[0] += 1
-
-            xi, info = spla.bicgstab(M, bi, x0=x0[:, i], rtol=self.momentum_tol, atol=0.0, maxiter=500, M=P, callback=cb)
-            ustar[:, i] = xi
-            its.append(cnt[0])
-            mres = max(mres, float(np.linalg.norm(bi - M @ xi) / bn))
+        Gs = Gu
+        npass = self.nonorth_iters if self.nonorth != "none" else 1
+        for k in range(npass):
+            rhs_k = rhs + visc_corr(0.5 * (Gu + Gs)) if self.nonorth != "none" else rhs
+            ustar, it_k, r_k = self._solve3(M, rhs_k, x0, P)
+            its.extend(it_k)
+            mres = r_k
+            if k + 1 < npass:
+                Tg2 = time.perf_counter()
+                Gs = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
+                tg += time.perf_counter() - Tg2
+                x0 = ustar
         tm = time.perf_counter() - Tm
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
@@ -448,7 +508,7 @@ class FlowSolver:
         # ---- A.6 cell pressure gradient; A.7-A.8 velocity updates
         Tg2 = time.perf_counter()
         gN = self._pressure_face_grad(p_new, Gp_ext)
-        Gp = g.reconstruct(gN)
+        Gp = g.reconstruct(self._recon_input(gN, p_new))
         tg += time.perf_counter() - Tg2
         free = np.ones(F, bool)
         free[ni:] = self.is_pres

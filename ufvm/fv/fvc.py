@@ -97,9 +97,17 @@ class Geometry:
         g = K.lsq_grad(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.Minv_int, p2, pb, self.no_bnd, self.ni)
         return g[:, 0, :] if np.ndim(phi) == 1 else g
 
+    def set_reconstruct_faces(self, use_bnd):
+        """Restrict the A.6 reconstruction to internal faces plus the boundary faces where
+        ``use_bnd`` (F-ni,) bool is True (faces with a known face-normal gradient)."""
+        self.Ninv = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.normal,
+                                                 np.where(np.concatenate([np.ones(self.ni, bool), use_bnd]), self.area, 0.0),
+                                                 self.all_bnd, self.ni, self.n))
+        self._rec_area = np.where(np.concatenate([np.ones(self.ni, bool), use_bnd]), self.area, 0.0)
+
     def reconstruct(self, gN):
         """A.6: cell gradient from face-normal gradients gN (F,) -> (n,3) or (F,k) -> (n,k,3)."""
-        g = K.normal_grad_reconstruct(self.cfp, self.cfi, self.cfs, self.area, self.normal, self.Ninv, _as2d(gN))
+        g = K.normal_grad_reconstruct(self.cfp, self.cfi, self.cfs, getattr(self, "_rec_area", self.area), self.normal, self.Ninv, _as2d(gN))
         return g[:, 0, :] if np.ndim(gN) == 1 else g
 
     def face_mean(self, phi, phib):
