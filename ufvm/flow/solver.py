@@ -22,11 +22,18 @@ One ``step(dt)`` from t^n to t^{n+1}:
 
 API
 ---
-``FlowSolver(mesh, rho_l, mu_l, bcs, poisson_tol=1e-10, amg="smoothed_aggregation",
-momentum_tol=1e-12, nonorth="corrected", transpose=True)``
+``FlowSolver(mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation",
+momentum_tol=1e-12, nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None,
+face_interp="compact", nonorth_iters=2, a6_boundary="neumann")``
   bcs: {patch name: BC object | name | table {"type": ..., ...}}; every boundary patch of the
   mesh needs one (patches merged as periodic need none).
-  nonorth: "corrected" (deferred correction, default) or "none" (plain two-point A.4).
+  nonorth: "reconstruct" (default: two-point A.4 in the Poisson flux, non-orthogonal
+  correction in the A.6 input and the viscous term), "corrected" (deferred correction with the
+  lagged gradient also in the Poisson flux) or "none" (plain two-point A.4 everywhere).
+  face_interp: "compact" (default), "paper" or "increment" (how u^_N is formed, A.2-A.4).
+  skew: skewness correction of the A.4 interpolation (default off).
+  a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
+  All choices are measured in docs/decisions.md.
 Attributes (current time level t^n): ``u`` (n,3), ``p`` (n,) dynamic pressure, ``uN`` (F,)
 face-normal velocity, ``grad_p`` (n,3), ``theta`` (n,) and ``rho`` (n,) at t^{n+1/2},
 ``t``, ``nstep``; ``geom`` (fv Geometry).
@@ -88,9 +95,9 @@ class FlowSolver:
             raise ValueError(f"face_interp must be 'paper', 'compact' or 'increment', not {face_interp!r}")
         self.face_interp = face_interp
         self.nonorth_iters = int(nonorth_iters)
-        # skewness correction of the A.4 interpolation (default: on where midpoints miss
-        # the face centroids by more than 1e-8 of the cell distance)
-        self.skew = bool(g.skewed) if skew is None else bool(skew)
+        # skewness correction of the A.4 interpolation (x_f - x_mid).grad u.N: off by default
+        # (unstable on randomly jittered prisms, docs/decisions.md "non-orthogonal cells")
+        self.skew = False if skew is None else bool(skew)
         n, F, ni = g.n, g.F, g.ni
         nb = F - ni
         # ---- boundary conditions per patch
