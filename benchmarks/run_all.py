@@ -1,0 +1,1123 @@
+"""ufvm benchmark suite (issue #7, and the icoFoam side-by-side of issue #3).
+
+    python benchmarks/run_all.py [--quick] [--only tg,scaling,...] [--threads 1] [--out DIR]
+    ufvm bench [--quick]                      (the same script)
+
+Writes ``results/benchmarks/``: one CSV per section, PNG charts and REPORT.md (machine, commit,
+load average, every comparison as a ratio measured in the same run, interleaved A, B, A, B).
+Sections (``--only``):
+
+  tg         Taylor-Green error vs wall time (Pareto) over hex / prism / tet, N and dt, with
+             icoFoam on the same gmsh meshes and dt; cheapest setting per error level
+  scaling    cost per cell-step vs cell count, split momentum / Poisson / gradients / bubbles;
+             Poisson iterations and convergence factor per V-cycle
+  poisson    SA-AMG-CG, RS-AMG-CG and Jacobi-CG on the same A.5 matrices, setup and solve
+  roofline   bytes moved per cell-step (array model) vs the measured triad bandwidth
+  stability  largest stable fluid CFL (failures classified), bubble sub-step vs response time
+             (fixed RK3, adaptive), volumetric-coupling failure map (KernelWidthError,
+             VolumeFractionError)
+  threads    1 vs 2 numba threads: speed-up and bitwise equality
+  scene      Gaussian-vortex settling: analytic flow (direct) vs 2D and 3D one-way meshes
+Numba compilation is excluded everywhere (a warm-up run first).  Every section is guarded: a
+failure is written into REPORT.md and the other sections still run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+import traceback
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks" / "openfoam"))
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # docs/decisions.md "BLAS threads"
+    os.environ.setdefault(_v, "1")
+import ufvm  # noqa: E402,F401  (before numpy: pins BLAS to one thread)
+import numpy as np  # noqa: E402
+
+SECTIONS = ("tg", "scaling", "poisson", "roofline", "stability", "threads", "scene")
+PERIODIC = ["xmin:xmax", "ymin:ymax", "zmin:zmax"]
+
+
+# ----------------------------------------------------------------------------- helpers
+def commit() -> str:
+    try:
+        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True).strip()
+    except Exception:
+        return "unknown"
+
+
+def dirty() -> bool:
+    try:
+        out = subprocess.check_output(["git", "status", "--porcelain", "--untracked-files=no", "ufvm"], cwd=ROOT, text=True)
+        return bool(out.strip())
+    except Exception:
+        return False
+
+
+def load() -> float:
+    return float(os.getloadavg()[0])
+
+
+def write_csv(path: Path, rows: list[dict]):
+    if not rows:
+        return
+    keys = []
+    for r in rows:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def fmt(x, p=3):
+    if x is None:
+        return "-"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return str(x)
+        return f"{x:.{p}g}"
+    return str(x)
+
+
+def md_table(rows, cols, heads=None):
+    heads = heads or cols
+    out = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        out.append("| " + " | ".join(fmt(r.get(c)) for c in cols) + " |")
+    return "\n".join(out)
+
+
+def plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as p
+
+    return p
+
+
+def rel_l2_uv(u, ue, vol):
+    d = (u[:, :2] - ue[:, :2]) ** 2
+    return float(np.sqrt(np.sum(d.sum(1) * vol) / np.sum((ue[:, :2] ** 2).sum(1) * vol)))
+
+
+def tg_solver(mesh, nu, **kw):
+    from ufvm.flow import FlowSolver
+
+    s = FlowSolver(mesh, 1.0, nu, {}, **kw)
+    s.set_initial("taylor_green", U=1.0, nu=nu)
+    return s
+
+
+def record_poisson(s):
+    """Wrap the solver's Poisson solve (instance attribute only) to keep every PoissonInfo."""
+    infos = []
+    orig = s.poisson.solve
+
+    def solve(b, x0=None):
+        x, info = orig(b, x0=x0)
+        infos.append(info)
+        return x, info
+
+    s.poisson.solve = solve
+    return infos
+
+
+def conv_factor(info):
+    if info.iterations <= 0 or info.residual0 <= 0 or info.residual <= 0:
+        return float("nan")
+    return float((info.residual / info.residual0) ** (1.0 / info.iterations))
+
+
+# ----------------------------------------------------------------------------- 1. TG Pareto
+def sec_tg(ctx):
+    from tg_mesh import build
+
+    import ufvm.mesh
+    from ufvm.flow.initial import taylor_green
+
+    try:
+        import icofoam
+
+        have_of = icofoam.available()
+    except Exception:
+        have_of = False
+    quick = ctx.quick
+    nu, T = 0.01, (0.2 if quick else 0.5)
+    grid = {"hex": (16, 32, 64) if quick else (16, 32, 64, 128),
+            "prism": (16, 32) if quick else (16, 32, 64, 128),
+            "tet": (8, 16) if quick else (8, 16, 32)}
+    dts = (0.02, 0.01) if quick else (0.04, 0.02, 0.01, 0.005)
+    mdir = ctx.work / "tg_meshes"
+    rows = []
+    for kind, Ns in grid.items():
+        for N in Ns:
+            b = build(N, kind, mdir / f"{kind}{N}")
+            mesh = ufvm.mesh.load(b["msh41"], periodic=PERIODIC, cache=False)
+            for dt in dts:
+                nst = int(round(T / dt))
+                # ufvm (A) then icoFoam (B) back to back: they share the same load
+                t0 = time.perf_counter()
+                s = tg_solver(mesh, nu)
+                setup = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                ok = True
+                try:
+                    for _ in range(nst):
+                        info = s.step(dt)
+                        if not np.isfinite(info.poisson_residual):
+                            ok = False
+                            break
+                except Exception:
+                    ok = False
+                loop = time.perf_counter() - t0
+                ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(mesh.cell_centroid)
+                err = rel_l2_uv(s.u, ue, mesh.cell_volume) if ok else float("nan")
+                rows.append({"code": "ufvm", "kind": kind, "N": N, "cells": mesh.n_cells, "dt": dt, "steps": nst,
+                             "l2_error_u": err, "wall_s": loop, "setup_s": setup,
+                             "us_per_cell_step": 1e6 * loop / (nst * mesh.n_cells), "cfl": s.cfl(dt), "load": load()})
+                if have_of:
+                    try:
+                        r = icofoam.run_taylor_green(b["msh22"], dt=dt, t_end=T, nu=nu, p_tol=1e-8, n_threads=1,
+                                                     workdir=str(ctx.work / f"of_{kind}{N}_{dt}"))
+                        rows.append({"code": "icoFoam", "kind": kind, "N": N, "cells": r["cells"], "dt": dt,
+                                     "steps": r["steps"], "l2_error_u": r["l2_error_u"], "wall_s": r["wall_s"],
+                                     "setup_s": r.get("setup_s"), "loop_cpu_s": r.get("loop_cpu_s"),
+                                     "us_per_cell_step": 1e6 * r["wall_s"] / (r["steps"] * r["cells"]),
+                                     "us_per_cell_step_cpu": 1e6 * r["time_per_cell_step_cpu"],
+                                     "p_it_per_step": r.get("p_iterations_per_step"), "load": load()})
+                    except Exception as e:  # noqa: BLE001
+                        rows.append({"code": "icoFoam", "kind": kind, "N": N, "dt": dt, "error": repr(e)[:200]})
+                print(f"  tg {kind} N={N} dt={dt}: " + "; ".join(
+                    f"{r['code']} err {fmt(r.get('l2_error_u'))} wall {fmt(r.get('wall_s'))}" for r in rows[-2:]), flush=True)
+    write_csv(ctx.out / "tg_pareto.csv", rows)
+    good = [r for r in rows if r.get("l2_error_u") is not None and np.isfinite(r.get("l2_error_u", np.nan))]
+
+    # chart
+    p = plt()
+    fig, ax = p.subplots(figsize=(7.5, 5.5))
+    marks = {"hex": "s", "prism": "^", "tet": "o"}
+    cols = {"ufvm": "C0", "icoFoam": "C3"}
+    for code in ("ufvm", "icoFoam"):
+        for kind in marks:
+            rr = [r for r in good if r["code"] == code and r["kind"] == kind]
+            if rr:
+                ax.loglog([r["wall_s"] for r in rr], [r["l2_error_u"] for r in rr], marks[kind], color=cols[code],
+                          mfc="none" if code == "icoFoam" else cols[code], label=f"{code} {kind}")
+        rr = sorted([r for r in good if r["code"] == code], key=lambda r: r["wall_s"])
+        front, best = [], np.inf
+        for r in rr:
+            if r["l2_error_u"] < best:
+                best = r["l2_error_u"]
+                front.append(r)
+        if front:
+            ax.loglog([r["wall_s"] for r in front], [r["l2_error_u"] for r in front], "-", color=cols[code], alpha=0.6)
+    ax.set_xlabel("wall time of the time loop [s] (1 core)")
+    ax.set_ylabel("relative L2 error of (u, v) at t_end")
+    ax.set_title(f"Taylor-Green, nu={nu}, t_end={T}: error vs cost (lines: Pareto fronts)")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "tg_pareto.png", dpi=120)
+    p.close(fig)
+
+    # cheapest setting per error level, and the per-setting ratio
+    levels = [3e-2, 1e-2, 3e-3, 1e-3, 3e-4]
+    cheap = []
+    for lev in levels:
+        row = {"error_below": lev}
+        for code in ("ufvm", "icoFoam"):
+            cand = [r for r in good if r["code"] == code and r["l2_error_u"] <= lev]
+            if cand:
+                c = min(cand, key=lambda r: r["wall_s"])
+                row[code] = f"{c['kind']} N={c['N']} dt={c['dt']} ({c['wall_s']:.3g} s, err {c['l2_error_u']:.2g})"
+                row[code + "_s"] = c["wall_s"]
+            else:
+                row[code] = "none"
+        if "ufvm_s" in row and "icoFoam_s" in row:
+            row["ufvm/icoFoam time"] = row["ufvm_s"] / row["icoFoam_s"]
+        cheap.append(row)
+    write_csv(ctx.out / "tg_cheapest.csv", cheap)
+    pairs = []
+    for r in good:
+        if r["code"] != "ufvm":
+            continue
+        o = [q for q in good if q["code"] == "icoFoam" and q["kind"] == r["kind"] and q["N"] == r["N"] and q["dt"] == r["dt"]]
+        if o:
+            o = o[0]
+            pairs.append({"kind": r["kind"], "N": r["N"], "cells": r["cells"], "dt": r["dt"],
+                          "ufvm_err": r["l2_error_u"], "of_err": o["l2_error_u"],
+                          "err_ratio": r["l2_error_u"] / o["l2_error_u"],
+                          "ufvm_us_cs": r["us_per_cell_step"], "of_us_cs_wall": o["us_per_cell_step"],
+                          "of_us_cs_cpu": o.get("us_per_cell_step_cpu"),
+                          "time_ratio_wall": r["us_per_cell_step"] / o["us_per_cell_step"],
+                          "time_ratio_cpu": r["us_per_cell_step"] / o["us_per_cell_step_cpu"] if o.get("us_per_cell_step_cpu") else None})
+    write_csv(ctx.out / "tg_pairs.csv", pairs)
+    txt = [f"Taylor-Green vortex, nu = {nu}, t_end = {T}, U0 = 1, periodic box [0, 2pi]^2 x dz; the same gmsh "
+           f"meshes (benchmarks/openfoam/tg_mesh.py) for both codes; ufvm and icoFoam run back to back per setting "
+           f"(1 core each; numba threads = {ctx.threads}). icoFoam: Euler, PISO 2 correctors, PCG+DIC p tol 1e-8 "
+           f"(docs/openfoam.md); its wall time includes its ~0.1 s start-up, ufvm's loop excludes the solver setup "
+           f"(column setup_s in the CSV). Error: relative volume-weighted L2 of (u, v), same definition for both.",
+           "", "![tg](tg_pareto.png)", "", "Cheapest setting reaching each error level:", "",
+           md_table(cheap, ["error_below", "ufvm", "icoFoam", "ufvm/icoFoam time"]), "",
+           "Same mesh, same dt (ratios ufvm / icoFoam; time per cell-step, icoFoam both wall and log CPU):", "",
+           md_table(pairs, ["kind", "N", "cells", "dt", "ufvm_err", "of_err", "err_ratio", "ufvm_us_cs", "of_us_cs_wall",
+                            "of_us_cs_cpu", "time_ratio_wall", "time_ratio_cpu"])]
+    if not have_of:
+        txt.append("\n**icoFoam not available: ufvm only.**")
+    ctx.summary["tg_pairs"] = pairs
+    return "\n".join(txt)
+
+
+# ----------------------------------------------------------------------------- 2. scaling
+def bubble_step_cost(mesh, s, n_bub=8, reps=2):
+    """One fluid step of bubble work for n_bub bubbles: the fields the bubbles need
+    (interp_fields) + sampler levels + RK3 adaptive sub-steps with tracking."""
+    from ufvm.bubbles.cloud import BubbleCloud
+    from ufvm.bubbles.integrate import advance
+    from ufvm.bubbles.interp import FIELD_NAMES, MeshFieldSampler
+
+    sampler = MeshFieldSampler(mesh)
+    rng = np.random.default_rng(0)
+    lo, hi = np.asarray(mesh.bbox)
+    x = lo + (hi - lo) * rng.uniform(0.2, 0.8, (n_bub, 3))
+    cloud = BubbleCloud.create(x, np.zeros((n_bub, 3)), d=900e-6, rho=1.2)
+    sampler.tracker.seed(cloud)
+    dt = 0.01
+    times = []
+    for k in range(reps + 1):
+        t0 = time.perf_counter()
+        f = s.interp_fields()
+        fl = {k2: f[k2] for k2 in FIELD_NAMES}
+        gr = {k2: f.get("grad_" + k2) for k2 in FIELD_NAMES}
+        gr["u"] = f["grad_u"]
+        sampler.set_level("a", k * dt, fl, gr)
+        sampler.set_level("b", (k + 1) * dt, fl, gr)
+        t1 = time.perf_counter()
+        advance(cloud, sampler, k * dt, (k + 1) * dt, tracker=sampler.tracker)
+        t2 = time.perf_counter()
+        if k > 0:  # first: compile
+            times.append((t1 - t0, t2 - t1))
+    a = np.array(times).mean(0)
+    return float(a[0]), float(a[1])
+
+
+def sec_scaling(ctx):
+    from ufvm.mesh.generate import box
+
+    L = 2 * np.pi
+    if ctx.quick:
+        dims = [(100, 100, 1), (22, 22, 22), (46, 46, 46)]
+    else:
+        dims = [(100, 100, 1), (22, 22, 22), (32, 32, 32), (46, 46, 46), (68, 68, 68), (100, 100, 100)]
+    rows = []
+    nsteps = 3
+    for nx, ny, nz in dims:
+        t0 = time.perf_counter()
+        try:
+            mesh = box(nx, ny, nz, (0, 0, 0), (L, L, L * nz / nx), periodic="xyz", kind="hex")
+        except MemoryError as e:
+            rows.append({"cells": nx * ny * nz, "error": repr(e)})
+            break
+        tmesh = time.perf_counter() - t0
+        n = mesh.n_cells
+        t0 = time.perf_counter()
+        s = tg_solver(mesh, 0.01)
+        tsetup = time.perf_counter() - t0
+        infos = record_poisson(s)
+        dt = 0.25 * (2 * np.pi / nx)  # CFL ~0.25
+        s.step(dt)  # warm-up
+        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
+        pits, cfs, mits = [], [], []
+        for _ in range(nsteps):
+            infos.clear()
+            i = s.step(dt)
+            for k in acc:
+                acc[k] += i.timings[k]
+            pits.append(i.poisson_iterations)
+            cfs.append(conv_factor(infos[-1]))
+            mits.append(sum(i.momentum_iterations))
+        fields_s, bub_s = bubble_step_cost(mesh, s)
+        cs = nsteps * n
+        r = {"cells": n, "dims": f"{nx}x{ny}x{nz}", "mesh_s": tmesh, "setup_s": tsetup,
+             "poisson_setup_s": s.poisson.setup_seconds,
+             "amg_levels": len(s.poisson.ml.levels), "operator_complexity": float(s.poisson.ml.operator_complexity()),
+             **{f"{k}_us_cs": 1e6 * v / cs for k, v in acc.items()},
+             "other_us_cs": 1e6 * (acc["total"] - acc["momentum"] - acc["poisson"] - acc["gradients"]) / cs,
+             "poisson_fraction": acc["poisson"] / acc["total"],
+             "poisson_its": float(np.mean(pits)), "conv_factor": float(np.nanmean(cfs)),
+             "momentum_its_3comp": float(np.mean(mits)),
+             "bubble_fields_us_cs": 1e6 * fields_s / n, "bubble_advance8_us_cs": 1e6 * bub_s / n,
+             "bubble_fraction": (fields_s + bub_s) / (acc["total"] / nsteps + fields_s + bub_s),
+             "bubble_advance_fraction": bub_s / (acc["total"] / nsteps + fields_s + bub_s), "load": load()}
+        rows.append(r)
+        print(f"  scaling {r['dims']} n={n}: total {r['total_us_cs']:.3g} us/cell-step, poisson {r['poisson_fraction']:.2f}, "
+              f"its {r['poisson_its']}, rho {r['conv_factor']:.3f}, bubbles {r['bubble_fraction']:.3f}", flush=True)
+        del s
+    write_csv(ctx.out / "scaling.csv", rows)
+    rows = [r for r in rows if "total_us_cs" in r]
+    p = plt()
+    fig, (ax, ax2) = p.subplots(1, 2, figsize=(11, 4.5))
+    nn = [r["cells"] for r in rows]
+    bottom = np.zeros(len(rows))
+    for k, lab in [("momentum_us_cs", "momentum"), ("poisson_us_cs", "Poisson"), ("gradients_us_cs", "gradients"),
+                   ("other_us_cs", "other (numpy face/cell ops)"), ("bubble_fields_us_cs", "bubble fields (interp_fields)"),
+                   ("bubble_advance8_us_cs", "8 bubbles (RK3 adaptive + tracking)")]:
+        v = np.array([r[k] for r in rows])
+        ax.bar(range(len(rows)), v, bottom=bottom, label=lab)
+        bottom += v
+    ax.set_xticks(range(len(rows)), [f"{r['dims']}\n{r['cells']:.0e}" for r in rows], fontsize=7)
+    ax.set_ylabel("us per cell-step")
+    ax.set_title("cost per cell-step (hex, TG, 1 fluid step)")
+    ax.legend(fontsize=7)
+    ax2.semilogx(nn, [r["poisson_its"] for r in rows], "o-", label="Poisson CG its/step")
+    ax2.set_xlabel("cells")
+    ax2.set_ylabel("iterations")
+    ax3 = ax2.twinx()
+    ax3.semilogx(nn, [r["conv_factor"] for r in rows], "s--", color="C3", label="conv. factor per V-cycle-CG it")
+    ax3.set_ylabel("residual reduction per iteration")
+    ax2.legend(loc="upper left", fontsize=7)
+    ax3.legend(loc="lower right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "scaling.png", dpi=120)
+    p.close(fig)
+    ctx.summary["scaling"] = rows
+    tot = [r["total_us_cs"] for r in rows]
+    flat = max(tot) / min(tot) if tot else float("nan")
+    ctx.summary["flatness"] = flat
+    txt = [f"Hex boxes (ufvm.mesh.generate.box, periodic xyz), TG initial field, CFL ~0.25, {nsteps} timed steps after "
+           f"one warm-up; numba threads = {ctx.threads}. Bubbles: 8 bubbles (900 um) with the adaptive RK3 sub-step and "
+           f"cell tracking over one fluid step, plus the interp_fields() call the coupled loop makes for them.", "",
+           "![scaling](scaling.png)", "",
+           md_table(rows, ["dims", "cells", "total_us_cs", "momentum_us_cs", "poisson_us_cs", "gradients_us_cs", "other_us_cs",
+                           "poisson_fraction", "poisson_its", "conv_factor", "momentum_its_3comp", "bubble_fields_us_cs",
+                           "bubble_advance8_us_cs", "bubble_fraction", "bubble_advance_fraction", "load"]), "",
+           f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {flat:.2f}."]
+    return "\n".join(txt)
+
+
+# ----------------------------------------------------------------------------- 3. poisson
+def sec_poisson(ctx):
+    import pyamg
+    import scipy.sparse.linalg as spla
+    from tg_mesh import build
+
+    import ufvm.mesh
+    from ufvm.mesh.generate import box
+
+    L = 2 * np.pi
+    mats = []
+    dims = [(100, 100, 1), (46, 46, 46)] if ctx.quick else [(100, 100, 1), (46, 46, 46), (68, 68, 68)]
+    for nx, ny, nz in dims:
+        m = box(nx, ny, nz, (0, 0, 0), (L, L, L * nz / nx), periodic="xyz", kind="hex")
+        mats.append((f"hex {nx}x{ny}x{nz}", m))
+    for kind, N in [("prism", 64), ("tet", 24)]:
+        b = build(N, kind, ctx.work / "tg_meshes" / f"{kind}{N}p")
+        mats.append((f"{kind} N={N}", ufvm.mesh.load(b["msh41"], periodic=PERIODIC, cache=False)))
+    rows = []
+    tol = 1e-8
+    for name, m in mats:
+        s = tg_solver(m, 0.01)
+        A = s.poisson.A.tocsr()
+        n = A.shape[0]
+        rng = np.random.default_rng(1)
+        b = rng.standard_normal(n)
+        b -= b.mean()
+        bn = np.linalg.norm(b)
+        for rep in range(2):  # interleaved A, B, C, A, B, C
+            for method in ("sa", "rs", "jacobi"):
+                t0 = time.perf_counter()
+                st = np.random.get_state()
+                np.random.seed(0)
+                if method == "sa":
+                    ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=500)
+                    M = ml.aspreconditioner(cycle="V")
+                elif method == "rs":
+                    ml = pyamg.ruge_stuben_solver(A, max_coarse=500)
+                    M = ml.aspreconditioner(cycle="V")
+                else:
+                    dinv = 1.0 / A.diagonal()
+                    M = spla.LinearOperator(A.shape, matvec=lambda x, d=dinv: d * x, dtype=float)
+                np.random.set_state(st)
+                tsetup = time.perf_counter() - t0
+                cnt = [0]
+
+                def cb(xk, cnt=cnt):
+                    cnt[0] += 1
+
+                t0 = time.perf_counter()
+                x, info = spla.cg(A, b, rtol=tol, atol=0.0, maxiter=20000, M=M, callback=cb)
+                tsolve = time.perf_counter() - t0
+                res = np.linalg.norm(b - A @ x) / bn
+                rows.append({"matrix": name, "n": n, "nnz": A.nnz, "method": method, "rep": rep, "setup_s": tsetup,
+                             "solve_s": tsolve, "iterations": cnt[0], "rel_residual": res,
+                             "conv_factor": float(res ** (1.0 / max(cnt[0], 1))), "load": load()})
+        print(f"  poisson {name}: " + ", ".join(f"{r['method']} {r['iterations']} its {r['solve_s']:.3g}s" for r in rows[-3:]), flush=True)
+    write_csv(ctx.out / "poisson.csv", rows)
+    # mean of the reps, ratios to SA
+    agg = []
+    for name, m in mats:
+        rr = {mm: [r for r in rows if r["matrix"] == name and r["method"] == mm] for mm in ("sa", "rs", "jacobi")}
+        row = {"matrix": name, "n": rr["sa"][0]["n"]}
+        for mm, lst in rr.items():
+            row[f"{mm}_setup"] = float(np.mean([r["setup_s"] for r in lst]))
+            row[f"{mm}_solve"] = float(np.mean([r["solve_s"] for r in lst]))
+            row[f"{mm}_its"] = lst[0]["iterations"]
+        row["rs/sa solve"] = row["rs_solve"] / row["sa_solve"]
+        row["jacobi/sa solve"] = row["jacobi_solve"] / row["sa_solve"]
+        row["rs/sa setup+solve"] = (row["rs_setup"] + row["rs_solve"]) / (row["sa_setup"] + row["sa_solve"])
+        row["jacobi/sa setup+solve"] = (row["jacobi_setup"] + row["jacobi_solve"]) / (row["sa_setup"] + row["sa_solve"])
+        agg.append(row)
+    p = plt()
+    fig, ax = p.subplots(figsize=(9, 4.5))
+    w = 0.27
+    for j, mm in enumerate(("sa", "rs", "jacobi")):
+        xs = np.arange(len(agg)) + (j - 1) * w
+        ax.bar(xs, [a[f"{mm}_setup"] for a in agg], w, color=f"C{j}", alpha=0.5, hatch="//")
+        ax.bar(xs, [a[f"{mm}_solve"] for a in agg], w, bottom=[a[f"{mm}_setup"] for a in agg], color=f"C{j}",
+               label=f"{mm.upper()}-CG (hatched: setup)")
+        for xx, a in zip(xs, agg):
+            ax.text(xx, a[f"{mm}_setup"] + a[f"{mm}_solve"], str(a[f"{mm}_its"]), ha="center", va="bottom", fontsize=7)
+    ax.set_yscale("log")
+    ax.set_xticks(range(len(agg)), [f"{a['matrix']}\n{a['n']}" for a in agg], fontsize=7)
+    ax.set_ylabel("seconds (numbers: CG iterations)")
+    ax.set_title(f"A.5 pressure matrix, random mean-free rhs, rel. tol {tol:g}")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "poisson.png", dpi=120)
+    p.close(fig)
+    ctx.summary["poisson"] = agg
+    return "\n".join([
+        "The A.5 matrices of FlowSolver (`solver.poisson.A`) on hex boxes and on the prism / tet TG meshes; rhs a random "
+        "mean-free vector, x0 = 0, scipy CG to relative residual 1e-8 with: pyamg smoothed aggregation V-cycle, pyamg "
+        "Ruge-Stuben V-cycle, Jacobi. Setup and solve timed separately; methods interleaved twice, mean shown.", "",
+        "![poisson](poisson.png)", "",
+        md_table(agg, ["matrix", "n", "sa_setup", "sa_solve", "sa_its", "rs_setup", "rs_solve", "rs_its", "jacobi_solve",
+                       "jacobi_its", "rs/sa solve", "jacobi/sa solve", "rs/sa setup+solve", "jacobi/sa setup+solve"])])
+
+
+# ----------------------------------------------------------------------------- 4. roofline
+def triad_bandwidth(threads, n=20_000_000, reps=5):
+    import numba
+
+    @numba.njit(parallel=True, fastmath=False, cache=False)
+    def triad(a, b, c, s):
+        for i in numba.prange(a.size):
+            a[i] = b[i] + s * c[i]
+
+    a = np.zeros(n)
+    b = np.ones(n)
+    c = np.ones(n)
+    old = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        triad(a, b, c, 3.0)
+        best = np.inf
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            triad(a, b, c, 3.0)
+            best = min(best, time.perf_counter() - t0)
+    finally:
+        numba.set_num_threads(old)
+    return 24.0 * n / best  # bytes/s counting 2 reads + 1 write (no write-allocate)
+
+
+def bytes_model(s, info, pinfo_its):
+    """Bytes per cell-step from the arrays each kernel reads/writes (f8 values, i4 scipy
+    indices, i8 mesh indices).  Each kernel's traffic is counted once per call, caches ignored."""
+    g = s.geom
+    n, F = g.n, g.F
+    A = s.poisson.A
+    nnzA = A.nnz
+    spmv = lambda nnz, rows: 12 * nnz + 4 * (rows + 1) + 16 * rows  # data+col, ptr, x, y
+    vec = 8 * n
+    # momentum: BiCGSTAB per iteration 2 SpMV + 2 Jacobi (3 vec) + ~10 vector passes (axpy/dot: 2-3 vec)
+    nnzM = nnzA + n
+    mom_its = sum(info.momentum_iterations)
+    mom = mom_its * (2 * spmv(nnzM, n) + 2 * 3 * vec + 10 * 2.5 * vec)
+    # matrix assembly + rhs: ~ 8 face arrays of F and 20 cell x3 arrays
+    mom += 8 * 8 * F + 20 * 3 * vec
+    # Poisson: per CG iteration 1 SpMV + V-cycle + ~5 vector passes; V-cycle ~ (2 symmetric GS pre + post =
+    # 4 sweeps ~ 4 SpMV) + residual SpMV + restrict + prolong (~2 SpMV of P) on every level: ~7 SpMV x op. complexity
+    oc = float(s.poisson.ml.operator_complexity())
+    pois = pinfo_its * (spmv(nnzA, n) + 7 * oc * spmv(nnzA, n) + 5 * 2.5 * vec)
+    # gradients: LSQ gradient of u (reads u 3 vec, face index 2x8F, weights 3x8 per face-side, writes 9 vec) a few times
+    grad_calls = 2 + (s.nonorth_iters - 1 if s.nonorth != "none" else 0)
+    grad = grad_calls * (3 * vec + 16 * F + 2 * 24 * F + 9 * vec) + (3 * vec + 16 * F + 24 * F + 3 * vec)
+    # everything else (face interpolation, divergences, updates): ~ 30 F-arrays and 40 n-arrays
+    other = 30 * 8 * F + 40 * vec
+    return {"momentum": mom / n, "poisson": pois / n, "gradients": grad / n, "other": other / n,
+            "total": (mom + pois + grad + other) / n}
+
+
+def sec_roofline(ctx):
+    import numba
+
+    bw = {}
+    for rep in range(2):  # interleave 1, 2, 1, 2 threads
+        for th in (1, 2):
+            bw.setdefault(th, []).append(triad_bandwidth(th))
+    bw1, bw2 = max(bw[1]), max(bw[2])
+    ctx.summary["bandwidth"] = (bw1, bw2)
+    from ufvm.mesh.generate import box
+
+    rows = []
+    dims = [(100, 100, 1), (46, 46, 46)] if ctx.quick else [(100, 100, 1), (46, 46, 46), (68, 68, 68)]
+    for nx, ny, nz in dims:
+        m = box(nx, ny, nz, (0, 0, 0), (2 * np.pi, 2 * np.pi, 2 * np.pi * nz / nx), periodic="xyz", kind="hex")
+        s = tg_solver(m, 0.01)
+        dt = 0.25 * 2 * np.pi / nx
+        s.step(dt)
+        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
+        by = None
+        ns = 3
+        for _ in range(ns):
+            i = s.step(dt)
+            for k in acc:
+                acc[k] += i.timings[k]
+            b = bytes_model(s, i, i.poisson_iterations)
+            by = b if by is None else {k: by[k] + b[k] for k in b}
+        by = {k: v / ns for k, v in by.items()}
+        acc["other"] = acc["total"] - acc["momentum"] - acc["poisson"] - acc["gradients"]
+        bwt = bw2 if ctx.threads >= 2 else bw1
+        for k in ("momentum", "poisson", "gradients", "other", "total"):
+            t_cs = acc[k] / ns / m.n_cells
+            t_bound = by[k] / bwt
+            rows.append({"cells": m.n_cells, "part": k, "bytes_per_cell_step": by[k], "us_per_cell_step": 1e6 * t_cs,
+                         "bound_us_per_cell_step": 1e6 * t_bound, "x_above_bound": t_cs / t_bound,
+                         "achieved_GBs": by[k] / t_cs / 1e9})
+    write_csv(ctx.out / "roofline.csv", rows)
+    p = plt()
+    fig, ax = p.subplots(figsize=(7, 5))
+    for j, part in enumerate(("momentum", "poisson", "gradients", "other", "total")):
+        rr = [r for r in rows if r["part"] == part]
+        ax.loglog([r["bytes_per_cell_step"] for r in rr], [r["us_per_cell_step"] for r in rr], "os^vD"[j],
+                  color=f"C{j}", label=part, ms=8 if part == "total" else 6)
+    xb = np.logspace(2, 5, 10)
+    bwt = bw2 if ctx.threads >= 2 else bw1
+    ax.loglog(xb, 1e6 * xb / bwt, "k-", label=f"bandwidth bound {bwt / 1e9:.1f} GB/s ({ctx.threads} thr triad)")
+    ax.loglog(xb, 3e6 * xb / bwt, "k--", label="3x the bound")
+    ax.set_xlabel("bytes moved per cell-step (array model)")
+    ax.set_ylabel("measured us per cell-step")
+    ax.set_title("distance to the memory-bandwidth limit")
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "roofline.png", dpi=120)
+    p.close(fig)
+    ctx.summary["roofline"] = rows
+    return "\n".join([
+        f"Streaming bandwidth (numba triad a = b + s c, 3 x 160 MB, best of 5, interleaved 1/2 threads twice): "
+        f"{bw1 / 1e9:.2f} GB/s on 1 thread, {bw2 / 1e9:.2f} GB/s on 2 threads (ratio {bw2 / bw1:.2f}). "
+        f"Bound used: the {ctx.threads}-thread figure (the solver runs with numba threads = {ctx.threads}; scipy "
+        f"sparse and pyamg are single-threaded).",
+        "Bytes per cell-step: a model of the arrays each kernel reads and writes (`bytes_model` in run_all.py: SpMV "
+        "12 nnz + 20 n bytes; BiCGSTAB 2 SpMV + ~13 vector passes per iteration, times the measured iterations; CG + "
+        "V-cycle ~8 SpMV x operator complexity per iteration; LSQ gradients; ~30 face and ~40 cell arrays for the "
+        "rest). It is a lower bound on traffic (no cache misses on gathers, no temporaries).", "",
+        "![roofline](roofline.png)", "",
+        md_table(rows, ["cells", "part", "bytes_per_cell_step", "us_per_cell_step", "bound_us_per_cell_step",
+                        "x_above_bound", "achieved_GBs"])])
+
+
+# ----------------------------------------------------------------------------- 5. stability
+def classify_run(s, dt, nsteps, E0):
+    """Run nsteps; return (class, step reached, detail)."""
+    import warnings
+
+    for k in range(nsteps):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                i = s.step(dt)
+        except FloatingPointError as e:
+            return "floating-point error", k, repr(e)[:80]
+        except Exception as e:  # noqa: BLE001
+            return f"exception {type(e).__name__}", k, repr(e)[:80]
+        if not (np.all(np.isfinite(s.u)) and np.all(np.isfinite(s.p))):
+            return "NaN/Inf in u or p", k, ""
+        E = s.kinetic_energy()
+        if E > 1.05 * E0:
+            return "energy growth (>5 %)", k, f"E/E0 = {E / E0:.3g}"
+        if i.momentum_residual > 1e-6:
+            return "momentum solve not converged", k, f"res {i.momentum_residual:.2g}"
+        if i.poisson_residual > 1e-6:
+            return "Poisson not converged", k, f"res {i.poisson_residual:.2g}"
+    return "stable", nsteps, ""
+
+
+def sec_stability(ctx):
+    from ufvm.flow.initial import taylor_green
+    from ufvm.flow.verification import tg_mesh
+
+    rows = []
+    # (a) fluid CFL, inviscid and viscous TG
+    cfls = (0.5, 1, 2, 4, 8) if ctx.quick else (0.25, 0.5, 1, 1.5, 2, 3, 4, 6, 8, 16)
+    for kind, N in [("hex", 24), ("prism", 24), ("tet", 12)]:
+        m = tg_mesh(N, kind)
+        for nu in (0.0, 0.01):
+            for cfl in cfls:
+                s = tg_solver(m, nu)
+                dt = cfl / s.cfl(1.0)
+                E0 = s.kinetic_energy()
+                nst = 40 if ctx.quick else 80
+                cls, k, det = classify_run(s, dt, nst, E0)
+                err = float("nan")
+                if cls == "stable":
+                    ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(m.cell_centroid)
+                    err = rel_l2_uv(s.u, ue, m.cell_volume)
+                    if err > 0.5:
+                        cls = "bounded but wrong (L2 error > 50 %)"
+                rows.append({"test": "fluid_cfl", "kind": kind, "N": N, "nu": nu, "cfl": cfl, "dt": dt, "steps": nst,
+                             "result": cls, "failed_at_step": k if cls != "stable" else None, "detail": det,
+                             "l2_error_u": err})
+        print(f"  stability fluid {kind}: " + " ".join(f"{r['cfl']}:{r['result'][:6]}" for r in rows if r.get("kind") == kind), flush=True)
+    # (b) bubble sub-step
+    from ufvm import constants as C
+    from ufvm.analytic.flows import Quiescent
+    from ufvm.bubbles.cloud import BubbleCloud
+    from ufvm.bubbles.forces import BubblePhysics, response_time
+    from ufvm.bubbles.integrate import advance_analytic
+
+    phys = BubblePhysics()
+
+    def terminal(d):
+        c = BubbleCloud.create([[0, 0, 0]], [0, 0, 0], d=d, rho=C.RHO_AIR)
+        tau = response_time(d, C.RHO_AIR, phys)
+        advance_analytic(c, Quiescent(), 0.0, 200 * tau)
+        return c.u[0, 1]
+
+    bub = []
+    diams = (100e-6, 300e-6, 500e-6, 900e-6, 1300e-6) if ctx.quick else (50e-6, 100e-6, 200e-6, 300e-6, 500e-6, 700e-6, 900e-6, 1100e-6, 1300e-6, 2000e-6)
+    for d in diams:
+        ut = terminal(d)
+        tau_b = response_time(d, C.RHO_AIR, phys)
+
+        def stable_fixed(ratio, ut=ut, tau_b=tau_b, d=d):
+            c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
+            dt = ratio * tau_b
+            with np.errstate(all="ignore"):
+                advance_analytic(c, Quiescent(), 0.0, 400 * dt, dt_b=dt, scheme="rk3")
+            return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut)
+
+        def stable_adaptive(cfl, ut=ut, tau_b=tau_b, d=d):
+            c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
+            with np.errstate(all="ignore"):
+                nsub = advance_analytic(c, Quiescent(), 0.0, 400 * tau_b, cfl=cfl, scheme="rk3")
+            return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut), int(nsub[0])
+
+        lo, hi = 0.01, 4.0
+        for _ in range(22):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if stable_fixed(mid) else (lo, mid)
+        lo2, hi2 = 0.05, 8.0
+        for _ in range(22):
+            mid = 0.5 * (lo2 + hi2)
+            lo2, hi2 = (mid, hi2) if stable_adaptive(mid)[0] else (lo2, mid)
+        ok_def, nsub = stable_adaptive(0.5)
+        re = C.RHO_WATER * ut * d / C.MU_WATER
+        tau_eff = tau_b / (1 + 0.15 * 1.687 * re ** 0.687)
+        bub.append({"d_um": d * 1e6, "u_t": ut, "Re_t": re, "tau_b": tau_b, "tau_eff": tau_eff,
+                    "rk3_fixed_max_dt_over_tau_b": lo, "rk3_fixed_max_dt_over_tau_eff": lo * tau_b / tau_eff,
+                    "adaptive_max_cfl": lo2, "adaptive_default_cfl": 0.5, "adaptive_default_stable": ok_def,
+                    "adaptive_safety_factor": lo2 / 0.5, "paper_dtb_over_tau_b": 2e-6 / tau_b})
+    write_csv(ctx.out / "stability_bubble.csv", bub)
+    # (c) volumetric coupling failure map
+    from ufvm.coupling import make_coupling
+    from ufvm.coupling.kernel import KernelWidthError
+    from ufvm.errors import VolumeFractionError
+    from ufvm.mesh.generate import box
+
+    h = 1.0
+    mb = box(16, 16, 16, (0, 0, 0), (16 * h, 16 * h, 16 * h), periodic="xyz", kind="hex")
+    cmap = []
+    for width in (0.3, 0.4, 0.5, 0.75, 1.0, 1.5, 2.0):
+        cp = make_coupling("volumetric", mb, width=width, unit="cells")
+        for db in (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0):
+            for nb_ in (1, 8):
+                rng = np.random.default_rng(2)
+                x = np.array([8.3, 8.4, 8.45]) * h + (rng.uniform(-0.5, 0.5, (nb_, 3)) * h if nb_ > 1 else 0.0)
+                x = np.atleast_2d(x)
+                cl = BubbleCloud.create(x, d=db * h, rho=1.2)
+                try:
+                    th = cp.theta(cl, x=cl.x)
+                    res, tmin = "ok", float(th.min())
+                except KernelWidthError:
+                    res, tmin = "KernelWidthError", float("nan")
+                except VolumeFractionError as e:
+                    res, tmin = "VolumeFractionError", float(getattr(e, "value", float("nan")) or float("nan"))
+                except Exception as e:  # noqa: BLE001
+                    res, tmin = f"exception {type(e).__name__}", float("nan")
+                cmap.append({"sigma_over_h": width, "d_over_h": db, "bubbles_in_one_cell": nb_, "result": res,
+                             "theta_min": tmin, "bubble_fraction_one_cell": nb_ * np.pi / 6 * db ** 3})
+    write_csv(ctx.out / "stability_fluid.csv", rows)
+    write_csv(ctx.out / "stability_coupling.csv", cmap)
+    # charts
+    p = plt()
+    fig, axs = p.subplots(1, 3, figsize=(15, 4.5))
+    ax = axs[0]
+    ykeys = [(k, nu) for k in ("hex", "prism", "tet") for nu in (0.0, 0.01)]
+    colors = {"stable": "C2", "bounded but wrong (L2 error > 50 %)": "C0", "NaN/Inf in u or p": "k", "energy growth (>5 %)": "C3", "Poisson not converged": "C1",
+              "momentum solve not converged": "C4"}
+    for j, (k, nu) in enumerate(ykeys):
+        for r in [r for r in rows if r["kind"] == k and r["nu"] == nu]:
+            ax.scatter(r["cfl"], j, color=colors.get(r["result"], "C5"), s=50)
+    for lab, c in colors.items():
+        ax.scatter([], [], color=c, label=lab)
+    ax.set_xscale("log")
+    ax.set_yticks(range(len(ykeys)), [f"{k} nu={nu}" for k, nu in ykeys])
+    ax.set_xlabel("fluid CFL (solver's definition)")
+    ax.set_title("TG: stable / failure class")
+    ax.legend(fontsize=6)
+    ax = axs[1]
+    tb = [b["tau_b"] for b in bub]
+    ax.loglog(tb, [b["rk3_fixed_max_dt_over_tau_b"] * b["tau_b"] for b in bub], "o-", label="RK3 fixed: largest stable dt_b")
+    ax.loglog(tb, [b["adaptive_max_cfl"] * b["tau_eff"] for b in bub], "s--", label="adaptive: largest stable cfl x tau_eff")
+    ax.loglog(tb, [0.5 * b["tau_eff"] for b in bub], "^:", label="adaptive default 0.5 tau_eff")
+    ax.loglog(tb, [2e-6] * len(tb), "k-", lw=0.8, label="paper dt_b = 2e-6 s")
+    ax.fill_between(tb, [b["rk3_fixed_max_dt_over_tau_b"] * b["tau_b"] for b in bub], [1] * len(tb), color="C3", alpha=0.1)
+    ax.set_xlabel("bubble response time tau_b [s]")
+    ax.set_ylabel("sub-step [s]")
+    ax.set_title("bubble sub-step stability (quiescent, terminal rise)")
+    ax.legend(fontsize=6)
+    ax = axs[2]
+    cc = {"ok": "C2", "KernelWidthError": "C1", "VolumeFractionError": "C3"}
+    for r in cmap:
+        off = -0.03 if r["bubbles_in_one_cell"] == 1 else 0.03
+        ax.scatter(r["d_over_h"] + off, r["sigma_over_h"], color=cc.get(r["result"], "k"),
+                   marker="o" if r["bubbles_in_one_cell"] == 1 else "x", s=40)
+    for lab, c in cc.items():
+        ax.scatter([], [], color=c, label=lab)
+    ax.scatter([], [], color="gray", marker="o", label="1 bubble")
+    ax.scatter([], [], color="gray", marker="x", label="8 bubbles within 1 cell")
+    ax.set_xlabel("d_b / h")
+    ax.set_ylabel("sigma / h")
+    ax.set_title("volumetric coupling (theta_min 0.5, min sigma 0.5 h)")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(ctx.out / "stability.png", dpi=120)
+    p.close(fig)
+    # summaries
+    lim = []
+    for k, nu in ykeys:
+        rr = sorted([r for r in rows if r["kind"] == k and r["nu"] == nu], key=lambda r: r["cfl"])
+        st = [r["cfl"] for r in rr if r["result"] == "stable"]
+        first_fail = next((r for r in rr if r["result"] != "stable"), None)
+        lim.append({"kind": k, "nu": nu, "largest_stable_cfl": max(st) if st else None,
+                    "first_failure_cfl": first_fail["cfl"] if first_fail else None,
+                    "failure": first_fail["result"] if first_fail else "none in range",
+                    "at_step": first_fail["failed_at_step"] if first_fail else None})
+    ctx.summary["cfl_limits"] = lim
+    ctx.summary["bubble_stab"] = bub
+    cm = {}
+    for r in cmap:
+        cm.setdefault(r["result"], 0)
+        cm[r["result"]] += 1
+    return "\n".join([
+        "(a) Taylor-Green (nu = 0: inviscid, nu = 0.01) at increasing CFL; "
+        f"{40 if ctx.quick else 80} steps; a run is classified by the first of: exception, NaN/Inf, kinetic energy "
+        "> 1.05 E0 (TG energy can only decay), momentum or Poisson residual > 1e-6.", "",
+        md_table(lim, ["kind", "nu", "largest_stable_cfl", "first_failure_cfl", "failure", "at_step"]), "",
+        "(b) Bubble sub-step: a bubble at 1.001 u_t in quiescent water, 400 sub-steps; bisection of the largest fixed "
+        "RK3 dt_b and of the largest adaptive `cfl` (dt_b = cfl tau_eff, default 0.5).", "",
+        md_table(bub, ["d_um", "Re_t", "tau_b", "rk3_fixed_max_dt_over_tau_b", "rk3_fixed_max_dt_over_tau_eff",
+                       "adaptive_max_cfl", "adaptive_safety_factor", "adaptive_default_stable", "paper_dtb_over_tau_b"]), "",
+        "(c) Volumetric coupling on a uniform periodic hex box (h = 1): one bubble, or 8 bubbles scattered within one "
+        "cell, for sigma/h and d_b/h; `theta()` either returns or raises KernelWidthError (sigma < 0.5 h) or "
+        f"VolumeFractionError (Theta_l < 0.5). Outcome counts: {cm}. Full map: stability_coupling.csv.", "",
+        "![stability](stability.png)"])
+
+
+# ----------------------------------------------------------------------------- 6. threads
+def sec_threads(ctx):
+    import numba
+
+    from ufvm.mesh.generate import box
+
+    maxth = numba.config.NUMBA_NUM_THREADS
+    rows = []
+    dims = (46, 46, 46) if ctx.quick else (68, 68, 68)
+    m = box(*dims, (0, 0, 0), (2 * np.pi,) * 3, periodic="xyz", kind="hex")
+    dt = 0.25 * 2 * np.pi / dims[0]
+    ns = 3
+    old = numba.get_num_threads()
+    res = {}
+    try:
+        for rep in range(2):
+            for th in (1, min(2, maxth)):
+                numba.set_num_threads(th)
+                s = tg_solver(m, 0.01)
+                s.step(dt)  # warm-up (also compiles for this thread count)
+                acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
+                for _ in range(ns):
+                    i = s.step(dt)
+                    for k in acc:
+                        acc[k] += i.timings[k]
+                res.setdefault(th, []).append((s.u.copy(), s.p.copy(), s.uN.copy()))
+                rows.append({"threads": th, "rep": rep, "cells": m.n_cells,
+                             **{f"{k}_s_per_step": v / ns for k, v in acc.items()}, "load": load()})
+        # bubbles: 10k bubbles in numba analytic driver (parallel above 256)
+        from ufvm.analytic.flows import GaussianVortex
+        from ufvm.bubbles.cloud import BubbleCloud
+        from ufvm.bubbles.integrate import advance_analytic
+
+        flow = GaussianVortex(gamma0=0.04)
+        rng = np.random.default_rng(0)
+        nb_ = 2000
+        r = flow.rc * np.sqrt(rng.uniform(0.01, 4.0, nb_))
+        tha = rng.uniform(0, 2 * np.pi, nb_)
+        x0 = np.stack([flow.center[0] + r * np.cos(tha), flow.center[1] + r * np.sin(tha), np.zeros(nb_)], 1)
+        bres = {}
+        for rep in range(2):
+            for th in (1, min(2, maxth)):
+                numba.set_num_threads(th)
+                c = BubbleCloud.create(x0, flow.velocity(x0), d=900e-6, rho=1.2)
+                advance_analytic(c, flow, 0.0, 1e-4)
+                c = BubbleCloud.create(x0, flow.velocity(x0), d=900e-6, rho=1.2)
+                t0 = time.perf_counter()
+                advance_analytic(c, flow, 0.0, 0.02)
+                rows.append({"threads": th, "rep": rep, "bench": f"bubbles {nb_} analytic 0.02 s",
+                             "total_s_per_step": time.perf_counter() - t0, "load": load()})
+                bres.setdefault(th, []).append(c.x.copy())
+    finally:
+        numba.set_num_threads(old)
+    write_csv(ctx.out / "threads.csv", rows)
+    flow_rows = [r for r in rows if "bench" not in r]
+    t1 = np.mean([r["total_s_per_step"] for r in flow_rows if r["threads"] == 1])
+    t2 = np.mean([r["total_s_per_step"] for r in flow_rows if r["threads"] == 2])
+    parts = {k: np.mean([r[f"{k}_s_per_step"] for r in flow_rows if r["threads"] == 1]) /
+             np.mean([r[f"{k}_s_per_step"] for r in flow_rows if r["threads"] == 2]) for k in ("momentum", "poisson", "gradients")}
+    b1 = np.mean([r["total_s_per_step"] for r in rows if "bench" in r and r["threads"] == 1])
+    b2 = np.mean([r["total_s_per_step"] for r in rows if "bench" in r and r["threads"] == 2])
+    same = all(np.array_equal(a, b) for a, b in zip(res[1][0], res[2][0])) if 2 in res else None
+    same_rep = all(np.array_equal(a, b) for a, b in zip(res[1][0], res[1][1]))
+    bsame = bool(np.array_equal(bres[1][0], bres[2][0])) if 2 in bres else None
+    ctx.summary["threads"] = {"flow_speedup": t1 / t2, "parts": parts, "bitwise": same, "bubble_speedup": b1 / b2,
+                              "bubble_bitwise": bsame}
+    return "\n".join([
+        f"TG on a {dims[0]}^3 hex box ({m.n_cells} cells), {ns} steps after a warm-up, numba threads 1 and 2 "
+        "interleaved (1, 2, 1, 2); and 2000 bubbles in the Gaussian vortex (all-numba analytic driver, parallel above "
+        "256 bubbles), 0.02 s.",
+        "",
+        f"* flow step speed-up 2 threads / 1 thread: **{t1 / t2:.2f}x** (momentum {parts['momentum']:.2f}x, Poisson "
+        f"{parts['poisson']:.2f}x, gradients {parts['gradients']:.2f}x); bitwise identical u, p, u_N after the steps: "
+        f"**{same}** (1-thread run repeated: {same_rep})",
+        f"* bubbles speed-up: **{b1 / b2:.2f}x**; bitwise identical positions: **{bsame}**",
+        "",
+        md_table(rows, ["threads", "rep", "bench", "total_s_per_step", "momentum_s_per_step", "poisson_s_per_step",
+                        "gradients_s_per_step", "load"])])
+
+
+# ----------------------------------------------------------------------------- 7. scene
+def sec_scene(ctx):
+    from ufvm import constants as C
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.analytic.settling import settling_location
+    from ufvm.bubbles.cloud import BubbleCloud
+    from ufvm.bubbles.direct import run_direct
+    from ufvm.flow import FlowSolver
+    from ufvm.mesh.generate import box
+
+    case = 10
+    d, gamma0, _ = C.TABLE_I[case]
+    flow = GaussianVortex(gamma0=gamma0)
+    rc = flow.rc
+    rows = []
+    # (1) analytic flow: direct integration, 3 s
+    x0 = np.asarray(flow.point(rc, 0.0))[None]
+    cl = BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR)
+    run_direct(flow, BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR), t_end=0.01, dt_b=None, record_dt=0.01)
+    t0 = time.perf_counter()
+    tr = run_direct(flow, cl, t_end=3.0, dt_b=None, record_dt=0.01)
+    tdir = time.perf_counter() - t0
+    sel = tr.t >= 2.9
+    xm = tr.x[sel, 0, :2].mean(0) - np.asarray(flow.center)[:2]
+    rs_dem = float(np.hypot(*xm) / rc)
+    st = settling_location(flow, d)
+    rows.append({"model": "analytic flow (ufvm.bubbles.direct), adaptive RK3, 3 s", "cells": 0, "wall_s": tdir,
+                 "rs_over_rc": rs_dem, "theory_rs_over_rc": st.r_s / rc, "source": "this run"})
+    # (2, 3) one-way coupling: the flow solver on 64x64x1 and 64x64x4 (Table II), cost per step now
+    L = 0.5 * C.GAUSS_DOMAIN[0] * rc
+    nsteps_full = int(round(1.9 / C.GAUSS_DT))
+    fig3 = {}
+    try:
+        with (ROOT / "results" / "gaussian_vortex" / "fig3.csv").open() as fh:
+            for r in csv.DictReader(fh):
+                fig3[int(r["case"])] = r
+        meta = json.loads((ROOT / "results" / "gaussian_vortex" / "fig3.json").read_text())
+    except Exception:
+        meta = {}
+    for nz in (1, 4):
+        m = box(64, 64, nz, (-L, -L, 0.0), (L, L, C.GAUSS_DOMAIN[2] * rc * nz / 4), periodic="xyz", kind="hex")
+        s = FlowSolver(m, C.RHO_WATER, C.MU_WATER, {})
+        s.set_initial("gaussian", gamma0=gamma0)
+        s.step(C.GAUSS_DT)
+        ns = 3 if ctx.quick else 8
+        t0 = time.perf_counter()
+        for _ in range(ns):
+            s.step(C.GAUSS_DT)
+        per = (time.perf_counter() - t0) / ns
+        r = {"model": f"one-way, 64x64x{nz} mesh (flow only; + bubbles)", "cells": m.n_cells, "s_per_step": per,
+             "wall_s": per * nsteps_full, "steps": nsteps_full}
+        if nz == 1 and case in fig3:
+            r["rs_over_rc"] = float(fig3[case]["rs_dem"])
+            r["theory_rs_over_rc"] = float(fig3[case]["rs_thmeas"])
+            r["source"] = (f"answer: results/gaussian_vortex/fig3.csv (commit {meta.get('run_commit') or meta.get('commit', '?')}, "
+                           f"not this commit; measured-decay theory); cost: this run, {ns} steps x {nsteps_full}")
+        else:
+            r["source"] = f"cost: this run, {ns} steps x {nsteps_full}; answer: not run to 1.9 s (z-invariant flow: same as 64x64x1)"
+        rows.append(r)
+    write_csv(ctx.out / "scene.csv", rows)
+    base = rows[0]["wall_s"]
+    for r in rows:
+        r["cost_vs_direct"] = r["wall_s"] / base
+    ctx.summary["scene"] = rows
+    return "\n".join([
+        f"Table I case {case} (d_b = {d * 1e6:.0f} um, Gamma_0 = {gamma0}), released at r = r_c with the liquid velocity. "
+        "Direct: the bubble integrated in the steady analytic vortex (adaptive RK3), mean position over [2.9, 3] s. Mesh: "
+        f"FlowSolver one-way on the 64 x 64 x 1 and 64 x 64 x 4 boxes, dt = {C.GAUSS_DT} s, 1.9 s = {nsteps_full} steps "
+        "(cost = measured s/step x steps; the bubble work is <1 % of a step, see scaling).", "",
+        md_table(rows, ["model", "cells", "wall_s", "cost_vs_direct", "rs_over_rc", "theory_rs_over_rc", "source"]), "",
+        "The steady analytic vortex answers the settling question (to the theory's point) at a tiny fraction of the cost; "
+        "the NS runs are needed only to include the vortex's viscous decay, and the 3D mesh adds nothing for this planar "
+        "flow but ~4x the cells."])
+
+
+# ----------------------------------------------------------------------------- main
+class Ctx:
+    pass
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="ufvm benchmark suite")
+    ap.add_argument("--quick", action="store_true", help="small sizes (a few minutes)")
+    ap.add_argument("--only", default=",".join(SECTIONS), help="comma list of " + ",".join(SECTIONS))
+    ap.add_argument("--threads", type=int, default=1, help="numba threads for all but the thread section (default 1)")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
+    args = ap.parse_args(argv)
+    import numba
+
+    numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
+    ctx = Ctx()
+    ctx.quick = args.quick
+    ctx.threads = numba.get_num_threads()
+    ctx.out = args.out
+    ctx.out.mkdir(parents=True, exist_ok=True)
+    ctx.work = Path(os.environ.get("UFVM_BENCH_WORK", "/tmp/ufvm_bench"))
+    ctx.work.mkdir(parents=True, exist_ok=True)
+    ctx.summary = {}
+    only = [s.strip() for s in args.only.split(",") if s.strip()]
+    head = {"commit": commit(), "ufvm_modified_vs_commit": dirty(), "machine": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(), "python": platform.python_version(), "numba_threads": ctx.threads,
+            "numba_threads_max": numba.config.NUMBA_NUM_THREADS, "quick": args.quick, "load_start": os.getloadavg(),
+            "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
+    try:
+        cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
+        head["cpu"] = cpu
+    except Exception:
+        pass
+    parts = {}
+    timing = {}
+    for name in only:
+        fn = globals()["sec_" + name]
+        print(f"[{name}] load {load():.1f}", flush=True)
+        t0 = time.perf_counter()
+        la = load()
+        try:
+            parts[name] = fn(ctx)
+        except Exception:  # noqa: BLE001
+            parts[name] = "**FAILED**\n\n```\n" + traceback.format_exc()[-3000:] + "\n```"
+            print(traceback.format_exc(), flush=True)
+        timing[name] = (time.perf_counter() - t0, la, load())
+        print(f"[{name}] {timing[name][0]:.1f} s", flush=True)
+    head["load_end"] = os.getloadavg()
+    head["finished_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+    write_report(ctx, head, parts, timing)
+    (ctx.out / "meta.json").write_text(json.dumps({**head, "sections": {k: {"seconds": v[0], "load_before": v[1],
+                                                                             "load_after": v[2]} for k, v in timing.items()}},
+                                                  indent=2, default=str))
+    print(f"wrote {ctx.out / 'REPORT.md'}")
+    return 0
+
+
+TITLES = {"tg": "1. Taylor-Green: error vs wall time, ufvm and icoFoam", "scaling": "2. Cost per cell-step vs cell count",
+          "poisson": "3. Pressure solve: AMG preconditioners vs Jacobi-CG", "roofline": "4. Distance to the bandwidth bound",
+          "stability": "5. Stability maps", "threads": "6. Serial vs 2-thread numba",
+          "scene": "7. Model no more than a scene needs: Gaussian-vortex settling"}
+
+
+def goals(ctx):
+    S = ctx.summary
+    out = []
+    if "tg_pairs" in S and S["tg_pairs"]:
+        pr = S["tg_pairs"]
+        rat = [p["time_ratio_wall"] for p in pr]
+        er = [p["err_ratio"] for p in pr]
+        big = [p for p in pr if p["cells"] >= 4000] or pr
+        out.append(f"* time per cell-step <= icoFoam's (same mesh, dt, 1 core) at equal or better error: ufvm/icoFoam "
+                   f"wall time per cell-step {min(rat):.2f}-{max(rat):.2f}x (median {np.median(rat):.2f}; >= 4k cells: "
+                   f"median {np.median([p['time_ratio_wall'] for p in big]):.2f}x, vs icoFoam's loop CPU time median "
+                   f"{np.median([p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']]):.2f}x); error ratio "
+                   f"{min(er):.2f}-{max(er):.2f} (median {np.median(er):.2f}). "
+                   f"Met on {sum(1 for p in pr if p['time_ratio_wall'] <= 1 and p['err_ratio'] <= 1)}/{len(pr)} settings.")
+    if "scaling" in S:
+        sc = S["scaling"]
+        fr = [r["poisson_fraction"] for r in sc]
+        bf = [r["bubble_fraction"] for r in sc]
+        ba = [r["bubble_advance_fraction"] for r in sc]
+        out.append(f"* Poisson <= 40 % of a step: {min(fr) * 100:.0f}-{max(fr) * 100:.0f} % over "
+                   f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells ({'met' if max(fr) <= 0.4 else 'NOT met'}).")
+        out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: the RK3+tracking of 8 bubbles is "
+                   f"{min(ba) * 100:.2g}-{max(ba) * 100:.2g} %; with the interp_fields() the coupled loop computes for "
+                   f"them {min(bf) * 100:.2g}-{max(bf) * 100:.2g} % ({'met' if max(bf) <= 0.01 else 'NOT met with the fields' if max(ba) <= 0.01 else 'NOT met'}).")
+        out.append(f"* cost per cell-step flat within 1.5x: max/min = {S['flatness']:.2f} over "
+                   f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells ({'met' if S['flatness'] <= 1.5 else 'NOT met'}; "
+                   f"largest mesh run: {sc[-1]['cells']} cells).")
+    if "roofline" in S:
+        tot = [r for r in S["roofline"] if r["part"] == "total"]
+        xs = [r["x_above_bound"] for r in tot]
+        out.append(f"* within 3x of the memory-bandwidth bound: the step takes {min(xs):.1f}-{max(xs):.1f}x the "
+                   f"modelled bound ({'met' if max(xs) <= 3 else 'NOT met'}); per part in roofline.csv.")
+    if "threads" in S:
+        t = S["threads"]
+        out.append(f"* 2 threads vs 1: flow step {t['flow_speedup']:.2f}x, bubbles {t['bubble_speedup']:.2f}x; "
+                   f"bitwise identical: flow {t['bitwise']}, bubbles {t['bubble_bitwise']}.")
+    return "\n".join(out)
+
+
+def write_report(ctx, head, parts, timing):
+    L = ["# ufvm benchmarks", "",
+         f"`python benchmarks/run_all.py{' --quick' if head['quick'] else ''}` (also `ufvm bench`), "
+         f"started {head['started_utc']} UTC, finished {head['finished_utc']} UTC.", "",
+         f"* commit `{head['commit']}`" + (" (ufvm/ had uncommitted changes by other engineers at run time)"
+                                           if head["ufvm_modified_vs_commit"] else ""),
+         f"* machine: {head.get('cpu', head['machine'])}, {head['cpu_count']} logical CPUs, Python {head['python']}",
+         f"* numba threads: {head['numba_threads']} (of {head['numba_threads_max']}) for every section but 6; BLAS 1 thread",
+         f"* load average (1, 5, 15 min) at start {tuple(round(x, 2) for x in head['load_start'])}, at end "
+         f"{tuple(round(x, 2) for x in head['load_end'])}: the machine is shared; absolute times are inflated, compare "
+         f"the ratios (every comparison was measured in this run, interleaved).",
+         "", "Per-section wall time and 1-min load before/after: " +
+         ", ".join(f"{k} {v[0]:.0f} s ({v[1]:.1f}/{v[2]:.1f})" for k, v in timing.items()), "",
+         "## Goals", "", goals(ctx) or "(no goal sections run)", ""]
+    for name, txt in parts.items():
+        L += [f"## {TITLES[name]}", "", txt, ""]
+    (ctx.out / "REPORT.md").write_text("\n".join(L))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
