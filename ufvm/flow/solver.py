@@ -238,7 +238,7 @@ class FlowSolver:
     def cfl(self, dt, uN=None):
         """Courant number max_c dt/(2V) sum_f |u_N| A."""
         uN = self.uN if uN is None else uN
-        s = self.geom.div(np.abs(uN) * self.geom.area) if False else self._abs_sum(np.abs(uN) * self.geom.area)
+        s = self._abs_sum(np.abs(uN) * self.geom.area)
         return float(dt * np.max(s / (2.0 * self.geom.volume)))
 
     def _abs_sum(self, flux):
@@ -277,9 +277,7 @@ class FlowSolver:
         self.u = np.array(u, float).reshape(g.n, 3)
         self.u_prev = self.u.copy()
         self.p = np.zeros(g.n) if p is None else np.array(p, float).reshape(g.n)
-        if not self.singular:
-            pass
-        elif p is not None:
+        if self.singular and p is not None:
             self.p -= self.p.mean()
         self.ub = self.boundary_velocity(self.t)
         self.uN = self._interp_uN(self.u, self.ub)
@@ -312,8 +310,8 @@ class FlowSolver:
         g = self.geom
         rf = self._face_rho(self.rho)
         b = g.div(rf * self.uN * g.area)
-        phi, info = self.poisson.solve(b)  # -L phi = b  <=> L phi = -b ; here phi = -dt p / rho-ish
-        # L phi = -div  => u_N + snGrad(phi)/rho_f... with -L phi = b:  div(rho u_N) + L phi = 0
+        # -L phi = div(rho u_N A): then u_N + snGrad(phi)/rho_f is discretely divergence free
+        phi, info = self.poisson.solve(b)
         gN = self._phi_face_grad(phi)
         ni = g.ni
         free = np.ones(g.F, bool)
