@@ -565,6 +565,8 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
 
     sim.injector = _CoreInjector(sim.injector, locate)
     nb_total = len(diameters) * int(cfg["n_bubbles"])
+    # ids are given in release order (events sorted by (time, table)): id -> diameter
+    d_of_id = [diameters[k] for _, k in sim.injector.inner.events]
     bx: list[np.ndarray] = []  # per sample: (nb_total, 3) x, y, status (NaN before release)
     last = checkpoint.latest(_ckpt_dir(run_dir))
     snaps: dict[str, Any] = {}
@@ -639,7 +641,7 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
     for k in range(B.shape[0]):
         for j in range(nb_total):
             if np.isfinite(B[k, j, 0]):
-                rows.append([a["t"][k + 1], j, diameters[j // int(cfg["n_bubbles"])], B[k, j, 0], B[k, j, 1],
+                rows.append([a["t"][k + 1], j, d_of_id[j], B[k, j, 0], B[k, j, 1],
                              int(B[k, j, 2]), a["xc"][k + 1], a["yc"][k + 1]])
     _write_csv(run_dir / "track.csv", Track.KEYS, np.column_stack([a[k] for k in Track.KEYS]))
     _write_csv(run_dir / "bubbles.csv", ["t", "bubble", "d_um", "x", "y", "status", "xc", "yc"], rows)
@@ -648,14 +650,14 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
     res = {"C": C, "coupling": coupling, "diameters_um": list(diameters), "t_inject": t_inj, "t_end": sim.t,
            "steps": sim.step_no, "wall_s": time.perf_counter() - T0, "cells": sim.mesh.n_cells,
            "X_c_end_over_hjet": float(a["xc"][-1] / H_JET), "counts": dict(sim.cloud.counts) if sim.cloud else {},
-           "settling": settling(cfg, a, B, diameters)}
+           "settling": settling(cfg, a, B, diameters, d_of_id)}
     if "fig16" in snaps:
         res["fig16_t"] = float(snaps["fig16"]["t"])
     _write_json(run_dir / "done.json", res)
     return res
 
 
-def settling(cfg, a, B, diameters) -> dict:
+def settling(cfg, a, B, diameters, d_of_id=None) -> dict:
     """Table VI: (r_s/r_c, theta_s) averaged over the bubbles (still free) and the samples with
     X_c in x_settle.  theta from the horizontal, positive upward, on the front side (where the
     liquid of the clockwise tube moves down): theta = atan2(y_b - y_c, x_b - x_c)."""
@@ -664,8 +666,9 @@ def settling(cfg, a, B, diameters) -> dict:
     xc, yc = a["xc"][1:], a["yc"][1:]
     lo, hi = (v * H_JET for v in cfg["x_settle"])
     m = (xc >= lo) & (xc <= hi)
+    d_of_id = np.asarray(d_of_id if d_of_id is not None else np.repeat(diameters, nb))
     for i, d in enumerate(diameters):
-        blk = B[:, i * nb:(i + 1) * nb, :]
+        blk = B[:, d_of_id == d, :]
         dx = blk[..., 0] - xc[:, None]
         dy = blk[..., 1] - yc[:, None]
         free = np.isfinite(dx) & (blk[..., 2] == 0) & m[:, None]
@@ -688,13 +691,28 @@ def _run_one(cfg: dict, run: dict) -> dict:
     runs = Path(cfg["runs"])
     d = runs / run["name"]
     d.mkdir(parents=True, exist_ok=True)
+    lock = d / "running.pid"
+    if lock.is_file():  # another live process on this run (e.g. an orphaned worker): refuse
+        try:
+            pid = int(lock.read_text().split()[0])
+            if pid != os.getpid():
+                os.kill(pid, 0)
+                raise RuntimeError(f"{run['name']} is being run by process {pid} ({lock})")
+        except (ValueError, ProcessLookupError, IndexError):
+            pass
+        except PermissionError:
+            raise RuntimeError(f"{run['name']} is being run by another process ({lock})") from None
+    lock.write_text(f"{os.getpid()}\n")
     T = time.perf_counter()
-    if run["kind"] == "precursor":
-        res = run_precursor(cfg, run["C"], d)
-    else:
-        res = run_bubbles(cfg, run["C"], run["coupling"], run["diameters"], d, runs / run["deps"][0])
-    res["wall_s"] = time.perf_counter() - T
-    _write_json(d / "done.json", res)
+    try:
+        if run["kind"] == "precursor":
+            res = run_precursor(cfg, run["C"], d)
+        else:
+            res = run_bubbles(cfg, run["C"], run["coupling"], run["diameters"], d, runs / run["deps"][0])
+        res["wall_s"] = time.perf_counter() - T
+        _write_json(d / "done.json", res)
+    finally:
+        lock.unlink(missing_ok=True)
     return res
 
 
@@ -755,7 +773,14 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
 
             for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
                 os.environ[k] = "1"
-            with cf.ProcessPoolExecutor(int(cfg["workers"]), mp_context=mp.get_context("spawn")) as ex:
+            import signal
+
+            def _term(signum, frame):
+                raise KeyboardInterrupt(f"signal {signum}")
+
+            old = signal.signal(signal.SIGTERM, _term)
+            ex = cf.ProcessPoolExecutor(int(cfg["workers"]), mp_context=mp.get_context("spawn"))
+            try:
                 futs = {}
                 while pending or futs:
                     ready = [r for r in pending if all(dp in done for dp in r["deps"])]
@@ -784,6 +809,16 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
                             print(f"{r['name']}: {o['error']}\n{o.get('traceback', '')}", flush=True)
                             if o.get("stopped"):
                                 stopped = True
+            except BaseException:
+                # stop the workers too (an orphaned worker would go on writing into the runs)
+                for p in list(getattr(ex, "_processes", {}).values()):
+                    p.terminate()
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+            else:
+                ex.shutdown(wait=True)
+            finally:
+                signal.signal(signal.SIGTERM, old)
     wall = time.perf_counter() - T0
     complete = all(r["name"] in done for r in todo)
     summ = analyse(cfg, runs_dir, out) if done else {}
@@ -816,6 +851,29 @@ def _load_run(runs_dir: Path, name: str):
     res["_track"] = {k: np.atleast_1d(tr[k]) for k in tr.dtype.names}
     res["_dir"] = d
     return res
+
+
+def _settling_from_csv(cfg, rr, win) -> dict:
+    """Table VI from a run's bubbles.csv and track.csv (ids in release order; every size is
+    released at the same times, so id -> diameters[id % n_sizes])."""
+    f = rr["_dir"] / "bubbles.csv"
+    diam = list(rr["diameters_um"])
+    tr = rr["_track"]
+    if not f.is_file() or f.stat().st_size < 60:
+        return {}
+    b = np.genfromtxt(f, delimiter=",", names=True)
+    b = np.atleast_1d(b)
+    t_s = tr["t"][1:]
+    nb = int(cfg["n_bubbles"]) * len(diam)
+    B = np.full((t_s.size, nb, 3), np.nan)
+    k = np.searchsorted(t_s, b["t"] - 1e-12)
+    ok = (k < t_s.size) & (b["bubble"] < nb)
+    ids = b["bubble"][ok].astype(int)
+    B[k[ok], ids, 0] = b["x"][ok]
+    B[k[ok], ids, 1] = b["y"][ok]
+    B[k[ok], ids, 2] = b["status"][ok]
+    d_of_id = [diam[i % len(diam)] for i in range(nb)]
+    return settling({**cfg, **win}, {"xc": tr["xc"], "yc": tr["yc"]}, B, diam, d_of_id)
 
 
 def analyse(cfg: dict, runs_dir: Path, out: Path) -> dict:
@@ -856,7 +914,7 @@ def analyse(cfg: dict, runs_dir: Path, out: Path) -> dict:
             for cp, rr in runs.items():
                 if rr is None:
                     continue
-                s = rr["settling"].get(str(int(d)), {})
+                s = _settling_from_csv(cfg, rr, windows(cfg, pre)).get(str(int(d)), {})
                 row[f"rs_{cp}"] = s.get("r_s_over_rc")
                 row[f"theta_{cp}"] = s.get("theta_s")
             if caseno:
