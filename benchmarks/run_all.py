@@ -236,22 +236,24 @@ def sec_tg(ctx):
     fig.savefig(ctx.out / "tg_pareto.png", dpi=120)
     p.close(fig)
 
-    # cheapest setting per error level, and the per-setting ratio
-    levels = [3e-2, 1e-2, 3e-3, 1e-3, 3e-4]
+    # cheapest setting per error level (all kinds, then per kind), and the per-setting ratio
+    levels = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
     cheap = []
-    for lev in levels:
-        row = {"error_below": lev}
-        for code in ("ufvm", "icoFoam"):
-            cand = [r for r in good if r["code"] == code and r["l2_error_u"] <= lev]
-            if cand:
-                c = min(cand, key=lambda r: r["wall_s"])
-                row[code] = f"{c['kind']} N={c['N']} dt={c['dt']} ({c['wall_s']:.3g} s, err {c['l2_error_u']:.2g})"
-                row[code + "_s"] = c["wall_s"]
-            else:
-                row[code] = "none"
-        if "ufvm_s" in row and "icoFoam_s" in row:
-            row["ufvm/icoFoam time"] = row["ufvm_s"] / row["icoFoam_s"]
-        cheap.append(row)
+    for kinds in ("all", "hex", "prism", "tet"):
+        for lev in levels:
+            row = {"meshes": kinds, "error_below": lev}
+            for code in ("ufvm", "icoFoam"):
+                cand = [r for r in good if r["code"] == code and r["l2_error_u"] <= lev and kinds in ("all", r["kind"])]
+                if cand:
+                    c = min(cand, key=lambda r: r["wall_s"])
+                    row[code] = f"{c['kind']} N={c['N']} dt={c['dt']} ({c['wall_s']:.3g} s, err {c['l2_error_u']:.2g})"
+                    row[code + "_s"] = c["wall_s"]
+                else:
+                    row[code] = "none"
+            if "ufvm_s" in row and "icoFoam_s" in row:
+                row["ufvm/icoFoam time"] = row["ufvm_s"] / row["icoFoam_s"]
+            if row["ufvm"] != "none" or row["icoFoam"] != "none":
+                cheap.append(row)
     write_csv(ctx.out / "tg_cheapest.csv", cheap)
     pairs = []
     for r in good:
@@ -274,7 +276,7 @@ def sec_tg(ctx):
            f"(docs/openfoam.md); its wall time includes its ~0.1 s start-up, ufvm's loop excludes the solver setup "
            f"(column setup_s in the CSV). Error: relative volume-weighted L2 of (u, v), same definition for both.",
            "", "![tg](tg_pareto.png)", "", "Cheapest setting reaching each error level:", "",
-           md_table(cheap, ["error_below", "ufvm", "icoFoam", "ufvm/icoFoam time"]), "",
+           md_table(cheap, ["meshes", "error_below", "ufvm", "icoFoam", "ufvm/icoFoam time"]), "",
            "Same mesh, same dt (ratios ufvm / icoFoam; time per cell-step, icoFoam both wall and log CPU):", "",
            md_table(pairs, ["kind", "N", "cells", "dt", "ufvm_err", "of_err", "err_ratio", "ufvm_us_cs", "of_us_cs_wall",
                             "of_us_cs_cpu", "time_ratio_wall", "time_ratio_cpu"])]
@@ -317,6 +319,24 @@ def bubble_step_cost(mesh, s, n_bub=8, reps=2):
     return float(a[0]), float(a[1])
 
 
+def profile_step(s, dt, top=15):
+    import cProfile
+    import pstats
+
+    pr = cProfile.Profile()
+    t0 = time.perf_counter()
+    pr.enable()
+    s.step(dt)
+    pr.disable()
+    tot = time.perf_counter() - t0
+    st = pstats.Stats(pr)
+    rows = []
+    for (fn, line, name), (cc, nc, tt, ct, _callers) in st.stats.items():
+        rows.append({"function": f"{Path(fn).name}:{line}({name})", "calls": nc, "own_ms": 1e3 * tt, "cum_ms": 1e3 * ct})
+    rows.sort(key=lambda r: -r["own_ms"])
+    return {"cells": s.geom.n, "total_ms": 1e3 * tot, "rows": rows[:top]}
+
+
 def sec_scaling(ctx):
     from ufvm.mesh.generate import box
 
@@ -327,7 +347,13 @@ def sec_scaling(ctx):
         dims = [(100, 100, 1), (22, 22, 22), (32, 32, 32), (46, 46, 46), (68, 68, 68), (100, 100, 100)]
     rows = []
     nsteps = 3
+    tsec = time.perf_counter()
+    prof = None
+    budget = 240 if ctx.quick else 900
     for nx, ny, nz in dims:
+        if time.perf_counter() - tsec > budget:
+            rows.append({"cells": nx * ny * nz, "dims": f"{nx}x{ny}x{nz}", "error": f"skipped: section budget {budget} s spent"})
+            continue
         t0 = time.perf_counter()
         try:
             mesh = box(nx, ny, nz, (0, 0, 0), (L, L, L * nz / nx), periodic="xyz", kind="hex")
@@ -368,8 +394,11 @@ def sec_scaling(ctx):
         rows.append(r)
         print(f"  scaling {r['dims']} n={n}: total {r['total_us_cs']:.3g} us/cell-step, poisson {r['poisson_fraction']:.2f}, "
               f"its {r['poisson_its']}, rho {r['conv_factor']:.3f}, bubbles {r['bubble_fraction']:.3f}", flush=True)
+        if n < 2e5 and nz > 1:
+            prof = profile_step(s, dt)
         del s
     write_csv(ctx.out / "scaling.csv", rows)
+    skipped = [r for r in rows if "total_us_cs" not in r]
     rows = [r for r in rows if "total_us_cs" in r]
     p = plt()
     fig, (ax, ax2) = p.subplots(1, 2, figsize=(11, 4.5))
@@ -400,6 +429,13 @@ def sec_scaling(ctx):
     tot = [r["total_us_cs"] for r in rows]
     flat = max(tot) / min(tot) if tot else float("nan")
     ctx.summary["flatness"] = flat
+    prof_txt = ""
+    if prof is not None:
+        if True:
+            prof_txt = "\n".join(["", f"Profile of one step on the largest 3D mesh below 2e5 cells ({prof['cells']} cells, "
+                                  f"cProfile, {prof['total_ms']:.0f} ms total under profiling), top functions by own time:", "",
+                                  md_table(prof["rows"], ["function", "calls", "own_ms", "cum_ms"])])
+            write_csv(ctx.out / "profile_step.csv", prof["rows"])
     txt = [f"Hex boxes (ufvm.mesh.generate.box, periodic xyz), TG initial field, CFL ~0.25, {nsteps} timed steps after "
            f"one warm-up; numba threads = {ctx.threads}. Bubbles: 8 bubbles (900 um) with the adaptive RK3 sub-step and "
            f"cell tracking over one fluid step, plus the interp_fields() call the coupled loop makes for them.", "",
@@ -407,7 +443,8 @@ def sec_scaling(ctx):
            md_table(rows, ["dims", "cells", "total_us_cs", "momentum_us_cs", "poisson_us_cs", "gradients_us_cs", "other_us_cs",
                            "poisson_fraction", "poisson_its", "conv_factor", "momentum_its_3comp", "bubble_fields_us_cs",
                            "bubble_advance8_us_cs", "bubble_fraction", "bubble_advance_fraction", "load"]), "",
-           f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {flat:.2f}."]
+           f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {flat:.2f}."
+           + ("".join(f" Not run: {r['dims']} ({r.get('error')})." for r in skipped)), prof_txt]
     return "\n".join(txt)
 
 
@@ -431,6 +468,7 @@ def sec_poisson(ctx):
         mats.append((f"{kind} N={N}", ufvm.mesh.load(b["msh41"], periodic=PERIODIC, cache=False)))
     rows = []
     tol = 1e-8
+    METHODS = ("sa", "sa_csr", "rs", "jacobi")
     for name, m in mats:
         s = tg_solver(m, 0.01)
         A = s.poisson.A.tocsr()
@@ -440,12 +478,17 @@ def sec_poisson(ctx):
         b -= b.mean()
         bn = np.linalg.norm(b)
         for rep in range(2):  # interleaved A, B, C, A, B, C
-            for method in ("sa", "rs", "jacobi"):
+            for method in METHODS:
                 t0 = time.perf_counter()
                 st = np.random.get_state()
                 np.random.seed(0)
-                if method == "sa":
+                if method in ("sa", "sa_csr"):
                     ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=500)
+                    if method == "sa_csr":  # coarse levels as CSR: pyamg's BSR Gauss-Seidel is the slow kernel
+                        for lvl in ml.levels:
+                            for a in ("A", "P", "R"):
+                                if hasattr(lvl, a):
+                                    setattr(lvl, a, getattr(lvl, a).tocsr())
                     M = ml.aspreconditioner(cycle="V")
                 elif method == "rs":
                     ml = pyamg.ruge_stuben_solver(A, max_coarse=500)
@@ -467,27 +510,28 @@ def sec_poisson(ctx):
                 rows.append({"matrix": name, "n": n, "nnz": A.nnz, "method": method, "rep": rep, "setup_s": tsetup,
                              "solve_s": tsolve, "iterations": cnt[0], "rel_residual": res,
                              "conv_factor": float(res ** (1.0 / max(cnt[0], 1))), "load": load()})
-        print(f"  poisson {name}: " + ", ".join(f"{r['method']} {r['iterations']} its {r['solve_s']:.3g}s" for r in rows[-3:]), flush=True)
+        print(f"  poisson {name}: " + ", ".join(f"{r['method']} {r['iterations']} its {r['solve_s']:.3g}s" for r in rows[-4:]), flush=True)
     write_csv(ctx.out / "poisson.csv", rows)
     # mean of the reps, ratios to SA
     agg = []
     for name, m in mats:
-        rr = {mm: [r for r in rows if r["matrix"] == name and r["method"] == mm] for mm in ("sa", "rs", "jacobi")}
+        rr = {mm: [r for r in rows if r["matrix"] == name and r["method"] == mm] for mm in METHODS}
         row = {"matrix": name, "n": rr["sa"][0]["n"]}
         for mm, lst in rr.items():
             row[f"{mm}_setup"] = float(np.mean([r["setup_s"] for r in lst]))
             row[f"{mm}_solve"] = float(np.mean([r["solve_s"] for r in lst]))
             row[f"{mm}_its"] = lst[0]["iterations"]
         row["rs/sa solve"] = row["rs_solve"] / row["sa_solve"]
+        row["sa_csr/sa solve"] = row["sa_csr_solve"] / row["sa_solve"]
         row["jacobi/sa solve"] = row["jacobi_solve"] / row["sa_solve"]
         row["rs/sa setup+solve"] = (row["rs_setup"] + row["rs_solve"]) / (row["sa_setup"] + row["sa_solve"])
         row["jacobi/sa setup+solve"] = (row["jacobi_setup"] + row["jacobi_solve"]) / (row["sa_setup"] + row["sa_solve"])
         agg.append(row)
     p = plt()
     fig, ax = p.subplots(figsize=(9, 4.5))
-    w = 0.27
-    for j, mm in enumerate(("sa", "rs", "jacobi")):
-        xs = np.arange(len(agg)) + (j - 1) * w
+    w = 0.2
+    for j, mm in enumerate(METHODS):
+        xs = np.arange(len(agg)) + (j - 1.5) * w
         ax.bar(xs, [a[f"{mm}_setup"] for a in agg], w, color=f"C{j}", alpha=0.5, hatch="//")
         ax.bar(xs, [a[f"{mm}_solve"] for a in agg], w, bottom=[a[f"{mm}_setup"] for a in agg], color=f"C{j}",
                label=f"{mm.upper()}-CG (hatched: setup)")
@@ -505,9 +549,12 @@ def sec_poisson(ctx):
     return "\n".join([
         "The A.5 matrices of FlowSolver (`solver.poisson.A`) on hex boxes and on the prism / tet TG meshes; rhs a random "
         "mean-free vector, x0 = 0, scipy CG to relative residual 1e-8 with: pyamg smoothed aggregation V-cycle, pyamg "
-        "Ruge-Stuben V-cycle, Jacobi. Setup and solve timed separately; methods interleaved twice, mean shown.", "",
+        "Ruge-Stuben V-cycle, Jacobi; and sa_csr = the same SA hierarchy with its coarse levels converted from BSR to CSR "
+        "(what ufvm's PoissonSolver does not do: pyamg's bsr_gauss_seidel on the 1x1-block coarse levels is the most "
+        "expensive kernel of a step, see the profile in section 2). Setup and solve timed separately; methods interleaved "
+        "twice, mean shown.", "",
         "![poisson](poisson.png)", "",
-        md_table(agg, ["matrix", "n", "sa_setup", "sa_solve", "sa_its", "rs_setup", "rs_solve", "rs_its", "jacobi_solve",
+        md_table(agg, ["matrix", "n", "sa_setup", "sa_solve", "sa_its", "sa_csr_solve", "sa_csr/sa solve", "rs_setup", "rs_solve", "rs_its", "jacobi_solve",
                        "jacobi_its", "rs/sa solve", "jacobi/sa solve", "rs/sa setup+solve", "jacobi/sa setup+solve"])])
 
 
