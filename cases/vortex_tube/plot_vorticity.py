@@ -1,0 +1,53 @@
+"""Vorticity field of a vortex-tube checkpoint (Fig 8 style).
+
+    python cases/vortex_tube/plot_vorticity.py RUN_DIR_OR_CKPT OUT.png [--mesh quarter] [--title T]
+
+RUN_DIR_OR_CKPT: a checkpoint file, a checkpoints/ folder or a run folder (its newest
+checkpoint, or its inject/ state).  The mesh resolution must be the one the run used.
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("ckpt")
+    ap.add_argument("png")
+    ap.add_argument("--mesh", default="quarter")
+    ap.add_argument("--title", default="")
+    a = ap.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ufvm.io import checkpoint
+    from ufvm.loop import Simulation, _vorticity
+    from ufvm.study import load_study, make_case
+
+    p = Path(a.ckpt)
+    if p.is_dir() and (p / "inject").is_dir():
+        p = p / "inject"
+    st, _ = checkpoint.read(checkpoint.resolve(p))
+    cfg = load_study(Path(__file__).with_name("study.toml"), [f'study.mesh="{a.mesh}"'])
+    sim = Simulation(make_case(cfg, 1.0))
+    sim.set_state({k: st[k] for k in ("flow", "t", "step")})
+    om = _vorticity(sim.solver)[:, 2]
+    x = sim.mesh.cell_centroid
+    v = float(np.percentile(np.abs(om), 99.5)) or 1.0
+    fig, ax = plt.subplots(figsize=(12, 2.6))
+    tc = ax.tricontourf(x[:, 0] / 0.1, x[:, 1] / 0.1, np.clip(om, -v, v), np.linspace(-v, v, 41), cmap="RdBu_r")
+    fig.colorbar(tc, ax=ax, label="omega_z [1/s]")
+    ax.set_aspect("equal")
+    ax.set_xlabel("X/h_jet")
+    ax.set_ylabel("Y/h_jet")
+    ax.set_title(f"{a.title} t = {float(st['t']):.3f} s ({a.mesh})", fontsize=9)
+    fig.savefig(a.png, dpi=90, bbox_inches="tight")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
