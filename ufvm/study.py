@@ -27,7 +27,6 @@ figures' CSVs and PNGs, Tables VI and VII next to the paper's, ``summary.json``.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import logging
 import math
@@ -107,17 +106,6 @@ QUICK = {
 
 
 # ------------------------------------------------------------------------------ config
-def _repo_root() -> Path:
-    return Path(__file__).resolve().parents[1]
-
-
-def _set_dotted(d: dict, key: str, value):
-    parts = key.split(".")
-    for p in parts[:-1]:
-        d = d.setdefault(p, {})
-    d[parts[-1]] = value
-
-
 def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -> dict:
     """Study configuration: DEFAULTS < [study] of the file < (QUICK if quick) < overrides
     (``study.KEY=VALUE``, TOML values; ``case.X.Y=V`` goes to the case template)."""
@@ -337,17 +325,6 @@ def _snapshot(sim, om, centre, r_max):
     return {"cells": cells, "radial": rp, "polar": pm}
 
 
-def _polar_rows(pm_obj):
-    """(kind, r, theta, value) rows from a PolarMap-like object or (r, w) tuple."""
-    out = []
-    if hasattr(pm_obj, "r_mid"):
-        vals = np.asarray(getattr(pm_obj, "mean", getattr(pm_obj, "values", None)), float)
-        for i, r in enumerate(pm_obj.r_mid):
-            for j, th in enumerate(pm_obj.theta_mid):
-                out.append([float(r), float(th), float(vals[i, j])])
-    return out
-
-
 # ------------------------------------------------------------------------------ runs
 class _Stop(Exception):
     pass
@@ -456,7 +433,6 @@ def run_precursor(cfg: dict, C: float, run_dir: Path) -> dict:
     om = __import__("ufvm.loop", fromlist=["_vorticity"])._vorticity(sim.solver)[:, 2]
     centre = (a["xc"][-1], a["yc"][-1])
     sn = _snapshot(sim, om, centre, 2.5 * cfg["core_radius"])
-    after = a["t"] > T_JET + 0.5
     res = _precursor_summary(cfg, C, a, sim, t_after)
     res.update({"inject_checkpoint": str(inj), "t_inject": sim.t, "steps": sim.step_no,
                 "cells": sim.mesh.n_cells, "wall_s": time.perf_counter() - T0})
@@ -470,7 +446,6 @@ def run_precursor(cfg: dict, C: float, run_dir: Path) -> dict:
                np.column_stack([np.asarray(rp[0]), np.asarray(rp[1])]) if isinstance(rp, tuple)
                else np.column_stack([rp.r_mid, np.asarray(getattr(rp, "mean", rp.values)).ravel()]))
     _write_json(run_dir / "done.json", res)
-    del after
     return res
 
 
