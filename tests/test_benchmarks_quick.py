@@ -21,7 +21,7 @@ def ra():
 
 
 def test_helpers_and_report(ra, tmp_path):
-    assert ra.md_table([{"a": 1, "b": 0.123456}], ["a", "b"]).splitlines()[2] == "| 1 | 0.123 |"
+    assert ra.md_table([{"a": 1, "b": 0.123456}], ["a", "b"]).splitlines()[2] == "| 1 | 0.1235 |"
     ctx = ra.Ctx()
     ctx.out, ctx.summary, ctx.quick, ctx.threads = tmp_path, {}, True, 1
     head = {"quick": True, "started_utc": "x", "finished_utc": "y", "commit": "abc", "ufvm_modified_vs_commit": False,
