@@ -67,6 +67,7 @@ def main(argv=None):
     for spec in a.runs:
         lab, _, path = spec.partition("=")
         tr, finished = load_track(Path(path))
+        tr = tr[np.abs(tr[:, 5]) > 1e-6]  # before the jet has shed vorticity the centroid is meaningless
         t0 = 0.0 if "gauss" in lab else a.t0
         s = stats(tr, t0)
         s = {"run": lab, "finished": finished, **s}
