@@ -17,10 +17,10 @@ the wall start-up; its slope over the levels is the observed order of the scheme
 non-smooth flow.
 
 Levels: tiny (59^2 x 2), small (118^2 x 3, Table III), medium (236^2 x 4, Table III).  The
-large level (472^2 x 8, ~1.8 M cells) does not fit this 2-core machine in minutes (estimated
-> 1 h), so the coarser "tiny" level stands in as the third level.
+large level (472^2 x 8, ~1.8 M cells) does not fit this 2-core machine (estimated ~6 h), so the
+coarser "tiny" level stands in as the third level.
 
-Cost: ~1 min (tiny+small) to ~6 min (with medium) on one core.
+Cost on the shared 2-core machine (load ~12), one thread: tiny 4 s, small 4 min, medium 22 min.
 Run:   python cases/rankine/run_study.py [--levels tiny,small,medium] [--t-end 5e-4]
 Writes results/rankine/{rankine_errors.csv, rankine_study.json, rankine_fig5.png}.
 """
