@@ -65,7 +65,7 @@ def choose_dt(dt_cfl: float, t_end: float) -> tuple[float, int]:
 
 
 def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = None, log=print, save=None,
-           save_every: int = 10) -> dict:
+           save_every: int = 10, centroid_every: int = 5) -> dict:
     """Navier-Stokes run on one mesh; the bubble recorded at every flow step.  ``save(d)`` is
     called with the partial record every ``save_every`` steps (d["complete"] = False)."""
     from ufvm.loop import Simulation
@@ -79,6 +79,19 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
     t_setup = time.perf_counter() - T0
     T, X, U, S = [sim.t], [sim.cloud.x[0].copy()], [sim.cloud.u[0].copy()], [int(sim.cloud.status[0])]
     tb = []
+    TC, CEN = [], []  # vorticity centroid (eq. 28, clockwise vorticity, 2 r_c window)
+
+    def centroid():
+        from ufvm.diagnostics.vortex import vorticity_centroid
+        from ufvm.loop import _vorticity
+
+        seed = CEN[-1] if CEN else (0.0, 0.0)
+        c = vorticity_centroid(sim.mesh.cell_centroid, _vorticity(sim.solver)[:, 2], sim.mesh.cell_volume,
+                               seed=seed, radius=2 * 9.486e-3, sign=-1)
+        TC.append(sim.t)
+        CEN.append(c)
+
+    centroid()
     for k in range(1, n + 1):
         sim.step(dt)
         T.append(sim.t)
@@ -86,11 +99,14 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
         U.append(sim.cloud.u[0].copy())
         S.append(int(sim.cloud.status[0]))
         tb.append(sim.t_b)
+        if k % centroid_every == 0 or k == n:
+            centroid()
         if save is not None and k % save_every == 0 and k < n:
             save(dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
                       coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
                       status=np.array(S), t_b=np.array(tb), u_max_end=np.nan, wall_s=time.perf_counter() - T0,
-                      setup_s=t_setup, t_end=t_end, complete=False))
+                      setup_s=t_setup, t_end=t_end, complete=False, t_centroid=np.array(TC),
+                      centroid=np.array(CEN)))
         if k % max(1, n // 10) == 0 or k == n:
             r = np.hypot(*X[-1][:2]) / 9.486e-3
             log(f"{level}: step {k}/{n} t={sim.t * 1e3:.3f} ms r/r_c={r:.4f} wall={time.perf_counter() - T0:.0f}s",
@@ -100,7 +116,7 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
     return dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
                 coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
                 status=np.array(S), t_b=np.array(tb), u_max_end=umax, wall_s=time.perf_counter() - T0,
-                setup_s=t_setup, t_end=t_end, complete=True)
+                setup_s=t_setup, t_end=t_end, complete=True, t_centroid=np.array(TC), centroid=np.array(CEN))
 
 
 def direct(times: np.ndarray, dt_b_target: float = 2e-6, bubble_lag: float = 0.0):
@@ -170,6 +186,11 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
         for key in ("t", "x", "u", "status"):
             run[key] = run[key][:k]
         run["t_b"] = run["t_b"][: max(0, k - 1)]
+    drift = {}
+    for lv, run in runs.items():
+        if "centroid" in run and len(run["centroid"]):
+            c = np.asarray(run["centroid"])
+            drift[lv] = float(np.hypot(c[:, 0], c[:, 1]).max() / rc)
     res = {}
     refs = {}
     for lv, run in runs.items():
@@ -199,7 +220,8 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
                 w.writerow([lv, f"{e['t'][i]:.7g}", f"{run['x'][i, 0] / rc:.7g}", f"{run['x'][i, 1] / rc:.7g}",
                             f"{e['r_comp'][i]:.7g}", f"{xr[i, 0]:.7g}", f"{xr[i, 1]:.7g}", f"{e['r_dir'][i]:.7g}",
                             f"{e['r_err'][i]:.4e}", f"{e['pos_err'][i]:.4e}"])
-    meta = dict(meta, t_common=t_common, t_reached=t_reached, complete=complete)
+    meta = dict(meta, t_common=t_common, t_reached=t_reached, complete=complete,
+                max_vortex_centroid_offset_over_rc=drift or "not recorded (runs made before centroid tracking)")
     summary = dict(meta, commit=git_commit(), order=order, levels={
         lv: dict(cells=int(run["cells"]), n_xy=int(run["n_xy"]), dt=float(run["dt"]), steps=int(run["steps"]),
                  cfl=float(run["cfl"]), coupling=str(run["coupling"]), wall_s=round(float(run["wall_s"]), 1),
