@@ -176,6 +176,7 @@ def sec_tg(ctx):
                 s = tg_solver(mesh, nu)
                 setup = time.perf_counter() - t0
                 t0 = time.perf_counter()
+                c0 = time.process_time()
                 ok = True
                 try:
                     for _ in range(nst):
@@ -186,11 +187,13 @@ def sec_tg(ctx):
                 except Exception:
                     ok = False
                 loop = time.perf_counter() - t0
+                loop_cpu = time.process_time() - c0
                 ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(mesh.cell_centroid)
                 err = rel_l2_uv(s.u, ue, mesh.cell_volume) if ok else float("nan")
                 rows.append({"code": "ufvm", "kind": kind, "N": N, "cells": mesh.n_cells, "dt": dt, "steps": nst,
                              "l2_error_u": err, "wall_s": loop, "setup_s": setup,
-                             "us_per_cell_step": 1e6 * loop / (nst * mesh.n_cells), "cfl": s.cfl(dt), "load": load()})
+                             "us_per_cell_step": 1e6 * loop / (nst * mesh.n_cells), "loop_cpu_s": loop_cpu,
+                             "us_per_cell_step_cpu": 1e6 * loop_cpu / (nst * mesh.n_cells), "cfl": s.cfl(dt), "load": load()})
                 if have_of:
                     try:
                         r = icofoam.run_taylor_green(b["msh22"], dt=dt, t_end=T, nu=nu, p_tol=1e-8, n_threads=1,
@@ -265,10 +268,11 @@ def sec_tg(ctx):
             pairs.append({"kind": r["kind"], "N": r["N"], "cells": r["cells"], "dt": r["dt"],
                           "ufvm_err": r["l2_error_u"], "of_err": o["l2_error_u"],
                           "err_ratio": r["l2_error_u"] / o["l2_error_u"],
-                          "ufvm_us_cs": r["us_per_cell_step"], "of_us_cs_wall": o["us_per_cell_step"],
+                          "ufvm_us_cs": r["us_per_cell_step"], "ufvm_us_cs_cpu": r["us_per_cell_step_cpu"],
+                          "of_us_cs_wall": o["us_per_cell_step"],
                           "of_us_cs_cpu": o.get("us_per_cell_step_cpu"),
                           "time_ratio_wall": r["us_per_cell_step"] / o["us_per_cell_step"],
-                          "time_ratio_cpu": r["us_per_cell_step"] / o["us_per_cell_step_cpu"] if o.get("us_per_cell_step_cpu") else None})
+                          "time_ratio_cpu": r["us_per_cell_step_cpu"] / o["us_per_cell_step_cpu"] if o.get("us_per_cell_step_cpu") else None})
     write_csv(ctx.out / "tg_pairs.csv", pairs)
     txt = [f"Taylor-Green vortex, nu = {nu}, t_end = {T}, U0 = 1, periodic box [0, 2pi]^2 x dz; the same gmsh "
            f"meshes (benchmarks/openfoam/tg_mesh.py) for both codes; ufvm and icoFoam run back to back per setting "
@@ -277,8 +281,10 @@ def sec_tg(ctx):
            f"(column setup_s in the CSV). Error: relative volume-weighted L2 of (u, v), same definition for both.",
            "", "![tg](tg_pareto.png)", "", "Cheapest setting reaching each error level:", "",
            md_table(cheap, ["meshes", "error_below", "ufvm", "icoFoam", "ufvm/icoFoam time"]), "",
-           "Same mesh, same dt (ratios ufvm / icoFoam; time per cell-step, icoFoam both wall and log CPU):", "",
-           md_table(pairs, ["kind", "N", "cells", "dt", "ufvm_err", "of_err", "err_ratio", "ufvm_us_cs", "of_us_cs_wall",
+           "Same mesh, same dt (ratios ufvm / icoFoam). Time per cell-step [us] as wall time (both under the same load, back "
+           "to back) and as CPU time of the time loop (ufvm: process_time of the loop; icoFoam: its log ExecutionTime, "
+           "10 ms resolution, so unreliable below ~1 s runs). Under load the CPU ratio is the cleaner one:", "",
+           md_table(pairs, ["kind", "N", "cells", "dt", "ufvm_err", "of_err", "err_ratio", "ufvm_us_cs", "ufvm_us_cs_cpu", "of_us_cs_wall",
                             "of_us_cs_cpu", "time_ratio_wall", "time_ratio_cpu"])]
     if not have_of:
         txt.append("\n**icoFoam not available: ufvm only.**")
@@ -1142,10 +1148,12 @@ def goals(ctx):
         big = [p for p in pr if p["cells"] >= 4000] or pr
         out.append(f"* time per cell-step <= icoFoam's (same mesh, dt, 1 core) at equal or better error: ufvm/icoFoam "
                    f"wall time per cell-step {min(rat):.2f}-{max(rat):.2f}x (median {np.median(rat):.2f}; >= 4k cells: "
-                   f"median {np.median([p['time_ratio_wall'] for p in big]):.2f}x, vs icoFoam's loop CPU time median "
+                   f"median {np.median([p['time_ratio_wall'] for p in big]):.2f}x; CPU time of the loops, >= 4k cells: "
+                   f"{min(p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']):.2f}-{max(p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']):.2f}x, median "
                    f"{np.median([p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']]):.2f}x); error ratio "
                    f"{min(er):.2f}-{max(er):.2f} (median {np.median(er):.2f}). "
-                   f"Met on {sum(1 for p in pr if p['time_ratio_wall'] <= 1 and p['err_ratio'] <= 1)}/{len(pr)} settings.")
+                   f"Met (wall) on {sum(1 for p in pr if p['time_ratio_wall'] <= 1 and p['err_ratio'] <= 1)}/{len(pr)} settings, "
+                   f"(CPU, >= 4k cells) on {sum(1 for p in big if (p['time_ratio_cpu'] or 9) <= 1 and p['err_ratio'] <= 1)}/{len(big)}.")
     if "scaling" in S:
         sc = S["scaling"]
         fr = [r["poisson_fraction"] for r in sc]
