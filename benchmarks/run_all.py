@@ -1,7 +1,7 @@
 """ufvm benchmark suite (issue #7, and the icoFoam side-by-side of issue #3).
 
     python benchmarks/run_all.py [--quick] [--only tg,scaling,...] [--threads 1] [--out DIR]
-    ufvm bench [--quick]                      (the same script)
+    ufvm bench -- [--quick ...]               (the same script; "--" needed before options)
 
 Writes ``results/benchmarks/``: one CSV per section, PNG charts and REPORT.md (machine, commit,
 load average, every comparison as a ratio measured in the same run, interleaved A, B, A, B).
@@ -1086,6 +1086,9 @@ def main(argv=None):
     ap.add_argument("--only", default=",".join(SECTIONS), help="comma list of " + ",".join(SECTIONS))
     ap.add_argument("--threads", type=int, default=1, help="numba threads for all but the thread section (default 1)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--"]:  # `ufvm bench -- --quick` (the CLI's REMAINDER needs the "--" before options)
+        argv = argv[1:]
     args = ap.parse_args(argv)
     import numba
 
@@ -1182,7 +1185,7 @@ def goals(ctx):
 
 def write_report(ctx, head, parts, timing):
     L = ["# ufvm benchmarks", "",
-         f"`python benchmarks/run_all.py{' --quick' if head['quick'] else ''}` (also `ufvm bench`), "
+         f"`python benchmarks/run_all.py{' --quick' if head['quick'] else ''}` (also `ufvm bench{' -- --quick' if head['quick'] else ''}`), "
          f"started {head['started_utc']} UTC, finished {head['finished_utc']} UTC.", "",
          f"* commit `{head['commit']}`" + (" (ufvm/ had uncommitted changes by other engineers at run time)"
                                            if head["ufvm_modified_vs_commit"] else ""),
