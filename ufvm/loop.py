@@ -162,9 +162,11 @@ class Simulation:
         grads = {"u": fl["grad_u"], "curl_u": fl["grad_curl_u"], "DuDt": fl["grad_DuDt"], "grad_p": fl["grad_grad_p"]}
         return vals, grads
 
-    def _inject(self, t_to: float):
+    def _inject(self, t_to: float, t_from: float | None = None):
         """Add the bubbles released up to t_to, each advanced from its release time to the
-        cloud's time level t_b (their first sub-interval)."""
+        cloud's time level t_b (their first sub-interval).  Their force averages are rescaled
+        to the whole interval [t_from, t_to] the rest of the cloud just covered, so that the
+        impulse handed to the liquid (eq. 13) is the one they exchanged."""
         from ufvm.bubbles.cloud import BubbleCloud
         from ufvm.bubbles.integrate import advance
 
@@ -187,6 +189,9 @@ class Simulation:
             if t_rel < self.t_b - 1e-14:
                 advance(c, self.sampler, t_rel, self.t_b, dt_b=self.dt_b, scheme=self.bub["integrator"],
                         physics=self.physics, tracker=self.tracker)
+                if t_from is not None and self.t_b > t_from:
+                    w = (self.t_b - t_rel) / (self.t_b - t_from)
+                    c.set_force_avg(w * c.force_avg_array())
             self._append(c)
 
     def _append(self, c):
@@ -213,7 +218,7 @@ class Simulation:
             advance(self.cloud, self.sampler, t0, t1, dt_b=self.dt_b, scheme=self.bub["integrator"],
                     physics=self.physics, tracker=self.tracker)
         self.t_b = t1
-        self._inject(t1)
+        self._inject(t1, t0)
         self.stats["timings"]["bubbles"] += time.perf_counter() - T
 
     # ---- one step ---------------------------------------------------------------------
@@ -231,6 +236,12 @@ class Simulation:
                 s.theta = cf.theta.copy()
                 s.rho = self.rho_l * s.theta
                 s.rho_old = s.rho.copy()
+                # what the bubbles did to the liquid over [0, dt/2] (reaction and displaced-volume
+                # buoyancy together, so that held bubbles stay in equilibrium): delivered with the
+                # first step, which applies its body force over dt
+                from ufvm.coupling.modes import body_force
+
+                self._f_pending = 0.5 * body_force(self.mesh, s.theta, cf.f, self.rho_l, self.g)
                 self.stats["timings"]["coupling"] += time.perf_counter() - T
             snap = self.coupling.snapshot(self.cloud)
             self._advance_bubbles(self.t_b, t0 + 1.5 * dt)
@@ -242,6 +253,9 @@ class Simulation:
             from ufvm.coupling.modes import body_force
 
             body = body_force(self.mesh, s.theta, cf.f, self.rho_l, self.g)
+            if getattr(self, "_f_pending", None) is not None:
+                body = body + self._f_pending
+                self._f_pending = None
             self.last_coupling = cf
             self.stats["timings"]["coupling"] += time.perf_counter() - T
         info = s.step(dt, t0, theta_new=theta_new, body_force=body)
