@@ -355,6 +355,7 @@ def sec_scaling(ctx):
     nsteps = 3
     tsec = time.perf_counter()
     prof = None
+    kept = []
     budget = 240 if ctx.quick else 900
     for nx, ny, nz in dims:
         if time.perf_counter() - tsec > budget:
@@ -402,7 +403,28 @@ def sec_scaling(ctx):
               f"its {r['poisson_its']}, rho {r['conv_factor']:.3f}, bubbles {r['bubble_fraction']:.3f}", flush=True)
         if n < 2e5 and nz > 1:
             prof = profile_step(s, dt)
+        kept.append((s, dt, r))
         del s
+    # second pass, largest first (A, B, ..., B, A): the load changes while the sizes run one after
+    # the other; each size keeps the pass with the lower total
+    for s, dt, r in reversed(kept):
+        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
+        for _ in range(nsteps):
+            i = s.step(dt)
+            for k in acc:
+                acc[k] += i.timings[k]
+        cs = nsteps * s.geom.n
+        r["total_us_cs_pass1"] = r["total_us_cs"]
+        r["total_us_cs_pass2"] = 1e6 * acc["total"] / cs
+        r["load_pass2"] = load()
+        if r["total_us_cs_pass2"] < r["total_us_cs_pass1"]:
+            fb = r["bubble_fields_us_cs"] + r["bubble_advance8_us_cs"]
+            r.update({f"{k}_us_cs": 1e6 * v / cs for k, v in acc.items()})
+            r["other_us_cs"] = 1e6 * (acc["total"] - acc["momentum"] - acc["poisson"] - acc["gradients"]) / cs
+            r["poisson_fraction"] = acc["poisson"] / acc["total"]
+            r["bubble_fraction"] = fb / (r["total_us_cs"] + fb)
+            r["bubble_advance_fraction"] = r["bubble_advance8_us_cs"] / (r["total_us_cs"] + fb)
+    del kept
     write_csv(ctx.out / "scaling.csv", rows)
     skipped = [r for r in rows if "total_us_cs" not in r]
     rows = [r for r in rows if "total_us_cs" in r]
@@ -445,12 +467,14 @@ def sec_scaling(ctx):
                                   md_table(prof["rows"], ["function", "calls", "own_ms", "cum_ms"])])
             write_csv(ctx.out / "profile_step.csv", prof["rows"])
     txt = [f"Hex boxes (ufvm.mesh.generate.box, periodic xyz), TG initial field, CFL ~0.25, {nsteps} timed steps after "
-           f"one warm-up; numba threads = {ctx.threads}. Bubbles: 8 bubbles (900 um) with the adaptive RK3 sub-step and "
+           f"one warm-up, every size timed twice (small to large, then large to small; the lower total kept, both "
+           f"in the table); numba threads = {ctx.threads}. Bubbles: 8 bubbles (900 um) with the adaptive RK3 sub-step and "
            f"cell tracking over one fluid step, plus the interp_fields() call the coupled loop makes for them.", "",
            "![scaling](scaling.png)", "",
            md_table(rows, ["dims", "cells", "total_us_cs", "momentum_us_cs", "poisson_us_cs", "gradients_us_cs", "other_us_cs",
                            "poisson_fraction", "poisson_its", "conv_factor", "momentum_its_3comp", "bubble_fields_us_cs",
-                           "bubble_advance8_us_cs", "bubble_fraction", "bubble_advance_fraction", "load"]), "",
+                           "bubble_advance8_us_cs", "bubble_fraction", "bubble_advance_fraction", "total_us_cs_pass1",
+                           "total_us_cs_pass2", "load", "load_pass2"]), "",
            f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {flat:.2f}; 3D boxes only: {ctx.summary['flatness3d']:.2f} (the one-cell-thick 100x100x1 box has its own z-face pattern)."
            + ("".join(f" Not run: {r['dims']} ({r.get('error')})." for r in skipped)), prof_txt]
     return "\n".join(txt)
