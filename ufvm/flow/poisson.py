@@ -2,10 +2,18 @@
 
 The A.5 operator is the constant-coefficient Laplacian  sum_f (A_f/dn_f)(p_nb - p_c)  (it is
 written for rho_face u_N, so the density never enters it): ``setup`` is called once per mesh
-(and again only if the operator changes); ``solve`` runs CG preconditioned by one AMG V-cycle,
-warm-started from the previous pressure.  Singular systems (all faces Neumann or periodic) are
-solved on the complement of the constants: the right side is made mean-free and the solution's
-mean removed.  Every solve logs its iterations and residuals (logger ``ufvm.flow``).
+(and again only if the operator changes); ``solve`` runs CG preconditioned by one AMG cycle
+(V by default), warm-started from the previous pressure.  Singular systems (all faces Neumann
+or periodic) are solved on the complement of the constants: the right side is made mean-free
+and the solution's mean removed.  Every solve logs its iterations and residuals (logger
+``ufvm.flow``).
+
+Cost (docs/decisions.md "Poisson solver cost"): the smoothed-aggregation hierarchy is pyamg's
+default one, but its levels are stored as CSR (pyamg keeps the coarse operators as BSR with 1x1
+blocks, whose block Gauss-Seidel is 3x slower than the scalar one - same arithmetic), the cycle
+is run here over the levels (pyamg's ``aspreconditioner`` evaluates two fine-level residual
+norms per application that CG never uses), and the CG vector updates are fused numba loops
+(serial: bitwise reproducible on any thread count).
 """
 
 from __future__ import annotations
@@ -14,10 +22,17 @@ import logging
 import time
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 import pyamg
+from pyamg.relaxation.smoothing import change_smoothers
+from scipy.sparse.linalg import LinearOperator
 
 log = logging.getLogger("ufvm.flow")
+
+# symmetric Gauss-Seidel before and after the coarse correction: a symmetric cycle (CG needs
+# an SPD preconditioner); identical to pyamg's SA default (block GS with 1x1 blocks)
+_SMOOTHER = ("gauss_seidel", {"sweep": "symmetric"})
 
 
 @dataclass
@@ -30,22 +45,90 @@ class PoissonInfo:
     seconds: float
 
 
+# ---- fused CG kernels (serial loops: the reductions run in a fixed order)
+@nb.njit(cache=True)
+def _residual(indptr, indices, data, x, b, r):
+    """r = b - A x; returns ||r||_2."""
+    s = 0.0
+    for i in range(b.size):
+        acc = b[i]
+        for k in range(indptr[i], indptr[i + 1]):
+            acc -= data[k] * x[indices[k]]
+        r[i] = acc
+        s += acc * acc
+    return np.sqrt(s)
+
+
+@nb.njit(cache=True)
+def _spmv_dot(indptr, indices, data, d, q):
+    """q = A d; returns d.q."""
+    s = 0.0
+    for i in range(d.size):
+        acc = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            acc += data[k] * d[indices[k]]
+        q[i] = acc
+        s += acc * d[i]
+    return s
+
+
+@nb.njit(cache=True)
+def _update_xr(x, r, d, q, alpha):
+    """x += alpha d, r -= alpha q; returns ||r||_2."""
+    s = 0.0
+    for i in range(x.size):
+        x[i] += alpha * d[i]
+        ri = r[i] - alpha * q[i]
+        r[i] = ri
+        s += ri * ri
+    return np.sqrt(s)
+
+
+@nb.njit(cache=True)
+def _center_dot(z, r, center):
+    """z -= mean(z) if center; returns r.z."""
+    if center:
+        m = 0.0
+        for i in range(z.size):
+            m += z[i]
+        m /= z.size
+        for i in range(z.size):
+            z[i] -= m
+    s = 0.0
+    for i in range(z.size):
+        s += r[i] * z[i]
+    return s
+
+
+@nb.njit(cache=True)
+def _update_d(d, z, beta):
+    """d = z + beta d."""
+    for i in range(d.size):
+        d[i] = z[i] + beta * d[i]
+
+
 class PoissonSolver:
-    """``PoissonSolver(A, singular, tol=1e-10, amg="smoothed_aggregation", maxiter=200)``.
+    """``PoissonSolver(A, singular, tol=1e-10, amg="smoothed_aggregation", maxiter=200, cycle="V")``.
 
     A: SPD (or positive semi-definite when ``singular``) scipy CSR matrix (the negated A.5
-    Laplacian).  ``tol``: relative residual ||b - A x|| <= tol ||b||."""
+    Laplacian).  ``tol``: relative residual ||b - A x|| <= tol ||b||.  ``amg``:
+    "smoothed_aggregation" or "ruge_stuben"; ``cycle``: "V" or "W" (one cycle per CG step)."""
 
-    def __init__(self, A, singular: bool, tol: float = 1e-10, amg: str = "smoothed_aggregation", maxiter: int = 200):
+    def __init__(self, A, singular: bool, tol: float = 1e-10, amg: str = "smoothed_aggregation", maxiter: int = 200, cycle: str = "V"):
         self.tol = float(tol)
         self.maxiter = int(maxiter)
         self.singular = bool(singular)
         self.amg = amg
+        if cycle not in ("V", "W"):
+            raise ValueError(f"cycle must be 'V' or 'W', not {cycle!r}")
+        self.cycle = cycle
         self.setup(A)
 
     def setup(self, A):
         t0 = time.perf_counter()
-        self.A = A.tocsr()
+        A = A.tocsr().astype(float)
+        A.sort_indices()
+        self.A = A
         # pyamg estimates spectral radii from random vectors drawn from numpy's global RNG:
         # seed it for the setup (and restore it) so that the hierarchy, hence every result,
         # is reproducible bit for bit (restarts, thread counts)
@@ -55,9 +138,18 @@ class PoissonSolver:
             self._build()
         finally:
             np.random.set_state(rng_state)
-        self.M = self.ml.aspreconditioner(cycle="V")
+        # every level as scalar CSR (SA leaves the coarse A, P, R as BSR with 1x1 blocks)
+        for lvl in self.ml.levels:
+            lvl.A = lvl.A.tocsr()
+            for k in ("P", "R"):
+                if hasattr(lvl, k):
+                    setattr(lvl, k, getattr(lvl, k).tocsr())
+        change_smoothers(self.ml, _SMOOTHER, _SMOOTHER)
+        n = A.shape[0]
+        self.M = LinearOperator((n, n), matvec=self.precondition, dtype=float)
         self.setup_seconds = time.perf_counter() - t0
-        log.info("poisson setup: %s, %d levels, %d unknowns, %.3f s", self.amg, len(self.ml.levels), A.shape[0], self.setup_seconds)
+        log.info("poisson setup: %s (%s-cycle, CSR levels), %d levels, %d unknowns, operator complexity %.2f, %.3f s",
+                 self.amg, self.cycle, len(self.ml.levels), n, self.ml.operator_complexity(), self.setup_seconds)
 
     def _build(self):
         if self.amg == "smoothed_aggregation":
@@ -67,52 +159,80 @@ class PoissonSolver:
         else:
             raise ValueError(f"unknown amg {self.amg!r} (smoothed_aggregation, ruge_stuben)")
 
-    def _pcg(self, b, x, atol):
-        """CG preconditioned by one AMG V-cycle; stops on the true residual ||b - A x||_2."""
+    # ---- preconditioner: one cycle from a zero initial guess
+    def precondition(self, r):
+        r = np.ravel(np.asarray(r, float))
+        levels = self.ml.levels
+        if len(levels) == 1:
+            return np.asarray(self.ml.coarse_solver(levels[0].A, r), float).ravel()
+        z = np.zeros_like(r)
+        self._cycle(0, z, r)
+        return z
+
+    def _cycle(self, k, x, b):
+        levels = self.ml.levels
+        lvl = levels[k]
+        A = lvl.A
+        lvl.presmoother(A, x, b)
+        res = np.empty_like(b)
+        _residual(A.indptr, A.indices, A.data, x, b, res)
+        cb = lvl.R @ res
+        if k == len(levels) - 2:
+            cx = np.asarray(self.ml.coarse_solver(levels[-1].A, cb), float).ravel()
+        else:
+            cx = np.zeros_like(cb)
+            self._cycle(k + 1, cx, cb)
+            if self.cycle == "W":
+                self._cycle(k + 1, cx, cb)
+        x += lvl.P @ cx
+        lvl.postsmoother(A, x, b)
+
+    def _pcg(self, b, x, r, res, atol):
+        """CG preconditioned by one AMG cycle; stops on the true residual ||b - A x||_2.
+        r = b - A x on entry (res its norm); the recurrence residual is checked against a
+        recomputed one at exit."""
         A = self.A
-        M = self.M
-        r = b - A @ x
-        z = M @ r
-        if self.singular:
-            z -= z.mean()
+        ip, ix, da = A.indptr, A.indices, A.data
+        z = self.precondition(r)
+        rz = _center_dot(z, r, self.singular)
         d = z.copy()
-        rz = float(r @ z)
-        res = float(np.linalg.norm(r))
+        q = np.empty_like(b)
         it = 0
         while res > atol and it < self.maxiter:
-            q = A @ d
-            alpha = rz / float(d @ q)
-            x += alpha * d
-            r -= alpha * q
-            res = float(np.linalg.norm(r))
+            alpha = rz / _spmv_dot(ip, ix, da, d, q)
+            res = _update_xr(x, r, d, q, alpha)
             it += 1
             if res <= atol:
                 break
-            z = M @ r
-            if self.singular:
-                z -= z.mean()
-            rz_new = float(r @ z)
-            d *= rz_new / rz
-            d += z
+            z = self.precondition(r)
+            rz_new = _center_dot(z, r, self.singular)
+            _update_d(d, z, rz_new / rz)
             rz = rz_new
-        return x, it, res
+        return x, it
 
     def solve(self, b, x0=None):
         t0 = time.perf_counter()
-        b = np.asarray(b, float)
+        b = np.array(b, float).ravel()
         if self.singular:
-            b = b - b.mean()
-        x0 = np.zeros_like(b) if x0 is None else np.asarray(x0, float).copy()
+            b -= b.mean()
+        x = np.zeros_like(b) if x0 is None else np.array(x0, float).ravel()
+        A = self.A
         bn = float(np.linalg.norm(b))
-        r0 = float(np.linalg.norm(b - self.A @ x0))
-        if bn == 0.0 or r0 <= self.tol * bn:
-            x = x0
-            it = 0
-            res = r0
-        else:
-            x, it, res = self._pcg(b, x0, self.tol * bn)
+        r = np.empty_like(b)
+        r0 = float(_residual(A.indptr, A.indices, A.data, x, b, r))
+        res = r0
+        it = 0
+        if not (bn == 0.0 or r0 <= self.tol * bn):
+            x, it = self._pcg(b, x, r, r0, self.tol * bn)
+            # the true residual (the criterion), not the CG recurrence
+            res = float(_residual(A.indptr, A.indices, A.data, x, b, r))
+            while res > self.tol * bn and it < self.maxiter:
+                # recurrence drifted below the true residual: restart from the true one
+                x, it2 = self._pcg(b, x, r, res, self.tol * bn)
+                it += max(it2, 1)
+                res = float(_residual(A.indptr, A.indices, A.data, x, b, r))
         if self.singular:
-            x = x - x.mean()
+            x -= x.mean()
         ok = bn == 0.0 or res <= 10 * self.tol * bn
         info = PoissonInfo(it, r0, res, bn, ok, time.perf_counter() - t0)
         log.debug("poisson solve: %d its, residual %.3e -> %.3e (|b| %.3e)%s", it, r0, res, bn, "" if ok else " NOT CONVERGED")
