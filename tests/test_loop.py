@@ -26,7 +26,7 @@ def small_case(coupling="one-way", end=0.004, **over):
         "checkpoint": {"every_steps": 5, "keep": 10},
     }
     for k, v in over.items():
-        raw[k].update(v)
+        raw.setdefault(k, {}).update(v)
     return validate_dict(raw)
 
 
@@ -76,3 +76,26 @@ def test_bubbles_follow_the_vortex():
     x = sim.cloud.x[0]
     assert x[1] < 0  # clockwise from theta = 0: moves to negative y
     assert np.hypot(x[0], x[1]) == pytest.approx(RC, rel=0.1)
+
+
+def test_divergence_writes_last_good_state(tmp_path):
+    """A monitor that rejects a step (here CFL over a tiny limit) stops the run with an error
+    naming the step, and the state before that step is on disk and restartable."""
+    from ufvm.errors import CFLError
+
+    case = small_case("one-way", end=0.004, monitors={"cfl_max": 0.005})
+    with pytest.raises(CFLError) as ei:
+        run_case(case, tmp_path / "div")
+    assert "step" in str(ei.value) or ei.value.step is not None
+    p = ei.value.summary["last_good_checkpoint"]
+    st, meta = checkpoint.read(p)
+    assert meta["step"] == ei.value.step - 1
+
+
+def test_bubble_outside_domain_is_a_case_error(tmp_path):
+    from ufvm.errors import CaseError
+
+    case = small_case("one-way", end=0.002)
+    case["bubbles"]["inject"][0]["position"] = [10 * RC, 0.0, 0.2 * RC]
+    with pytest.raises(CaseError, match="outside the mesh"):
+        run_case(case, tmp_path / "out")

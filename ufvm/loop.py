@@ -487,13 +487,18 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
             dt = min(_dt_for(sim, case), t_end - sim.t)
             sim.dt = dt
             t_before = sim.t
+            # the state before the step: written if a monitor rejects the step's result
+            good = (sim.state(), sim.step_no, sim.t) if len(sim.monitors) else None
             sim.step(dt)
             try:
                 sim.monitors(sim.monitor_state())
             except DivergenceError as e:
                 e.summary = sim.summary()
+                if good is not None:
+                    last_good = checkpoint.write(ck_dir, good[0], step=good[1], time=good[2], case_hash=h,
+                                                 keep=None, extra={"note": f"last good state before: {e}"})
                 if last_good is not None:
-                    log.error("stopped: %s; last good checkpoint %s", e, last_good)
+                    log.error("stopped: %s; last good state written to %s", e, last_good)
                     e.summary["last_good_checkpoint"] = str(last_good)
                 raise
             log.debug("step %d t=%.6g dt=%.3g poisson %d it res %.2e cont %.2e", sim.step_no, sim.t, dt,
