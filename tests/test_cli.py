@@ -409,3 +409,47 @@ def test_run_case_error_still_writes_summary(case, tmp_path, capsys):
     assert rc == 3 and "fluid.rho" in one_line_error(err)
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "failed" and s["exit_code"] == 3 and s["error"]["type"] == "CaseError"
+
+
+@pytest.mark.slow
+def test_e2e_sigkill_loses_only_steps_since_checkpoint(tmp_path):
+    """SIGKILL mid-run: every checkpoint on disk is readable (atomic writes, no partial file),
+    and a restart from the newest one reproduces the uninterrupted run bitwise."""
+    pytest.importorskip("ufvm.loop")
+    from ufvm.io import checkpoint
+
+    case = tmp_path / "case.toml"
+    case.write_text(E2E_CASE.replace("end = 0.003", "end = 1000.0").replace("every_steps = 1", "every_steps = 1000000")
+                    + "\n[checkpoint]\nevery_steps = 2\nkeep = 3\n")
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            if len(checkpoint.list_checkpoints(out / "checkpoints")) >= 2:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("no checkpoints were written")
+        p.send_signal(signal.SIGKILL)
+        p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == -signal.SIGKILL
+    cks = checkpoint.list_checkpoints(out / "checkpoints")
+    for ck in cks:  # none is corrupt
+        checkpoint.read(ck)
+    # (a temporary file of an interrupted write may remain; it never carries a checkpoint name)
+    _, meta = checkpoint.read(cks[-1])
+    k = meta["step"]
+    end = (k + 2) * 1e-3
+    r = ufvm_cmd("run", case, "--out", tmp_path / "resumed", "--restart", cks[-1], "--set", f"time.end={end}")
+    assert r.returncode == 0, r.stderr
+    r = ufvm_cmd("run", case, "--out", tmp_path / "straight", "--set", f"time.end={end}")
+    assert r.returncode == 0, r.stderr
+    a, _ = checkpoint.read(checkpoint.latest(tmp_path / "resumed" / "checkpoints"))
+    b, _ = checkpoint.read(checkpoint.latest(tmp_path / "straight" / "checkpoints"))
+    for key in ("u", "p", "uN"):
+        np.testing.assert_array_equal(a["flow"][key], b["flow"][key])
