@@ -178,3 +178,20 @@ def test_settling_for_any_axisymmetric_profile():
         omega=lambda r: gamma0 * g.eta1 / (np.pi * g.rc**2) * np.exp(-g.eta1 * (r / g.rc) ** 2))
     a, b = settling_location(g, d), settling_location(prof, d)
     assert b.r_s == pytest.approx(a.r_s, rel=1e-9) and b.theta_s == pytest.approx(a.theta_s, rel=1e-9)
+
+
+def test_root_next_to_theta_zero_is_found():
+    """A settling point with theta_s close to 0 (cos theta_s -> 1) lies at the edge of the
+    admissible range; it is found (finer grid) instead of reported missing."""
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.analytic.settling import settling_location
+
+    s = settling_location(GaussianVortex(gamma0=0.0195), 700e-6)
+    r_s, th = s
+    assert 0 < r_s < 0.5 * GaussianVortex().rc and 0 <= th < 0.2
+
+
+def test_make_flow_rankine_gamma():
+    from ufvm.analytic.flows import make_flow
+
+    assert make_flow("rankine", {"gamma": 1.0}).gamma == 1.0

@@ -284,7 +284,7 @@ def make_flow(name: str, params: dict | None = None, **defaults) -> AnalyticFlow
     allowed = {f.name for f in dataclasses.fields(cls) if f.init}
     kw = {k: v for k, v in defaults.items() if k in allowed}
     for k, v in (params or {}).items():
-        key = _ALIASES.get(k, k)
+        key = k if k in allowed else _ALIASES.get(k, k)
         if key not in allowed:
             close = difflib.get_close_matches(key, sorted(allowed) + sorted(_ALIASES), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""

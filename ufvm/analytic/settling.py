@@ -105,6 +105,11 @@ def settling_location(vortex, d_b: float, rho_b: float = C.RHO_AIR, rho_l: float
                 stable = _is_stable(vortex, r, th, args)
             roots.append((r, th, stable))
     good = [rt for rt in roots if rt[2]]
+    if not good and n_grid < 400_000:
+        # a root next to theta_s = 0 sits where cos(theta) reaches 1: it can fall between the
+        # grid points that satisfy cos(theta) <= 1; look again on a finer grid before giving up
+        return settling_location(vortex, d_b, rho_b, rho_l, mu_l, g, drag, lift, c_am, c_l, cl_max, r_max,
+                                 n_grid * 10, check_stability)
     if not good:
         raise NoSettlingPoint(
             f"no stable settling point for d_b={d_b:g} m (roots found: {roots}); "
