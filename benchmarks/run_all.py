@@ -582,7 +582,7 @@ def sec_poisson(ctx):
         "The A.5 matrices of FlowSolver (`solver.poisson.A`) on hex boxes and on the prism / tet TG meshes; rhs a random "
         "mean-free vector, x0 = 0, scipy CG to relative residual 1e-8 with: pyamg smoothed aggregation V-cycle, pyamg "
         "Ruge-Stuben V-cycle, Jacobi; and sa_csr = the same SA hierarchy with its coarse levels converted from BSR to CSR "
-        "(what ufvm's PoissonSolver does not do: pyamg's bsr_gauss_seidel on the 1x1-block coarse levels is the most "
+        "(pyamg keeps them as 1x1-block BSR; before 51a5294 ufvm used them so and bsr_gauss_seidel was the most "
         "expensive kernel of a step, see the profile in section 2). Setup and solve timed separately; methods interleaved "
         "twice, mean shown.", "",
         "![poisson](poisson.png)", "",
