@@ -453,3 +453,13 @@ def test_e2e_sigkill_loses_only_steps_since_checkpoint(tmp_path):
     b, _ = checkpoint.read(checkpoint.latest(tmp_path / "straight" / "checkpoints"))
     for key in ("u", "p", "uN"):
         np.testing.assert_array_equal(a["flow"][key], b["flow"][key])
+
+
+def test_bench_passes_options_through(monkeypatch):
+    """`ufvm bench --quick` hands --quick to benchmarks/run_all.py (not to argparse)."""
+    from ufvm import cli
+
+    seen = {}
+    monkeypatch.setattr(cli.subprocess, "call", lambda cmd: seen.setdefault("cmd", cmd) and 0)
+    assert cli.main(["bench", "--quick", "--sections", "tg"]) == 0
+    assert seen["cmd"][-3:] == ["--quick", "--sections", "tg"]

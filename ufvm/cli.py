@@ -400,7 +400,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ufvm`` console script; returns the exit code."""
     ap = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = ap.parse_args(argv)
+    # `ufvm bench --quick ...`: everything after the verb belongs to benchmarks/run_all.py
+    # (argparse's REMAINDER would take a leading option for one of its own)
+    i = next((k for k, a in enumerate(argv) if not a.startswith("-")), None)
+    if i is not None and argv[i] == "bench" and argv[i + 1:i + 2] not in (["-h"], ["--help"]):
+        rest = argv[i + 1:]
+        args = ap.parse_args(argv[: i + 1])
+        args.bench_args = rest[1:] if rest[:1] == ["--"] else rest
+    else:
+        args = ap.parse_args(argv)
     args.argv = argv
     try:
         return int(args.func(args) or 0)
