@@ -151,13 +151,12 @@ class Simulation:
         self.f_couple = np.zeros((self.mesh.n_cells, 3))
         fl = self.solver.interp_fields()
         self._level_prev = (0.0, fl)
-        self.sampler.set_level("a", 0.0, {k: fl[k] for k in ("u", "curl_u", "DuDt", "grad_p")},
-                               {"u": fl["grad_u"], "curl_u": fl["grad_curl_u"], "DuDt": fl["grad_DuDt"],
-                                "grad_p": fl["grad_grad_p"]})
+        self.sampler.set_level("a", 0.0, *self._level(fl))
         self._inject(0.0)
 
     @staticmethod
     def _level(fl):
+        """(values, gradients) of the fields the bubbles interpolate, for MeshFieldSampler."""
         vals = {k: fl[k] for k in ("u", "curl_u", "DuDt", "grad_p")}
         grads = {"u": fl["grad_u"], "curl_u": fl["grad_curl_u"], "DuDt": fl["grad_DuDt"], "grad_p": fl["grad_grad_p"]}
         return vals, grads
@@ -467,11 +466,14 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
     t_end = case["time"]["end"]
     max_steps = case["time"]["max_steps"]
 
+    written = {"step": None}
+
     def write_output():
         if series is None:
             return
         T = time.perf_counter()
         series.write(sim.step_no, sim.t, sim.cell_data(), sim.bubble_data())
+        written["step"] = sim.step_no
         sim.stats["timings"]["output"] += time.perf_counter() - T
 
     def write_checkpoint():
@@ -519,8 +521,8 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
         if bar is not None:
             bar.close()
     final = write_checkpoint()
-    if series is not None and not out_cad.due(sim.step_no, sim.t) and (o["every_steps"] or o["every_time"]):
-        pass
+    if written["step"] != sim.step_no:
+        write_output()  # the final fields are always written
     summ = sim.summary()
     summ["wall_loop_s"] = round(time.perf_counter() - T0, 3)
     summ["final_checkpoint"] = str(final)
