@@ -10,7 +10,10 @@
   (use it away from periodic faces or with sigma << period).
 * :class:`MeshFieldSampler` - the ``fields_at(x, t)`` callback of the bubble integrator for a
   mesh-based flow: two fluid levels (t_a, t_b), each with cell values and gradients of
-  u, curl u, Du/Dt and grad p, interpolated in space as above and linearly in time.
+  u, curl u, Du/Dt and grad p, interpolated in space as above and linearly in time.  A level
+  is either dense (:class:`DenseLevel`, arrays over every cell: tests, analytic flows) or a
+  ``ufvm.bubbles.local_fields.LocalLevel`` that computes the rows of the cells the bubbles
+  sample on demand (the coupled loop).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numba as nb
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ufvm.bubbles.local_fields import LocalLevel
 from ufvm.bubbles.search import CellTracker
 from ufvm.registry import Registry
 
@@ -50,6 +54,52 @@ def _linear_par(vals, grads, centroid, cells, x, out):
 def _linear_ser(vals, grads, centroid, cells, x, out):
     for i in range(x.shape[0]):
         _linear_one(vals, grads, centroid, cells[i], x[i], out[i])
+
+
+@nb.njit(cache=True, inline="always")
+def _linear_slot_one(vals, grads, centroid, c, s, x, out):
+    r0 = x[0] - centroid[c, 0]
+    r1 = x[1] - centroid[c, 1]
+    r2 = x[2] - centroid[c, 2]
+    for k in range(vals.shape[1]):
+        out[k] = vals[s, k] + grads[s, k, 0] * r0 + grads[s, k, 1] * r1 + grads[s, k, 2] * r2
+
+
+@nb.njit(cache=True)
+def _linear_slot_ser(vals, grads, slot, centroid, cells, x, out):
+    missing = 0
+    for i in range(x.shape[0]):
+        s = slot[cells[i]]
+        if s < 0:
+            missing += 1
+        else:
+            _linear_slot_one(vals, grads, centroid, cells[i], s, x[i], out[i])
+    return missing
+
+
+@nb.njit(cache=True, parallel=True)
+def _linear_slot_par(vals, grads, slot, centroid, cells, x, out):
+    missing = 0
+    for i in nb.prange(x.shape[0]):
+        s = slot[cells[i]]
+        if s < 0:
+            missing += 1
+        else:
+            _linear_slot_one(vals, grads, centroid, cells[i], s, x[i], out[i])
+    return missing
+
+
+def interp_linear_level(level, centroid, cells, x):
+    """:func:`interp_linear` from a LocalLevel: the rows of ``cells`` are computed first
+    where missing (one kernel call when they all are there already).  (n, 12)."""
+    x = np.ascontiguousarray(np.atleast_2d(x), dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    out = np.empty((x.shape[0], 12))
+    kern = _linear_slot_par if x.shape[0] >= PARALLEL_MIN else _linear_slot_ser
+    if kern(level.vals, level.grads, level.slot_b, centroid, cells, x, out):
+        level.ensure(cells)
+        kern(level.vals, level.grads, level.slot_b, centroid, cells, x, out)
+    return out
 
 
 def _linear_kernel(vals, grads, centroid, cells, x, out):
@@ -95,16 +145,32 @@ def interp_gaussian(values, centroid, volume, x, sigma, cutoff: float = 3.0, tre
     return out[:, 0] if scalar else out
 
 
+class DenseLevel:
+    """A fluid level given over every cell: vals (n_cells, 12), grads (n_cells, 12, 3)."""
+
+    kind = "dense"
+
+    def __init__(self, vals: np.ndarray, grads: np.ndarray):
+        self.vals = vals
+        self.grads = grads
+
+    def dense(self):
+        return self.vals, self.grads
+
+
 class MeshFieldSampler:
     """``fields_at(x, t, cells=...)`` for the bubble integrator on a mesh.
 
     ``set_level(which, t, fields, grads)`` stores a fluid level ("a" = t_n, "b" = t_n+1):
     fields/grads are dicts over FIELD_NAMES of (n_cells, 3) values and (n_cells, 3, 3)
-    gradients d(phi_k)/d(x_j) (a missing gradient means piecewise-constant in that cell).
-    With one level only, the fields are frozen in time.
+    gradients d(phi_k)/d(x_j) (a missing gradient means piecewise-constant in that cell);
+    or ``fields`` is a ``LocalLevel`` (ufvm.bubbles.local_fields), which computes the rows of
+    the sampled cells on demand.  ``levels[which] = (t, level)``, level a :class:`DenseLevel`
+    or a LocalLevel.  With one level only, the fields are frozen in time.
 
     ``method`` (INTERPOLATION): "linear" (default) or "gaussian" (kernel width ``sigma`` [m],
-    default the mean cell size, summed over ``cutoff`` sigma; gradients unused).
+    default the mean cell size, summed over ``cutoff`` sigma; gradients unused; a LocalLevel
+    is then computed in every cell).
     """
 
     uses_cells = True
@@ -115,12 +181,17 @@ class MeshFieldSampler:
         self.mesh = mesh
         self.tracker = tracker or CellTracker(mesh)
         self.centroid = np.ascontiguousarray(mesh.cell_centroid, dtype=np.float64)
-        self.levels: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
+        self.levels: dict[str, tuple[float, DenseLevel | LocalLevel]] = {}
         self.method = method
         self.sigma = float(sigma) if sigma else float(np.cbrt(mesh.cell_volume.mean()))
         self.cutoff = cutoff
 
-    def set_level(self, which: str, t: float, fields: dict, grads: dict | None = None):
+    def set_level(self, which: str, t: float, fields, grads: dict | None = None):
+        if isinstance(fields, (LocalLevel, DenseLevel)):
+            if fields.kind == "local" and fields.n != self.mesh.n_cells:
+                raise ValueError(f"level over {fields.n} cells for a mesh of {self.mesh.n_cells}")
+            self.levels[which] = (float(t), fields)
+            return
         n = self.mesh.n_cells
         vals = np.zeros((n, 12))
         gr = np.zeros((n, 12, 3))
@@ -129,29 +200,31 @@ class MeshFieldSampler:
                 vals[:, 3 * k:3 * k + 3] = fields[name]
             if grads and name in grads and grads[name] is not None:
                 gr[:, 3 * k:3 * k + 3, :] = grads[name]
-        self.levels[which] = (float(t), vals, gr)
+        self.levels[which] = (float(t), DenseLevel(vals, gr))
 
     def shift(self):
         """Level b becomes level a (after the fluid step)."""
         self.levels["a"] = self.levels.pop("b")
 
+    def _space(self, level, cells, xm):
+        if self.method == "linear":
+            if level.kind == "local":
+                return interp_linear_level(level, self.centroid, cells, xm)
+            return interp_linear(level.vals, level.grads, self.centroid, cells, xm)
+        vals, _ = level.dense()
+        return interp_gaussian(vals, self.centroid, self.mesh.cell_volume, xm, self.sigma, self.cutoff,
+                               tree=self.tracker.tree)
+
     def sample(self, x, t, cells=None):
         """(n, 12) [u, curl u, Du/Dt, grad p] at x, t."""
         cells, xm, _inside = self.tracker.locate(x, cells)
-
-        def space(vals, grads):
-            if self.method == "linear":
-                return interp_linear(vals, grads, self.centroid, cells, xm)
-            return interp_gaussian(vals, self.centroid, self.mesh.cell_volume, xm, self.sigma, self.cutoff,
-                                   tree=self.tracker.tree)
-
-        ta, va, ga = self.levels["a"]
-        out = space(va, ga)
+        ta, la = self.levels["a"]
+        out = self._space(la, cells, xm)
         if "b" in self.levels:
-            tb, vb, gb = self.levels["b"]
+            tb, lb = self.levels["b"]
             w = 0.0 if tb == ta else (t - ta) / (tb - ta)
             if w != 0.0:
-                out = (1 - w) * out + w * space(vb, gb)
+                out = (1 - w) * out + w * self._space(lb, cells, xm)
         return out
 
     def __call__(self, x, t, cells=None):
