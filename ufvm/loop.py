@@ -85,9 +85,15 @@ class _Injector:
 class Simulation:
     """A flow solver and a bubble cloud side by side, coupled in :meth:`step`."""
 
-    def __init__(self, case: dict, out_dir: Path | None = None):
+    def __init__(self, case: dict, out_dir: Path | None = None, bubble_levels: str = "local"):
+        """``bubble_levels``: "local" (default) computes the fields the bubbles interpolate only
+        in the cells they sample (ufvm.bubbles.local_fields); "dense" computes them over every
+        cell with ``FlowSolver.interp_fields()`` (the reference: same numbers, bitwise)."""
         from ufvm.case.loader import check_case_mesh, load_case_mesh
 
+        if bubble_levels not in ("local", "dense"):
+            raise ValueError(f"bubble_levels must be 'local' or 'dense', not {bubble_levels!r}")
+        self.bubble_levels = bubble_levels
         self.case = case
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.rho_l = case["fluid"]["rho"]
@@ -149,17 +155,36 @@ class Simulation:
         self.dt_b = None if (b["adaptive"] and b["dt"] is None) else b["dt"]
         self.t_b = 0.0  # time level of the bubble state
         self.f_couple = np.zeros((self.mesh.n_cells, 3))
-        fl = self.solver.interp_fields()
-        self._level_prev = (0.0, fl)
-        self.sampler.set_level("a", 0.0, *self._level(fl))
+        self.reset_levels()
         self._inject(0.0)
 
-    @staticmethod
-    def _level(fl):
-        """(values, gradients) of the fields the bubbles interpolate, for MeshFieldSampler."""
-        vals = {k: fl[k] for k in ("u", "curl_u", "DuDt", "grad_p")}
+    def _new_level(self):
+        """The sampler level of the flow's current time: a LocalLevel (references to the
+        solver's arrays, rows computed when the bubbles ask) or, with bubble_levels="dense",
+        every cell from ``interp_fields()``."""
+        if self.bubble_levels == "local":
+            from ufvm.bubbles.local_fields import LocalLevel
+
+            return LocalLevel.from_solver(self.solver)
+        return self._dense_level(self.solver.interp_fields())
+
+    def _dense_level(self, fl):
+        """A DenseLevel from an ``interp_fields()`` dict."""
+        from ufvm.bubbles.interp import FIELD_NAMES, DenseLevel
+
+        vals = {k: fl[k] for k in FIELD_NAMES}
         grads = {"u": fl["grad_u"], "curl_u": fl["grad_curl_u"], "DuDt": fl["grad_DuDt"], "grad_p": fl["grad_grad_p"]}
-        return vals, grads
+        return DenseLevel.from_fields(self.mesh.n_cells, vals, grads)
+
+    def reset_levels(self, both: bool = False):
+        """The sampler holds the flow's current time only, as level "a" (and "b" with
+        ``both``); start of the run, or bubbles released into a restored flow (ufvm.study)."""
+        lvl = self._new_level()
+        self.sampler.levels = {}
+        self.sampler.set_level("a", self.t, lvl)
+        if both:
+            self.sampler.set_level("b", self.t, lvl)
+        self._level_prev = (self.t, lvl)
 
     def _inject(self, t_to: float, t_from: float | None = None):
         """Add the bubbles released up to t_to, each advanced from its release time to the
@@ -268,18 +293,16 @@ class Simulation:
         self.stats["continuity_residual"] = max(self.stats["continuity_residual"], info.continuity_residual)
         self.last_info = info
         if self.cloud is not None:
-            fl = s.interp_fields()
-            vals, grads = self._level(fl)
             T = time.perf_counter()
+            lvl = self._new_level()
             if self.staggered:
                 # the sampler extrapolates from the two newest flow levels
-                tprev, flp = self._level_prev
-                pv, pg = self._level(flp)
-                self.sampler.set_level("a", tprev, pv, pg)
-                self.sampler.set_level("b", self.t, vals, grads)
-                self._level_prev = (self.t, fl)
+                tprev, lp = self._level_prev
+                self.sampler.set_level("a", tprev, lp)
+                self.sampler.set_level("b", self.t, lvl)
+                self._level_prev = (self.t, lvl)
             else:
-                self.sampler.set_level("b", self.t, vals, grads)
+                self.sampler.set_level("b", self.t, lvl)
                 self.stats["timings"]["bubbles"] += time.perf_counter() - T
                 self._advance_bubbles(t0, self.t)
                 T = time.perf_counter()
@@ -349,12 +372,15 @@ class Simulation:
                              "rng": np.frombuffer(json.dumps(self.injector.rng.bit_generator.state).encode(), np.uint8),
                              "counts": np.frombuffer(json.dumps(c.counts).encode(), np.uint8)}
             lv = {}
-            for which, (tl, vals, gr) in self.sampler.levels.items():
-                lv.update({f"{which}_t": np.array(tl), f"{which}_vals": vals, f"{which}_grads": gr})
+            for which, (tl, level) in self.sampler.levels.items():
+                lv[f"{which}_t"] = np.array(tl)
+                lv.update({f"{which}_{k}": v for k, v in _level_state(level).items()})
             st["levels"] = lv
             if self.staggered:
-                tprev, fl = self._level_prev
-                st["prev_level"] = {"t": np.array(tprev), **{k: v for k, v in fl.items()}}
+                tprev, lp = self._level_prev
+                b = self.sampler.levels.get("b")
+                st["prev_level"] = {"t": np.array(tprev), **_level_state(lp),
+                                    "same_as_b": np.array(b is not None and b[1] is lp)}
         return st
 
     def set_state(self, st: dict):
@@ -378,12 +404,29 @@ class Simulation:
             lv = st.get("levels", {})
             for which in ("a", "b"):
                 if f"{which}_t" in lv:
-                    self.sampler.levels[which] = (float(lv[f"{which}_t"]), np.array(lv[f"{which}_vals"]),
-                                                  np.array(lv[f"{which}_grads"]))
+                    pre = f"{which}_"
+                    d = {k[len(pre):]: v for k, v in lv.items() if k.startswith(pre) and k != f"{which}_t"}
+                    self.sampler.set_level(which, float(lv[f"{which}_t"]), self._level_from_state(d))
             if "prev_level" in st:
                 pr = dict(st["prev_level"])
                 tprev = float(pr.pop("t"))
-                self._level_prev = (tprev, {k: np.array(v) for k, v in pr.items()})
+                same = bool(pr.pop("same_as_b", False))
+                if same and "b" in self.sampler.levels:
+                    self._level_prev = (tprev, self.sampler.levels["b"][1])
+                else:
+                    self._level_prev = (tprev, self._level_from_state(pr))
+
+    def _level_from_state(self, d: dict):
+        """A sampler level from its checkpoint arrays: a LocalLevel (u, u_prev, grad_p, ub,
+        last_dt), a dense one (vals, grads), or the interp_fields() dict of older checkpoints."""
+        from ufvm.bubbles.interp import DenseLevel
+        from ufvm.bubbles.local_fields import LocalLevel
+
+        if "u_prev" in d:
+            return LocalLevel.from_state(self.solver.geom, d)
+        if "vals" in d:
+            return DenseLevel(np.array(d["vals"]), np.array(d["grads"]))
+        return self._dense_level({k: np.array(v) for k, v in d.items()})
 
     def summary(self) -> dict:
         s = self.solver
@@ -424,6 +467,13 @@ class Simulation:
                 out["displaced_volume"] = float(m.cell_volume @ (1 - s.theta))
             out["bubble_momentum"] = (c.rho * c.volume)[:, None].__mul__(c.u).sum(0).tolist() if c.n else [0.0] * 3
         return out
+
+
+def _level_state(level) -> dict:
+    """Checkpoint arrays of a sampler level (see Simulation._level_from_state)."""
+    if level.kind == "local":
+        return level.state()
+    return {"vals": level.vals, "grads": level.grads}
 
 
 # --------------------------------------------------------------------------- run

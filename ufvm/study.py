@@ -560,13 +560,7 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
         tr.set_state(st0["study"]["track"])
         tr.rows = tr.rows[-1:]
         sim.t_b = sim.t
-        fl = sim.solver.interp_fields()
-        vals, grads = sim._level(fl)
-        sim.sampler.levels = {}
-        sim.sampler.set_level("a", sim.t, vals, grads)
-        if sim.staggered:
-            sim.sampler.set_level("b", sim.t, vals, grads)
-        sim._level_prev = (sim.t, fl)
+        sim.reset_levels(both=sim.staggered)
     x_stop = cfg["x_stop"] * H_JET
     t_end = case["time"]["end"]
     T0 = time.perf_counter()

@@ -154,6 +154,18 @@ class DenseLevel:
         self.vals = vals
         self.grads = grads
 
+    @classmethod
+    def from_fields(cls, n: int, fields: dict, grads: dict | None = None) -> "DenseLevel":
+        """Pack dicts over FIELD_NAMES of (n, 3) values and (n, 3, 3) gradients."""
+        vals = np.zeros((n, 12))
+        gr = np.zeros((n, 12, 3))
+        for k, name in enumerate(FIELD_NAMES):
+            if name in fields:
+                vals[:, 3 * k:3 * k + 3] = fields[name]
+            if grads and name in grads and grads[name] is not None:
+                gr[:, 3 * k:3 * k + 3, :] = grads[name]
+        return cls(vals, gr)
+
     def dense(self):
         return self.vals, self.grads
 
@@ -192,15 +204,7 @@ class MeshFieldSampler:
                 raise ValueError(f"level over {fields.n} cells for a mesh of {self.mesh.n_cells}")
             self.levels[which] = (float(t), fields)
             return
-        n = self.mesh.n_cells
-        vals = np.zeros((n, 12))
-        gr = np.zeros((n, 12, 3))
-        for k, name in enumerate(FIELD_NAMES):
-            if name in fields:
-                vals[:, 3 * k:3 * k + 3] = fields[name]
-            if grads and name in grads and grads[name] is not None:
-                gr[:, 3 * k:3 * k + 3, :] = grads[name]
-        self.levels[which] = (float(t), DenseLevel(vals, gr))
+        self.levels[which] = (float(t), DenseLevel.from_fields(self.mesh.n_cells, fields, grads))
 
     def shift(self):
         """Level b becomes level a (after the fluid step)."""
