@@ -1,7 +1,7 @@
 """Bubble-phase throughput (issue #4): bubble sub-steps per second for 8 and 1e4 bubbles,
 and the cost of the cell search per bubble move.
 
-Run:  python benchmarks/bench_bubbles.py [--fluid-steps 3] [--n 8 10000]
+Run:  python benchmarks/bench_bubbles.py [--fluid-steps 3] [--n 8 10000] [--step-steps 12]
 
 * analytic  - RK3 in the stationary Gaussian vortex (case 10) entirely in numba
               (``advance_analytic``), the paper's dt_b = 2e-6 s inside dt = 4e-4 s fluid steps;
@@ -9,7 +9,14 @@ Run:  python benchmarks/bench_bubbles.py [--fluid-steps 3] [--n 8 10000]
               (``MeshFieldSampler``: walk + second-order interpolation at every stage) and
               the segment tracker after every sub-step (``advance(..., tracker=)``);
 * search    - ``CellTracker.move`` for bubbles displaced by 0.3 cell sizes (one sub-step of a
-              fast bubble), and ``CellTracker.locate`` from the KD-tree seed.
+              fast bubble), and ``CellTracker.locate`` from the KD-tree seed;
+* step      - the share of a coupled time step (``Simulation.step``, the default Gaussian vortex
+              case, 64 x 64 x 4, 8 bubbles) spent on everything bubble-related: the sampler
+              levels (``bubble_levels="local"``: rows of the sampled cells on demand,
+              ufvm/bubbles/local_fields.py; ``"dense"``: ``interp_fields()`` over every cell, the
+              path before), the RK3 sub-steps with interpolation, tracking and search, and the
+              coupling.  The two runs step interleaved in one process (dense, local, dense, ...)
+              so that the background load hits both alike; numba threads ``--threads``.
 Writes results/benchmarks/bubbles.{json,csv}.  Numba compilation is excluded (warm-up).
 """
 
@@ -36,6 +43,13 @@ def _commit() -> str:
         return "unknown"
 
 
+def _uptime() -> str:
+    try:
+        return subprocess.check_output(["uptime"], text=True).strip()
+    except Exception:
+        return ""
+
+
 def _cloud(flow, n, d, rng):
     from ufvm.bubbles.cloud import BubbleCloud
 
@@ -46,10 +60,65 @@ def _cloud(flow, n, d, rng):
     return BubbleCloud.create(x, flow.velocity(x), d=d, rho=1.2)
 
 
+def _step_case(coupling: str, n_bub: int, dt_b):
+    """The default Gaussian vortex case (cases/gaussian_vortex/case.toml) with ``n_bub``
+    bubbles (500-1300 um) released around r = r_c."""
+    import tomllib
+
+    from ufvm.case.loader import validate_dict
+
+    raw = tomllib.loads((ROOT / "cases" / "gaussian_vortex" / "case.toml").read_text())
+    rc = 0.01145
+    th = np.linspace(0.0, 2 * np.pi, n_bub, endpoint=False)
+    raw["bubbles"]["inject"] = [{"position": [rc * np.cos(a), rc * np.sin(a), 0.00229],
+                                 "diameter": 500e-6 + 800e-6 * k / max(1, n_bub - 1)} for k, a in enumerate(th)]
+    raw["bubbles"].update({"coupling": coupling, "kernel_width": 1.0})
+    if dt_b is not None:
+        raw["bubbles"].update({"adaptive": False, "dt": dt_b})
+    raw["output"] = {"vtk": False}
+    return validate_dict(raw, name="cases/gaussian_vortex/case.toml (bench_bubbles)")
+
+
+def step_share(coupling="one-way", n_bub=8, dt_b=None, steps=8, warm=2) -> list[dict]:
+    """Interleaved dense/local coupled steps; per mode the mean step wall and the part of it
+    the loop books as bubble work (timings "bubbles" + "coupling")."""
+    from ufvm.loop import Simulation
+
+    case = _step_case(coupling, n_bub, dt_b)
+    sims = {m: Simulation(case, bubble_levels=m) for m in ("dense", "local")}
+    acc = {m: {"wall": [], "bub": [], "flow": []} for m in sims}
+    for k in range(warm + steps):
+        for m, sim in sims.items():
+            tm = sim.stats["timings"]
+            b0, f0 = tm["bubbles"] + tm["coupling"], tm["flow_total"]
+            t = time.perf_counter()
+            sim.step(case["time"]["dt"])
+            wall = time.perf_counter() - t
+            if k >= warm:
+                acc[m]["wall"].append(wall)
+                acc[m]["bub"].append(tm["bubbles"] + tm["coupling"] - b0)
+                acc[m]["flow"].append(tm["flow_total"] - f0)
+    same = bool(np.array_equal(sims["dense"].cloud.x, sims["local"].cloud.x))
+    rows = []
+    for m, a in acc.items():
+        w, b, f = (float(np.sum(a[q])) for q in ("wall", "bub", "flow"))
+        lv = sims[m].sampler.levels["a"][1]
+        rows.append({"bench": "step_share", "levels": m, "coupling": coupling, "bubbles": int(sims[m].cloud.n),
+                     "dt_b": "adaptive" if dt_b is None else dt_b, "steps": steps, "step_s": w / steps,
+                     "flow_s": f / steps, "bubble_s": b / steps, "bubble_share": b / w,
+                     "bubble_share_min_step": float(np.min(np.array(a["bub"]) / np.array(a["wall"]))),
+                     "cells_sampled_per_level": int(getattr(lv, "n_computed", sims[m].mesh.n_cells)),
+                     "cells": int(sims[m].mesh.n_cells), "trajectories_bitwise_equal": same,
+                     "load_average_1min": os.getloadavg()[0]})
+    return rows
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[8, 10000], help="bubble counts")
     ap.add_argument("--fluid-steps", type=int, default=3, help="fluid steps (4e-4 s) timed per run")
+    ap.add_argument("--step-steps", type=int, default=12, help="coupled steps timed per mode (0: skip)")
+    ap.add_argument("--threads", type=int, default=1, help="numba threads (the step-share part)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
     args = ap.parse_args(argv)
 
@@ -131,7 +200,17 @@ def main(argv=None) -> dict:
                      "locate_from_cell_us_per_bubble": t_loc / reps / n * 1e6,
                      "locate_from_kdtree_us_per_bubble": t_seed / n * 1e6})
 
-    meta = {"commit": _commit(), "machine": platform.processor() or platform.machine(),
+    if args.step_steps:
+        nt = numba.get_num_threads()
+        numba.set_num_threads(max(1, min(args.threads, numba.config.NUMBA_NUM_THREADS)))
+        try:
+            for coupling, dtb in (("one-way", None), ("one-way", C.GAUSS_DT_B), ("volumetric", None)):
+                rows += step_share(coupling, 8, dtb, steps=args.step_steps)
+        finally:
+            numba.set_num_threads(nt)
+
+    meta = {"commit": _commit(), "command": "python benchmarks/bench_bubbles.py " + " ".join(argv or __import__("sys").argv[1:]),
+            "uptime": _uptime(), "machine": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
             "load_average_1min": os.getloadavg()[0], "mesh": mesh.summary(), "dt": dt, "dt_b": dtb}
     args.out.mkdir(parents=True, exist_ok=True)
