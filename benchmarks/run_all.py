@@ -18,6 +18,14 @@ Sections (``--only``):
              VolumeFractionError)
   threads    1 vs 2 numba threads: speed-up and bitwise equality
   scene      Gaussian-vortex settling: analytic flow (direct) vs 2D and 3D one-way meshes
+  pareto_rankine   Rankine vortex L2 error vs wall time over mesh levels and CFL, with icoFoam
+                   (benchmarks/pareto_rankine.py, also runnable alone)
+  pareto_settling  Gaussian-vortex settling-location error vs wall time: analytic flow over
+                   integrator / dt_b / T, one-way NS on 2D meshes with fixed or adaptive dt_b
+                   (benchmarks/pareto_settling.py, also runnable alone)
+With ``--only`` naming a subset, REPORT.md keeps the sections (and goals) of the sections not
+run from the existing REPORT.md, and meta.json keeps their entries; the header says which
+sections were re-run when.
 Numba compilation is excluded everywhere (a warm-up run first).  Every section is guarded: a
 failure is written into REPORT.md and the other sections still run.
 """
@@ -44,7 +52,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # doc
 import ufvm  # noqa: E402,F401  (before numpy: pins BLAS to one thread)
 import numpy as np  # noqa: E402
 
-SECTIONS = ("tg", "scaling", "poisson", "roofline", "stability", "threads", "scene")
+SECTIONS = ("tg", "scaling", "poisson", "roofline", "stability", "threads", "scene", "pareto_rankine", "pareto_settling")
 PERIODIC = ["xmin:xmax", "ymin:ymax", "zmin:zmax"]
 
 
@@ -1099,6 +1107,25 @@ def sec_scene(ctx):
         "times smaller; the 3D mesh adds nothing for this planar one-way flow but ~4x the cells."])
 
 
+# ----------------------------------------------------------------------------- 8, 9. Pareto
+def sec_pareto_rankine(ctx):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import pareto_rankine
+
+    md, summ = pareto_rankine.run(ctx.out, quick=ctx.quick, work=ctx.work, command=getattr(ctx, "commands", {}).get("pareto_rankine"))
+    ctx.summary["pareto_rankine"] = summ
+    return md
+
+
+def sec_pareto_settling(ctx):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import pareto_settling
+
+    md, summ = pareto_settling.run(ctx.out, quick=ctx.quick, command=getattr(ctx, "commands", {}).get("pareto_settling"))
+    ctx.summary["pareto_settling"] = summ
+    return md
+
+
 # ----------------------------------------------------------------------------- main
 class Ctx:
     pass
@@ -1126,6 +1153,11 @@ def main(argv=None):
     ctx.work.mkdir(parents=True, exist_ok=True)
     ctx.summary = {}
     only = [s.strip() for s in args.only.split(",") if s.strip()]
+    bad = [s for s in only if s not in SECTIONS]
+    if bad:
+        ap.error(f"unknown section(s) {bad}; choose from {','.join(SECTIONS)}")
+    cmd = "python benchmarks/run_all.py" + (" " + " ".join(argv) if argv else "")
+    ctx.commands = {name: cmd for name in only}
     head = {"commit": commit(), "ufvm_modified_vs_commit": dirty(), "machine": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(), "python": platform.python_version(), "numba_threads": ctx.threads,
             "numba_threads_max": numba.config.NUMBA_NUM_THREADS, "quick": args.quick, "load_start": os.getloadavg(),
@@ -1151,10 +1183,23 @@ def main(argv=None):
         print(f"[{name}] {timing[name][0]:.1f} s", flush=True)
     head["load_end"] = os.getloadavg()
     head["finished_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
-    write_report(ctx, head, parts, timing)
-    (ctx.out / "meta.json").write_text(json.dumps({**head, "sections": {k: {"seconds": v[0], "load_before": v[1],
-                                                                             "load_after": v[2]} for k, v in timing.items()}},
-                                                  indent=2, default=str))
+    head["command"] = cmd
+    partial = set(only) != set(SECTIONS) and (ctx.out / "REPORT.md").exists()
+    sections = {k: {"seconds": v[0], "load_before": v[1], "load_after": v[2]} for k, v in timing.items()}
+    if partial:
+        merge_report(ctx, head, parts, timing)
+        try:
+            meta = json.loads((ctx.out / "meta.json").read_text())
+        except Exception:  # noqa: BLE001
+            meta = {}
+        meta.setdefault("sections", {})
+        for k, v in sections.items():
+            meta["sections"][k] = {**v, "run": {x: head[x] for x in ("command", "commit", "started_utc", "finished_utc",
+                                                                     "load_start", "load_end", "quick")}}
+        (ctx.out / "meta.json").write_text(json.dumps(meta, indent=2, default=str))
+    else:
+        write_report(ctx, head, parts, timing)
+        (ctx.out / "meta.json").write_text(json.dumps({**head, "sections": sections}, indent=2, default=str))
     print(f"wrote {ctx.out / 'REPORT.md'}")
     return 0
 
@@ -1162,7 +1207,9 @@ def main(argv=None):
 TITLES = {"tg": "1. Taylor-Green: error vs wall time, ufvm and icoFoam", "scaling": "2. Cost per cell-step vs cell count",
           "poisson": "3. Pressure solve: AMG preconditioners vs Jacobi-CG", "roofline": "4. Distance to the bandwidth bound",
           "stability": "5. Stability maps", "threads": "6. Serial vs 2-thread numba",
-          "scene": "7. Model no more than a scene needs: Gaussian-vortex settling"}
+          "scene": "7. Model no more than a scene needs: Gaussian-vortex settling",
+          "pareto_rankine": "8. Rankine vortex: error vs wall time, ufvm and icoFoam",
+          "pareto_settling": "9. Gaussian-vortex settling location: error vs wall time"}
 
 
 def goals(ctx):
@@ -1205,6 +1252,63 @@ def goals(ctx):
         out.append(f"* 2 threads vs 1: flow step {t['flow_speedup']:.2f}x, bubbles {t['bubble_speedup']:.2f}x; "
                    f"bitwise identical: flow {t['bitwise']}, bubbles {t['bubble_bitwise']}.")
     return "\n".join(out)
+
+
+def split_report(text: str) -> tuple[list[str], dict[str, str]]:
+    """(lines before the first section, {section name: its body}) of a REPORT.md; "Goals" is a
+    section named "goals"; section names from TITLES (unknown headings are kept under their title)."""
+    by_title = {v: k for k, v in TITLES.items()}
+    head, secs, cur, buf = [], {}, None, []
+    for line in text.splitlines():
+        if line.startswith("## "):
+            if cur is not None:
+                secs[cur] = "\n".join(buf).strip("\n")
+            t = line[3:].strip()
+            cur = "goals" if t == "Goals" else by_title.get(t, t)
+            buf = []
+        elif cur is None:
+            head.append(line)
+        else:
+            buf.append(line)
+    if cur is not None:
+        secs[cur] = "\n".join(buf).strip("\n")
+    return head, secs
+
+
+def merge_report(ctx, head, parts, timing):
+    """REPORT.md with the sections in ``parts`` replaced (or added, in SECTIONS order) and every other
+    section, the header and the goals kept from the existing REPORT.md; a line in the header records
+    the partial run."""
+    path = ctx.out / "REPORT.md"
+    old_head, secs = split_report(path.read_text())
+    g = goals(ctx)
+    if g:  # goal lines of the sections that ran replace the old lines that start the same way
+        old_g = secs.get("goals", "").splitlines()
+        new_g = g.splitlines()
+        keys = [ln.split(":")[0] for ln in new_g]
+        secs["goals"] = "\n".join([ln for ln in old_g if ln.split(":")[0] not in keys and ln.strip()] + new_g)
+    for k, v in parts.items():
+        secs[k] = v
+    note = (f"* re-run {head['started_utc']}-{head['finished_utc'][11:]} UTC: sections {', '.join(parts)} "
+            f"(`{head['command']}`, commit `{head['commit']}`, load {tuple(round(x, 2) for x in head['load_start'])} -> "
+            f"{tuple(round(x, 2) for x in head['load_end'])}, " +
+            ", ".join(f"{k} {v[0]:.0f} s" for k, v in timing.items()) + "); the other sections are from the run above")
+    def superseded(ln):  # an older re-run note of no more than the sections run now
+        if not ln.startswith("* re-run ") or "sections " not in ln:
+            return False
+        return set(ln.split("sections ", 1)[1].split(" (`")[0].split(", ")) <= set(parts)
+
+    hl = [ln for ln in old_head if not superseded(ln)]
+    while hl and not hl[-1].strip():
+        hl.pop()
+    L = hl + [note, ""]
+    order = ["goals"] + [k for k in SECTIONS if k in secs] + [k for k in secs if k not in SECTIONS and k != "goals"]
+    for k in order:
+        if k not in secs:
+            continue
+        title = "Goals" if k == "goals" else TITLES.get(k, k)
+        L += [f"## {title}", "", secs[k], ""]
+    path.write_text("\n".join(L))
 
 
 def write_report(ctx, head, parts, timing):
