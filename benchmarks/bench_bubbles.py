@@ -84,28 +84,53 @@ def step_share(coupling="one-way", n_bub=8, dt_b=None, steps=8, warm=2) -> list[
     the loop books as bubble work (timings "bubbles" + "coupling")."""
     from ufvm.loop import Simulation
 
+    from ufvm.bubbles.local_fields import LocalLevel
+
     case = _step_case(coupling, n_bub, dt_b)
     sims = {m: Simulation(case, bubble_levels=m) for m in ("dense", "local")}
-    acc = {m: {"wall": [], "bub": [], "flow": []} for m in sims}
-    for k in range(warm + steps):
-        for m, sim in sims.items():
-            tm = sim.stats["timings"]
-            b0, f0 = tm["bubbles"] + tm["coupling"], tm["flow_total"]
+    acc = {m: {"wall": [], "bub": [], "flow": [], "lev": []} for m in sims}
+    lev = {"s": 0.0}
+
+    def timed(f):
+        def g(*a, **k):
             t = time.perf_counter()
-            sim.step(case["time"]["dt"])
-            wall = time.perf_counter() - t
-            if k >= warm:
-                acc[m]["wall"].append(wall)
-                acc[m]["bub"].append(tm["bubbles"] + tm["coupling"] - b0)
-                acc[m]["flow"].append(tm["flow_total"] - f0)
+            try:
+                return f(*a, **k)
+            finally:
+                lev["s"] += time.perf_counter() - t
+        return g
+
+    # the part of the bubble time spent on the levels: making them (dense: interp_fields and
+    # packing) and filling rows (local: LocalLevel.ensure, called from the sampler)
+    for sim in sims.values():
+        sim._new_level = timed(sim._new_level)
+    ensure = LocalLevel.ensure
+    LocalLevel.ensure = timed(ensure)
+    try:
+        for k in range(warm + steps):
+            for m, sim in sims.items():
+                tm = sim.stats["timings"]
+                b0, f0 = tm["bubbles"] + tm["coupling"], tm["flow_total"]
+                lev["s"] = 0.0
+                t = time.perf_counter()
+                sim.step(case["time"]["dt"])
+                wall = time.perf_counter() - t
+                if k >= warm:
+                    acc[m]["wall"].append(wall)
+                    acc[m]["bub"].append(tm["bubbles"] + tm["coupling"] - b0)
+                    acc[m]["flow"].append(tm["flow_total"] - f0)
+                    acc[m]["lev"].append(lev["s"])
+    finally:
+        LocalLevel.ensure = ensure
     same = bool(np.array_equal(sims["dense"].cloud.x, sims["local"].cloud.x))
     rows = []
     for m, a in acc.items():
-        w, b, f = (float(np.sum(a[q])) for q in ("wall", "bub", "flow"))
+        w, b, f, lv_s = (float(np.sum(a[q])) for q in ("wall", "bub", "flow", "lev"))
         lv = sims[m].sampler.levels["a"][1]
         rows.append({"bench": "step_share", "levels": m, "coupling": coupling, "bubbles": int(sims[m].cloud.n),
                      "dt_b": "adaptive" if dt_b is None else dt_b, "steps": steps, "step_s": w / steps,
                      "flow_s": f / steps, "bubble_s": b / steps, "bubble_share": b / w,
+                     "levels_s": lv_s / steps, "levels_share": lv_s / w,
                      "bubble_share_min_step": float(np.min(np.array(a["bub"]) / np.array(a["wall"]))),
                      "cells_sampled_per_level": int(getattr(lv, "n_computed", sims[m].mesh.n_cells)),
                      "cells": int(sims[m].mesh.n_cells), "trajectories_bitwise_equal": same,
