@@ -146,6 +146,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--threads", type=int, default=1, help="numba threads (the step-share part)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
     args = ap.parse_args(argv)
+    uptime0 = _uptime()
 
     import numba
 
@@ -229,13 +230,14 @@ def main(argv=None) -> dict:
         nt = numba.get_num_threads()
         numba.set_num_threads(max(1, min(args.threads, numba.config.NUMBA_NUM_THREADS)))
         try:
-            for coupling, dtb in (("one-way", None), ("one-way", C.GAUSS_DT_B), ("volumetric", None)):
-                rows += step_share(coupling, 8, dtb, steps=args.step_steps)
+            for coupling, sub_dt in (("one-way", None), ("one-way", C.GAUSS_DT_B), ("volumetric", None)):
+                rows += step_share(coupling, 8, sub_dt, steps=args.step_steps)
         finally:
             numba.set_num_threads(nt)
 
-    meta = {"commit": _commit(), "command": "python benchmarks/bench_bubbles.py " + " ".join(argv or __import__("sys").argv[1:]),
-            "uptime": _uptime(), "machine": platform.processor() or platform.machine(),
+    meta = {"commit": _commit(),
+            "command": " ".join(["python benchmarks/bench_bubbles.py", *(argv or __import__("sys").argv[1:])]),
+            "uptime_start": uptime0, "uptime_end": _uptime(), "step_share_numba_threads": args.threads, "machine": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
             "load_average_1min": os.getloadavg()[0], "mesh": mesh.summary(), "dt": dt, "dt_b": dtb}
     args.out.mkdir(parents=True, exist_ok=True)
