@@ -220,3 +220,22 @@ def test_restart_from_dense_checkpoint_state():
 def test_bad_level_option():
     with pytest.raises(ValueError, match="bubble_levels"):
         Simulation(_case("one-way"), bubble_levels="sparse")
+
+
+def test_parallel_interpolation_kernel(monkeypatch):
+    """Above PARALLEL_MIN bubbles the slot interpolation runs over threads: same values."""
+    import ufvm.bubbles.interp as I
+
+    s = _solver("hex")
+    s.step(0.01)
+    lv = LocalLevel.from_solver(s)
+    rng = np.random.default_rng(5)
+    x = rng.uniform([0.05, 0.05, 0.0], [0.95, 0.95, 0.5], (50, 3))
+    sm = MeshFieldSampler(s.mesh)
+    cells, xm, _ = sm.tracker.locate(x)
+    ser = I.interp_linear_level(lv, sm.centroid, cells, xm)
+    monkeypatch.setattr(I, "PARALLEL_MIN", 1)
+    par = I.interp_linear_level(LocalLevel.from_solver(s), sm.centroid, cells, xm)
+    np.testing.assert_array_equal(par, ser)
+    V, G = _dense(s).dense()
+    np.testing.assert_array_equal(ser, I.interp_linear(V, G, sm.centroid, cells, xm))
