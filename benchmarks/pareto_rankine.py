@@ -367,6 +367,25 @@ def write_csv(path: Path, rows: list[dict], meta: dict):
         w.writerows(rows)
 
 
+def read_csv(path: Path) -> list[dict]:
+    """Rows of a CSV written by write_csv (comment lines skipped; numbers back to float/int)."""
+    import csv
+
+    lines = [ln for ln in Path(path).read_text().splitlines() if not ln.startswith("#")]
+    rows = []
+    for r in csv.DictReader(lines):
+        q = {}
+        for k, v in r.items():
+            if v == "":
+                continue
+            try:
+                q[k] = int(v) if v.lstrip("-").isdigit() else float(v)
+            except ValueError:
+                q[k] = v
+        rows.append(q)
+    return rows
+
+
 def machine() -> str:
     try:
         cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
@@ -376,34 +395,58 @@ def machine() -> str:
 
 
 # ----------------------------------------------------------------------------- entry points
-def run(out: Path, quick=False, work: Path | None = None, command=None, with_openfoam=True, log=print, **override):
-    """Run the sweep, write pareto_rankine.{csv,png,json,md} into ``out``; return (markdown, summary)."""
+META_KEYS = ("command", "commit", "machine", "numba_threads", "started_utc", "load_start", "load_end", "wall_s", "config")
+
+
+def run(out: Path, quick=False, work: Path | None = None, command=None, with_openfoam=True, log=print,
+        from_csv=False, **override):
+    """Run the sweep, write pareto_rankine.{csv,png,json,md} into ``out``; return (markdown, summary).
+    ``from_csv``: no runs; re-render the PNG, JSON and markdown from the pareto_rankine.csv/.json in ``out``."""
     import numba
 
-    cfg = dict(QUICK if quick else FULL)
-    cfg.update({k: v for k, v in override.items() if v is not None})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    work = Path(work or os.environ.get("UFVM_BENCH_WORK", "/tmp/ufvm_bench"))
-    meta = {"command": command or "python benchmarks/pareto_rankine.py" + (" --quick" if quick else ""),
-            "commit": git_commit(), "machine": machine(), "numba_threads": numba.get_num_threads(),
-            "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
-            "load_start": tuple(round(x, 2) for x in os.getloadavg()), "config": cfg}
-    T0 = time.perf_counter()
-    rows = sweep(cfg["levels"], cfg["cfls"], cfg["t_end"], work, with_openfoam=with_openfoam, log=log)
-    meta["load_end"] = tuple(round(x, 2) for x in os.getloadavg())
-    meta["wall_s"] = round(time.perf_counter() - T0, 1)
+    if from_csv:
+        old = json.loads((out / "pareto_rankine.json").read_text())
+        meta = {k: old[k] for k in META_KEYS if k in old}
+        cfg = meta["config"]
+        rows = read_csv(out / "pareto_rankine.csv")
+    else:
+        cfg = dict(QUICK if quick else FULL)
+        cfg.update({k: v for k, v in override.items() if v is not None})
+        work = Path(work or os.environ.get("UFVM_BENCH_WORK", "/tmp/ufvm_bench"))
+        meta = {"command": command or "python benchmarks/pareto_rankine.py" + (" --quick" if quick else ""),
+                "commit": git_commit(), "machine": machine(), "numba_threads": numba.get_num_threads(),
+                "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+                "load_start": tuple(round(x, 2) for x in os.getloadavg()), "config": cfg}
+        T0 = time.perf_counter()
+        rows = sweep(cfg["levels"], cfg["cfls"], cfg["t_end"], work, with_openfoam=with_openfoam, log=log)
+        meta["load_end"] = tuple(round(x, 2) for x in os.getloadavg())
+        meta["wall_s"] = round(time.perf_counter() - T0, 1)
+        write_csv(out / "pareto_rankine.csv", rows, meta)
     cheap, pr = cheapest(rows), pairs(rows)
-    write_csv(out / "pareto_rankine.csv", rows, meta)
     have_of = any(r["code"] == "icoFoam" and "l2_error" in r for r in rows)
     plot(rows, out / "pareto_rankine.png",
          f"Rankine vortex (Table III), t_end = {cfg['t_end']:g} s: error vs cost (lines: Pareto fronts)\n"
          f"commit {meta['commit']}, load {meta['load_start'][0]}-{meta['load_end'][0]}")
-    summary = {**meta, "cheapest": cheap, "pairs": pr, "have_openfoam": have_of}
+    summary = {**meta, "cheapest": cheap, "pairs": pr, "have_openfoam": have_of, "orders": orders(rows)}
     (out / "pareto_rankine.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     md = report_md(rows, cheap, pr, meta, cfg, have_of)
     (out / "pareto_rankine.md").write_text(md + "\n")
     return md, summary
+
+
+def orders(rows) -> dict:
+    """Observed order of the error in h between consecutive levels, per code and CFL."""
+    g = good(rows)
+    out = {}
+    for code in ("ufvm", "icoFoam"):
+        for cfl in sorted({r["cfl"] for r in g}, reverse=True):
+            rr = sorted([r for r in g if r["code"] == code and r["cfl"] == cfl], key=lambda r: -r["h_mm"])
+            if len(rr) > 1:
+                out[f"{code} CFL {cfl:g}"] = [round(math.log(a["l2_error"] / b["l2_error"]) / math.log(a["h_mm"] / b["h_mm"]), 2)
+                                              for a, b in zip(rr[:-1], rr[1:])]
+    return out
 
 
 def report_md(rows, cheap, pr, meta, cfg, have_of) -> str:
@@ -424,6 +467,17 @@ def report_md(rows, cheap, pr, meta, cfg, have_of) -> str:
            "", "![pareto_rankine](pareto_rankine.png)", "",
            "Cheapest setting reaching each error level (pareto_rankine.csv has every point):", "",
            md_table(cheap, ["error_below", "ufvm", "icoFoam", "ufvm/icoFoam time"]), ""]
+    od = orders(rows)
+    if pr:
+        tw = [p["time_ratio_wall"] for p in pr]
+        er = [p["err_ratio"] for p in pr]
+        txt += [f"Measured: ufvm / icoFoam wall time at the same mesh and dt {min(tw):.2f}-{max(tw):.2f} (median "
+                f"{float(np.median(tw)):.2f}), error ratio {min(er):.2f}-{max(er):.2f} (median {float(np.median(er)):.2f}). "
+                "The time step hardly matters at this t_end (the error is spatial: the kink of u_theta at r_c and the "
+                "wall start-up layer), so the front runs along the largest CFL of each level.", ""]
+    if od:
+        txt += ["Observed order of the error in h between consecutive levels (" + cfg_levels(cfg) + "): " +
+                "; ".join(f"{k}: {', '.join(f'{x:.2f}' for x in v)}" for k, v in od.items()) + ".", ""]
     if pr:
         txt += ["Same mesh, same dt (ratios ufvm / icoFoam; CPU = process time of ufvm's loop / icoFoam's log "
                 "ExecutionTime of its loop):", "",
@@ -436,6 +490,10 @@ def report_md(rows, cheap, pr, meta, cfg, have_of) -> str:
     return "\n".join(txt)
 
 
+def cfg_levels(cfg) -> str:
+    return " -> ".join(cfg["levels"])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny + small, CFL 1 and 0.5 (about a minute)")
@@ -443,12 +501,17 @@ def main(argv=None):
     ap.add_argument("--cfls", default=None, help="comma list of Courant numbers")
     ap.add_argument("--t-end", type=float, default=None, help="simulated time [s]")
     ap.add_argument("--no-openfoam", action="store_true", help="ufvm only")
+    ap.add_argument("--replot", action="store_true", help="no runs: re-render PNG, JSON and markdown from the CSV/JSON in --out")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (default 1)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
     a = ap.parse_args(argv)
     import numba
 
     numba.set_num_threads(min(a.threads, numba.config.NUMBA_NUM_THREADS))
+    if a.replot:
+        md, _ = run(a.out, from_csv=True)
+        print(md)
+        return 0
     cmd = "python benchmarks/pareto_rankine.py " + " ".join(sys.argv[1:] if argv is None else argv)
     md, _ = run(a.out, quick=a.quick, command=cmd.strip(), with_openfoam=not a.no_openfoam,
                 levels=tuple(a.levels.split(",")) if a.levels else None,

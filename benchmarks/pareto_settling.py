@@ -216,7 +216,7 @@ def plot(rows, path: Path, title: str):
     for ax, key, lab in ((axs[0], "err_r", r"max $|r_s - r_{theory}| / r_c$"),
                          (axs[1], "err_theta", r"max $|\theta_s - \theta_{theory}|$ [rad]")):
         g = good(rows, key)
-        floor = 1e-12
+        floor = 1e-16  # T >= 1.9 s reaches round-off (~3e-15)
         for integ, mk in an_marks.items():
             rr = [r for r in g if r["family"] == "analytic" and r["integrator"] == integ]
             for T in sorted({r["t_end"] for r in rr}):
@@ -250,25 +250,38 @@ def plot(rows, path: Path, title: str):
     plt.close(fig)
 
 
-def run(out: Path, quick=False, command=None, log=print, cfg: dict | None = None):
-    """Run the sweep, write pareto_settling.{csv,png,json,md} into ``out``; return (markdown, summary)."""
+def load_rows(out: Path) -> list[dict]:
+    return [dict(r, dt_b=r["dt_b"] if isinstance(r["dt_b"], str) else f"{r['dt_b']:g}",
+                 mesh=str(r["mesh"]), integrator=str(r["integrator"]))
+            for r in PR.read_csv(Path(out) / "pareto_settling.csv")]
+
+
+def run(out: Path, quick=False, command=None, log=print, cfg: dict | None = None, from_csv=False):
+    """Run the sweep, write pareto_settling.{csv,png,json,md} into ``out``; return (markdown, summary).
+    ``from_csv``: no runs; re-render the PNG, JSON and markdown from the pareto_settling.csv/.json in ``out``."""
     import numba
 
-    cfg = dict(cfg or (QUICK if quick else FULL))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    meta = {"command": command or "python benchmarks/pareto_settling.py" + (" --quick" if quick else ""),
-            "commit": PR.git_commit(), "machine": PR.machine(), "numba_threads": numba.get_num_threads(),
-            "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
-            "load_start": tuple(round(x, 2) for x in os.getloadavg()),
-            "config": {k: [[a if a is not None else "adaptive" for a in s] for s in v] if isinstance(v, list) else v
-                       for k, v in cfg.items()}}
-    T0 = time.perf_counter()
-    rows = sweep(cfg, log=log)
-    meta["load_end"] = tuple(round(x, 2) for x in os.getloadavg())
-    meta["wall_s"] = round(time.perf_counter() - T0, 1)
+    if from_csv:
+        old = json.loads((out / "pareto_settling.json").read_text())
+        meta = {k: old[k] for k in PR.META_KEYS if k in old}
+        cfg = meta["config"]
+        rows = load_rows(out)
+    else:
+        cfg = dict(cfg or (QUICK if quick else FULL))
+        meta = {"command": command or "python benchmarks/pareto_settling.py" + (" --quick" if quick else ""),
+                "commit": PR.git_commit(), "machine": PR.machine(), "numba_threads": numba.get_num_threads(),
+                "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+                "load_start": tuple(round(x, 2) for x in os.getloadavg()),
+                "config": {k: [[a if a is not None else "adaptive" for a in s] for s in v] if isinstance(v, list) else v
+                           for k, v in cfg.items()}}
+        T0 = time.perf_counter()
+        rows = sweep(cfg, log=log)
+        meta["load_end"] = tuple(round(x, 2) for x in os.getloadavg())
+        meta["wall_s"] = round(time.perf_counter() - T0, 1)
+        PR.write_csv(out / "pareto_settling.csv", rows, meta)
     cheap = cheapest(rows)
-    PR.write_csv(out / "pareto_settling.csv", rows, meta)
     plot(rows, out / "pareto_settling.png",
          f"Gaussian-vortex settling location, Gamma_0 = {GAMMA} (Table I cases 2, 5, 7, 10, 13): error vs cost "
          f"(lines: Pareto fronts); commit {meta['commit']}, load {meta['load_start'][0]}-{meta['load_end'][0]}")
@@ -277,6 +290,43 @@ def run(out: Path, quick=False, command=None, log=print, cfg: dict | None = None
     md = report_md(rows, cheap, meta, cfg)
     (out / "pareto_settling.md").write_text(md + "\n")
     return md, summary
+
+
+def findings(rows) -> str:
+    """The measured statements of the report, from the rows."""
+    out = []
+    an = good([r for r in rows if r["family"] == "analytic"])
+    if an:
+        byT = {}
+        for r in an:
+            byT.setdefault(r["t_end"], []).append(r["err_r"])
+        out.append("Analytic flow: max |dr_s|/r_c by simulated time T (spread over integrators and dt_b): " + "; ".join(
+            f"T = {T:g} s: {min(v):.2g}-{max(v):.2g}" for T, v in sorted(byT.items())) + ". In the steady vortex the "
+            "settled bubble is a fixed point of the equations of motion, which every Runge-Kutta scheme keeps exactly: "
+            "the scheme and dt_b change only how fast the release transient dies out (and whether the step is stable), "
+            "so the error is set by T (it reaches round-off by T = 1.9 s; dt_b = 2e-6 s accumulates a little more "
+            "round-off) and the cost by T / dt_b.")
+        lost = [r["setting"] for r in rows if r["family"] == "analytic" and not np.isfinite(r.get("err_r", np.nan))]
+        if lost:
+            out.append("Unstable (bubble lost / non-finite): " + ", ".join(lost) + ".")
+    ns = good([r for r in rows if r["family"] == "NS one-way"])
+    ad = sorted([r for r in ns if r["dt_b"] == "adaptive"], key=lambda r: r["cells"])
+    if len(ad) > 1:
+        n = [math.sqrt(r["cells"]) for r in ad]
+        o = [math.log(a["err_r"] / b["err_r"]) / math.log(nb / na) for a, b, na, nb in zip(ad[:-1], ad[1:], n[:-1], n[1:])]
+        out.append("NS one-way, adaptive dt_b: max |dr_s|/r_c " + ", ".join(f"{r['mesh']} {r['err_r']:.2g}" for r in ad)
+                   + " (observed order in h " + ", ".join(f"{x:.1f}" for x in o) + "); max |dtheta_s| " +
+                   ", ".join(f"{r['err_theta']:.2g}" for r in ad) + " rad (not monotone in h: theta_s still moves by "
+                   "~0.005 rad within the averaging window, cf. the 64x1 runs in results/gaussian_vortex/runs). The error is the solver's vortex near its centre as the "
+                   "bubbles see it (r_s = 0.08-0.19 r_c is inside the first cell of the 32 x 32 grid, h = 0.22 r_c).")
+    for mesh in sorted({r["mesh"] for r in ns if r["dt_b"] != "adaptive"}):
+        q = sorted([r for r in ns if r["mesh"] == mesh], key=lambda r: r["wall_s"])
+        a = [r for r in q if r["dt_b"] == "adaptive"]
+        if a:
+            out.append(f"Bubble step on {mesh}: " + ", ".join(f"dt_b {r['dt_b']} {r['wall_s']:.3g} s ({r['wall_s'] / a[0]['wall_s']:.2f}x), "
+                                                             f"|dr_s| {r['err_r']:.4g}" for r in q)
+                       + ": the same answer to the digits shown, the fixed paper step at several times the cost.")
+    return "\n\n".join(out)
 
 
 def report_md(rows, cheap, meta, cfg) -> str:
@@ -300,23 +350,23 @@ def report_md(rows, cheap, meta, cfg) -> str:
         "NS one-way runs:", "",
         PR.md_table(ns, ["mesh", "cells", "dt_b", "steps", "wall_s", "s_per_step", "err_r", "err_theta", "err_dist",
                          "err_r_mean", "rc_fit_over_rc", "load"]), "",
-        "In the steady analytic vortex the settled bubble is a fixed point of the equations of motion, which every "
-        "Runge-Kutta scheme keeps exactly: the scheme and dt_b change only how fast the release transient dies out (and "
-        "whether the step is stable), so the analytic error is set by T and the cost by T / dt_b. On the meshes the error "
-        "is the interpolation of the resolved vortex near its centre (r_s = 0.08-0.19 r_c is one to three cells of the "
-        "32 x 32 grid) and falls with the mesh; the fixed paper step (2e-6 s) costs several times the adaptive one for "
-        "the same answer."])
+        findings(rows)])
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a reduced sweep (about a minute)")
+    ap.add_argument("--replot", action="store_true", help="no runs: re-render PNG, JSON and markdown from the CSV/JSON in --out")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (default 1)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
     a = ap.parse_args(argv)
     import numba
 
     numba.set_num_threads(min(a.threads, numba.config.NUMBA_NUM_THREADS))
+    if a.replot:
+        md, _ = run(a.out, from_csv=True)
+        print(md)
+        return 0
     cmd = "python benchmarks/pareto_settling.py " + " ".join(sys.argv[1:] if argv is None else argv)
     md, _ = run(a.out, quick=a.quick, command=cmd.strip())
     print(md)

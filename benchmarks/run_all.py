@@ -1112,7 +1112,8 @@ def sec_pareto_rankine(ctx):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import pareto_rankine
 
-    md, summ = pareto_rankine.run(ctx.out, quick=ctx.quick, work=ctx.work, command=getattr(ctx, "commands", {}).get("pareto_rankine"))
+    md, summ = pareto_rankine.run(ctx.out, quick=ctx.quick, work=ctx.work, command=getattr(ctx, "commands", {}).get("pareto_rankine"),
+                                  from_csv=getattr(ctx, "from_csv", False))
     ctx.summary["pareto_rankine"] = summ
     return md
 
@@ -1121,7 +1122,8 @@ def sec_pareto_settling(ctx):
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import pareto_settling
 
-    md, summ = pareto_settling.run(ctx.out, quick=ctx.quick, command=getattr(ctx, "commands", {}).get("pareto_settling"))
+    md, summ = pareto_settling.run(ctx.out, quick=ctx.quick, command=getattr(ctx, "commands", {}).get("pareto_settling"),
+                                   from_csv=getattr(ctx, "from_csv", False))
     ctx.summary["pareto_settling"] = summ
     return md
 
@@ -1137,6 +1139,9 @@ def main(argv=None):
     ap.add_argument("--only", default=",".join(SECTIONS), help="comma list of " + ",".join(SECTIONS))
     ap.add_argument("--threads", type=int, default=1, help="numba threads for all but the thread section (default 1)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
+    ap.add_argument("--from-csv", action="store_true",
+                    help="pareto_rankine / pareto_settling only: no runs, re-render their charts and REPORT sections "
+                         "from the CSVs in --out (the measuring run's command, commit and load are kept)")
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["--"]:  # `ufvm bench -- --quick` (the CLI's REMAINDER needs the "--" before options)
         argv = argv[1:]
@@ -1146,6 +1151,7 @@ def main(argv=None):
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     ctx = Ctx()
     ctx.quick = args.quick
+    ctx.from_csv = args.from_csv
     ctx.threads = numba.get_num_threads()
     ctx.out = args.out
     ctx.out.mkdir(parents=True, exist_ok=True)
@@ -1156,6 +1162,8 @@ def main(argv=None):
     bad = [s for s in only if s not in SECTIONS]
     if bad:
         ap.error(f"unknown section(s) {bad}; choose from {','.join(SECTIONS)}")
+    if args.from_csv and not set(only) <= {"pareto_rankine", "pareto_settling"}:
+        ap.error("--from-csv needs --only with pareto_rankine and/or pareto_settling")
     cmd = "python benchmarks/run_all.py" + (" " + " ".join(argv) if argv else "")
     ctx.commands = {name: cmd for name in only}
     head = {"commit": commit(), "ufvm_modified_vs_commit": dirty(), "machine": platform.processor() or platform.machine(),
@@ -1186,7 +1194,9 @@ def main(argv=None):
     head["command"] = cmd
     partial = set(only) != set(SECTIONS) and (ctx.out / "REPORT.md").exists()
     sections = {k: {"seconds": v[0], "load_before": v[1], "load_after": v[2]} for k, v in timing.items()}
-    if partial:
+    if partial and args.from_csv:
+        merge_report(ctx, head, parts, timing, note=False)
+    elif partial:
         merge_report(ctx, head, parts, timing)
         try:
             meta = json.loads((ctx.out / "meta.json").read_text())
@@ -1275,7 +1285,7 @@ def split_report(text: str) -> tuple[list[str], dict[str, str]]:
     return head, secs
 
 
-def merge_report(ctx, head, parts, timing):
+def merge_report(ctx, head, parts, timing, note=True):
     """REPORT.md with the sections in ``parts`` replaced (or added, in SECTIONS order) and every other
     section, the header and the goals kept from the existing REPORT.md; a line in the header records
     the partial run."""
@@ -1289,19 +1299,20 @@ def merge_report(ctx, head, parts, timing):
         secs["goals"] = "\n".join([ln for ln in old_g if ln.split(":")[0] not in keys and ln.strip()] + new_g)
     for k, v in parts.items():
         secs[k] = v
-    note = (f"* re-run {head['started_utc']}-{head['finished_utc'][11:]} UTC: sections {', '.join(parts)} "
+    line = (f"* re-run {head['started_utc']}-{head['finished_utc'][11:]} UTC: sections {', '.join(parts)} "
             f"(`{head['command']}`, commit `{head['commit']}`, load {tuple(round(x, 2) for x in head['load_start'])} -> "
             f"{tuple(round(x, 2) for x in head['load_end'])}, " +
             ", ".join(f"{k} {v[0]:.0f} s" for k, v in timing.items()) + "); the other sections are from the run above")
+
     def superseded(ln):  # an older re-run note of no more than the sections run now
         if not ln.startswith("* re-run ") or "sections " not in ln:
             return False
         return set(ln.split("sections ", 1)[1].split(" (`")[0].split(", ")) <= set(parts)
 
-    hl = [ln for ln in old_head if not superseded(ln)]
+    hl = [ln for ln in old_head if not (note and superseded(ln))]
     while hl and not hl[-1].strip():
         hl.pop()
-    L = hl + [note, ""]
+    L = hl + ([line, ""] if note else [""])
     order = ["goals"] + [k for k in SECTIONS if k in secs] + [k for k in secs if k not in SECTIONS and k != "goals"]
     for k in order:
         if k not in secs:
