@@ -121,9 +121,14 @@ def test_parallel_workers_match_serial(tmp_path):
              "study.t_max_bubbles=0.04"]
     s1 = study.run_study(STUDY, out_dir=tmp_path / "s" / "out", overrides=_over(tmp_path / "s", *extra),
                          quick=True, workers=1)
+    import os
+
+    env_before = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
     s2 = study.run_study(STUDY, out_dir=tmp_path / "p" / "out", overrides=_over(tmp_path / "p", *extra),
                          quick=True, workers=2)
     assert s1 == s2 == 0
+    # the workers' one-thread settings do not leak into the caller's environment
+    assert {k: os.environ.get(k) for k in env_before} == env_before
     for run in ("C1.0_one-way", "C1.0_d1100_volumetric"):
         np.testing.assert_allclose(_read(tmp_path / "p" / "runs" / run / "bubbles.csv"),
                                    _read(tmp_path / "s" / "runs" / run / "bubbles.csv"), rtol=1e-9, atol=1e-13)

@@ -740,7 +740,12 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
             import concurrent.futures as cf
             import multiprocessing as mp
 
-            for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            # one thread per worker process: set for the spawned children, restored below so
+            # that the caller's process (e.g. a later numba compile in the same pytest run)
+            # keeps its own settings
+            thread_vars = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+            saved_env = {k: os.environ.get(k) for k in thread_vars}
+            for k in thread_vars:
                 os.environ[k] = "1"
             import signal
 
@@ -788,6 +793,11 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
                 ex.shutdown(wait=True)
             finally:
                 signal.signal(signal.SIGTERM, old)
+                for k, v in saved_env.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
     wall = time.perf_counter() - T0
     complete = all(r["name"] in done for r in todo)
     summ = analyse(cfg, runs_dir, out) if done else {}
