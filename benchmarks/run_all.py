@@ -302,11 +302,15 @@ def sec_tg(ctx):
 
 # ----------------------------------------------------------------------------- 2. scaling
 def bubble_step_cost(mesh, s, n_bub=8, reps=2):
-    """One fluid step of bubble work for n_bub bubbles: the fields the bubbles need
-    (interp_fields) + sampler levels + RK3 adaptive sub-steps with tracking."""
+    """One fluid step of bubble work for n_bub bubbles, as the coupled loop does it: the two
+    sampler levels (ufvm.bubbles.local_fields.LocalLevel, rows of the sampled cells computed on
+    demand) + RK3 adaptive sub-steps with tracking.  Returns (levels_s, advance_s, dense_s):
+    the level set-up, the advance (which fills the rows it samples) and, for reference, the
+    dense interp_fields() pass over every cell that the loop used before the local levels."""
     from ufvm.bubbles.cloud import BubbleCloud
     from ufvm.bubbles.integrate import advance
-    from ufvm.bubbles.interp import FIELD_NAMES, MeshFieldSampler
+    from ufvm.bubbles.interp import MeshFieldSampler
+    from ufvm.bubbles.local_fields import LocalLevel
 
     sampler = MeshFieldSampler(mesh)
     rng = np.random.default_rng(0)
@@ -318,19 +322,17 @@ def bubble_step_cost(mesh, s, n_bub=8, reps=2):
     times = []
     for k in range(reps + 1):
         t0 = time.perf_counter()
-        f = s.interp_fields()
-        fl = {k2: f[k2] for k2 in FIELD_NAMES}
-        gr = {k2: f.get("grad_" + k2) for k2 in FIELD_NAMES}
-        gr["u"] = f["grad_u"]
-        sampler.set_level("a", k * dt, fl, gr)
-        sampler.set_level("b", (k + 1) * dt, fl, gr)
+        sampler.set_level("a", k * dt, LocalLevel.from_solver(s))
+        sampler.set_level("b", (k + 1) * dt, LocalLevel.from_solver(s))
         t1 = time.perf_counter()
         advance(cloud, sampler, k * dt, (k + 1) * dt, tracker=sampler.tracker)
         t2 = time.perf_counter()
+        s.interp_fields()
+        t3 = time.perf_counter()
         if k > 0:  # first: compile
-            times.append((t1 - t0, t2 - t1))
+            times.append((t1 - t0, t2 - t1, t3 - t2))
     a = np.array(times).mean(0)
-    return float(a[0]), float(a[1])
+    return float(a[0]), float(a[1]), float(a[2])
 
 
 def profile_step(s, dt, top=15):
@@ -393,7 +395,7 @@ def sec_scaling(ctx):
             pits.append(i.poisson_iterations)
             cfs.append(conv_factor(infos[-1]))
             mits.append(sum(i.momentum_iterations))
-        fields_s, bub_s = bubble_step_cost(mesh, s)
+        fields_s, bub_s, dense_s = bubble_step_cost(mesh, s)
         cs = nsteps * n
         r = {"cells": n, "dims": f"{nx}x{ny}x{nz}", "mesh_s": tmesh, "setup_s": tsetup,
              "poisson_setup_s": s.poisson.setup_seconds,
@@ -404,6 +406,7 @@ def sec_scaling(ctx):
              "poisson_its": float(np.mean(pits)), "conv_factor": float(np.nanmean(cfs)),
              "momentum_its_3comp": float(np.mean(mits)),
              "bubble_fields_us_cs": 1e6 * fields_s / n, "bubble_advance8_us_cs": 1e6 * bub_s / n,
+             "bubble_dense_fields_us_cs": 1e6 * dense_s / n,
              "bubble_fraction": (fields_s + bub_s) / (acc["total"] / nsteps + fields_s + bub_s),
              "bubble_advance_fraction": bub_s / (acc["total"] / nsteps + fields_s + bub_s), "load": load()}
         rows.append(r)
@@ -441,8 +444,8 @@ def sec_scaling(ctx):
     nn = [r["cells"] for r in rows]
     bottom = np.zeros(len(rows))
     for k, lab in [("momentum_us_cs", "momentum"), ("poisson_us_cs", "Poisson"), ("gradients_us_cs", "gradients"),
-                   ("other_us_cs", "other (numpy face/cell ops)"), ("bubble_fields_us_cs", "bubble fields (interp_fields)"),
-                   ("bubble_advance8_us_cs", "8 bubbles (RK3 adaptive + tracking)")]:
+                   ("other_us_cs", "other (numpy face/cell ops)"), ("bubble_fields_us_cs", "bubble levels (local)"),
+                   ("bubble_advance8_us_cs", "8 bubbles (RK3 adaptive + tracking + sampled rows)")]:
         v = np.array([r[k] for r in rows])
         ax.bar(range(len(rows)), v, bottom=bottom, label=lab)
         bottom += v
@@ -477,11 +480,11 @@ def sec_scaling(ctx):
     txt = [f"Hex boxes (ufvm.mesh.generate.box, periodic xyz), TG initial field, CFL ~0.25, {nsteps} timed steps after "
            f"one warm-up, every size timed twice (small to large, then large to small; the lower total kept, both "
            f"in the table); numba threads = {ctx.threads}. Bubbles: 8 bubbles (900 um) with the adaptive RK3 sub-step and "
-           f"cell tracking over one fluid step, plus the interp_fields() call the coupled loop makes for them.", "",
+           f"cell tracking over one fluid step on the loop's local sampler levels (the rows of the cells the bubbles sample, computed on demand: ufvm/bubbles/local_fields.py); bubble_dense_fields_us_cs is the dense interp_fields() pass over every cell that the loop made before, for reference.", "",
            "![scaling](scaling.png)", "",
            md_table(rows, ["dims", "cells", "total_us_cs", "momentum_us_cs", "poisson_us_cs", "gradients_us_cs", "other_us_cs",
                            "poisson_fraction", "poisson_its", "conv_factor", "momentum_its_3comp", "bubble_fields_us_cs",
-                           "bubble_advance8_us_cs", "bubble_fraction", "bubble_advance_fraction", "total_us_cs_pass1",
+                           "bubble_advance8_us_cs", "bubble_dense_fields_us_cs", "bubble_fraction", "bubble_advance_fraction", "total_us_cs_pass1",
                            "total_us_cs_pass2", "load", "load_pass2"]), "",
            f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {flat:.2f}; 3D boxes only: {ctx.summary['flatness3d']:.2f} (the one-cell-thick 100x100x1 box has its own z-face pattern)."
            + ("".join(f" Not run: {r['dims']} ({r.get('error')})." for r in skipped)), prof_txt]
@@ -1245,9 +1248,15 @@ def goals(ctx):
         ba = [r["bubble_advance_fraction"] for r in sc]
         out.append(f"* Poisson <= 40 % of a step: {min(fr) * 100:.0f}-{max(fr) * 100:.0f} % over "
                    f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells ({'met' if max(fr) <= 0.4 else 'NOT met'}).")
-        out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: the RK3+tracking of 8 bubbles is "
-                   f"{min(ba) * 100:.2g}-{max(ba) * 100:.2g} %; with the interp_fields() the coupled loop computes for "
-                   f"them {min(bf) * 100:.2g}-{max(bf) * 100:.2g} % ({'met' if max(bf) <= 0.01 else 'NOT met with the fields' if max(ba) <= 0.01 else 'NOT met'}).")
+        if all("bubble_dense_fields_us_cs" in r for r in sc):
+            out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: local sampler levels + RK3 + tracking "
+                       f"{min(bf) * 100:.2g}-{max(bf) * 100:.2g} % of a step over {sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} "
+                       f"cells ({'met' if max(bf) <= 0.01 else 'NOT met'}; the advance alone {min(ba) * 100:.2g}-"
+                       f"{max(ba) * 100:.2g} %).")
+        else:  # a CSV written before the local levels (dense interp_fields() pass)
+            out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: the RK3+tracking of 8 bubbles is "
+                       f"{min(ba) * 100:.2g}-{max(ba) * 100:.2g} %; with the interp_fields() the coupled loop computed for "
+                       f"them {min(bf) * 100:.2g}-{max(bf) * 100:.2g} % ({'met' if max(bf) <= 0.01 else 'NOT met'}).")
         out.append(f"* cost per cell-step flat within 1.5x: max/min = {S['flatness']:.2f} over "
                    f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells including the 2D 1e4 box, {S['flatness3d']:.2f} over "
                    f"the 3D boxes ({'met' if S['flatness3d'] <= 1.5 else 'NOT met'} for 3D; "

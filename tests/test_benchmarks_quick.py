@@ -60,6 +60,6 @@ def test_bubble_cost_and_triad(ra):
     m = tg_mesh(8, "hex")
     s = ra.tg_solver(m, 0.01)
     s.step(0.05)
-    f, b = ra.bubble_step_cost(m, s, n_bub=2, reps=1)
-    assert f > 0 and b > 0
+    f, b, dense = ra.bubble_step_cost(m, s, n_bub=2, reps=1)
+    assert f > 0 and b > 0 and dense > 0
     assert ra.triad_bandwidth(1, n=200_000, reps=1) > 1e8
