@@ -12,12 +12,12 @@ from ufvm.flow import FlowSolver
 from ufvm.flow.verification import l2, observed_orders, run_tg, tg_mesh
 
 
-@pytest.mark.parametrize("kind,Ns,min_orders", [("hex", (8, 16, 32), (1.9, 1.9)), ("prism", (12, 24, 48), (1.8, 1.3))])
+@pytest.mark.parametrize("kind,Ns,min_orders", [("hex", (8, 16, 32), (1.9, 1.9)), ("prism", (12, 24, 48), (1.8, 1.8))])
 def test_space_order(kind, Ns, min_orders):
-    """Viscous TG, dt ~ h/10 (time error negligible).  Measured: hex 1.97, 1.99; box prisms
-    2.04, 1.44.  The prism order falls below 2 on the finest pair: the cell least-squares and
-    A.6 gradients are first-order accurate on triangle stencils (docs/decisions.md
-    "non-orthogonal cells"); the issue's >= 1.8 on both prism refinements is NOT met."""
+    """Viscous TG, dt ~ h/10 (time error negligible).  Measured: hex 1.97, 1.99 (compact face
+    velocity); box prisms 2.11, 2.19 (the increment face velocity that face_interp="auto" picks
+    on skewed cells; with the compact one 2.04, 1.44: docs/decisions.md "face velocity on
+    skewed cells")."""
     nu, T = 0.05, 0.25
     errs = [run_tg(tg_mesh(N, kind), nu, 0.1 / N, T) for N in Ns]
     orders = observed_orders([1 / N for N in Ns], errs)
@@ -108,11 +108,10 @@ def test_step_identical_on_one_and_two_threads():
 
 
 def test_space_order_delaunay_prisms(tmp_path):
-    """Unstructured Frontal-Delaunay prisms (meshes/taylor_green_box.py, one layer): measured
-    errors 0.143, 0.063, 0.030 for N = 8, 16, 32 (orders 1.25, 1.03).  FIRST order, below the
-    issue's 1.8: on irregular triangles the cell least-squares / A.6 gradients and the mean
-    face interpolation are first-order accurate (docs/decisions.md "non-orthogonal cells").
-    The test guards this measured behaviour (>= 0.9) until a second-order reconstruction."""
+    """Unstructured Frontal-Delaunay prisms (meshes/taylor_green_box.py, one layer), default
+    solver (increment face velocity on these skewed, non-orthogonal cells): measured errors
+    2.47e-2, 5.40e-3, 1.08e-3 for N = 16, 32, 64 (orders 2.11, 2.29); N = 8 -> 16 is
+    pre-asymptotic (1.24).  With the compact face velocity: 0.063, 0.030 for N = 16, 32 (1.03)."""
     import pathlib
     import sys
 
@@ -125,10 +124,21 @@ def test_space_order_delaunay_prisms(tmp_path):
     from ufvm.mesh import load
 
     errs, hs = [], []
-    for N in (8, 16, 32):
+    for N in (16, 32, 64):
         m = load(T.build(f"{N}x1-prism", tmp_path / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False)
         errs.append(run_tg(m, 0.05, 0.1 / N, 0.25))
         hs.append(float(np.sqrt((2 * np.pi) ** 2 / m.n_cells)))
     orders = observed_orders(hs, errs)
     print(f"TG Delaunay prisms: errors {errs}, orders {orders}")
-    assert np.all(orders >= 0.9)
+    assert np.all(orders >= 1.8)
+
+
+@pytest.mark.parametrize("kind,expected", [("hex", "compact"), ("prism", "increment"), ("tet", "increment")])
+def test_face_interp_auto_by_geometry(kind, expected):
+    """face_interp="auto" (the default and the case key solver.face_interp): compact on the
+    orthogonal unskewed hex box, increment on the skewed prism / tet boxes; unknown names fail."""
+    s = FlowSolver(tg_mesh(6, kind), 1.0, 0.01, {})
+    assert s.face_interp == expected
+    assert FlowSolver(tg_mesh(6, kind), 1.0, 0.01, {}, face_interp="paper").face_interp == "paper"
+    with pytest.raises(ValueError, match="face_interp"):
+        FlowSolver(tg_mesh(4, kind), 1.0, 0.01, {}, face_interp="linear")

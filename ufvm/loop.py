@@ -112,7 +112,8 @@ class Simulation:
         bcs = {p: {k: v for k, v in tbl.items()} for p, tbl in case["boundary"].items()
                if tbl["type"] != "periodic"}
         self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
-                                 amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"])
+                                 amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"],
+                                 face_interp=s["face_interp"])
         init = case["initial"]
         self.solver.set_initial(init["type"], **dict(init["params"]))
         self.t = 0.0

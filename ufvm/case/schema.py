@@ -643,6 +643,9 @@ def _build_default_schema() -> None:
         K("momentum_tol", "float", 1.0e-10, "relative tolerance of the momentum solve",
           min=0.0, min_inclusive=False, max=1.0),
         K("threads", "int", 0, "numba threads (0 = all cores)", min=0),
+        K("face_interp", "str", "auto", "predicted face velocity u^_N (A.2-A.4): auto = compact "
+          "on orthogonal unskewed cells (hex), increment on skewed/non-orthogonal cells "
+          "(prisms, tets); docs/decisions.md", choices=["auto", "compact", "increment", "paper"]),
     ])
     register_section("flow", "How the liquid velocity is obtained.", [
         K("mode", "str", "navier_stokes", "solve the Navier-Stokes equations, or prescribe "

@@ -24,13 +24,14 @@ API
 ---
 ``FlowSolver(mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation",
 momentum_tol=1e-12, nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None,
-face_interp="compact", nonorth_iters=2, a6_boundary="neumann")``
+face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   bcs: {patch name: BC object | name | table {"type": ..., ...}}; every boundary patch of the
   mesh needs one (patches merged as periodic need none).
   nonorth: "reconstruct" (default: two-point A.4 in the Poisson flux, non-orthogonal
   correction in the A.6 input and the viscous term), "corrected" (deferred correction with the
   lagged gradient also in the Poisson flux) or "none" (plain two-point A.4 everywhere).
-  face_interp: "compact" (default), "paper" or "increment" (how u^_N is formed, A.2-A.4).
+  face_interp: "auto" (default: "compact" on orthogonal unskewed meshes, "increment"
+  otherwise), "compact", "paper" or "increment" (how u^_N is formed, A.2-A.4).
   skew: skewness correction of the A.4 interpolation (default off).
   a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
   All choices are measured in docs/decisions.md.
@@ -77,11 +78,15 @@ class StepInfo:
     timings: dict = field(default_factory=dict)  # seconds: momentum, poisson, gradients, total
 
 
+#: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
+FACE_INTERP = ("auto", "compact", "increment", "paper")
+
+
 class FlowSolver:
     __doc__ = __doc__
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
-                 nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None, face_interp="compact", nonorth_iters=2, a6_boundary="neumann"):
+                 nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann"):
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -91,8 +96,15 @@ class FlowSolver:
         self.momentum_tol = float(momentum_tol)
         self.nonorth = nonorth if not g.orthogonal else "none"
         self.transpose = bool(transpose)
-        if face_interp not in ("paper", "compact", "increment"):
-            raise ValueError(f"face_interp must be 'paper', 'compact' or 'increment', not {face_interp!r}")
+        if face_interp not in FACE_INTERP:
+            raise ValueError(f"face_interp must be one of {', '.join(map(repr, FACE_INTERP))}, not {face_interp!r}")
+        if face_interp == "auto":
+            # "compact" where it is second order in time and keeps no face memory (orthogonal,
+            # unskewed cells: hex); "increment" on skewed / non-orthogonal cells, where the
+            # compact re-interpolation re-imposes the skewed-face error every step and has no
+            # pressure stabilisation at steady state (docs/decisions.md "face velocity on
+            # skewed cells")
+            face_interp = "compact" if (g.orthogonal and not g.skewed) else "increment"
         self.face_interp = face_interp
         self.nonorth_iters = int(nonorth_iters)
         # skewness correction of the A.4 interpolation (x_f - x_mid).grad u.N: off by default
