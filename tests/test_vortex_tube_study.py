@@ -50,6 +50,19 @@ def test_plan_counts_table_v():
     assert len(one) == 3 and all(r["diameters"] == [500, 700, 900, 1100] for r in one)
 
 
+def test_workers_take_precursors_first():
+    """With the first precursor done, a free worker starts the next precursor before that
+    strength's bubble runs (the precursors are the critical path)."""
+    cfg = study.load_study(STUDY)
+    runs = study.plan(cfg)
+    pending = runs[1:]
+    order = [r["name"] for r in study.ready_runs(pending, {runs[0]["name"]})]
+    pre = [r["name"] for r in runs if r["kind"] == "precursor"]
+    assert order[: len(pre) - 1] == pre[1:]
+    assert all(r["deps"] == [runs[0]["name"]] for r in study.ready_runs(pending, {runs[0]["name"]})[len(pre) - 1:])
+    assert len(order) == len(pre) - 1 + sum(1 for r in runs if r["deps"] == [runs[0]["name"]])
+
+
 def test_quick_study_end_to_end(tmp_path):
     """tiny mesh, jet precursor, one strength, one size, three couplings: the whole pipeline."""
     out = tmp_path / "results"

@@ -215,6 +215,14 @@ def plan(cfg: dict) -> list[dict]:
     return runs
 
 
+def ready_runs(pending: list[dict], done: set) -> list[dict]:
+    """The pending runs whose dependencies are done, in the order free workers take them:
+    precursors first (each one gates the bubble runs of its strength: the critical path), then
+    plan order."""
+    return sorted((r for r in pending if all(dp in done for dp in r["deps"])),
+                  key=lambda r: r["kind"] != "precursor")
+
+
 # ------------------------------------------------------------------------------ tracking
 def gaussian_tube_initial(gamma, rc, x0, y0):
     """Initial field of the "gaussian" precursor: the eq-16 clockwise tube at (x0, y0) plus its
@@ -757,7 +765,7 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
             try:
                 futs = {}
                 while pending or futs:
-                    ready = [r for r in pending if all(dp in done for dp in r["deps"])]
+                    ready = ready_runs(pending, done)
                     for r in [r for r in pending if any(dp in failed for dp in r["deps"])]:
                         failed[r["name"]] = "dependency failed"
                         pending.remove(r)
