@@ -37,10 +37,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _commit() -> str:
-    try:
-        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True).strip()
-    except Exception:
-        return "unknown"
+    from ufvm.provenance import git_commit
+
+    return git_commit(root=ROOT)
 
 
 def _uptime() -> str:

@@ -14,7 +14,6 @@ import argparse
 import json
 import pathlib
 import platform
-import subprocess
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -74,7 +73,9 @@ def main(argv=None):
                   f"setup {t_setup:.1f} s", flush=True)
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    from ufvm.provenance import git_commit
+
+    commit = git_commit(short=False, root=ROOT)
     load = open("/proc/loadavg").read().split()[:3] if pathlib.Path("/proc/loadavg").exists() else None
     meta = dict(command="python benchmarks/bench_flow.py " + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
                 git_commit=commit, machine=platform.node(), cpu_count=__import__("os").cpu_count(), load_average=load,

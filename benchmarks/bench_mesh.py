@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import subprocess
 import time
 from pathlib import Path
 
@@ -24,10 +23,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _commit() -> str:
-    try:
-        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True).strip()
-    except Exception:
-        return "unknown"
+    from ufvm.provenance import git_commit
+
+    return git_commit(root=ROOT)
 
 
 def main(argv=None) -> dict:

@@ -39,7 +39,6 @@ import math
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -64,10 +63,9 @@ P_SOLVER = os.environ.get("UFVM_RANKINE_OF_PSOLVER", "GAMG")  # PCG+DIC: 430 its
 
 # ----------------------------------------------------------------------------- helpers
 def git_commit() -> str:
-    try:
-        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True).strip()
-    except Exception:
-        return "unknown"
+    from ufvm.provenance import git_commit as _gc
+
+    return _gc(root=ROOT)
 
 
 def load1() -> float:

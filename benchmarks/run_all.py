@@ -58,10 +58,9 @@ PERIODIC = ["xmin:xmax", "ymin:ymax", "zmin:zmax"]
 
 # ----------------------------------------------------------------------------- helpers
 def commit() -> str:
-    try:
-        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True).strip()
-    except Exception:
-        return "unknown"
+    from ufvm.provenance import git_commit
+
+    return git_commit(root=ROOT)
 
 
 def dirty() -> bool:

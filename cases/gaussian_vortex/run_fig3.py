@@ -267,11 +267,9 @@ def plot(rows: list[dict], path: Path, title: str):
 
 
 def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except Exception:
-        return "unknown"
+    from ufvm.provenance import git_commit as _gc
+
+    return _gc(root=ROOT)
 
 
 def assemble(out: Path, mesh: str, runs: list[Path], meta: dict):

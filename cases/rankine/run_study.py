@@ -32,7 +32,6 @@ import json
 import os
 import pathlib
 import platform
-import subprocess
 import sys
 import time
 
@@ -118,8 +117,10 @@ def main(argv=None):
     es = np.array([summary[k]["error_final"] for k in levels])
     orders = (np.log(es[:-1] / es[1:]) / np.log(hs[:-1] / hs[1:])).tolist() if len(levels) > 1 else []
     # order over time (pairs of levels at matching sample times)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = bool(subprocess.run(["git", "status", "--porcelain", "--", "ufvm", "cases"], cwd=ROOT, capture_output=True, text=True).stdout.strip())
+    from ufvm.provenance import git_commit, git_dirty
+
+    commit = git_commit(short=False, root=ROOT)
+    dirty = git_dirty(["ufvm", "cases"], root=ROOT)
     meta = dict(command="python " + " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
                 git_commit=commit, working_tree_dirty=dirty, machine=platform.node(), python=platform.python_version(),
                 numba_threads=numba.get_num_threads(), t_end=a.t_end, cfl=a.cfl, u_max=u_max,

@@ -156,11 +156,9 @@ def load_run(path: Path) -> dict:
 
 
 def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except Exception:
-        return "unknown"
+    from ufvm.provenance import git_commit as _gc
+
+    return _gc(root=ROOT)
 
 
 def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -60,7 +59,9 @@ def main(argv=None):
         fh.write(",".join(keys) + "\n")
         for r in rows:
             fh.write(",".join(str(r[k]) for k in keys) + "\n")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    from ufvm.provenance import git_commit
+
+    commit = git_commit(root=ROOT)
     (a.out / "reaction.json").write_text(json.dumps({"command": "python " + " ".join(["cases/rankine_reaction/run.py", *sys.argv[1:]]),
                                                        "commit": commit, "rows": rows}, indent=1))
 

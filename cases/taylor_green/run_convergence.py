@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import subprocess
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -36,7 +35,9 @@ def main(argv=None):
         print(kind, errs, orders, flush=True)
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    from ufvm.provenance import git_commit
+
+    commit = git_commit(short=False, root=ROOT)
     (out / "convergence.json").write_text(json.dumps(dict(git_commit=commit, nu=a.nu, T=a.T, results=res), indent=2))
 
 
