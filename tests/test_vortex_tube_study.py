@@ -145,3 +145,21 @@ def test_parallel_workers_match_serial(tmp_path):
     for run in ("C1.0_one-way", "C1.0_d1100_volumetric"):
         np.testing.assert_allclose(_read(tmp_path / "p" / "runs" / run / "bubbles.csv"),
                                    _read(tmp_path / "s" / "runs" / run / "bubbles.csv"), rtol=1e-9, atol=1e-13)
+
+
+def test_finished_run_of_another_mesh_is_not_reused(tmp_path):
+    """Resume reuses a finished run only if its fingerprint (mesh, precursor, velocity scale)
+    matches; the default run folder is per mesh and precursor."""
+    import json
+
+    cfg = study.load_study(STUDY, overrides=["study.mesh=\"full-2d\""])
+    assert "full-2d" in cfg["runs"] and cfg["precursor"] in cfg["runs"]
+    d = tmp_path / "pre_C1.0"
+    d.mkdir()
+    assert not study.check_done(cfg, d)
+    (d / "done.json").write_text(json.dumps({"fingerprint": {"mesh": "quarter", "precursor": cfg["precursor"],
+                                                             "velocity_scale": "sqrt"}}))
+    with pytest.raises(ValueError, match="mesh 'quarter' != 'full-2d'"):
+        study.check_done(cfg, d)
+    (d / "done.json").write_text(json.dumps({"fingerprint": {k: cfg[k] for k in study.FINGERPRINT}}))
+    assert study.check_done(cfg, d)

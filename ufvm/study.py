@@ -140,8 +140,31 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     st["case_path"] = str((path.parent / st["case"]).resolve())
     root = Path.cwd()
     st["out"] = str(Path(st["out"]) if st["out"] else root / "results" / (st["name"] + ("_quick" if quick else "")))
-    st["runs"] = str(Path(st["runs"]) if st["runs"] else root / "runs" / (st["name"] + ("_quick" if quick else "")))
+    # run folders are per configuration (mesh, precursor): a finished run of another mesh in the
+    # same folder would otherwise be taken as done on resume
+    st["runs"] = str(Path(st["runs"]) if st["runs"] else
+                     root / "runs" / (f"{st['name']}-{st['mesh']}-{st['precursor']}" + ("_quick" if quick else "")))
     return st
+
+
+#: the configuration a finished run must match to be reused on resume
+FINGERPRINT = ("mesh", "precursor", "velocity_scale")
+
+
+def check_done(cfg: dict, run_dir: Path) -> bool:
+    """True when run_dir holds a finished run of this configuration; a finished run of another
+    mesh / precursor raises (naming the folder) instead of being reused."""
+    f = Path(run_dir) / "done.json"
+    if not f.is_file():
+        return False
+    d = json.loads(f.read_text())
+    fp = d.get("fingerprint")
+    if fp is not None:
+        bad = {k: (fp.get(k), cfg[k]) for k in FINGERPRINT if k in fp and fp[k] != cfg[k]}
+        if bad:
+            raise ValueError(f"{f}: finished run of another configuration ({', '.join(f'{k} {a!r} != {b!r}' for k, (a, b) in bad.items())}); "
+                             f"use another study.runs folder")
+    return True
 
 
 def inlet_scale(C: float, mode: str) -> float:
@@ -687,6 +710,7 @@ def _run_one(cfg: dict, run: dict) -> dict:
         else:
             res = run_bubbles(cfg, run["C"], run["coupling"], run["diameters"], d, runs / run["deps"][0])
         res["wall_s"] = time.perf_counter() - T
+        res["fingerprint"] = {k: cfg[k] for k in FINGERPRINT}
         _write_json(d / "done.json", res)
     finally:
         lock.unlink(missing_ok=True)
@@ -716,7 +740,7 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
     T0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     todo = plan(cfg)
-    done = {r["name"] for r in todo if (runs_dir / r["name"] / "done.json").is_file()}
+    done = {r["name"] for r in todo if check_done(cfg, runs_dir / r["name"])}
     failed: dict[str, str] = {}
     print(f"ufvm study {cfg['name']}{' [' + cfg['label'] + ']' if cfg['label'] else ''}: {len(todo)} runs, "
           f"{len(done)} already done, mesh {cfg['mesh']}, {cfg['workers']} worker(s); runs in {runs_dir}",
