@@ -10,7 +10,7 @@ below it the size grows linearly to COARSE * h_f at the no-slip bottom wall.
 Quad-dominant (Blossom recombination) mesh in XY, extruded in Z -> hexahedra (plus a few
 prisms where a triangle is left); suffix "-tri" for an all-triangle/prism variant.
 
-Resolutions: full (h_f = 1.25 mm, 4 layers), half (2.5 mm, 2), quarter (5 mm, 1),
+Resolutions: full (h_f = 1.25 mm, 4 layers), full-2d (1.25 mm, 1), half (2.5 mm, 2), quarter (5 mm, 1),
 tiny (20 mm, 1); suffix "-tri".
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ except ImportError:
 
 Y_BAND = -0.065          # m, lower edge of the refined band (path -0.027 minus ~3 r_core)
 COARSE = 4.0             # h(bottom wall) / h_f
-RESOLUTIONS = {"full": (1.25e-3, 4), "half": (2.5e-3, 2), "quarter": (5e-3, 1),
+RESOLUTIONS = {"full": (1.25e-3, 4), "full-2d": (1.25e-3, 1), "half": (2.5e-3, 2), "quarter": (5e-3, 1),
                "tiny": (20e-3, 1)}
 DEFAULT_RES = "full"
 
