@@ -1,9 +1,7 @@
-"""Body-force-driven plane Poiseuille flow (channel periodic in x): the steady discrete
-solution converges to the exact parabola at second order, on hex and on box prisms.
-
-Not here (see docs/decisions.md "Walls on skewed cells" and "face velocity on skewed cells"):
-prisms stretched along the wall (aspect 8: blow-up at N = 24) and the Hagen-Poiseuille tet
-pipe (meshes/tet_pipe.py), unstable at dt = 0.01 and inconsistent at smaller dt."""
+"""Body-force-driven plane Poiseuille flow (channel periodic in x) on hex and box prisms, and
+Hagen-Poiseuille flow in a tet-meshed pipe periodic along its axis: the steady discrete
+solutions converge to the exact profiles at second order (docs/decisions.md "face velocity
+on skewed cells", "non-orthogonal correction at walls")."""
 
 import numpy as np
 import pytest
@@ -61,3 +59,41 @@ def test_plane_poiseuille_prisms_second_order():
     print(f"plane Poiseuille box prisms: L2 errors {errs}, orders {orders}, max |u_y,z| {uy}")
     assert np.all(orders >= 1.8)
     assert np.all(np.diff(uy) < 0) and uy[-1] < 1e-3
+
+
+def test_hagen_poiseuille_tet_pipe_second_order(tmp_path):
+    """Hagen-Poiseuille flow in the tet-meshed pipe (meshes/tet_pipe.py: R = 0.5, L = 1,
+    Delaunay tetrahedra, periodic along the axis, driven by a body force; u_max = 1) with the
+    default solver (nonorth = "corrected", increment face velocity).  Measured: L2 errors
+    3.60e-2, 1.84e-2, 1.00e-2 for N = 4, 6, 8 cells across the diameter (orders 2.30, 2.63 in
+    h = (V/n)^(1/3)), steady after 4 viscous times.  With nonorth = "reconstruct" every level
+    blows up at dt = 0.01 (docs/decisions.md "non-orthogonal correction at walls")."""
+    import pathlib
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "meshes"))
+    import tet_pipe as TP
+
+    from ufvm.mesh import load
+
+    mu, R = 1.0, TP.R
+    G = 4 * mu / R**2
+    errs, hs, drift = [], [], []
+    for N in (4, 6, 8):
+        m = load(TP.build(str(N), tmp_path / f"pipe{N}.msh"), periodic=TP.PERIODIC, cache=False)
+        s = FlowSolver(m, 1.0, mu, {"wall": "wall"})
+        assert s.nonorth == "corrected" and s.face_interp == "increment"
+        ue = G / (4 * mu) * (R**2 - m.cell_centroid[:, 1] ** 2 - m.cell_centroid[:, 2] ** 2)
+        s.set_initial(lambda x: (np.column_stack([G / (4 * mu) * (R**2 - x[:, 1] ** 2 - x[:, 2] ** 2),
+                                                  0 * x[:, 0], 0 * x[:, 0]]), None))
+        _steady(s, 0.01, 75, (G, 0.0, 0.0))
+        u75 = s.u.copy()
+        _steady(s, 0.01, 25, (G, 0.0, 0.0))
+        drift.append(float(np.abs(s.u - u75).max()))
+        errs.append(float(np.sqrt(np.sum((s.u[:, 0] - ue) ** 2 * m.cell_volume) / m.volume)))
+        hs.append(float((m.volume / m.n_cells) ** (1 / 3)))
+    orders = observed_orders(hs, errs)
+    print(f"Hagen-Poiseuille tet pipe: L2 errors {errs}, orders {orders}, change over the last 25 steps {drift}")
+    assert np.all(orders >= 1.8)
+    assert max(drift) < 1e-3 * 1.0  # steady (u_max = 1)

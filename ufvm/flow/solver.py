@@ -23,13 +23,15 @@ One ``step(dt)`` from t^n to t^{n+1}:
 API
 ---
 ``FlowSolver(mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation",
-momentum_tol=1e-12, nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None,
+momentum_tol=1e-12, nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None,
 face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   bcs: {patch name: BC object | name | table {"type": ..., ...}}; every boundary patch of the
   mesh needs one (patches merged as periodic need none).
-  nonorth: "reconstruct" (default: two-point A.4 in the Poisson flux, non-orthogonal
-  correction in the A.6 input and the viscous term), "corrected" (deferred correction with the
-  lagged gradient also in the Poisson flux) or "none" (plain two-point A.4 everywhere).
+  nonorth: "corrected" (default: deferred non-orthogonal correction k.grad p^n with the lagged
+  cell gradient in the Poisson flux, hence in A.6 and A.7, and k.mean(grad u) in the viscous
+  term), "reconstruct" (two-point A.4 in the Poisson flux, the correction only in the A.6
+  input and the viscous term) or "none" (plain two-point A.4 everywhere); docs/decisions.md
+  "non-orthogonal correction at walls".
   face_interp: "auto" (default: "compact" on orthogonal unskewed meshes, "increment"
   otherwise), "compact", "paper" or "increment" (how u^_N is formed, A.2-A.4).
   skew: skewness correction of the A.4 interpolation (default off).
@@ -86,7 +88,7 @@ class FlowSolver:
     __doc__ = __doc__
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
-                 nonorth="reconstruct", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann"):
+                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann"):
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
