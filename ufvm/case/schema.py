@@ -644,8 +644,8 @@ def _build_default_schema() -> None:
           min=0.0, min_inclusive=False, max=1.0),
         K("threads", "int", 0, "numba threads (0 = all cores)", min=0),
         K("face_interp", "str", "auto", "predicted face velocity u^_N (A.2-A.4): auto = compact "
-          "on orthogonal unskewed cells (hex), increment on skewed/non-orthogonal cells "
-          "(prisms, tets); docs/decisions.md", choices=["auto", "compact", "increment", "paper"]),
+          "on orthogonal cells with face centroids midway between cell centroids (uniform hex), "
+          "increment elsewhere (prisms, tets, graded or skewed hex); docs/decisions.md", choices=["auto", "compact", "increment", "paper"]),
     ])
     register_section("flow", "How the liquid velocity is obtained.", [
         K("mode", "str", "navier_stokes", "solve the Navier-Stokes equations, or prescribe "

@@ -101,8 +101,9 @@ class FlowSolver:
         if face_interp not in FACE_INTERP:
             raise ValueError(f"face_interp must be one of {', '.join(map(repr, FACE_INTERP))}, not {face_interp!r}")
         if face_interp == "auto":
-            # "compact" where it is second order in time and keeps no face memory (orthogonal,
-            # unskewed cells: hex); "increment" on skewed / non-orthogonal cells, where the
+            # "compact" where it is second order in time and keeps no face memory (orthogonal
+            # cells whose face centroids sit at the midpoint of the two cell centroids: uniform
+            # hex); "increment" elsewhere (skewed or graded spacing, non-orthogonal), where the
             # compact re-interpolation re-imposes the skewed-face error every step and has no
             # pressure stabilisation at steady state (docs/decisions.md "face velocity on
             # skewed cells")
