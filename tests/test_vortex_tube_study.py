@@ -161,5 +161,10 @@ def test_finished_run_of_another_mesh_is_not_reused(tmp_path):
                                                              "velocity_scale": "sqrt"}}))
     with pytest.raises(ValueError, match="mesh 'quarter' != 'full-2d'"):
         study.check_done(cfg, d)
-    (d / "done.json").write_text(json.dumps({"fingerprint": {k: cfg[k] for k in study.FINGERPRINT}}))
+    fp = study.fingerprint(cfg)
+    (d / "done.json").write_text(json.dumps({"fingerprint": fp}))
     assert study.check_done(cfg, d)
+    # a run made with another version of the solver's default scheme is not reused either
+    (d / "done.json").write_text(json.dumps({"fingerprint": {**fp, "scheme": fp["scheme"] - 1}}))
+    with pytest.raises(ValueError, match="scheme"):
+        study.check_done(cfg, d)

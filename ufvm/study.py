@@ -151,16 +151,24 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
 FINGERPRINT = ("mesh", "precursor", "velocity_scale")
 
 
+def fingerprint(cfg: dict) -> dict:
+    """What a finished run records about its configuration (and the solver's scheme version)."""
+    from ufvm.flow.solver import SCHEME_VERSION
+
+    return {**{k: cfg[k] for k in FINGERPRINT}, "scheme": SCHEME_VERSION}
+
+
 def check_done(cfg: dict, run_dir: Path) -> bool:
     """True when run_dir holds a finished run of this configuration; a finished run of another
-    mesh / precursor raises (naming the folder) instead of being reused."""
+    mesh / precursor / solver scheme version raises (naming the folder) instead of being reused."""
     f = Path(run_dir) / "done.json"
     if not f.is_file():
         return False
     d = json.loads(f.read_text())
     fp = d.get("fingerprint")
     if fp is not None:
-        bad = {k: (fp.get(k), cfg[k]) for k in FINGERPRINT if k in fp and fp[k] != cfg[k]}
+        want = fingerprint(cfg)
+        bad = {k: (fp.get(k), want[k]) for k in want if k in fp and fp[k] != want[k]}
         if bad:
             raise ValueError(f"{f}: finished run of another configuration ({', '.join(f'{k} {a!r} != {b!r}' for k, (a, b) in bad.items())}); "
                              f"use another study.runs folder")
@@ -710,7 +718,7 @@ def _run_one(cfg: dict, run: dict) -> dict:
         else:
             res = run_bubbles(cfg, run["C"], run["coupling"], run["diameters"], d, runs / run["deps"][0])
         res["wall_s"] = time.perf_counter() - T
-        res["fingerprint"] = {k: cfg[k] for k in FINGERPRINT}
+        res["fingerprint"] = fingerprint(cfg)
         _write_json(d / "done.json", res)
     finally:
         lock.unlink(missing_ok=True)

@@ -83,6 +83,11 @@ class StepInfo:
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
 FACE_INTERP = ("auto", "compact", "increment", "paper")
 
+#: version of the default discretisation; bumped whenever a default that changes results
+#: changes (2: face_interp "auto" and nonorth "corrected").  Studies record it with each
+#: finished run and refuse to reuse runs of another version on resume.
+SCHEME_VERSION = 2
+
 
 class FlowSolver:
     __doc__ = __doc__
