@@ -38,7 +38,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 import traceback
@@ -64,11 +63,9 @@ def commit() -> str:
 
 
 def dirty() -> bool:
-    try:
-        out = subprocess.check_output(["git", "status", "--porcelain", "--untracked-files=no", "ufvm"], cwd=ROOT, text=True)
-        return bool(out.strip())
-    except Exception:
-        return False
+    from ufvm.provenance import git_dirty
+
+    return bool(git_dirty(["ufvm"], root=ROOT, untracked=False))
 
 
 def load() -> float:

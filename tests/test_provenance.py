@@ -24,3 +24,11 @@ def test_commit_matches_git_in_a_checkout():
 def test_outside_a_checkout(tmp_path):
     assert provenance.git_commit(root=tmp_path) == "unknown"
     assert provenance.git_dirty(root=tmp_path) is None
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
+def test_untracked_files_count_only_when_asked(tmp_path):
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    (tmp_path / "new.txt").write_text("x")
+    assert provenance.git_dirty(root=tmp_path) is True
+    assert provenance.git_dirty(root=tmp_path, untracked=False) is False

@@ -27,8 +27,8 @@ def git_commit(short: bool = True, root=None) -> str:
     return out if out else "unknown"
 
 
-def git_dirty(paths: Sequence[str] = (), root=None) -> bool | None:
-    """True when the working tree (restricted to ``paths``) has uncommitted changes; None
-    outside a checkout."""
-    out = _git(["status", "--porcelain", "--", *paths], root)
+def git_dirty(paths: Sequence[str] = (), root=None, untracked: bool = True) -> bool | None:
+    """True when the working tree (restricted to ``paths``) has uncommitted changes (untracked
+    files count unless ``untracked=False``); None outside a checkout."""
+    out = _git(["status", "--porcelain", *([] if untracked else ["--untracked-files=no"]), "--", *paths], root)
     return None if out is None else bool(out)
