@@ -168,3 +168,30 @@ def test_finished_run_of_another_mesh_is_not_reused(tmp_path):
     (d / "done.json").write_text(json.dumps({"fingerprint": {**fp, "scheme": fp["scheme"] - 1}}))
     with pytest.raises(ValueError, match="scheme"):
         study.check_done(cfg, d)
+
+
+def test_kernel_width_of_the_one_cell_thick_grid():
+    """The committed study sets sigma = 1.25 mm (the paper grid's Delta) on the bubble runs of
+    the one-cell-thick grid, where V^(1/3) of a 1.25 x 1.25 x 5 mm cell gives 1.98 mm; the
+    width is part of a finished run's fingerprint; the quick study keeps the case's 1 cell."""
+    from ufvm.coupling.kernel import GaussianKernel
+    from ufvm.mesh.generate import box
+
+    cfg = study.load_study(STUDY)
+    assert cfg["kernel_width"] == 1.25e-3 and cfg["mesh"] == "full-2d"
+    b = study.make_case(cfg, 1.6, "volumetric", [1100], t_inject=6.0, inject_xy=(0.5, -0.03))["bubbles"]
+    assert (b["kernel_width"], b["kernel_width_unit"]) == (1.25e-3, "m")
+    assert "bubbles" not in study.make_case(cfg, 1.6) or not study.make_case(cfg, 1.6)["bubbles"].get("enabled")
+    assert study.fingerprint(cfg)["kernel_width"] == 1.25e-3
+    assert study.load_study(STUDY, quick=True)["kernel_width"] is None
+    # on a slab of 1.25 x 1.25 x 5 mm cells the in-plane second moment of the discrete kernel
+    # is sigma^2 (to the discretisation), 1.25 mm with the study's width, 1.98 mm with 1 cell
+    m = box(24, 24, 1, (0, 0, 0), (0.03, 0.03, 0.005), periodic="z")
+    xb = np.array([[0.0151, 0.0148, 0.0025]])
+    for k, sig in ((GaussianKernel(m, 1.25e-3, "m"), 1.25e-3), (GaussianKernel(m), np.cbrt(1.25e-3 ** 2 * 5e-3))):
+        w = k.weights(xb, np.array([1e-3]))
+        c = w.cell
+        assert abs(w.w.sum() - 1.0) < 1e-12
+        d2 = ((m.cell_centroid[c, :2] - xb[0, :2]) ** 2).sum(axis=1)
+        second = np.sqrt(0.5 * np.sum(w.w * d2))
+        assert abs(second / sig - 1.0) < 0.15, (second, sig)

@@ -75,6 +75,7 @@ DEFAULTS: dict[str, Any] = {
     "window_radius": 4.0,           # [r_c] tracking window (moving, after the jet)
     "wall_margin": 0.01,            # [m] wall layers excluded from the eq-28 window
     "core_radius": RC_PAPER,        # [m] L_vx core (eq 30)
+    "kernel_width": None,           # [m] bubble runs' kernel sigma (A.9); None: the case's (1 local cell)
     "track_every": 1,               # precursor: measure every N steps
     "checkpoint_every": 200,        # steps
     "workers": 2,
@@ -102,6 +103,7 @@ QUICK = {
     "window_radius": 8.0, "wall_margin": 0.02,
     "dt_max": 0.02, "checkpoint_every": 10, "label": "REDUCED (quick): tiny mesh, short times",
     "windows_relative": True,
+    "kernel_width": None,  # the tiny mesh's cells are wider than the paper grid's sigma
 }
 
 
@@ -148,7 +150,7 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
 
 
 #: the configuration a finished run must match to be reused on resume
-FINGERPRINT = ("mesh", "precursor", "velocity_scale")
+FINGERPRINT = ("mesh", "precursor", "velocity_scale", "kernel_width")
 
 
 def fingerprint(cfg: dict) -> dict:
@@ -213,7 +215,11 @@ def make_case(cfg: dict, C: float, coupling: str | None = None, diameters_um=(),
                         "diameter": d * 1e-6, "density": RHO_B, "time": float(t_inject),
                         "count": int(cfg["n_bubbles"]), "interval": float(cfg["inject_interval"])}
                        for d in diameters_um]
-        # Table IV L_z = 5 mm on every mesh: keep the kernel inside the thin 2D meshes
+        if cfg.get("kernel_width") is not None:
+            # an absolute sigma: on a grid coarsened only in Z (one cell of L_z = 5 mm) the local
+            # V^(1/3) is not the in-plane spacing (docs/decisions.md "kernel width on the
+            # one-cell-thick grid")
+            b.update({"kernel_width": float(cfg["kernel_width"]), "kernel_width_unit": "m"})
     raw.setdefault("monitors", {}).setdefault("theta_l_min", 0.1)
     return validate_dict(raw, cfg.get("case_overrides", ()), name=raw["case"]["name"])
 
