@@ -61,6 +61,26 @@ def test_plane_poiseuille_prisms_second_order():
     assert np.all(np.diff(uy) < 0) and uy[-1] < 1e-3
 
 
+def test_plane_poiseuille_prisms_relaxed_face_velocity():
+    """The relaxed face velocity keeps a dt-independent Rhie-Chow offset at steady state (the
+    compact one has none): box-prism channel second order.  Measured (tau = 0.1): 1.26e-2,
+    3.10e-3, 7.81e-4 (orders 2.03, 1.99)."""
+    mu, G, H = 1.0, 8.0, 1.0
+    errs = []
+    Ns = (6, 12, 24)
+    for N in Ns:
+        m = box(N, N, 1, (0, 0, 0), (1.0, H, 1.0 / N), periodic="xz", kind="prism")
+        s = FlowSolver(m, 1.0, mu, {"ymin": "wall", "ymax": "wall"}, face_interp="relaxed", face_tau=0.1)
+        s.set_initial("poiseuille", G=G, mu=mu, y0=0.0, y1=H)
+        _steady(s, 0.02, 200, (G, 0.0, 0.0))
+        y = m.cell_centroid[:, 1]
+        ue = G / (2 * mu) * y * (H - y)
+        errs.append(float(np.sqrt(np.sum((s.u[:, 0] - ue) ** 2 * m.cell_volume) / m.volume)))
+    orders = observed_orders([1 / N for N in Ns], errs)
+    print(f"plane Poiseuille box prisms, relaxed: L2 errors {errs}, orders {orders}")
+    assert np.all(orders >= 1.8)
+
+
 def test_hagen_poiseuille_tet_pipe_second_order(tmp_path):
     """Hagen-Poiseuille flow in the tet-meshed pipe (meshes/tet_pipe.py: R = 0.5, L = 1,
     Delaunay tetrahedra, periodic along the axis, driven by a body force; u_max = 1) with the

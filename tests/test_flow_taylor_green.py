@@ -142,3 +142,22 @@ def test_face_interp_auto_by_geometry(kind, expected):
     assert FlowSolver(tg_mesh(6, kind), 1.0, 0.01, {}, face_interp="paper").face_interp == "paper"
     with pytest.raises(ValueError, match="face_interp"):
         FlowSolver(tg_mesh(4, kind), 1.0, 0.01, {}, face_interp="linear")
+
+
+def test_relaxed_face_velocity_time_order_prisms():
+    """face_interp = "relaxed" (face memory relaxing over a fixed tau to a Rhie-Chow offset
+    lambda = tau) is second order in time on box prisms, where the default increment is not
+    (0.49, 0.79; docs/decisions.md "relaxed face velocity").  Measured (tau = 0.1): errors
+    against the dt = T/128 run 1.57e-4, 3.31e-5, 8.05e-6 (orders 2.25, 2.04)."""
+    m = tg_mesh(24, "prism")
+    nu, T = 0.02, 1.0
+    kw = dict(face_interp="relaxed", face_tau=0.1)
+    ref = run_tg(m, nu, T / 128, T, return_solver=True, **kw)[1].u
+    errs = [l2(run_tg(m, nu, T / n, T, return_solver=True, **kw)[1].u, ref, m.cell_volume) for n in (8, 16, 32)]
+    orders = observed_orders([1 / 8, 1 / 16, 1 / 32], errs)
+    print(f"TG time prisms, relaxed: errors {errs}, orders {orders}")
+    assert np.all(orders >= 1.8)
+    with pytest.raises(ValueError, match="face_tau"):
+        FlowSolver(m, 1.0, nu, {}, face_interp="relaxed")
+    with pytest.raises(ValueError, match="2 face_tau"):
+        FlowSolver(m, 1.0, nu, {}, face_interp="relaxed", face_tau=0.1, face_lambda=0.3)

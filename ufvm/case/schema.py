@@ -645,7 +645,13 @@ def _build_default_schema() -> None:
         K("threads", "int", 0, "numba threads (0 = all cores)", min=0),
         K("face_interp", "str", "auto", "predicted face velocity u^_N (A.2-A.4): auto = compact "
           "on orthogonal cells with face centroids midway between cell centroids (uniform hex), "
-          "increment elsewhere (prisms, tets, graded or skewed hex); docs/decisions.md", choices=["auto", "compact", "increment", "paper"]),
+          "increment elsewhere (prisms, tets, graded or skewed hex); relaxed = the face memory "
+          "relaxes over face_tau to a Rhie-Chow offset face_lambda (second order in time on "
+          "prisms; docs/decisions.md)", choices=["auto", "compact", "increment", "paper", "relaxed"]),
+        K("face_tau", "float", None, "relaxation time of the face memory (face_interp = "
+          "\"relaxed\" only; required there)", unit="s", min=0.0, min_inclusive=False),
+        K("face_lambda", "float", None, "Rhie-Chow time of the relaxed face velocity (default: "
+          "face_tau; stable for face_lambda < 2 face_tau)", unit="s", min=0.0, min_inclusive=False),
     ])
     register_section("flow", "How the liquid velocity is obtained.", [
         K("mode", "str", "navier_stokes", "solve the Navier-Stokes equations, or prescribe "

@@ -33,7 +33,10 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   input and the viscous term) or "none" (plain two-point A.4 everywhere); docs/decisions.md
   "non-orthogonal correction at walls".
   face_interp: "auto" (default: "compact" on orthogonal unskewed meshes, "increment"
-  otherwise), "compact", "paper" or "increment" (how u^_N is formed, A.2-A.4).
+  otherwise), "compact", "paper", "increment" or "relaxed" (how u^_N is formed, A.2-A.4;
+  "relaxed": the face memory u_N - mean(u).N relaxes over ``face_tau`` [s] to the Rhie-Chow
+  offset -face_lambda/rho (g_N - mean(grad p).N): second order in time on prisms, where
+  increment is not; docs/decisions.md "relaxed face velocity").
   skew: skewness correction of the A.4 interpolation (default off).
   a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
   All choices are measured in docs/decisions.md.
@@ -48,6 +51,7 @@ Methods: ``step(dt, t=None, theta_new=None, body_force=None) -> StepInfo``,
 
 from __future__ import annotations
 
+import math
 import logging
 import time
 from dataclasses import dataclass, field
@@ -81,7 +85,7 @@ class StepInfo:
 
 
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
-FACE_INTERP = ("auto", "compact", "increment", "paper")
+FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed")
 
 #: version of the default discretisation; bumped whenever a default that changes results
 #: changes (2: face_interp "auto" and nonorth "corrected").  Studies record it with each
@@ -93,7 +97,8 @@ class FlowSolver:
     __doc__ = __doc__
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
-                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann"):
+                 nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
+                 face_tau=None, face_lambda=None):
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -114,6 +119,13 @@ class FlowSolver:
             # skewed cells")
             face_interp = "compact" if (g.orthogonal and not g.skewed) else "increment"
         self.face_interp = face_interp
+        if face_interp == "relaxed" and not (face_tau is not None and float(face_tau) > 0):
+            raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s], got {face_tau!r}")
+        self.face_tau = None if face_tau is None else float(face_tau)
+        self.face_lambda = self.face_tau if face_lambda is None else float(face_lambda)
+        if face_interp == "relaxed" and not self.face_lambda < 2.0 * self.face_tau:
+            raise ValueError(f"face_lambda = {self.face_lambda} must be < 2 face_tau = {2 * self.face_tau} "
+                             "(the lagged Rhie-Chow offset is unstable beyond)")
         self.nonorth_iters = int(nonorth_iters)
         # skewness correction of the A.4 interpolation (x_f - x_mid).grad u.N: off by default
         # (unstable on randomly jittered prisms, docs/decisions.md "non-orthogonal cells")
@@ -502,6 +514,23 @@ class FlowSolver:
                 tg += time.perf_counter() - Tg2
             inc = self._interp_uN(du_c, du_b, Gus)
             uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
+        elif self.face_interp == "relaxed":
+            # the face memory delta = u_N - mean(u).N relaxes towards the Rhie-Chow offset
+            # -tau/rho (g_N - mean(grad p).N) over a fixed time tau (exponential integrator):
+            # u^_N = mean(u*).N + e^{-dt/tau} delta^n - (1 - e^{-dt/tau}) tau/rho D^n + dt/rho g_N^n
+            if self.skew:
+                Tg2 = time.perf_counter()
+                Gus = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
+                tg += time.perf_counter() - Tg2
+                inc = self._interp_uN(ustar, ub_n1, Gus) - self._interp_uN(self.u, ub_n, Gu)
+                delta = self.uN - self._interp_uN(self.u, ub_n, Gu)
+            else:
+                inc = self._interp_uN(ustar - self.u, ub_n1 - ub_n)
+                delta = self.uN - self._interp_uN(self.u, ub_n)
+            D = self.gN - self._interp_uN(self.grad_p, self.grad_p[g.owner[ni:]])
+            a = math.exp(-dt / self.face_tau)
+            uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN - (1.0 - a) * (delta + self.face_lambda / rf_n1 * D),
+                           self._interp_uN(ustar, ub_n1))
         elif self.face_interp == "compact":
             # u^_N = mean(u*).N + dt/rho_f dp^n/dN: the old pressure gradient removed at the
             # face with the compact gradient that A.7 adds back (docs/decisions.md)
