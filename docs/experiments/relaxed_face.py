@@ -25,10 +25,13 @@ SKEW = None
 T_SPACE = 0.25
 
 
+EXTRA = {}
+
+
 def kw(v, tau):
     if v != "relaxed":
-        return {"face_interp": v, "skew": SKEW}
-    return {"face_interp": v, "skew": SKEW, "face_tau": tau, "face_lambda": None if LAM is None else LAM * tau}
+        return {"face_interp": v, "skew": SKEW, **EXTRA}
+    return {"face_interp": v, "skew": SKEW, **EXTRA, "face_tau": tau, "face_lambda": None if LAM is None else LAM * tau}
 
 
 def space(v, tau, kind="prism"):
@@ -83,12 +86,14 @@ if __name__ == "__main__":
     ap.add_argument("--kind", default="prism")
     ap.add_argument("--lam", type=float, default=None, help="lambda = LAM * tau (default: lambda = tau)")
     ap.add_argument("--T", type=float, default=0.25, help="space: end time")
+    ap.add_argument("--extra", default="{}", help="more FlowSolver keywords, a dict literal")
     ap.add_argument("--skew", action="store_true", help="skewness-corrected interpolation")
     ap.add_argument("--scale-h", action="store_true", help="space: tau = TAU * h (U = 1)")
     a = ap.parse_args()
     SCALE_H = a.scale_h
     LAM = a.lam
     SKEW = a.skew or None
+    EXTRA = eval(a.extra)
     T_SPACE = a.T
     for v in a.variants:
         for tau in (a.tau if v == "relaxed" else [None]):
