@@ -195,3 +195,31 @@ def test_make_flow_rankine_gamma():
     from ufvm.analytic.flows import make_flow
 
     assert make_flow("rankine", {"gamma": 1.0}).gamma == 1.0
+
+
+def test_tabulated_vortex_from_cell_means_gives_the_analytic_settling_point():
+    """The settling point of the azimuthal means of a Gaussian vortex sampled at the cell
+    centroids of the paper's 1.25 mm grid (what cases/vortex_tube/settling_theory.py does with a
+    computed vortex) is within 2 % of the analytic vortex's."""
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.analytic.settling import TabulatedVortex
+    from ufvm.diagnostics.vortex import azimuthal_velocity, radial_profile
+
+    rc, h = 11.45e-3, 1.25e-3
+    v = GaussianVortex(gamma0=0.0254, rc=rc, center=(0.0, 0.0, 0.0))
+    n = 64
+    xs = (np.arange(n) - n / 2 + 0.37) * h  # centre off the grid lines
+    X, Y = np.meshgrid(xs, xs, indexing="ij")
+    x = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    u, w = v.fields(x)[:2]
+    _, ut = azimuthal_velocity(x, u, (0.0, 0.0))
+    r_max, n_r = 2.5 * rc, int(round(2.5 * rc / 0.5e-3))
+    r, utm = radial_profile(x, -ut, (0.0, 0.0), r_max, n_r=n_r)
+    _, omm = radial_profile(x, -w[:, 2], (0.0, 0.0), r_max, n_r=n_r)
+    tab = TabulatedVortex(r, utm, omm, rc)
+    for d in (500e-6, 1100e-6):
+        exact = settling_location(v, d).r_s
+        got = settling_location(tab, d, r_max=0.98 * r_max).r_s
+        assert abs(got / exact - 1) < 0.02, (d, got / rc, exact / rc)
+    with pytest.raises(ValueError, match="two finite"):
+        TabulatedVortex([np.nan, 1.0], [0.0, 1.0], [1.0, 1.0], rc)

@@ -53,6 +53,31 @@ class Settling:
         return iter((self.r_s, self.theta_s))
 
 
+class TabulatedVortex:
+    """Axisymmetric vortex given by tabulated magnitudes u_theta(r), omega(r) (e.g. the
+    azimuthal means of a computed vortex, :func:`ufvm.diagnostics.vortex.radial_profile`),
+    linearly interpolated; u_theta(0) = 0 is added when r[0] > 0.  ``rc``: the radius the
+    settling search scales with."""
+
+    def __init__(self, r, u_theta, omega, rc):
+        r, ut, om = (np.asarray(a, dtype=float) for a in (r, u_theta, omega))
+        ok = np.isfinite(r) & np.isfinite(ut) & np.isfinite(om)
+        r, ut, om = r[ok], ut[ok], om[ok]
+        o = np.argsort(r)
+        r, ut, om = r[o], ut[o], om[o]
+        if r.size < 2:
+            raise ValueError("a tabulated vortex needs at least two finite (r, u_theta, omega) samples")
+        if r[0] > 0:
+            r, ut, om = np.r_[0.0, r], np.r_[0.0, ut], np.r_[om[0], om]
+        self.r, self.ut, self.om, self.rc = r, ut, om, float(rc)
+
+    def u_theta(self, r):
+        return np.interp(r, self.r, self.ut)
+
+    def omega(self, r):
+        return np.interp(r, self.r, self.om)
+
+
 def _balance_terms(vortex, r, d_b, rho_b, rho_l, mu_l, g, drag, lift, c_am, c_l, cl_max):
     U = np.asarray(vortex.u_theta(r), dtype=float)
     om = np.asarray(vortex.omega(r), dtype=float)
