@@ -12,8 +12,8 @@ paper comes from the vortex the jet made, not from the bubble model.
 
 Writes results/vortex_tube/settling_theory.csv and .json (with the commit) and prints a table.
 The vortex is translating; in its frame the image-induced velocity cancels the translation
-near the core, so the azimuthal mean of u_theta about the eq-28 centroid (the uniform part
-averages out) is the steady axisymmetric vortex the balance needs.
+near the core, so the axisymmetric part about the eq-28 centroid (omega averaged in annuli,
+u_theta from the enclosed circulation) is the steady vortex the balance needs.
 """
 
 from __future__ import annotations
@@ -38,21 +38,28 @@ R_PROFILE = 2.5  # [r_c] profile extent (bubbles settle inside 0.5 r_c)
 
 
 def measured_profile(cfg, C, state, centre):
-    """(r, |u_theta|, |omega|) azimuthal means about ``centre`` of a checkpoint state."""
-    from ufvm.diagnostics.vortex import azimuthal_velocity, radial_profile
+    """(r, |u_theta|, |omega|) about ``centre`` of a checkpoint state: omega the azimuthal
+    mean in annuli of DR, u_theta(r) = Gamma(r) / (2 pi r) with Gamma(r) = 2 pi int omega r dr
+    (the mean of u_theta on a circle is its circulation over 2 pi r, whatever the frame: the
+    lab-frame cell velocities would carry the tube's translation into sparse inner annuli)."""
+    from ufvm.diagnostics.vortex import radial_profile
     from ufvm.loop import Simulation, _vorticity
 
     sim = Simulation(study.make_case(cfg, C))
     sim.set_state(state)
     x, V = sim.mesh.cell_centroid, sim.mesh.cell_volume
     om = _vorticity(sim.solver)[:, 2]
-    _, ut = azimuthal_velocity(x, sim.solver.u, centre)
     r_max = R_PROFILE * cfg["core_radius"]
     n_r = int(round(r_max / DR))
-    r, utm = radial_profile(x, ut, centre, r_max, n_r=n_r, volume=V)
-    _, omm = radial_profile(x, om, centre, r_max, n_r=n_r, volume=V)
-    sgn = np.sign(np.nansum(omm[:4]))  # clockwise: omega < 0 and u_theta (ccw) < 0
-    return r, sgn * utm, sgn * omm
+    r, omm = radial_profile(x, om, centre, r_max, n_r=n_r, volume=V)
+    ok = np.isfinite(r) & np.isfinite(omm)
+    r, omm = np.r_[0.0, r[ok]], np.r_[omm[ok][0], omm[ok]]
+    sgn = np.sign(np.sum(omm[:4]))  # clockwise: omega < 0
+    omm = sgn * omm
+    gam = 2 * np.pi * np.concatenate([[0.0], np.cumsum(0.5 * (omm[1:] * r[1:] + omm[:-1] * r[:-1]) * np.diff(r))])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ut = np.where(r > 0, gam / (2 * np.pi * np.where(r > 0, r, 1.0)), 0.0)
+    return r, ut, omm
 
 
 def theory_rs(vortex, d_um, bub, fluid, rc):
@@ -86,6 +93,9 @@ def main(argv=None):
         fluid = study.make_case(cfg, C)["fluid"]
         vortices = {"paper_gaussian": GaussianVortex(gamma0=study.GAMMA_PAPER[round(C, 1)], rc=rc)}
         pre = runs / f"pre_{tag}"
+        if not (pre / "done.json").is_file():
+            print(f"{pre}: precursor not finished, skipped", flush=True)
+            continue
         tr = np.genfromtxt(pre / "track.csv", delimiter=",", names=True)
         st, _ = checkpoint.read(checkpoint.latest(pre / "inject"))
         r, ut, om = measured_profile(cfg, C, st, (tr["xc"][-1], tr["yc"][-1]))
