@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
+from ufvm.flow import FlowSolver
 from ufvm.flow.poisson import PoissonInfo, PoissonSolver
 from ufvm.fv.fvc import Geometry
 from ufvm.fv.fvm import Pattern, neg_laplacian
@@ -195,3 +196,22 @@ def test_zero_rhs():
     A, singular, _ = a5_matrix(6, "hex")
     x, info = PoissonSolver(A, singular).solve(np.zeros(A.shape[0]))
     assert info.converged and info.iterations == 0 and not x.any()
+
+
+@pytest.mark.parametrize("kind,N", [("hex", 48), ("prism", 32)])
+def test_extrapolated_initial_guess_saves_iterations(kind, N):
+    """The Poisson initial guess p^n + (dt/dt_old)(p^n - p^{n-1}) needs fewer V-cycle/CG
+    iterations than p^n at the same tolerance, and the converged step is the same to it.
+    Measured (TG, 60 steps at CFL 0.5): hex 64: 7.0 -> 4.0 per solve, prisms 48: 5.0 -> 3.3."""
+    from ufvm.flow.verification import tg_mesh
+
+    m = tg_mesh(N, kind)
+    out = {}
+    for guess in ("previous", "extrapolate"):
+        s = FlowSolver(m, 1.0, 0.01, {}, poisson_tol=1e-8, poisson_guess=guess)
+        s.set_initial("taylor_green")
+        infos = [s.step(0.5 * 2 * np.pi / N) for _ in range(30)]
+        out[guess] = (np.mean([i.poisson_iterations for i in infos[5:]]), s.u.copy())
+    print(f"{kind} {N}: mean Poisson iterations {out['previous'][0]:.2f} -> {out['extrapolate'][0]:.2f}")
+    assert out["extrapolate"][0] <= 0.85 * out["previous"][0]
+    assert np.abs(out["extrapolate"][1] - out["previous"][1]).max() < 1e-6

@@ -648,6 +648,9 @@ def _build_default_schema() -> None:
           "increment elsewhere (prisms, tets, graded or skewed hex); relaxed = the face memory "
           "relaxes over face_tau to a Rhie-Chow offset face_lambda (second order in time on "
           "prisms; docs/decisions.md)", choices=["auto", "compact", "increment", "paper", "relaxed"]),
+        K("poisson_guess", "str", "extrapolate", "initial guess of the pressure solve: p "
+          "extrapolated linearly in time, or the previous p (same converged answer to the "
+          "tolerance; fewer iterations with extrapolate)", choices=["extrapolate", "previous"]),
         K("face_tau", "float", None, "relaxation time of the face memory (face_interp = "
           "\"relaxed\" only; required there)", unit="s", min=0.0, min_inclusive=False),
         K("face_lambda", "float", None, "Rhie-Chow time of the relaxed face velocity (default: "

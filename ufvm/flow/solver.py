@@ -98,7 +98,7 @@ class FlowSolver:
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
-                 face_tau=None, face_lambda=None):
+                 face_tau=None, face_lambda=None, poisson_guess="extrapolate"):
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -127,6 +127,9 @@ class FlowSolver:
             raise ValueError(f"face_lambda = {self.face_lambda} must be < 2 face_tau = {2 * self.face_tau} "
                              "(the lagged Rhie-Chow offset is unstable beyond)")
         self.nonorth_iters = int(nonorth_iters)
+        if poisson_guess not in ("extrapolate", "previous"):
+            raise ValueError(f"poisson_guess must be 'extrapolate' or 'previous', not {poisson_guess!r}")
+        self.poisson_guess = poisson_guess
         # skewness correction of the A.4 interpolation (x_f - x_mid).grad u.N: off by default
         # (unstable on randomly jittered prisms, docs/decisions.md "non-orthogonal cells")
         self.skew = False if skew is None else bool(skew)
@@ -175,6 +178,7 @@ class FlowSolver:
         self.uN = np.zeros(F)
         self.uN_old = np.zeros(F)
         self.p = np.zeros(n)
+        self.p_prev = np.zeros(n)  # p^{n-1}: the Poisson initial guess extrapolates from it
         self.grad_p = np.zeros((n, 3))
         self.grad_p_old = np.zeros((n, 3))
         self.grad_u_old = np.zeros((n, 3, 3))
@@ -311,6 +315,7 @@ class FlowSolver:
         self.p = np.zeros(g.n) if p is None else np.array(p, float).reshape(g.n)
         if self.singular and p is not None:
             self.p -= self.p.mean()
+        self.p_prev = self.p.copy()
         self.ub = self.boundary_velocity(self.t)
         self.uN = self._interp_uN(self.u, self.ub)
         if project:
@@ -557,7 +562,13 @@ class FlowSolver:
         if self.is_pres.any():
             rhsL = rhsL - np.bincount(g.owner[ni:], weights=np.where(self.is_pres, self.coef[ni:] * self.p_bnd, 0.0), minlength=n)
         # L p = rhsL  <=>  (-L) p = -rhsL
-        p_new, pinfo = self.poisson.solve(-rhsL, x0=self.p)
+        # initial guess: p extrapolated linearly in time (about 40 % fewer V-cycles than p^n;
+        # the converged p is the same to the tolerance; docs/decisions.md "Poisson initial guess")
+        if self.poisson_guess == "extrapolate" and self.last_dt and self.nstep > 0:
+            x0 = self.p + min(dt / self.last_dt, 2.0) * (self.p - self.p_prev)
+        else:
+            x0 = self.p
+        p_new, pinfo = self.poisson.solve(-rhsL, x0=x0)
         tp = time.perf_counter() - Tp
         # ---- A.6 cell pressure gradient; A.7-A.8 velocity updates
         Tg2 = time.perf_counter()
@@ -575,6 +586,7 @@ class FlowSolver:
         # ---- commit
         self.u_prev = self.u
         self.u = u_new
+        self.p_prev = self.p
         self.uN_old = self.uN
         self.uN = uN_new
         self.p = p_new
@@ -598,7 +610,8 @@ class FlowSolver:
         return info
 
     # ------------------------------------------------------------------ checkpoints
-    _STATE = ("u", "u_prev", "uN", "uN_old", "p", "gN", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force")
+    _STATE = ("u", "u_prev", "uN", "uN_old", "p", "gN", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force", "p_prev")
+    _STATE_OPTIONAL = ("p_prev",)
 
     def state(self):
         """All arrays needed for a bitwise restart (plus t, nstep, last_dt, BC states)."""
@@ -613,6 +626,9 @@ class FlowSolver:
 
     def set_state(self, d):
         for k in self._STATE:
+            if k in self._STATE_OPTIONAL and k not in d:  # a checkpoint older than the key
+                setattr(self, k, np.array(d["p"], copy=True))
+                continue
             setattr(self, k, np.array(d[k], copy=True))
         self.t = float(d["t"])
         self.nstep = int(d["nstep"])
