@@ -170,7 +170,7 @@ def test_finished_run_of_another_mesh_is_not_reused(tmp_path):
         study.check_done(cfg, d)
 
 
-def test_kernel_width_of_the_one_cell_thick_grid():
+def test_kernel_width_of_the_one_cell_thick_grid(tmp_path):
     """The committed study sets sigma = 1.25 mm (the paper grid's Delta) on the bubble runs of
     the one-cell-thick grid, where V^(1/3) of a 1.25 x 1.25 x 5 mm cell gives 1.98 mm; the
     width is part of a finished run's fingerprint; the quick study keeps the case's 1 cell."""
@@ -182,7 +182,20 @@ def test_kernel_width_of_the_one_cell_thick_grid():
     b = study.make_case(cfg, 1.6, "volumetric", [1100], t_inject=6.0, inject_xy=(0.5, -0.03))["bubbles"]
     assert (b["kernel_width"], b["kernel_width_unit"]) == (1.25e-3, "m")
     assert "bubbles" not in study.make_case(cfg, 1.6) or not study.make_case(cfg, 1.6)["bubbles"].get("enabled")
-    assert study.fingerprint(cfg)["kernel_width"] == 1.25e-3
+    assert study.fingerprint(cfg, "C1.0_d500_volumetric")["kernel_width"] == 1.25e-3
+    # precursors and one-way runs do not use the kernel: another width reuses them
+    assert "kernel_width" not in study.fingerprint(cfg, "pre_C1.0")
+    assert "kernel_width" not in study.fingerprint(cfg, "C1.0_one-way")
+    for name, reused in (("pre_C1.0", True), ("C1.0_one-way", True), ("C1.0_d700_two-way", False)):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "done.json").write_text(json.dumps({"fingerprint": study.fingerprint(cfg, name)}))
+        other = study.load_study(STUDY, overrides=["study.kernel_width=2e-3"])
+        if reused:
+            assert study.check_done(other, d)
+        else:
+            with pytest.raises(ValueError, match="kernel_width"):
+                study.check_done(other, d)
     assert study.load_study(STUDY, quick=True)["kernel_width"] is None
     # on a slab of 1.25 x 1.25 x 5 mm cells the in-plane second moment of the discrete kernel
     # is sigma^2 (to the discretisation), 1.25 mm with the study's width, 1.98 mm with 1 cell

@@ -150,26 +150,34 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
 
 
 #: the configuration a finished run must match to be reused on resume
-FINGERPRINT = ("mesh", "precursor", "velocity_scale", "kernel_width")
+FINGERPRINT = ("mesh", "precursor", "velocity_scale")
+FINGERPRINT_COUPLED = ("kernel_width",)  # only two-way / volumetric runs use the kernel
 
 
-def fingerprint(cfg: dict) -> dict:
-    """What a finished run records about its configuration (and the solver's scheme version)."""
+def _coupled(name: str) -> bool:
+    return name.endswith("_two-way") or name.endswith("_volumetric")
+
+
+def fingerprint(cfg: dict, name: str | None = None) -> dict:
+    """What a finished run records about its configuration (and the solver's scheme version);
+    ``name`` the run's name: two-way / volumetric runs add the kernel width (None: all keys)."""
     from ufvm.flow.solver import SCHEME_VERSION
 
-    return {**{k: cfg[k] for k in FINGERPRINT}, "scheme": SCHEME_VERSION}
+    keys = FINGERPRINT + (FINGERPRINT_COUPLED if name is None or _coupled(name) else ())
+    return {**{k: cfg[k] for k in keys}, "scheme": SCHEME_VERSION}
 
 
 def check_done(cfg: dict, run_dir: Path) -> bool:
     """True when run_dir holds a finished run of this configuration; a finished run of another
-    mesh / precursor / solver scheme version raises (naming the folder) instead of being reused."""
+    mesh / precursor / solver scheme version (or, for a coupled run, kernel width) raises
+    (naming the folder) instead of being reused."""
     f = Path(run_dir) / "done.json"
     if not f.is_file():
         return False
     d = json.loads(f.read_text())
     fp = d.get("fingerprint")
     if fp is not None:
-        want = fingerprint(cfg)
+        want = fingerprint(cfg, Path(run_dir).name)
         bad = {k: (fp.get(k), want[k]) for k in want if k in fp and fp[k] != want[k]}
         if bad:
             raise ValueError(f"{f}: finished run of another configuration ({', '.join(f'{k} {a!r} != {b!r}' for k, (a, b) in bad.items())}); "
@@ -724,7 +732,7 @@ def _run_one(cfg: dict, run: dict) -> dict:
         else:
             res = run_bubbles(cfg, run["C"], run["coupling"], run["diameters"], d, runs / run["deps"][0])
         res["wall_s"] = time.perf_counter() - T
-        res["fingerprint"] = fingerprint(cfg)
+        res["fingerprint"] = fingerprint(cfg, run["name"])
         _write_json(d / "done.json", res)
     finally:
         lock.unlink(missing_ok=True)
