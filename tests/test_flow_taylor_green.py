@@ -87,6 +87,13 @@ def test_checkpoint_restart_is_bitwise():
         b.step(0.05)
     assert np.array_equal(a.u, b.u) and np.array_equal(a.p, b.p) and np.array_equal(a.uN, b.uN)
     assert a.t == b.t
+    # a checkpoint from before p^{n-1} was stored restarts with p^{n-1} = p^n
+    old = {k: v for k, v in st.items() if k != "p_prev"}
+    c = FlowSolver(m, 1.0, 0.01, {})
+    c.set_state(old)
+    assert np.array_equal(c.p_prev, st["p"])
+    c.step(0.05)
+    assert np.isfinite(c.u).all()
 
 
 def test_step_identical_on_one_and_two_threads():

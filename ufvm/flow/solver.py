@@ -51,8 +51,8 @@ Methods: ``step(dt, t=None, theta_new=None, body_force=None) -> StepInfo``,
 
 from __future__ import annotations
 
-import math
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -521,8 +521,9 @@ class FlowSolver:
             uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
         elif self.face_interp == "relaxed":
             # the face memory delta = u_N - mean(u).N relaxes towards the Rhie-Chow offset
-            # -tau/rho (g_N - mean(grad p).N) over a fixed time tau (exponential integrator):
-            # u^_N = mean(u*).N + e^{-dt/tau} delta^n - (1 - e^{-dt/tau}) tau/rho D^n + dt/rho g_N^n
+            # -lambda/rho D, D = g_N - mean(grad p).N, over a fixed time tau (exponential
+            # integrator): u^_N = mean(u*).N + e^{-dt/tau} delta^n - (1 - e^{-dt/tau}) lambda/rho D^n
+            # + dt/rho g_N^n
             if self.skew:
                 Tg2 = time.perf_counter()
                 Gus = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
@@ -562,8 +563,8 @@ class FlowSolver:
         if self.is_pres.any():
             rhsL = rhsL - np.bincount(g.owner[ni:], weights=np.where(self.is_pres, self.coef[ni:] * self.p_bnd, 0.0), minlength=n)
         # L p = rhsL  <=>  (-L) p = -rhsL
-        # initial guess: p extrapolated linearly in time (about 40 % fewer V-cycles than p^n;
-        # the converged p is the same to the tolerance; docs/decisions.md "Poisson initial guess")
+        # initial guess: p extrapolated linearly in time (fewer iterations than from p^n, the
+        # converged p the same to the tolerance; docs/decisions.md "Poisson initial guess")
         if self.poisson_guess == "extrapolate" and self.last_dt and self.nstep > 0:
             x0 = self.p + min(dt / self.last_dt, 2.0) * (self.p - self.p_prev)
         else:
@@ -611,7 +612,7 @@ class FlowSolver:
 
     # ------------------------------------------------------------------ checkpoints
     _STATE = ("u", "u_prev", "uN", "uN_old", "p", "gN", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force", "p_prev")
-    _STATE_OPTIONAL = ("p_prev",)
+    _STATE_OPTIONAL = {"p_prev": "p"}  # key added later -> what a checkpoint without it restarts from
 
     def state(self):
         """All arrays needed for a bitwise restart (plus t, nstep, last_dt, BC states)."""
@@ -626,10 +627,8 @@ class FlowSolver:
 
     def set_state(self, d):
         for k in self._STATE:
-            if k in self._STATE_OPTIONAL and k not in d:  # a checkpoint older than the key
-                setattr(self, k, np.array(d["p"], copy=True))
-                continue
-            setattr(self, k, np.array(d[k], copy=True))
+            src = self._STATE_OPTIONAL.get(k, k) if k not in d else k  # a checkpoint older than the key
+            setattr(self, k, np.array(d[src], copy=True))
         self.t = float(d["t"])
         self.nstep = int(d["nstep"])
         ld = float(d["last_dt"])
