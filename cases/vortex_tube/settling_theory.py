@@ -37,15 +37,15 @@ DR = 0.5e-3  # [m] annulus width of the measured profile (cells are 1.25 mm)
 R_PROFILE = 2.5  # [r_c] profile extent (bubbles settle inside 0.5 r_c)
 
 
-def measured_profile(cfg, C, state, centre):
-    """(r, |u_theta|, |omega|) about ``centre`` of a checkpoint state: omega the azimuthal
+def measured_profile(cfg, sim, state, centre):
+    """(r, |u_theta|, |omega|) about ``centre`` of a checkpoint state loaded into ``sim`` (a
+    Simulation of the study's case, built once per strength): omega the azimuthal
     mean in annuli of DR, u_theta(r) = Gamma(r) / (2 pi r) with Gamma(r) = 2 pi int omega r dr
     (the mean of u_theta on a circle is its circulation over 2 pi r, whatever the frame: the
     lab-frame cell velocities would carry the tube's translation into sparse inner annuli)."""
     from ufvm.diagnostics.vortex import radial_profile
-    from ufvm.loop import Simulation, _vorticity
+    from ufvm.loop import _vorticity
 
-    sim = Simulation(study.make_case(cfg, C))
     sim.set_state(state)
     x, V = sim.mesh.cell_centroid, sim.mesh.cell_volume
     om = _vorticity(sim.solver)[:, 2]
@@ -80,12 +80,15 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="the reduced study (tiny mesh; pipeline check)")
     a = ap.parse_args(argv)
     from ufvm.io import checkpoint
+    from ufvm.loop import Simulation
 
     cfg = study.load_study(a.study, quick=a.quick or None)
     runs = Path(a.runs or cfg["runs"])
     rc = cfg["core_radius"]
-    paper = json.loads((ROOT / "ufvm/data/paper_tables.json").read_text())
-    summ = json.loads((Path(a.out) / "summary.json").read_text()) if (Path(a.out) / "summary.json").is_file() else {}
+    sf = Path(a.out) / "summary.json"
+    if not sf.is_file():
+        raise SystemExit(f"{sf}: no study summary (run `ufvm study {a.study}` first)")
+    summ = json.loads(sf.read_text())  # case numbers, the paper's and our one-way r_s
     rows, prof = [], {}
     for C in cfg["strengths"]:
         tag = study._ctag(C)
@@ -96,9 +99,10 @@ def main(argv=None):
         if not (pre / "done.json").is_file():
             print(f"{pre}: precursor not finished, skipped", flush=True)
             continue
+        sim = Simulation(study.make_case(cfg, C))
         tr = np.genfromtxt(pre / "track.csv", delimiter=",", names=True)
         st, _ = checkpoint.read(checkpoint.latest(pre / "inject"))
-        r, ut, om = measured_profile(cfg, C, st, (tr["xc"][-1], tr["yc"][-1]))
+        r, ut, om = measured_profile(cfg, sim, st, (tr["xc"][-1], tr["yc"][-1]))
         vortices["measured_inject"] = TabulatedVortex(r, ut, om, rc)
         prof[f"{tag}_inject"] = {"r": r, "u_theta": ut, "omega": om, "t": float(st["t"]) if "t" in st else None}
         one = runs / f"{tag}_one-way"
@@ -108,7 +112,7 @@ def main(argv=None):
             tr1 = np.genfromtxt(one / "track.csv", delimiter=",", names=True) if (one / "track.csv").is_file() else None
             cen = (tr1["xc"][-1], tr1["yc"][-1]) if tr1 is not None else None
             if cen is not None:
-                r1, ut1, om1 = measured_profile(cfg, C, st1, cen)
+                r1, ut1, om1 = measured_profile(cfg, sim, st1, cen)
                 vortices["measured_end"] = TabulatedVortex(r1, ut1, om1, rc)
                 prof[f"{tag}_end"] = {"r": r1, "u_theta": ut1, "omega": om1, "X_over_hjet": float(cen[0] / study.H_JET)}
         for d in cfg["diameters_um"]:
@@ -116,11 +120,9 @@ def main(argv=None):
             for name, v in vortices.items():
                 rs, th = theory_rs(v, d, bub, fluid, rc)
                 row[f"rs_{name}"], row[f"theta_{name}"] = rs, th
-            k = next((i for i, (cn, dd, g) in enumerate(paper["table_V"]) if abs(dd - d) < 1 and
-                      abs(g - study.GAMMA_PAPER[round(C, 1)]) < 5e-4), None)
-            row["case"] = paper["table_V"][k][0] if k is not None else ""
-            row["rs_paper_one_way"] = paper["table_VI_oneway_rs_theta"][k][0] if k is not None else float("nan")
-            mine = next((c for c in summ.get("cases", []) if c.get("case") == row["case"]), {})
+            mine = next((c for c in summ.get("cases", []) if c["C"] == C and int(c["d_um"]) == int(d)), {})
+            row["case"] = mine.get("case", "")
+            row["rs_paper_one_way"] = mine.get("paper_rs_oneway", float("nan"))
             row["rs_run_one_way"] = mine.get("rs_one-way") if mine.get("rs_one-way") is not None else float("nan")
             rows.append(row)
     keys = list(rows[0].keys())
