@@ -57,11 +57,11 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ufvm.fv.fvc import Geometry
 from ufvm.fv.fvm import Pattern, face_pair_matrix, neg_laplacian
+from ufvm.fv.krylov import bicgstab3
 from ufvm.flow.bc import make_bc
 from ufvm.flow.poisson import PoissonSolver
 
@@ -98,7 +98,7 @@ class FlowSolver:
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
-                 face_tau=None, face_lambda=None, poisson_guess="extrapolate"):
+                 face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba"):
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -126,6 +126,9 @@ class FlowSolver:
         if face_interp == "relaxed" and not self.face_lambda < 2.0 * self.face_tau:
             raise ValueError(f"face_lambda = {self.face_lambda} must be < 2 face_tau = {2 * self.face_tau} "
                              "(the lagged Rhie-Chow offset is unstable beyond)")
+        if momentum_backend not in ("numba", "scipy"):
+            raise ValueError(f"momentum_backend must be 'numba' or 'scipy', not {momentum_backend!r}")
+        self.momentum_backend = momentum_backend
         self.nonorth_iters = int(nonorth_iters)
         if poisson_guess not in ("extrapolate", "previous"):
             raise ValueError(f"poisson_guess must be 'extrapolate' or 'previous', not {poisson_guess!r}")
@@ -366,29 +369,41 @@ class FlowSolver:
         gN[ni:] = np.where(self.is_pres, -phi[g.owner[ni:]] / g.dn[ni:], 0.0)
         return gN
 
-    def _solve3(self, M, rhs, x0, P):
-        """The three momentum components with one matrix: BiCGSTAB + Jacobi."""
+    def _solve3(self, M, rhs, x0, dinv):
+        """The three momentum components with one matrix: Jacobi-BiCGSTAB (ufvm.fv.krylov, one
+        compiled call; ``momentum_backend="scipy"``: scipy's bicgstab per component).  A
+        component the compiled solver leaves above 10x the tolerance (a breakdown) is retried
+        with scipy from where it stopped, and the better of the two kept."""
         n = rhs.shape[0]
-        out = np.empty((n, 3))
-        its = []
-        mres = 0.0
-        for i in range(3):
+        rhs = np.ascontiguousarray(rhs)
+        if self.momentum_backend == "numba":
+            out, its, res = bicgstab3(M.indptr, M.indices, M.data, dinv, rhs, np.ascontiguousarray(x0), self.momentum_tol, 500)
+            its = [int(i) for i in its]
+            res = res.copy()
+            retry = [i for i in range(3) if res[i] > 10.0 * self.momentum_tol]
+        else:
+            out, its, res, retry = np.empty((n, 3)), [0, 0, 0], np.zeros(3), [0, 1, 2]
+            out[:] = x0
+        P = spla.LinearOperator(M.shape, matvec=lambda x: dinv * x, dtype=float)
+        for i in retry:
             bi = rhs[:, i]
             bn = np.linalg.norm(bi)
             if bn == 0.0:
                 out[:, i] = 0.0
-                its.append(0)
+                its[i], res[i] = 0, 0.0
                 continue
             cnt = [0]
 
             def cb(xk, cnt=cnt):
                 cnt[0] += 1
 
-            xi, info = spla.bicgstab(M, bi, x0=x0[:, i], rtol=self.momentum_tol, atol=0.0, maxiter=500, M=P, callback=cb)
-            out[:, i] = xi
-            its.append(cnt[0])
-            mres = max(mres, float(np.linalg.norm(bi - M @ xi) / bn))
-        return out, its, mres
+            xi, info = spla.bicgstab(M, bi, x0=out[:, i].copy(), rtol=self.momentum_tol, atol=0.0, maxiter=500, M=P, callback=cb)
+            ri = float(np.linalg.norm(bi - M @ xi) / bn)
+            its[i] += cnt[0]
+            if self.momentum_backend != "numba" or ri < res[i]:
+                out[:, i] = xi
+                res[i] = ri
+        return out, its, float(res.max())
 
     # ------------------------------------------------------------------ the step
     def step(self, dt, t=None, theta_new=None, body_force=None):
@@ -438,8 +453,7 @@ class FlowSolver:
         visc = 0.5 * mu_f[:ni] * self.coef[:ni]
         visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
         d_bnd = np.where(self.is_dir, visc_b, 0.0) + np.where(self.is_pres, 0.5 * rf_n1[ni:] * m[ni:], 0.0)
-        M = face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd)
-        M = M + sp.diags(rho_n1 * V / dt, format="csr")
+        M = face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd, rho_n1 * V / dt)
         # ---- explicit face fluxes (out of the owner), per component
         ubar = g.face_mean(self.u, np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n))
         Fx = -0.5 * (rf_n * m)[:, None] * ubar
@@ -481,7 +495,6 @@ class FlowSolver:
         # k.grad((u* + u^n)/2), by ``nonorth_iters`` Picard passes (the first uses u^n:
         # explicit; an explicit correction alone is unstable at large viscous CFL)
         dinv = 1.0 / M.diagonal()
-        P = spla.LinearOperator(M.shape, matvec=lambda x: dinv * x, dtype=float)
         x0 = 2.0 * self.u - self.u_prev if self.nstep > 0 else self.u
         its = []
         mres = 0.0
@@ -489,7 +502,7 @@ class FlowSolver:
         npass = self.nonorth_iters if self.nonorth != "none" else 1
         for k in range(npass):
             rhs_k = rhs + visc_corr(0.5 * (Gu + Gs)) if self.nonorth != "none" else rhs
-            ustar, it_k, r_k = self._solve3(M, rhs_k, x0, P)
+            ustar, it_k, r_k = self._solve3(M, rhs_k, x0, dinv)
             its.extend(it_k)
             mres = r_k
             if k + 1 < npass:

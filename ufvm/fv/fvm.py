@@ -49,15 +49,18 @@ class Pattern:
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
 
-def face_pair_matrix(pat, geom, c_on, c_no, d_own, d_nb, d_bnd=None):
+def face_pair_matrix(pat, geom, c_on, c_no, d_own, d_nb, d_bnd=None, d_cell=None):
     """Generic face-pair operator.  For internal face f with owner a and neighbour b:
     row a gets d_own[f] on a and c_on[f] on b; row b gets d_nb[f] on b and c_no[f] on a.
-    Boundary faces add d_bnd[f - ni] to their owner's diagonal."""
+    Boundary faces add d_bnd[f - ni] to their owner's diagonal; d_cell (n,) is added to the
+    diagonal as it is (e.g. rho V / dt)."""
     ni = geom.ni
     n = geom.n
     diag = np.bincount(geom.owner[:ni], weights=d_own, minlength=n) + np.bincount(geom.neigh[:ni], weights=d_nb, minlength=n)
     if d_bnd is not None:
         diag += np.bincount(geom.owner[ni:], weights=d_bnd, minlength=n)
+    if d_cell is not None:
+        diag += d_cell
     return pat.matrix(c_on, c_no, diag)
 
 
