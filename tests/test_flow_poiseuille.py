@@ -38,17 +38,19 @@ def test_plane_poiseuille_second_order(kind):
 
 
 def test_plane_poiseuille_prisms_second_order():
-    """Box prisms (each square of an N x N grid split in two), u_max = 1.  Measured with the
-    default face velocity on these skewed cells (increment): errors 1.01e-2, 2.01e-3, 4.65e-4
-    (orders 2.33, 2.11), spurious wall-normal velocity 5.5e-3, 7.9e-4, 1.1e-4.  With the compact
-    face velocity the steady state has no pressure stabilisation: errors 0.24, 0.25, 0.19."""
+    """Box prisms (each square of an N x N grid split in two), u_max = 1.  The wall faces make
+    these cells non-orthogonal (the owner centroid is off the wall normal), so the default face
+    velocity is "relaxed" (strain-time memory): errors 1.63e-2, 4.07e-3, 1.02e-3 (orders 2.00,
+    2.00), spurious wall-normal velocity 1.1e-3, 1.7e-4, 3.4e-5.  Measured with increment: 1.01e-2,
+    2.01e-3, 4.65e-4 (2.33, 2.11), wall-normal 5.5e-3, 7.9e-4, 1.1e-4.  With the compact face
+    velocity the steady state has no pressure stabilisation: errors 0.24, 0.25, 0.19."""
     mu, G, H = 1.0, 8.0, 1.0
     errs, uy = [], []
     Ns = (6, 12, 24)
     for N in Ns:
         m = box(N, N, 1, (0, 0, 0), (1.0, H, 1.0 / N), periodic="xz", kind="prism")
         s = FlowSolver(m, 1.0, mu, {"ymin": "wall", "ymax": "wall"})
-        assert s.face_interp == "increment"
+        assert s.face_interp == "relaxed"
         s.set_initial("poiseuille", G=G, mu=mu, y0=0.0, y1=H)
         _steady(s, 0.02, 200, (G, 0.0, 0.0))
         y = m.cell_centroid[:, 1]
@@ -84,9 +86,10 @@ def test_plane_poiseuille_prisms_relaxed_face_velocity():
 def test_hagen_poiseuille_tet_pipe_second_order(tmp_path):
     """Hagen-Poiseuille flow in the tet-meshed pipe (meshes/tet_pipe.py: R = 0.5, L = 1,
     Delaunay tetrahedra, periodic along the axis, driven by a body force; u_max = 1) with the
-    default solver (nonorth = "corrected", increment face velocity).  Measured: L2 errors
-    3.60e-2, 1.84e-2, 1.00e-2 for N = 4, 6, 8 cells across the diameter (orders 2.30, 2.63 in
-    h = (V/n)^(1/3)), steady after 4 viscous times.  With nonorth = "reconstruct" every level
+    default solver (nonorth = "corrected", relaxed face velocity).  Measured: L2 errors
+    2.53e-2, 9.93e-3, 4.93e-3 for N = 4, 6, 8 cells across the diameter (orders 3.19, 3.03 in
+    h = (V/n)^(1/3); with increment 3.60e-2, 1.84e-2, 1.00e-2, orders 2.30, 2.63), steady after
+    4 viscous times.  With nonorth = "reconstruct" every level
     blows up at dt = 0.01 (docs/decisions.md "non-orthogonal correction at walls")."""
     import pathlib
     import sys
@@ -103,7 +106,7 @@ def test_hagen_poiseuille_tet_pipe_second_order(tmp_path):
     for N in (4, 6, 8):
         m = load(TP.build(str(N), tmp_path / f"pipe{N}.msh"), periodic=TP.PERIODIC, cache=False)
         s = FlowSolver(m, 1.0, mu, {"wall": "wall"})
-        assert s.nonorth == "corrected" and s.face_interp == "increment"
+        assert s.nonorth == "corrected" and s.face_interp == "relaxed"
         ue = G / (4 * mu) * (R**2 - m.cell_centroid[:, 1] ** 2 - m.cell_centroid[:, 2] ** 2)
         s.set_initial(lambda x: (np.column_stack([G / (4 * mu) * (R**2 - x[:, 1] ** 2 - x[:, 2] ** 2),
                                                   0 * x[:, 0], 0 * x[:, 0]]), None))

@@ -140,10 +140,12 @@ def test_space_order_delaunay_prisms(tmp_path):
     assert np.all(orders >= 1.8)
 
 
-@pytest.mark.parametrize("kind,expected", [("hex", "compact"), ("prism", "increment"), ("tet", "increment")])
+@pytest.mark.parametrize("kind,expected", [("hex", "compact"), ("prism", "increment"), ("tet", "relaxed")])
 def test_face_interp_auto_by_geometry(kind, expected):
     """face_interp="auto" (the default and the case key solver.face_interp): compact on the
-    orthogonal unskewed hex box, increment on the skewed prism / tet boxes; unknown names fail."""
+    orthogonal unskewed hex box, increment on the orthogonal skewed split-box prisms (their
+    d-N angles, 1.5e-6 deg, are round-off), relaxed on the non-orthogonal tets; unknown names
+    fail."""
     s = FlowSolver(tg_mesh(6, kind), 1.0, 0.01, {})
     assert s.face_interp == expected
     assert FlowSolver(tg_mesh(6, kind), 1.0, 0.01, {}, face_interp="paper").face_interp == "paper"
@@ -164,7 +166,57 @@ def test_relaxed_face_velocity_time_order_prisms():
     orders = observed_orders([1 / 8, 1 / 16, 1 / 32], errs)
     print(f"TG time prisms, relaxed: errors {errs}, orders {orders}")
     assert np.all(orders >= 1.8)
-    with pytest.raises(ValueError, match="face_tau"):
-        FlowSolver(m, 1.0, nu, {}, face_interp="relaxed")
+    with pytest.raises(ValueError, match="face_tau_strain"):
+        FlowSolver(m, 1.0, nu, {}, face_interp="relaxed", face_tau_strain=0.0)
+    with pytest.raises(ValueError, match="fixed face_tau"):
+        FlowSolver(m, 1.0, nu, {}, face_interp="relaxed", face_lambda=0.1)
     with pytest.raises(ValueError, match="2 face_tau"):
         FlowSolver(m, 1.0, nu, {}, face_interp="relaxed", face_tau=0.1, face_lambda=0.3)
+
+
+def test_space_order_tets_default():
+    """Periodic TG on tets (tg_mesh(N, "tet")), default solver: relaxed face velocity (strain-time
+    memory) on these non-orthogonal cells.  Measured: errors 2.75e-2, 7.30e-3, 1.73e-3 for N = 12,
+    24, 48 (orders 1.92, 2.08); the increment form gave 5.14e-2, 2.06e-2, 1.30e-2 for N = 8, 16, 32
+    (1.32, 0.66; docs/decisions.md "relaxed face velocity on non-orthogonal cells")."""
+    Ns = (12, 24, 48)
+    errs = []
+    for N in Ns:
+        m = tg_mesh(N, "tet")
+        err, s, _ = run_tg(m, 0.05, 0.1 / N, 0.25, return_solver=True)
+        assert s.face_interp == "relaxed"
+        errs.append(err)
+    orders = observed_orders([1 / N for N in Ns], errs)
+    print(f"TG tets default: errors {errs}, orders {orders}")
+    assert np.all(orders >= 1.8)
+
+
+def _advected_tg_error(N, kind, T=1.0, nu=0.05, U0=(1.0, 0.5, 0.0), **kw):
+    # the TG vortex carried by a uniform stream: u = U0 + u_TG(x - U0 t, t), exact on the box
+    from ufvm.flow.initial import taylor_green
+
+    def exact(x, t):
+        u, p = taylor_green(U=1.0, nu=nu, t=t)(x - np.asarray(U0) * t)
+        return u + np.asarray(U0), p
+
+    m = tg_mesh(N, kind)
+    s = FlowSolver(m, 1.0, nu, {}, **kw)
+    s.set_initial(lambda x: exact(x, 0.0))
+    n = int(np.ceil(T / (0.25 * (2 * np.pi / N) / (1.0 + np.linalg.norm(U0)))))
+    for _ in range(n):
+        s.step(T / n)
+    return l2(s.u, exact(m.cell_centroid, s.t)[0], m.cell_volume), s.face_interp
+
+
+def test_advected_taylor_green_tets_relaxed_beats_frozen_memory():
+    """A moving vortex on tets: the increment form's face memory, frozen at the initial
+    projection, stops converging (measured N = 16, 32, 64: 5.29e-2, 3.58e-2, 2.42e-2, orders
+    0.56, 0.56); the default relaxed form converges (docs/experiments/advected_tg.py).  Here
+    N = 12, 24: relaxed 5.70e-2, 1.99e-2 (order 1.52), increment 6.63e-2, 4.15e-2."""
+    e_rel = [_advected_tg_error(N, "tet") for N in (12, 24)]
+    e_inc = [_advected_tg_error(N, "tet", face_interp="increment")[0] for N in (12, 24)]
+    assert all(fi == "relaxed" for _, fi in e_rel)
+    e_rel = [e for e, _ in e_rel]
+    print(f"advected TG tets: relaxed {e_rel}, increment {e_inc}")
+    assert observed_orders([1 / 12, 1 / 24], e_rel)[0] >= 1.2
+    assert e_rel[1] <= 0.6 * e_inc[1]

@@ -114,7 +114,7 @@ class Simulation:
         self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
                                  amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"],
                                  face_interp=s["face_interp"], face_tau=s["face_tau"], face_lambda=s["face_lambda"],
-                                 poisson_guess=s["poisson_guess"])
+                                 face_tau_strain=s["face_tau_strain"], poisson_guess=s["poisson_guess"])
         init = case["initial"]
         self.solver.set_initial(init["type"], **dict(init["params"]))
         self.t = 0.0

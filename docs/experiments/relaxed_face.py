@@ -31,6 +31,8 @@ EXTRA = {}
 def kw(v, tau):
     if v != "relaxed":
         return {"face_interp": v, "skew": SKEW, **EXTRA}
+    if not tau:  # --tau 0: no fixed tau (face_tau_cells, in EXTRA)
+        return {"face_interp": v, "skew": SKEW, **EXTRA}
     return {"face_interp": v, "skew": SKEW, **EXTRA, "face_tau": tau, "face_lambda": None if LAM is None else LAM * tau}
 
 

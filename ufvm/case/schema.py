@@ -645,14 +645,18 @@ def _build_default_schema() -> None:
         K("threads", "int", 0, "numba threads (0 = all cores)", min=0),
         K("face_interp", "str", "auto", "predicted face velocity u^_N (A.2-A.4): auto = compact "
           "on orthogonal cells with face centroids midway between cell centroids (uniform hex), "
-          "increment elsewhere (prisms, tets, graded or skewed hex); relaxed = the face memory "
-          "relaxes over face_tau to a Rhie-Chow offset face_lambda (second order in time on "
-          "prisms; docs/decisions.md)", choices=["auto", "compact", "increment", "paper", "relaxed"]),
+          "increment on other orthogonal cells (split-box prisms, graded hex), relaxed on "
+          "non-orthogonal cells (tets, Delaunay prisms); relaxed = the face memory relaxes to a "
+          "Rhie-Chow offset over face_tau, or over face_tau_strain strain times 1/max|grad u| "
+          "(docs/decisions.md)", choices=["auto", "compact", "increment", "paper", "relaxed"]),
         K("poisson_guess", "str", "extrapolate", "initial guess of the pressure solve: p "
           "extrapolated linearly in time, or the previous p (same converged answer to the "
           "tolerance; fewer iterations with extrapolate)", choices=["extrapolate", "previous"]),
-        K("face_tau", "float", None, "relaxation time of the face memory (face_interp = "
-          "\"relaxed\" only; required there)", unit="s", min=0.0, min_inclusive=False),
+        K("face_tau", "float", None, "fixed relaxation time of the face memory (face_interp = "
+          "\"relaxed\" only; default: face_tau_strain / max|grad u|)", unit="s", min=0.0, min_inclusive=False),
+        K("face_tau_strain", "float", 1.0, "relaxed face velocity without face_tau: the memory "
+          "relaxes over this many strain times 1/max|grad u| of the current flow",
+          min=0.0, min_inclusive=False),
         K("face_lambda", "float", None, "Rhie-Chow time of the relaxed face velocity (default: "
           "face_tau; stable for face_lambda < 2 face_tau)", unit="s", min=0.0, min_inclusive=False),
     ])

@@ -32,11 +32,12 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   term), "reconstruct" (two-point A.4 in the Poisson flux, the correction only in the A.6
   input and the viscous term) or "none" (plain two-point A.4 everywhere); docs/decisions.md
   "non-orthogonal correction at walls".
-  face_interp: "auto" (default: "compact" on orthogonal unskewed meshes, "increment"
-  otherwise), "compact", "paper", "increment" or "relaxed" (how u^_N is formed, A.2-A.4;
-  "relaxed": the face memory u_N - mean(u).N relaxes over ``face_tau`` [s] to the Rhie-Chow
-  offset -face_lambda/rho (g_N - mean(grad p).N): second order in time on prisms, where
-  increment is not; docs/decisions.md "relaxed face velocity").
+  face_interp: "auto" (default: "compact" on orthogonal unskewed meshes, "increment" on other
+  orthogonal meshes, "relaxed" on non-orthogonal ones), "compact", "paper", "increment" or
+  "relaxed" (how u^_N is formed, A.2-A.4; "relaxed": the face memory u_N - mean(u).N relaxes
+  over ``face_tau`` [s], or without it over ``face_tau_strain`` / max|grad u|, to the Rhie-Chow
+  offset -lambda/rho (g_N - mean(grad p).N), lambda = face_lambda or tau: second order in time
+  on prisms, where increment is not; docs/decisions.md "relaxed face velocity").
   skew: skewness correction of the A.4 interpolation (default off).
   a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
   All choices are measured in docs/decisions.md.
@@ -87,9 +88,16 @@ class StepInfo:
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
 FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed")
 
+#: "relaxed" face velocity without a fixed face_tau: the face memory relaxes over this many
+#: strain times of the flow, tau = FACE_TAU_STRAIN / max|grad u| (docs/decisions.md "relaxed
+#: face velocity on non-orthogonal cells")
+FACE_TAU_STRAIN = 1.0
+
 #: version of the default discretisation; bumped whenever a default that changes results
 #: changes (2: face_interp "auto" and nonorth "corrected").  Studies record it with each
-#: finished run and refuse to reuse runs of another version on resume.
+#: finished run and refuse to reuse runs of another version on resume.  It tracks the scheme
+#: on orthogonal hex grids (the vortex-tube study's): the 2026-12-17 change of "auto" to
+#: "relaxed" on non-orthogonal cells leaves those grids' results unchanged and did not bump it.
 SCHEME_VERSION = 2
 
 
@@ -98,7 +106,8 @@ class FlowSolver:
 
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
-                 face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba"):
+                 face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba",
+                 face_tau_strain=FACE_TAU_STRAIN):
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -113,17 +122,28 @@ class FlowSolver:
         if face_interp == "auto":
             # "compact" where it is second order in time and keeps no face memory (orthogonal
             # cells whose face centroids sit at the midpoint of the two cell centroids: uniform
-            # hex); "increment" elsewhere (skewed or graded spacing, non-orthogonal), where the
-            # compact re-interpolation re-imposes the skewed-face error every step and has no
-            # pressure stabilisation at steady state (docs/decisions.md "face velocity on
-            # skewed cells")
-            face_interp = "compact" if (g.orthogonal and not g.skewed) else "increment"
+            # hex); "increment" on orthogonal skewed or graded cells (split boxes, graded hex),
+            # where the compact re-interpolation re-imposes the skewed-face error every step and
+            # has no pressure stabilisation at steady state (docs/decisions.md "face velocity on
+            # skewed cells"); "relaxed" with the strain-time memory on non-orthogonal cells
+            # (tets, Delaunay prisms), where the increment's frozen memory does not converge
+            # once the flow pattern moves (docs/decisions.md "relaxed face velocity on
+            # non-orthogonal cells")
+            if g.orthogonal:
+                face_interp = "compact" if not g.skewed else "increment"
+            else:
+                face_interp = "relaxed"
         self.face_interp = face_interp
-        if face_interp == "relaxed" and not (face_tau is not None and float(face_tau) > 0):
-            raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s], got {face_tau!r}")
+        if face_interp == "relaxed" and face_tau is not None and not float(face_tau) > 0:
+            raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
+        if face_tau is None and face_lambda is not None:
+            raise ValueError("face_lambda needs a fixed face_tau (with face_tau = None, lambda_f = tau_f)")
+        if not float(face_tau_strain) > 0:
+            raise ValueError(f"face_tau_strain must be > 0, got {face_tau_strain!r}")
+        self.face_tau_strain = float(face_tau_strain)
         self.face_tau = None if face_tau is None else float(face_tau)
         self.face_lambda = self.face_tau if face_lambda is None else float(face_lambda)
-        if face_interp == "relaxed" and not self.face_lambda < 2.0 * self.face_tau:
+        if face_interp == "relaxed" and self.face_tau is not None and not self.face_lambda < 2.0 * self.face_tau:
             raise ValueError(f"face_lambda = {self.face_lambda} must be < 2 face_tau = {2 * self.face_tau} "
                              "(the lagged Rhie-Chow offset is unstable beyond)")
         if momentum_backend not in ("numba", "scipy"):
@@ -346,6 +366,21 @@ class FlowSolver:
             bn[self.is_pres] = np.einsum("fi,fi->f", u[own], g.normal[ni:][self.is_pres])
         return uN
 
+    def _relax_weights(self, dt):
+        """"relaxed": (1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda) for a fixed face_tau, or for
+        tau = face_tau_strain / S with S = max_c |grad u|_F of the current step (the flow's
+        shortest strain time; lambda = tau; S = 0 gives the limits 0 and dt, i.e. the
+        increment form while the liquid is at rest)."""
+        if self.face_tau is not None:
+            a = math.exp(-dt / self.face_tau)
+            return 1.0 - a, (1.0 - a) * self.face_lambda
+        S = float(np.sqrt(np.max(np.einsum("cij,cij->c", self._Gu, self._Gu), initial=0.0)))
+        x = dt * S / self.face_tau_strain  # dt / tau
+        if x <= 0.0:
+            return 0.0, dt
+        w = -math.expm1(-x)
+        return w, dt * w / x
+
     def _initial_projection(self):
         g = self.geom
         rf = self._face_rho(self.rho)
@@ -446,6 +481,7 @@ class FlowSolver:
         # ---- gradients of u^n
         Tg = time.perf_counter()
         Gu = self._grad_u(self.u, ub_n)
+        self._Gu = Gu
         tg = time.perf_counter() - Tg
         # ---- A.1 matrix (same for the three components)
         Tm = time.perf_counter()
@@ -547,8 +583,8 @@ class FlowSolver:
                 inc = self._interp_uN(ustar - self.u, ub_n1 - ub_n)
                 delta = self.uN - self._interp_uN(self.u, ub_n)
             D = self.gN - self._interp_uN(self.grad_p, self.grad_p[g.owner[ni:]])
-            a = math.exp(-dt / self.face_tau)
-            uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN - (1.0 - a) * (delta + self.face_lambda / rf_n1 * D),
+            w, wl = self._relax_weights(dt)  # 1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda
+            uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN - w * delta - wl / rf_n1 * D,
                            self._interp_uN(ustar, ub_n1))
         elif self.face_interp == "compact":
             # u^_N = mean(u*).N + dt/rho_f dp^n/dN: the old pressure gradient removed at the

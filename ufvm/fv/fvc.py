@@ -78,9 +78,14 @@ class Geometry:
         K.inv3_sym_pinv(M, out)
         return out
 
+    #: largest d-N angle [deg] still counted as orthogonal: round-off of the centroids of
+    #: split-box prisms reaches 1.5e-6 deg, the least non-orthogonal gmsh Delaunay face is far
+    #: above (docs/decisions.md "relaxed face velocity on non-orthogonal cells")
+    ORTHOGONAL_DEG = 1e-4
+
     @property
     def orthogonal(self) -> bool:
-        return float(self.nonorth_deg.max()) < 1e-6
+        return float(self.nonorth_deg.max()) < self.ORTHOGONAL_DEG
 
     # ---------------------------------------------------------------- operators
     def grad(self, phi, phib):

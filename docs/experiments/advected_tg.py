@@ -1,0 +1,70 @@
+"""Experiment: is the prisms' second order in the Taylor-Green test a property of the scheme or of
+the test?  The TG pattern stands still, so a face memory frozen at the initial projection (what
+the increment face velocity keeps, docs/decisions.md "where the increment's accuracy ... comes
+from") stays aligned with the flow.  Here the same vortex is carried by a uniform stream U0, u =
+U0 + u_TG(x - U0 t, t), an exact solution on the periodic box, so the pattern moves across the
+cells.  L2 velocity error at T against it, box prisms (tg_mesh(N, "prism")), tets, hex, or the Frontal-Delaunay prisms of
+meshes/taylor_green_box.py (kind "delaunay").
+
+python docs/experiments/advected_tg.py [--T 1.0] [--variants increment compact] [--kinds prism hex]
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from ufvm.flow import FlowSolver  # noqa: E402
+from ufvm.flow.initial import taylor_green  # noqa: E402
+from ufvm.flow.verification import l2, observed_orders, tg_mesh  # noqa: E402
+
+
+def exact(x, t, nu, U0):
+    xs = x - np.asarray(U0) * t
+    u, p = taylor_green(U=1.0, nu=nu, t=t)(xs)
+    return u + np.asarray(U0), p
+
+
+def mesh(N, kind):
+    if kind != "delaunay":
+        return tg_mesh(N, kind)
+    import tempfile
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "meshes"))
+    import taylor_green_box as T
+
+    from ufvm.mesh import load
+    with tempfile.TemporaryDirectory() as d:
+        return load(T.build(f"{N}x1-prism", Path(d) / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False)
+
+
+def run(N, kind, variant, nu, T, U0, extra):
+    m = mesh(N, kind)
+    s = FlowSolver(m, 1.0, nu, {}, face_interp=variant, **extra)
+    s.set_initial(lambda x: exact(x, 0.0, nu, U0))
+    umax = 1.0 + float(np.linalg.norm(U0))
+    dt = 0.25 * (2 * np.pi / N) / umax  # CFL ~0.25 on the cell size
+    n = int(np.ceil(T / dt))
+    for _ in range(n):
+        s.step(T / n)
+    ue, _ = exact(m.cell_centroid, s.t, nu, U0)
+    return l2(s.u, ue, m.cell_volume)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--T", type=float, default=1.0)
+    ap.add_argument("--nu", type=float, default=0.05)
+    ap.add_argument("--U0", type=float, nargs=3, default=[1.0, 0.5, 0.0])
+    ap.add_argument("--variants", nargs="+", default=["increment", "compact"])
+    ap.add_argument("--kinds", nargs="+", default=["prism"])
+    ap.add_argument("--N", type=int, nargs="+", default=[12, 24, 48])
+    ap.add_argument("--extra", default="{}", help="more FlowSolver keywords, a dict literal")
+    a = ap.parse_args()
+    extra = eval(a.extra)
+    for kind in a.kinds:
+        for v in a.variants:
+            e = [run(N, kind, v, a.nu, a.T, a.U0, extra) for N in a.N]
+            print(f"{kind} {v} U0={a.U0} T={a.T}: errors " + " ".join(f"{x:.3g}" for x in e)
+                  + "  orders " + " ".join(f"{o:.2f}" for o in observed_orders([1 / N for N in a.N], e)), flush=True)
