@@ -116,9 +116,10 @@ def test_step_identical_on_one_and_two_threads():
 
 def test_space_order_delaunay_prisms(tmp_path):
     """Unstructured Frontal-Delaunay prisms (meshes/taylor_green_box.py, one layer), default
-    solver (increment face velocity on these skewed, non-orthogonal cells): measured errors
-    2.47e-2, 5.40e-3, 1.08e-3 for N = 16, 32, 64 (orders 2.11, 2.29); N = 8 -> 16 is
-    pre-asymptotic (1.24).  With the compact face velocity: 0.063, 0.030 for N = 16, 32 (1.03)."""
+    solver (relaxed face velocity on these skewed, non-orthogonal cells): measured errors
+    2.71e-2, 5.90e-3, 1.14e-3 for N = 16, 32, 64 (orders 2.12, 2.35); with increment 2.47e-2,
+    5.40e-3, 1.08e-3 (2.11, 2.29), N = 8 -> 16 pre-asymptotic (1.24).  With the compact face
+    velocity: 0.063, 0.030 for N = 16, 32 (1.03)."""
     import pathlib
     import sys
 
