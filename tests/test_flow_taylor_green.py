@@ -141,6 +141,30 @@ def test_space_order_delaunay_prisms(tmp_path):
     assert np.all(orders >= 1.8)
 
 
+def test_time_order_delaunay_prisms(tmp_path):
+    """Frontal-Delaunay prisms (N = 32, 1020 cells), default solver (relaxed face velocity):
+    second order in time, nu = 0.02, T = 1, errors against the dt = T/128 run of the same mesh:
+    measured 2.41e-4, 6.47e-5, 1.77e-5 for dt = T/8, T/16, T/32 (orders 1.90, 1.87); the
+    increment form 2.73e-3, 2.01e-3, 1.35e-3 (0.44, 0.58)."""
+    import pathlib
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "meshes"))
+    import taylor_green_box as T
+
+    from ufvm.mesh import load
+
+    m = load(T.build("32x1-prism", tmp_path / "tg32.msh"), periodic=T.PERIODIC, cache=False)
+    nu, Tend = 0.02, 1.0
+    ref = run_tg(m, nu, Tend / 128, Tend, return_solver=True)[1]
+    assert ref.face_interp == "relaxed"
+    errs = [l2(run_tg(m, nu, Tend / n, Tend, return_solver=True)[1].u, ref.u, m.cell_volume) for n in (8, 16, 32)]
+    orders = observed_orders([1 / 8, 1 / 16, 1 / 32], errs)
+    print(f"TG time Delaunay prisms: errors {errs}, orders {orders}")
+    assert np.all(orders >= 1.8)
+
+
 @pytest.mark.parametrize("kind,expected", [("hex", "compact"), ("prism", "increment"), ("tet", "relaxed")])
 def test_face_interp_auto_by_geometry(kind, expected):
     """face_interp="auto" (the default and the case key solver.face_interp): compact on the
