@@ -3,8 +3,8 @@ the test?  The TG pattern stands still, so a face memory frozen at the initial p
 the increment face velocity keeps, docs/decisions.md "where the increment's accuracy ... comes
 from") stays aligned with the flow.  Here the same vortex is carried by a uniform stream U0, u =
 U0 + u_TG(x - U0 t, t), an exact solution on the periodic box, so the pattern moves across the
-cells.  L2 velocity error at T against it, box prisms (tg_mesh(N, "prism")), tets, hex, or the Frontal-Delaunay prisms of
-meshes/taylor_green_box.py (kind "delaunay").
+cells.  L2 velocity error at T against it, box prisms (tg_mesh(N, "prism")), tets, hex, hex graded by x + 0.4 sin x (kind "graded"), or
+the Frontal-Delaunay prisms of meshes/taylor_green_box.py (kind "delaunay").
 
 python docs/experiments/advected_tg.py [--T 1.0] [--variants increment compact] [--kinds prism hex]
 """
@@ -27,6 +27,21 @@ def exact(x, t, nu, U0):
 
 
 def mesh(N, kind):
+    if kind == "graded":
+        # hex graded by x' = x + 0.4 sin x (and y): orthogonal, spacing ratio 2.3, faces off
+        # the centroid midpoints like a stretched grid; periodic faces still match
+        import ufvm.mesh.generate as G
+        grid = G._grid
+
+        def graded(*a, **k):
+            pts = grid(*a, **k)
+            pts[:, :2] += 0.4 * np.sin(pts[:, :2])
+            return pts
+        G._grid = graded
+        try:
+            return tg_mesh(N, "hex")
+        finally:
+            G._grid = grid
     if kind != "delaunay":
         return tg_mesh(N, kind)
     import tempfile
