@@ -101,6 +101,39 @@ def _center_dot(z, r, center):
 
 
 @nb.njit(cache=True)
+def _diag_pos(indptr, indices):
+    """Slot of the diagonal entry of every CSR row (-1 where there is none)."""
+    n = indptr.size - 1
+    out = np.full(n, -1, np.int64)
+    for i in range(n):
+        for jj in range(indptr[i], indptr[i + 1]):
+            if indices[jj] == i:
+                out[i] = jj
+    return out
+
+
+@nb.njit(cache=True)
+def _sym_gauss_seidel(indptr, indices, data, dpos, x, b):
+    """One symmetric Gauss-Seidel sweep (forward, then backward) in place: the arithmetic of
+    pyamg's amg_core.gauss_seidel (off-diagonal products summed in row order), without its
+    Python wrapper's per-call checks; dpos = _diag_pos of the matrix."""
+    n = b.size
+    for sweep in range(2):
+        for ii in range(n):
+            i = ii if sweep == 0 else n - 1 - ii
+            d = dpos[i]
+            if d < 0:
+                continue
+            rsum = 0.0
+            for jj in range(indptr[i], d):
+                rsum += data[jj] * x[indices[jj]]
+            for jj in range(d + 1, indptr[i + 1]):
+                rsum += data[jj] * x[indices[jj]]
+            if data[d] != 0.0:
+                x[i] = (b[i] - rsum) / data[d]
+
+
+@nb.njit(cache=True)
 def _update_d(d, z, beta):
     """d = z + beta d."""
     for i in range(d.size):
@@ -145,6 +178,7 @@ class PoissonSolver:
                 if hasattr(lvl, k):
                     setattr(lvl, k, getattr(lvl, k).tocsr())
         change_smoothers(self.ml, _SMOOTHER, _SMOOTHER)
+        self._dpos = [_diag_pos(lvl.A.indptr, lvl.A.indices) for lvl in self.ml.levels]
         n = A.shape[0]
         self.M = LinearOperator((n, n), matvec=self.precondition, dtype=float)
         self.setup_seconds = time.perf_counter() - t0
@@ -173,7 +207,8 @@ class PoissonSolver:
         levels = self.ml.levels
         lvl = levels[k]
         A = lvl.A
-        lvl.presmoother(A, x, b)
+        dp = self._dpos[k]
+        _sym_gauss_seidel(A.indptr, A.indices, A.data, dp, x, b)  # = lvl.presmoother (_SMOOTHER)
         res = np.empty_like(b)
         _residual(A.indptr, A.indices, A.data, x, b, res)
         cb = lvl.R @ res
@@ -185,7 +220,7 @@ class PoissonSolver:
             if self.cycle == "W":
                 self._cycle(k + 1, cx, cb)
         x += lvl.P @ cx
-        lvl.postsmoother(A, x, b)
+        _sym_gauss_seidel(A.indptr, A.indices, A.data, dp, x, b)  # = lvl.postsmoother
 
     def _pcg(self, b, x, r, res, atol):
         """CG preconditioned by one AMG cycle; stops on the true residual ||b - A x||_2.
