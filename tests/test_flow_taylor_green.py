@@ -56,6 +56,45 @@ def test_inviscid_energy_drift_hex():
     assert drift[0] < 1e-3  # CFL ~0.47
 
 
+def test_inviscid_energy_delaunay_prisms(tmp_path):
+    """Inviscid TG on Frontal-Delaunay prisms, default solver (relaxed face velocity).  The
+    convective operator conserves energy exactly (test_fv_operators), but the Rhie-Chow offset
+    of the face velocity dissipates: E(T)/E0 - 1 at T = 2 is a loss that falls at second order
+    in h, and its part that depends on dt (the time splitting) falls at second order in dt.
+    Measured: N = 32, dt = T/16, T/32, T/64 (CFL 1.28, 0.64, 0.32) against T/256: 1.79e-4,
+    3.04e-5, 1.14e-6 (orders 2.56, 4.74) on a total of -1.40e-2; N = 16, 32, 64 at CFL ~0.5:
+    -5.1e-2, -1.39e-2, -3.6e-3 (orders 1.89, 1.95)."""
+    import pathlib
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "meshes"))
+    import taylor_green_box as T
+
+    from ufvm.mesh import load
+
+    def energy_change(m, n, Tend=2.0):
+        s0 = FlowSolver(m, 1.0, 0.0, {})
+        s0.set_initial("taylor_green")
+        _, s, infos = run_tg(m, 0.0, Tend / n, Tend, return_solver=True)
+        assert s.face_interp == "relaxed"
+        return s.kinetic_energy() / s0.kinetic_energy() - 1.0, max(i.cfl for i in infos)
+
+    meshes = {N: load(T.build(f"{N}x1-prism", tmp_path / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False) for N in (16, 32, 64)}
+    # the time-splitting part at fixed mesh
+    dE = {n: energy_change(meshes[32], n) for n in (16, 32, 64, 256)}
+    split = [abs(dE[n][0] - dE[256][0]) for n in (16, 32, 64)]
+    o_dt = observed_orders([1, 0.5, 0.25], split)
+    # the total at CFL ~0.5 under refinement
+    tot = [energy_change(m, int(np.ceil(2.0 / (0.5 * 2 * np.pi / N))))[0] for N, m in meshes.items()]
+    o_h = observed_orders([1, 0.5, 0.25], np.abs(tot))
+    print(f"inviscid TG Delaunay prisms: E/E0-1 {[dE[n] for n in (16, 32, 64, 256)]}, split part {split} "
+          f"(orders {o_dt}); at CFL 0.5 over N = 16, 32, 64: {tot} (orders {o_h})")
+    assert all(e < 0.0 for e in tot)  # a loss, never a spurious gain
+    assert np.all(o_dt >= 1.8) and np.all(o_h >= 1.8)
+    assert split[1] < 1e-2 * abs(dE[256][0])  # at CFL 0.64 the splitting is ~0.2 % of the change
+
+
 @pytest.mark.parametrize("kind", ["hex", "prism", "tet"])
 def test_continuity_every_cell_every_step(kind, caplog):
     m = tg_mesh(10, kind)
