@@ -111,9 +111,11 @@ def test_continuity_every_cell_every_step(kind, caplog):
     assert any("poisson solve" in r.message for r in caplog.records)
 
 
-def test_checkpoint_restart_is_bitwise():
-    m = tg_mesh(8, "prism")
+@pytest.mark.parametrize("kind,face_interp", [("prism", "increment"), ("tet", "relaxed")])
+def test_checkpoint_restart_is_bitwise(kind, face_interp):
+    m = tg_mesh(8, kind)
     a = FlowSolver(m, 1.0, 0.01, {})
+    assert a.face_interp == face_interp
     a.set_initial("taylor_green")
     for _ in range(3):
         a.step(0.05)

@@ -136,8 +136,8 @@ class FlowSolver:
         self.face_interp = face_interp
         if face_interp == "relaxed" and face_tau is not None and not float(face_tau) > 0:
             raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
-        if face_tau is None and face_lambda is not None:
-            raise ValueError("face_lambda needs a fixed face_tau (with face_tau = None, lambda_f = tau_f)")
+        if face_interp == "relaxed" and face_tau is None and face_lambda is not None:
+            raise ValueError("face_lambda needs a fixed face_tau (with face_tau = None, lambda = tau)")
         if not float(face_tau_strain) > 0:
             raise ValueError(f"face_tau_strain must be > 0, got {face_tau_strain!r}")
         self.face_tau_strain = float(face_tau_strain)
@@ -366,15 +366,15 @@ class FlowSolver:
             bn[self.is_pres] = np.einsum("fi,fi->f", u[own], g.normal[ni:][self.is_pres])
         return uN
 
-    def _relax_weights(self, dt):
+    def _relax_weights(self, dt, Gu):
         """"relaxed": (1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda) for a fixed face_tau, or for
-        tau = face_tau_strain / S with S = max_c |grad u|_F of the current step (the flow's
+        tau = face_tau_strain / S with S = max_c |grad u|_F (Gu: grad u^n; the flow's
         shortest strain time; lambda = tau; S = 0 gives the limits 0 and dt, i.e. the
         increment form while the liquid is at rest)."""
         if self.face_tau is not None:
             a = math.exp(-dt / self.face_tau)
             return 1.0 - a, (1.0 - a) * self.face_lambda
-        S = float(np.sqrt(np.max(np.einsum("cij,cij->c", self._Gu, self._Gu), initial=0.0)))
+        S = float(np.sqrt(np.max(np.einsum("cij,cij->c", Gu, Gu), initial=0.0)))
         x = dt * S / self.face_tau_strain  # dt / tau
         if x <= 0.0:
             return 0.0, dt
@@ -481,7 +481,6 @@ class FlowSolver:
         # ---- gradients of u^n
         Tg = time.perf_counter()
         Gu = self._grad_u(self.u, ub_n)
-        self._Gu = Gu
         tg = time.perf_counter() - Tg
         # ---- A.1 matrix (same for the three components)
         Tm = time.perf_counter()
@@ -583,7 +582,7 @@ class FlowSolver:
                 inc = self._interp_uN(ustar - self.u, ub_n1 - ub_n)
                 delta = self.uN - self._interp_uN(self.u, ub_n)
             D = self.gN - self._interp_uN(self.grad_p, self.grad_p[g.owner[ni:]])
-            w, wl = self._relax_weights(dt)  # 1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda
+            w, wl = self._relax_weights(dt, Gu)  # 1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda
             uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN - w * delta - wl / rf_n1 * D,
                            self._interp_uN(ustar, ub_n1))
         elif self.face_interp == "compact":
