@@ -524,12 +524,13 @@ class FlowSolver:
             rhs_t = 0.0
         rhs = rhs_t + (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
         # known boundary values at n+1 (Dirichlet faces)
-        kb = np.where(self.is_dir[:, None], (visc_b - 0.5 * rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
-        rhs += np.stack([np.bincount(g.owner[ni:], weights=kb[:, i], minlength=n) for i in range(3)], axis=1)
+        if self.is_dir.any():
+            kb = np.where(self.is_dir[:, None], (visc_b - 0.5 * rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
+            rhs += np.stack([np.bincount(g.owner[ni:], weights=kb[:, i], minlength=n) for i in range(3)], axis=1)
         # ---- solve; on non-orthogonal meshes the viscous correction is time-centred,
         # k.grad((u* + u^n)/2), by ``nonorth_iters`` Picard passes (the first uses u^n:
         # explicit; an explicit correction alone is unstable at large viscous CFL)
-        dinv = 1.0 / M.diagonal()
+        dinv = 1.0 / M.data[self.pattern.diag_slot]  # = 1 / M.diagonal(), without the search
         x0 = 2.0 * self.u - self.u_prev if self.nstep > 0 else self.u
         its = []
         mres = 0.0
