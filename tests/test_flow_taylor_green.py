@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ufvm.flow import FlowSolver
-from ufvm.flow.verification import l2, observed_orders, run_tg, tg_mesh
+from ufvm.flow.verification import l2, observed_orders, run_tg, run_tg_advected, tg_mesh
 
 
 @pytest.mark.parametrize("kind,Ns,min_orders", [("hex", (8, 16, 32), (1.9, 1.9)), ("prism", (12, 24, 48), (1.8, 1.8))])
@@ -257,21 +257,9 @@ def test_space_order_tets_default():
     assert np.all(orders >= 1.8)
 
 
-def _advected_tg_error(N, kind, T=1.0, nu=0.05, U0=(1.0, 0.5, 0.0), **kw):
-    # the TG vortex carried by a uniform stream: u = U0 + u_TG(x - U0 t, t), exact on the box
-    from ufvm.flow.initial import taylor_green
-
-    def exact(x, t):
-        u, p = taylor_green(U=1.0, nu=nu, t=t)(x - np.asarray(U0) * t)
-        return u + np.asarray(U0), p
-
-    m = tg_mesh(N, kind)
-    s = FlowSolver(m, 1.0, nu, {}, **kw)
-    s.set_initial(lambda x: exact(x, 0.0))
-    n = int(np.ceil(T / (0.25 * (2 * np.pi / N) / (1.0 + np.linalg.norm(U0)))))
-    for _ in range(n):
-        s.step(T / n)
-    return l2(s.u, exact(m.cell_centroid, s.t)[0], m.cell_volume), s.face_interp
+def _advected_tg_error(N, kind, **kw):
+    s = run_tg_advected(tg_mesh(N, kind), 0.05, 1.0, h=2 * np.pi / N, return_solver=True, **kw)
+    return s[0], s[1].face_interp
 
 
 def test_advected_taylor_green_tets_relaxed_beats_frozen_memory():

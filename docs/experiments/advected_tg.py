@@ -15,15 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from ufvm.flow import FlowSolver  # noqa: E402
-from ufvm.flow.initial import taylor_green  # noqa: E402
-from ufvm.flow.verification import l2, observed_orders, tg_mesh  # noqa: E402
-
-
-def exact(x, t, nu, U0):
-    xs = x - np.asarray(U0) * t
-    u, p = taylor_green(U=1.0, nu=nu, t=t)(xs)
-    return u + np.asarray(U0), p
+from ufvm.flow.verification import observed_orders, run_tg_advected, tg_mesh  # noqa: E402
 
 
 def mesh(N, kind):
@@ -55,16 +47,7 @@ def mesh(N, kind):
 
 
 def run(N, kind, variant, nu, T, U0, extra):
-    m = mesh(N, kind)
-    s = FlowSolver(m, 1.0, nu, {}, face_interp=variant, **extra)
-    s.set_initial(lambda x: exact(x, 0.0, nu, U0))
-    umax = 1.0 + float(np.linalg.norm(U0))
-    dt = 0.25 * (2 * np.pi / N) / umax  # CFL ~0.25 on the cell size
-    n = int(np.ceil(T / dt))
-    for _ in range(n):
-        s.step(T / n)
-    ue, _ = exact(m.cell_centroid, s.t, nu, U0)
-    return l2(s.u, ue, m.cell_volume)
+    return run_tg_advected(mesh(N, kind), nu, T, U0, h=2 * np.pi / N, face_interp=variant, **extra)
 
 
 if __name__ == "__main__":

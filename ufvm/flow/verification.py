@@ -37,6 +37,31 @@ def run_tg(mesh, nu, dt, T, U=1.0, return_solver=False, **solver_kw):
     return (err, s, infos) if return_solver else err
 
 
+def tg_advected_exact(nu, U0=(1.0, 0.5, 0.0), U=1.0):
+    """The TG vortex carried by a uniform stream: u = U0 + u_TG(x - U0 t, t), an exact solution
+    on the periodic box.  Returns f(x, t) -> (u (n,3), p (n,))."""
+    U0 = np.asarray(U0, float)
+
+    def f(x, t):
+        u, p = taylor_green(U=U, nu=nu, t=t)(np.asarray(x) - U0 * t)
+        return u + U0, p
+    return f
+
+
+def run_tg_advected(mesh, nu, T, U0=(1.0, 0.5, 0.0), cfl=0.25, h=None, return_solver=False, **solver_kw):
+    """The advected TG vortex from 0 to T at fixed dt = cfl h / (1 + |U0|) (h: default the
+    mesh's median centroid distance); L2 velocity error against the exact solution."""
+    ex = tg_advected_exact(nu, U0)
+    s = FlowSolver(mesh, 1.0, nu, {}, **solver_kw)
+    s.set_initial(lambda x: ex(x, 0.0))
+    h = float(np.median(s.geom.dn[: s.geom.ni])) if h is None else float(h)
+    n = int(np.ceil(T / (cfl * h / (1.0 + np.linalg.norm(U0)))))
+    for _ in range(n):
+        s.step(T / n)
+    err = l2(s.u, ex(mesh.cell_centroid, s.t)[0], mesh.cell_volume)
+    return (err, s) if return_solver else err
+
+
 def observed_orders(h, e):
     """Pairwise log-log slopes of e over h (h decreasing)."""
     h = np.asarray(h, float)
