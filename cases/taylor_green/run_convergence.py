@@ -110,6 +110,7 @@ def write(rows, out, argv):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     tests = [t for t in ("space", "time", "moving", "inviscid") if any(r["test"] == t for r in rows)]
     fig, axes = plt.subplots(1, len(tests), figsize=(4.2 * len(tests), 3.8), squeeze=False)
@@ -121,6 +122,7 @@ def write(rows, out, argv):
         ax.loglog(xs, e0 * (xs / xs[0]) ** 2, "k--", lw=0.8, label="slope 2")
         ax.loglog(xs, e0 * (xs / xs[0]) ** 1, "k:", lw=0.8, label="slope 1")
         ax.set_xlabel("dt / T" if t == "time" else "1 / N")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_ylabel("L2 velocity error")
         ax.set_title(t)
         ax.legend(fontsize=6)

@@ -1,6 +1,7 @@
 """Experiment: the "relaxed" face velocity (face memory relaxing to a Rhie-Chow offset over a
 fixed time tau) on box prisms: TG space and time order, inviscid energy drift, plane
-Poiseuille between walls.  python docs/experiments/relaxed_face.py [--tau 0.1 0.3] [--only ...]"""
+Poiseuille between walls.  python docs/experiments/relaxed_face.py [--tau 0.1 0.3] [--only ...]
+(--tau 0: no fixed tau, the strain-time memory of the default; --extra "{'face_tau_strain': 2}")"""
 import argparse
 import sys
 from pathlib import Path
