@@ -119,6 +119,7 @@ class FlowSolver:
         self.transpose = bool(transpose)
         if face_interp not in FACE_INTERP:
             raise ValueError(f"face_interp must be one of {', '.join(map(repr, FACE_INTERP))}, not {face_interp!r}")
+        face_interp_asked = face_interp
         if face_interp == "auto":
             # "compact" where it is second order in time and keeps no face memory (orthogonal
             # cells whose face centroids sit at the midpoint of the two cell centroids: uniform
@@ -193,6 +194,12 @@ class FlowSolver:
         self.lap = neg_laplacian(self.pattern, g, self.coef[:ni], np.where(self.is_pres, self.coef[ni:], 0.0))
         self.singular = not self.is_pres.any()
         self.poisson = PoissonSolver(self.lap, self.singular, tol=poisson_tol, amg=amg, maxiter=poisson_maxiter)
+        tau = ""
+        if self.face_interp == "relaxed":
+            tau = f", tau = {self.face_tau:g} s" if self.face_tau is not None else f", tau = {self.face_tau_strain:g} / max|grad u|"
+        log.info("flow scheme: face_interp %s%s%s, nonorth %s; cells: max d-N angle %.3g deg, %s",
+                 self.face_interp, " [auto]" if face_interp_asked == "auto" else "", tau, self.nonorth,
+                 float(g.nonorth_deg.max()), "skewed" if g.skewed else "unskewed")
         # ---- state at t^n
         self.t = 0.0
         self.nstep = 0
