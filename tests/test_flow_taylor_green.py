@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ufvm.flow import FlowSolver
-from ufvm.flow.verification import l2, observed_orders, run_tg, run_tg_advected, tg_mesh
+from ufvm.flow.verification import l2, observed_orders, run_tg, run_tg_advected, tg_delaunay_mesh, tg_mesh
 
 
 @pytest.mark.parametrize("kind,Ns,min_orders", [("hex", (8, 16, 32), (1.9, 1.9)), ("prism", (12, 24, 48), (1.8, 1.8))])
@@ -64,15 +64,6 @@ def test_inviscid_energy_delaunay_prisms(tmp_path):
     Measured: N = 32, dt = T/16, T/32, T/64 (CFL 1.28, 0.64, 0.32) against T/256: 1.79e-4,
     3.04e-5, 1.14e-6 (orders 2.56, 4.74) on a total of -1.40e-2; N = 16, 32, 64 at CFL ~0.5:
     -5.1e-2, -1.39e-2, -3.6e-3 (orders 1.89, 1.95)."""
-    import pathlib
-    import sys
-
-    root = pathlib.Path(__file__).resolve().parents[1]
-    sys.path.insert(0, str(root / "meshes"))
-    import taylor_green_box as T
-
-    from ufvm.mesh import load
-
     def energy_change(m, n, Tend=2.0):
         s0 = FlowSolver(m, 1.0, 0.0, {})
         s0.set_initial("taylor_green")
@@ -80,7 +71,7 @@ def test_inviscid_energy_delaunay_prisms(tmp_path):
         assert s.face_interp == "relaxed"
         return s.kinetic_energy() / s0.kinetic_energy() - 1.0, max(i.cfl for i in infos)
 
-    meshes = {N: load(T.build(f"{N}x1-prism", tmp_path / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False) for N in (16, 32, 64)}
+    meshes = {N: tg_delaunay_mesh(N, tmp_path) for N in (16, 32, 64)}
     # the time-splitting part at fixed mesh
     dE = {n: energy_change(meshes[32], n) for n in (16, 32, 64, 256)}
     split = [abs(dE[n][0] - dE[256][0]) for n in (16, 32, 64)]
@@ -161,20 +152,13 @@ def test_space_order_delaunay_prisms(tmp_path):
     2.71e-2, 5.90e-3, 1.14e-3 for N = 16, 32, 64 (orders 2.12, 2.35); with increment 2.47e-2,
     5.40e-3, 1.08e-3 (2.11, 2.29), N = 8 -> 16 pre-asymptotic (1.24).  With the compact face
     velocity: 0.063, 0.030 for N = 16, 32 (1.03)."""
-    import pathlib
-    import sys
+    from ufvm.case import shipped_meshes
 
-    root = pathlib.Path(__file__).resolve().parents[1]
-    if not (root / "meshes" / "taylor_green_box.py").exists():
+    if "taylor_green_box" not in shipped_meshes():
         pytest.skip("meshes/taylor_green_box.py not committed")
-    sys.path.insert(0, str(root / "meshes"))
-    import taylor_green_box as T
-
-    from ufvm.mesh import load
-
     errs, hs = [], []
     for N in (16, 32, 64):
-        m = load(T.build(f"{N}x1-prism", tmp_path / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False)
+        m = tg_delaunay_mesh(N, tmp_path)
         errs.append(run_tg(m, 0.05, 0.1 / N, 0.25))
         hs.append(float(np.sqrt((2 * np.pi) ** 2 / m.n_cells)))
     orders = observed_orders(hs, errs)
@@ -187,16 +171,7 @@ def test_time_order_delaunay_prisms(tmp_path):
     second order in time, nu = 0.02, T = 1, errors against the dt = T/128 run of the same mesh:
     measured 2.41e-4, 6.47e-5, 1.77e-5 for dt = T/8, T/16, T/32 (orders 1.90, 1.87); the
     increment form 2.73e-3, 2.01e-3, 1.35e-3 (0.44, 0.58)."""
-    import pathlib
-    import sys
-
-    root = pathlib.Path(__file__).resolve().parents[1]
-    sys.path.insert(0, str(root / "meshes"))
-    import taylor_green_box as T
-
-    from ufvm.mesh import load
-
-    m = load(T.build("32x1-prism", tmp_path / "tg32.msh"), periodic=T.PERIODIC, cache=False)
+    m = tg_delaunay_mesh(32, tmp_path)
     nu, Tend = 0.02, 1.0
     ref = run_tg(m, nu, Tend / 128, Tend, return_solver=True)[1]
     assert ref.face_interp == "relaxed"

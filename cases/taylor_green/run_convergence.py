@@ -34,15 +34,9 @@ LABEL = {"hex": "hex", "prism": "split-box prisms", "delaunay": "Delaunay prisms
 
 
 def make_mesh(kind, N, tmp):
-    from ufvm.flow.verification import tg_mesh
+    from ufvm.flow.verification import tg_delaunay_mesh, tg_mesh
 
-    if kind != "delaunay":
-        return tg_mesh(N, kind)
-    sys.path.insert(0, str(ROOT / "meshes"))
-    import taylor_green_box as T
-
-    from ufvm.mesh import load
-    return load(T.build(f"{N}x1-prism", pathlib.Path(tmp) / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False)
+    return tg_delaunay_mesh(N, tmp) if kind == "delaunay" else tg_mesh(N, kind)
 
 
 def run(tests, kinds):

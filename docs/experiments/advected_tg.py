@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from ufvm.flow.verification import observed_orders, run_tg_advected, tg_mesh  # noqa: E402
+from ufvm.flow.verification import observed_orders, run_tg_advected, tg_delaunay_mesh, tg_mesh  # noqa: E402
 
 
 def mesh(N, kind):
@@ -38,12 +38,8 @@ def mesh(N, kind):
         return tg_mesh(N, kind)
     import tempfile
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "meshes"))
-    import taylor_green_box as T
-
-    from ufvm.mesh import load
     with tempfile.TemporaryDirectory() as d:
-        return load(T.build(f"{N}x1-prism", Path(d) / f"tg{N}.msh"), periodic=T.PERIODIC, cache=False)
+        return tg_delaunay_mesh(N, d)
 
 
 def run(N, kind, variant, nu, T, U0, extra):

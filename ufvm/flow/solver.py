@@ -426,7 +426,7 @@ class FlowSolver:
         else:
             out, its, res, retry = np.empty((n, 3)), [0, 0, 0], np.zeros(3), [0, 1, 2]
             out[:] = x0
-        P = spla.LinearOperator(M.shape, matvec=lambda x: dinv * x, dtype=float)
+        P = spla.LinearOperator(M.shape, matvec=lambda x: dinv * x, dtype=float) if retry else None
         for i in retry:
             bi = rhs[:, i]
             bn = np.linalg.norm(bi)

@@ -19,6 +19,18 @@ def tg_mesh(N, kind="hex", jitter=0.0, seed=0):
     return box(N, N, 1, (0, 0, 0), (L_TG, L_TG, L_TG / N), periodic="xyz", kind=kind, jitter=jitter, seed=seed)
 
 
+def tg_delaunay_mesh(N, workdir):
+    """The same box as tg_mesh, N columns per side of Frontal-Delaunay prisms one layer thick
+    (the shipped meshes/taylor_green_box.py, built with gmsh into ``workdir``)."""
+    from pathlib import Path
+
+    from ufvm.case.loader import build_shipped_mesh
+    from ufvm.mesh import load
+
+    msh = build_shipped_mesh("taylor_green_box", f"{N}x1-prism", Path(workdir) / f"tg{N}.msh")
+    return load(msh, periodic=["xmin:xmax", "ymin:ymax", "zmin:zmax"], cache=False)
+
+
 def l2(a, b, vol):
     """Volume-weighted RMS norm of a - b ((n,3) or (n,))."""
     d = np.asarray(a) - np.asarray(b)
