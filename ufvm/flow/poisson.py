@@ -177,6 +177,8 @@ class PoissonSolver:
             for k in ("P", "R"):
                 if hasattr(lvl, k):
                     setattr(lvl, k, getattr(lvl, k).tocsr())
+        # our cycle sweeps with _sym_gauss_seidel; pyamg's own smoothers are set to the same
+        # sweep so that ml.aspreconditioner() stays the reference cycle (test_flow_poisson)
         change_smoothers(self.ml, _SMOOTHER, _SMOOTHER)
         self._dpos = [_diag_pos(lvl.A.indptr, lvl.A.indices) for lvl in self.ml.levels]
         n = A.shape[0]
