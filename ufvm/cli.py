@@ -30,7 +30,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from ufvm import __version__
-from ufvm.errors import CaseError, FeatureUnavailable, MeshError, UfvmError
+from ufvm.errors import (CaseError, FeatureUnavailable, MeshError, OutputError,
+                         RunFolderError, UfvmError)
 
 log = logging.getLogger("ufvm.cli")
 
@@ -161,34 +162,91 @@ def _write_json(path: Path, data: dict) -> None:
                               + "\n").encode())
 
 
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        path.resolve().relative_to(folder.resolve())
+        return True
+    except ValueError:
+        return False
+
+
+def _invalid_case_summary(args, e: UfvmError) -> None:
+    """An invalid case still leaves a summary where the caller said it would be, but only in
+    a folder that holds no run and that nobody is writing into (nothing of a run is ever
+    replaced by a run that did not start)."""
+    from ufvm.io.rundir import RunFolder
+
+    if not args.out:
+        return
+    folder = RunFolder(args.out)
+    try:
+        if Path(args.out).exists() and folder.holds_run():
+            return
+        folder.acquire()
+    except UfvmError:
+        return
+    try:
+        _write_json(Path(args.out) / "summary.json", {
+            "ufvm_version": __version__, "command": ["ufvm", *args.argv],
+            "case_file": str(Path(args.case).resolve()), "status": "failed",
+            "stage": "validation",
+            "exit_code": e.exit_code, "started_utc": _now(), "finished_utc": _now(),
+            "error": {"type": type(e).__name__, "message": e.one_line()}})
+    except OSError:
+        pass
+    finally:
+        folder.release()
+
+
 def _cmd_run(args) -> int:
     from ufvm.case.loader import case_hash
     from ufvm.io import checkpoint
-    from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
+    from ufvm.io.rundir import RunFolder, discard_after
 
     try:
         case = _load(args)
-    except UfvmError as e:  # still leave a summary where the caller said it would be
-        if args.out:
-            try:
-                Path(args.out).mkdir(parents=True, exist_ok=True)
-                _write_json(Path(args.out) / "summary.json", {
-                    "ufvm_version": __version__, "command": ["ufvm", *args.argv],
-                    "case_file": str(Path(args.case).resolve()), "status": "failed",
-                    "exit_code": e.exit_code, "started_utc": _now(), "finished_utc": _now(),
-                    "error": {"type": type(e).__name__, "message": e.one_line()}})
-            except OSError:
-                pass
+    except UfvmError as e:
+        _invalid_case_summary(args, e)
         raise
     out = Path(args.out) if args.out else Path("runs") / case["case"]["name"]
+    h = case_hash(case)
+    # the restart checkpoint is read (and matched to this case) before anything is written
+    restart, restart_meta = None, None
+    if args.restart:
+        restart = checkpoint.resolve(args.restart)
+        _, restart_meta = checkpoint.read(restart, case_hash=h)  # corrupt or other case: 6
+        t_end = case["time"]["end"]
+        if restart_meta["time"] > t_end * (1 + 1e-12):
+            raise CaseError(f"time.end = {t_end:.6g} s is before the checkpoint's time "
+                            f"{restart_meta['time']:.6g} s (step {restart_meta['step']}); "
+                            "give a later --set time.end", file=str(args.case), key="time.end")
+        if args.overwrite and _inside(restart, out):
+            raise RunFolderError(f"--overwrite would delete the checkpoint {restart} this run "
+                                 "restarts from; drop --overwrite to continue that run")
+    folder = RunFolder(out)
+    folder.acquire()  # a second writer: RunFolderError (8); not writable: OutputError (9)
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        how = folder.admit(h, case["case"]["name"], resume=restart is not None,
+                           overwrite=args.overwrite)
+        folder.clean_tmp()
+        if folder.stale:
+            log.warning("%s: the previous run (pid %s) was killed; its lock was taken over",
+                        out, folder.stale.get("pid"))
+        if how == "resume" and restart is not None and _inside(restart, out):
+            discard_after(out, restart_meta["step"])
+        return _run_locked(args, case, out, h, restart, how, folder)
     except OSError as e:
-        raise UfvmError(f"cannot create output folder {out}: {e.strerror or e}") from None
+        raise OutputError.from_oserror(e) from None
+    finally:
+        folder.release()
+
+
+def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int:
+    from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
+
     if args.quiet:
         os.environ["UFVM_QUIET"] = "1"
     setup_logging(out / "ufvm.log", console_level="INFO" if args.verbose else "WARNING")
-    h = case_hash(case)
     summary: dict[str, Any] = {
         "ufvm_version": __version__,
         "python": platform.python_version(),
@@ -207,14 +265,15 @@ def _cmd_run(args) -> int:
     }
     t0 = time.perf_counter()
     result: dict[str, Any] = {}
+    failing_output = False
+    succeeded = False
     try:
+        if how != "resume" or not (out / "run.json").is_file():
+            folder.write_identity(h, case["case"]["name"], ufvm_version=__version__)
         _write_json(out / "case.json", case)
-        log.info("ufvm %s: case %s (%s), hash %s, output %s", __version__,
-                 case["case"]["name"], args.case, h, out)
-        restart = None
-        if args.restart:
-            restart = checkpoint.resolve(args.restart)
-            checkpoint.read(restart, case_hash=h)  # fail early: corrupt or other case
+        log.info("ufvm %s: case %s (%s), hash %s, output %s (%s)", __version__,
+                 case["case"]["name"], args.case, h, out, how)
+        if restart is not None:
             summary["restart"] = str(restart)
             log.info("restart from %s", restart)
         loop = _optional_module("ufvm.loop", "ufvm run needs the time loop")
@@ -223,7 +282,11 @@ def _cmd_run(args) -> int:
         from ufvm.monitors import graceful_termination
 
         with graceful_termination():  # the loop polls ufvm.monitors.stop_requested()
-            result = loop.run_case(case, out, restart) or {}
+            try:
+                result = loop.run_case(case, out, restart) or {}
+            except OSError as e:  # read-only, disk full: one line, exit 9
+                failing_output = True
+                raise OutputError.from_oserror(e) from None
         # the loop's keys (docs/summary-keys.md); the CLI's own keys take precedence
         summary.update({k: v for k, v in dict(result).items() if k not in summary})
         summary["status"] = "ok"
@@ -233,6 +296,7 @@ def _cmd_run(args) -> int:
                 else ""]
         print(f"ufvm: done{': ' + ', '.join(d for d in done if d) if any(done) else ''}; "
               f"results in {out} (summary.json, ufvm.log)")
+        succeeded = True
         return 0
     except UfvmError as e:
         from ufvm.errors import DivergenceError, Interrupted
@@ -245,14 +309,30 @@ def _cmd_run(args) -> int:
         summary["exit_code"] = e.exit_code
         summary["error"] = (e.as_dict() if isinstance(e, DivergenceError) else
                             {"type": type(e).__name__, "message": e.one_line()})
-        log.error("%s: %s", e.kind, e.one_line(), extra=FILE_ONLY)
+        if isinstance(e, OutputError):
+            from ufvm.io import checkpoint
+
+            last = checkpoint.latest(out / "checkpoints")
+            summary["last_good_checkpoint"] = str(last) if last else None
+            failing_output = True
+        try:
+            log.error("%s: %s", e.kind, e.one_line(), extra=FILE_ONLY)
+        except Exception:  # pragma: no cover - the log's disk is full too
+            pass
         raise
     except KeyboardInterrupt:
         summary["status"] = "interrupted"
         summary["exit_code"] = 130
         summary["error"] = {"type": "KeyboardInterrupt", "message": "interrupted (Ctrl-C)"}
         raise
-    except Exception as e:  # a bug: record it, keep the traceback
+    except Exception as e:
+        if isinstance(e, OSError):  # writing case.json, run.json, ...: one line, exit 9
+            err = OutputError.from_oserror(e)
+            summary.update(status="failed", exit_code=err.exit_code,
+                           error={"type": "OutputError", "message": err.one_line()})
+            failing_output = True
+            raise err from None
+        # a bug: record it, keep the traceback
         summary["error"] = {"type": type(e).__name__, "message": str(e)}
         log.exception("internal error", extra=FILE_ONLY)
         raise
@@ -261,6 +341,9 @@ def _cmd_run(args) -> int:
         summary["wall_s"] = round(time.perf_counter() - t0, 3)
         try:
             _write_json(out / "summary.json", summary)
+        except OSError as e:
+            if succeeded and not failing_output:
+                raise OutputError.from_oserror(e, "cannot write summary.json") from None
         finally:
             teardown_logging()
 
@@ -325,7 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Unstructured finite-volume Euler-Lagrange solver for bubbly vortical "
                     "flows (Finn, Shams & Apte 2010).",
         epilog="Exit codes: 0 ok, 1 error, 2 usage, 3 case, 4 mesh, 5 divergence, "
-               "6 checkpoint, 7 not implemented yet, 143 SIGTERM.")
+               "6 checkpoint, 7 not implemented yet, 8 run folder (another run, locked), "
+               "9 output not writable (read-only, disk full), 143 SIGTERM.")
     ap.add_argument("--version", action="version", version=f"ufvm {__version__}")
     ap.add_argument("-v", "--verbose", action="store_true", help="log INFO to stderr")
     ap.add_argument("--debug", action="store_true",
@@ -365,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output folder (default runs/<case name>)")
     pr.add_argument("--restart", default=None, metavar="PATH",
                     help="checkpoint file, checkpoint folder or previous run folder")
+    pr.add_argument("--overwrite", action="store_true",
+                    help="replace the run that DIR holds (its summary, log, series and "
+                         "checkpoints); without it a folder holding another run is refused")
     pr.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     pr.set_defaults(func=_cmd_run)
 

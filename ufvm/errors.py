@@ -17,6 +17,11 @@ code  class                   meaning
 5     DivergenceError         a monitor stopped the run (NaN, CFL, ...)
 6     CheckpointError         checkpoint missing, corrupt or incompatible
 7     FeatureUnavailable      the requested part of ufvm is not built yet
+8     RunFolderError          --out holds another run, or another process is
+                              writing into it (the folder's lock)
+9     OutputError             the output cannot be written (read-only folder,
+                              disk full, permission); checkpoints already on
+                              disk stay intact and loadable
 143   Interrupted             SIGTERM received; final checkpoint written
 ====  ======================  ==============================================
 """
@@ -83,6 +88,35 @@ class FeatureUnavailable(UfvmError):
 
     exit_code = 7
     kind = "not implemented yet"
+
+
+class RunFolderError(UfvmError):
+    """The output folder holds another run (use --restart to continue it, --overwrite to
+    replace it) or is locked by a live process writing into it."""
+
+    exit_code = 8
+    kind = "run folder error"
+
+
+class OutputError(UfvmError):
+    """Writing the output failed: read-only folder, disk full, no permission."""
+
+    exit_code = 9
+    kind = "output error"
+
+    @classmethod
+    def from_oserror(cls, e: OSError, what: str = "cannot write the output") -> "OutputError":
+        import errno
+        import os
+
+        where = e.filename if getattr(e, "filename", None) else None
+        reason = e.strerror or (os.strerror(e.errno) if e.errno else str(e))
+        hint = {errno.ENOSPC: "; free space and --restart from the last checkpoint",
+                errno.EROFS: "; choose a writable --out",
+                errno.EACCES: "; choose a writable --out",
+                errno.EDQUOT: "; free space and --restart from the last checkpoint"
+                }.get(e.errno, "")
+        return cls(f"{what}{f' ({where})' if where else ''}: {reason}{hint}")
 
 
 class Interrupted(UfvmError):

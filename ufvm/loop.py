@@ -507,13 +507,15 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
     ck_dir = out_dir / "checkpoints"
     if restart is not None:
         st, meta = checkpoint.read(restart, case_hash=h)
-        sim.set_state(st)
+        checkpoint.restore_state(sim, st, restart)  # field by field: CheckpointError, never a traceback
         log.info("restarted from %s at step %d, t = %.6g s", restart, sim.step_no, sim.t)
     o = case["output"]
     series = VTKSeries(out_dir, sim.mesh, resume=restart is not None) if o["vtk"] else None
     if series is not None and restart is not None:
         series.truncate_after(sim.t)
-    out_cad = Cadence(o["every_steps"], o["every_time"], t0=sim.t)
+    out_cad = Cadence(o["every_steps"], o["every_time"])
+    if restart is not None:  # the output times of the uninterrupted run (its cadence, replayed)
+        out_cad.due(sim.step_no, sim.t)
     ck = case["checkpoint"]
     t_end = case["time"]["end"]
     max_steps = case["time"]["max_steps"]

@@ -132,7 +132,9 @@ def load_case_text(text: str | bytes, file: str = "<case>", base_dir: Path | Non
         raise CaseError("case nested too deeply", file=file) from None
     case["_source"] = {"file": file, "overrides": list(overrides)}
     if not case["case"]["name"]:
-        case["case"]["name"] = Path(file).parent.name if base_dir else "case"
+        name = Path(base_dir).name if base_dir else ""  # resolved: never "..", "." or ""
+        case["case"]["name"] = name if schema._SAFE_NAME.match(name) and ".." not in name \
+            else "case"
     return case
 
 
@@ -182,8 +184,46 @@ def case_hash(case: dict) -> str:
     data = {k: v for k, v in case.items() if k not in _HASH_EXCLUDE}
     if "time" in data:
         data["time"] = {k: v for k, v in data["time"].items() if k not in _HASH_EXCLUDE_TIME}
+    content = mesh_content_hash(case)
+    if content:
+        data["_mesh_content"] = content
     blob = json.dumps(data, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+_CONTENT_CACHE: dict[tuple, str] = {}
+
+
+def mesh_content_hash(case: dict) -> str:
+    """What the case's mesh *is*, not where it is: the sha256 of mesh.file's bytes, or of the
+    shipped generator script (meshes/<name>.py and its helpers); "" when neither applies
+    (structured generators: their params are in the case).  A missing file hashes as
+    "missing" (the run then fails on the mesh, exit 4)."""
+    m = case.get("mesh") or {}
+    if (case.get("flow") or {}).get("mode") == "analytic":
+        return ""
+    f = m.get("file")
+    if f:
+        p = Path(f)
+        try:
+            st = p.stat()
+        except OSError:
+            return "missing"
+        key = (str(p.resolve()), st.st_size, st.st_mtime_ns, st.st_ino)
+        if key not in _CONTENT_CACHE:
+            h = hashlib.sha256()
+            try:
+                with open(p, "rb") as fh:
+                    for chunk in iter(lambda: fh.read(1 << 20), b""):
+                        h.update(chunk)
+            except OSError:
+                return "unreadable"
+            _CONTENT_CACHE[key] = h.hexdigest()[:16]
+        return _CONTENT_CACHE[key]
+    name = m.get("generator")
+    if name and _NAME_OK.match(str(name)) and (meshes_dir() / f"{name}.py").is_file():
+        return "script:" + _scripts_hash(str(name))
+    return ""
 
 
 # --------------------------------------------------------------------------------------
@@ -205,7 +245,13 @@ def shipped_meshes() -> list[str]:
     return sorted(p.stem for p in d.glob("*.py") if not p.stem.startswith("_"))
 
 
+_NAME_OK = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]*$")
+
+
 def _load_script(name: str):
+    if not isinstance(name, str) or not _NAME_OK.match(name):
+        raise MeshError(f"{name!r} is not a shipped mesh name (letters, digits, '_' and '-'; "
+                        f"see `ufvm mesh list`)")
     path = meshes_dir() / f"{name}.py"
     if not path.is_file():
         known = shipped_meshes()
@@ -424,3 +470,44 @@ def check_case_mesh(case: dict, mesh) -> None:
     if missing:
         raise MeshError(f"{src}: mesh patch(es) {', '.join(map(repr, missing))} of "
                         f"{mesh_name} have no [boundary.<patch>] condition")
+    check_injections(case, mesh)
+
+
+def check_injections(case: dict, mesh) -> None:
+    """Every bubble release point (and, with a spread, 8 points on the rim of its release
+    disk) is inside the mesh: a CaseError now, not a failure at the release time."""
+    b = case.get("bubbles") or {}
+    if mesh is None or not b.get("enabled") or not b.get("inject"):
+        return
+    import numpy as np
+
+    pts, which = [], []
+    for k, inj in enumerate(b["inject"]):
+        x0 = np.asarray(inj["position"], float)
+        pts.append(x0)
+        which.append(k)
+        r = float(inj.get("spread") or 0.0)
+        if r > 0:
+            for a in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+                x = x0.copy()
+                x[:2] += r * np.array([np.cos(a), np.sin(a)])
+                pts.append(x)
+                which.append(k)
+    try:
+        from ufvm.bubbles.search import brute_force_all
+    except ImportError:  # pragma: no cover - bubbles not built
+        return
+    cells = np.asarray(brute_force_all(mesh, np.array(pts)))
+    bad = np.flatnonzero(cells < 0)
+    if bad.size:
+        i = int(bad[0])
+        k = which[i]
+        inj = b["inject"][k]
+        what = "position" if np.allclose(pts[i], inj["position"]) else \
+            f"release disk (spread {inj['spread']:g} m)"
+        raise CaseError(f"bubble injection {k} at {list(map(float, inj['position']))} m "
+                        f"(t = {inj['time']:g} s): its {what} reaches "
+                        f"{[round(float(v), 9) for v in pts[i]]}, outside the mesh "
+                        f"(bbox {np.asarray(mesh.bbox).tolist()})",
+                        file=case.get("_source", {}).get("file"),
+                        key=f"bubbles.inject[{k}].position")

@@ -26,6 +26,7 @@ import difflib
 import importlib
 import math
 import sys
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence, Union
@@ -825,10 +826,38 @@ def _check_model_params(case: dict, ctx: Context) -> None:
         name = case["initial"]["type"]
         if reg is not None and name in reg:
             try:
-                reg.get(name)(**case["initial"]["params"])
+                f = reg.get(name)(**case["initial"]["params"])
+                if callable(f):  # evaluate once at two points: bad values fail now
+                    import numpy as np
+
+                    u, p = f(np.array([[0.0, 0.0, 0.0], [1e-3, 2e-3, 0.0]]))
+                    np.asarray(u, float)
+                    if p is not None:
+                        np.asarray(p, float)
             except Exception as e:
                 raise ctx.error(f"initial condition {name!r}: {_exc_text(e)}",
                                 "initial.params") from None
+
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}$")
+
+
+@register_check
+def _check_case_name(case: dict, ctx: Context) -> None:
+    """case.name becomes the default output folder runs/<name>: a plain name only."""
+    n = case["case"]["name"]
+    if n and (not _SAFE_NAME.match(n) or ".." in n):
+        raise ctx.error(f"{n!r} is not a plain name (letters, digits, '_', '-', '.'; no '/', "
+                        "no '..', at most 100 characters): it names the output folder "
+                        "runs/<name>", "case.name")
+
+
+@register_check
+def _check_viscosity(case: dict, ctx: Context) -> None:
+    if case["bubbles"]["enabled"] and case["fluid"]["mu"] <= 0.0:
+        raise ctx.error("fluid.mu = 0 (inviscid) cannot carry bubbles: the drag law and the "
+                        "bubble time scale (eqs 6-7) divide by mu; give mu > 0 or "
+                        "bubbles.enabled = false", "fluid.mu")
 
 
 @register_check

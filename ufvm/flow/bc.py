@@ -34,25 +34,87 @@ _NP_NAMES = {
 }
 
 
+#: limits of a boundary expression: its length, its number of syntax nodes, the size of a
+#: number written in it, and a power's literal exponent.  Numbers are evaluated as floats, so
+#: no expression can build a huge integer (``9**9**9`` overflows at once instead of running
+#: for hours with the GIL held, deaf to SIGTERM).
+EXPR_MAX_CHARS = 1000
+EXPR_MAX_NODES = 400
+EXPR_MAX_LITERAL = 1e15
+EXPR_MAX_EXPONENT = 64.0
+
+
+class _FloatLiterals(ast.NodeTransformer):
+    def visit_Constant(self, node):
+        if isinstance(node.value, int) and not isinstance(node.value, bool):
+            return ast.copy_location(ast.Constant(float(node.value)), node)
+        return node
+
+
 def safe_expression(src: str, names=("t", "x", "y", "z")):
     """Compile an arithmetic expression of ``names`` and numpy functions; anything else
-    (attributes, subscripts, lambdas, other names) raises ValueError naming it."""
-    tree = ast.parse(src, mode="eval")
+    (attributes, subscripts, lambdas, other names, strings, huge numbers or powers) raises
+    ValueError naming it.  The expression is tried once on sample values, so one that
+    cannot give numbers fails here, not during the run."""
+    if not isinstance(src, str):
+        raise ValueError(f"expression {src!r} must be a string")
+    if len(src) > EXPR_MAX_CHARS:
+        raise ValueError(f"expression of {len(src)} characters (at most {EXPR_MAX_CHARS})")
+    try:
+        tree = ast.parse(src, mode="eval")
+    except (SyntaxError, ValueError, MemoryError, RecursionError) as e:
+        msg = getattr(e, "msg", None) or str(e)
+        raise ValueError(f"expression {src!r}: syntax error ({msg})") from None
     allowed = set(names) | set(_NP_NAMES)
     ok_nodes = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Load, ast.Constant, ast.Compare,
                 ast.BoolOp, ast.IfExp, ast.operator, ast.unaryop, ast.cmpop, ast.boolop)
-    for node in ast.walk(tree):
-        if not isinstance(node, ok_nodes):
+    bad_ops = (ast.LShift, ast.RShift, ast.BitAnd, ast.BitOr, ast.BitXor, ast.MatMult, ast.Invert)
+    nodes = list(ast.walk(tree))
+    if len(nodes) > EXPR_MAX_NODES:
+        raise ValueError(f"expression {src!r}: too long ({len(nodes)} syntax nodes, at most {EXPR_MAX_NODES})")
+    for node in nodes:
+        if not isinstance(node, ok_nodes) or isinstance(node, bad_ops):
             raise ValueError(f"expression {src!r}: {type(node).__name__} is not allowed")
         if isinstance(node, ast.Name) and node.id not in allowed:
             raise ValueError(f"expression {src!r}: unknown name {node.id!r} (allowed: {', '.join(sorted(allowed))})")
         if isinstance(node, ast.Call) and not isinstance(node.func, ast.Name):
             raise ValueError(f"expression {src!r}: only plain function calls are allowed")
+        if isinstance(node, ast.Call) and node.keywords:
+            raise ValueError(f"expression {src!r}: keyword arguments are not allowed")
+        if isinstance(node, ast.Constant):
+            v = node.value
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"expression {src!r}: {v!r} is not a number (only numbers, "
+                                 "names and numpy functions)")
+            if not abs(v) <= EXPR_MAX_LITERAL:
+                raise ValueError(f"expression {src!r}: number {v!r} is too large (at most {EXPR_MAX_LITERAL:g})")
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+            e = node.right
+            while isinstance(e, ast.UnaryOp) and isinstance(e.op, (ast.USub, ast.UAdd)):
+                e = e.operand
+            if isinstance(e, ast.Constant) and not abs(e.value) <= EXPR_MAX_EXPONENT:
+                raise ValueError(f"expression {src!r}: exponent {e.value!r} is too large (at most {EXPR_MAX_EXPONENT:g})")
+    tree = ast.fix_missing_locations(_FloatLiterals().visit(tree))
     code = compile(tree, "<bc expression>", "eval")
 
-    def f(**kw):
-        return eval(code, {"__builtins__": {}}, {**_NP_NAMES, **kw})
+    def raw(**kw):
+        with np.errstate(all="ignore"):
+            return eval(code, {"__builtins__": {}}, {**_NP_NAMES, **kw})
 
+    def f(**kw):
+        try:
+            return raw(**kw)
+        except OverflowError:  # a float power out of range: the NaN/Inf monitor stops the run
+            return np.inf
+
+    # one trial evaluation at sample values: strings, wrong arities, overflow ... fail now
+    sample = {n: (0.5 if n == "t" else np.array([0.0, 0.25, 1.0])) for n in names}
+    try:
+        val = np.asarray(raw(**sample), dtype=float)
+    except Exception as e:
+        raise ValueError(f"expression {src!r} does not evaluate to numbers: {type(e).__name__}: {e}") from None
+    if val.ndim > 1 or (val.ndim == 1 and val.shape[0] != 3):
+        raise ValueError(f"expression {src!r} gives shape {val.shape}, not one value per face")
     return f
 
 

@@ -136,15 +136,38 @@ def decode(data: bytes, path: Any = "<bytes>") -> tuple[dict, dict]:
         raise CheckpointError("corrupt checkpoint: checksum mismatch", path=path)
     try:
         meta = json.loads(body[:mbytes].decode("utf-8"))
-    except (ValueError, UnicodeDecodeError):  # pragma: no cover - checksum matched
-        raise CheckpointError("corrupt checkpoint metadata", path=path) from None
+    except (ValueError, UnicodeDecodeError, RecursionError):
+        raise CheckpointError("corrupt checkpoint metadata (not JSON)", path=path) from None
+    check_meta(meta, path)
     payload = body[mbytes:]
     try:
         with np.load(io.BytesIO(payload), allow_pickle=False) as z:
             flat = {k: z[k] for k in z.files}
     except Exception as e:  # checksum matched, so this is a writer bug; still be clear
-        raise CheckpointError(f"unreadable checkpoint payload ({e})", path=path) from None
+        raise CheckpointError(f"unreadable checkpoint payload ({' '.join(str(e).split())})",
+                              path=path) from None
+    for k in flat:
+        if not k or k.startswith(_SEP) or k.endswith(_SEP) or k.count(_SEP) > 1:
+            raise CheckpointError(f"corrupt checkpoint: bad field name {k!r}", path=path)
     return _unflatten(flat), meta
+
+
+def check_meta(meta: Any, path: Any = None) -> None:
+    """The metadata must be a table with an integer step >= 0, a finite time >= 0 and a
+    string case hash (CheckpointError otherwise)."""
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"corrupt checkpoint metadata: a {type(meta).__name__}, not a "
+                              "table", path=path)
+    step, t = meta.get("step"), meta.get("time")
+    if not isinstance(step, int) or isinstance(step, bool) or step < 0:
+        raise CheckpointError(f"corrupt checkpoint metadata: step {step!r} is not an integer "
+                              ">= 0", path=path)
+    if not isinstance(t, (int, float)) or isinstance(t, bool) or not np.isfinite(t) or t < 0:
+        raise CheckpointError(f"corrupt checkpoint metadata: time {t!r} is not a finite "
+                              "number >= 0", path=path)
+    if not isinstance(meta.get("case_hash", ""), str):
+        raise CheckpointError("corrupt checkpoint metadata: case_hash is not a string",
+                              path=path)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -212,10 +235,86 @@ def read(path: str | Path, *, case_hash: str | None = None) -> tuple[dict, dict]
     except OSError as e:
         raise CheckpointError(f"cannot read checkpoint: {e.strerror}", path=p) from None
     state, meta = decode(data, p)
-    if case_hash is not None and meta.get("case_hash") and meta["case_hash"] != case_hash:
-        raise CheckpointError(f"written for a different case (case hash {meta['case_hash']}, "
-                              f"this case {case_hash})", path=p)
+    if case_hash is not None:
+        if not meta.get("case_hash"):
+            raise CheckpointError("has no case hash, so it cannot be matched to this case "
+                                  f"(this case {case_hash})", path=p)
+        if meta["case_hash"] != case_hash:
+            raise CheckpointError(f"written for a different case (case hash "
+                                  f"{meta['case_hash']}, this case {case_hash})", path=p)
     return state, meta
+
+
+#: per-bubble arrays of a Simulation's state: their trailing shape (the first axis is n)
+_BUBBLE_ROWS = {"x": (3,), "u": (3,), "d": (), "rho": (), "cell": (), "status": (), "id": (),
+                "force_avg": (5, 3)}
+
+
+def restore_state(sim, state: Mapping[str, Any], path: Any = None) -> None:
+    """``sim.set_state(state)`` after checking the state field by field against what this
+    simulation writes (``sim.state()``): every field of the flow and the bubbles present,
+    with this mesh's shapes and kinds of number; anything inconsistent is a CheckpointError
+    naming the field, never a traceback."""
+    template = sim.state()
+    if not isinstance(state, Mapping):
+        raise CheckpointError("corrupt checkpoint: no state table", path=path)
+
+    def bad(msg):
+        return CheckpointError(f"inconsistent checkpoint state: {msg}", path=path)
+
+    def same_kind(a, b):
+        ka, kb = np.asarray(a).dtype.kind, np.asarray(b).dtype.kind
+        num = {"f": "f", "i": "i", "u": "i", "b": "b"}
+        return num.get(ka, ka) == num.get(kb, kb) or (ka in "iu" and kb in "iu")
+
+    for group, want in template.items():
+        if group not in state:
+            raise bad(f"field {group!r} missing")
+        got = state[group]
+        if isinstance(want, Mapping) != isinstance(got, Mapping):
+            raise bad(f"field {group!r} has the wrong structure")
+        if not isinstance(want, Mapping):
+            if np.shape(got) != np.shape(want) or not same_kind(got, want):
+                raise bad(f"{group}: shape {np.shape(got)} {np.asarray(got).dtype}, expected "
+                          f"{np.shape(want)} {np.asarray(want).dtype}")
+            continue
+        if group == "bubbles":
+            if "x" not in got:
+                raise bad("bubbles/x missing")
+            n = np.shape(got["x"])[0] if np.ndim(got["x"]) else -1
+            for k, w in want.items():
+                if k not in got:
+                    raise bad(f"bubbles/{k} missing")
+                shp = np.shape(got[k])
+                if np.asarray(w).dtype == np.uint8 and np.ndim(w) == 1:  # JSON bytes
+                    if len(shp) != 1 or np.asarray(got[k]).dtype != np.uint8:
+                        raise bad(f"bubbles/{k}: expected a byte string")
+                elif k in _BUBBLE_ROWS:
+                    if shp != (n, *_BUBBLE_ROWS[k]):
+                        raise bad(f"bubbles/{k}: shape {shp}, expected {(n, *_BUBBLE_ROWS[k])}")
+                elif shp != np.shape(w):
+                    raise bad(f"bubbles/{k}: shape {shp}, expected {np.shape(w)}")
+                if not same_kind(got[k], w):
+                    raise bad(f"bubbles/{k}: {np.asarray(got[k]).dtype} numbers, expected "
+                              f"{np.asarray(w).dtype}")
+            continue
+        for k, w in want.items():  # flow, levels: what both have must agree
+            if k in got and (np.shape(got[k]) != np.shape(w) or not same_kind(got[k], w)):
+                raise bad(f"{group}/{k}: shape {np.shape(got[k])} {np.asarray(got[k]).dtype}, "
+                          f"expected {np.shape(w)} {np.asarray(w).dtype}")
+    for group, got in state.items():  # arrays of the levels this fresh state does not have
+        if isinstance(got, Mapping) and group in ("levels", "prev_level"):
+            for k, v in got.items():
+                if np.asarray(v).dtype.kind not in "fiub":
+                    raise bad(f"{group}/{k}: not numbers")
+    try:
+        sim.set_state(state)
+    except CheckpointError:
+        raise
+    except (KeyError, ValueError, TypeError, IndexError, AttributeError, UnicodeDecodeError,
+            OverflowError, RecursionError) as e:
+        name = e.args[0] if isinstance(e, KeyError) and e.args else e
+        raise bad(f"{type(e).__name__}: {' '.join(str(name).split())}") from None
 
 
 def list_checkpoints(directory: str | Path) -> list[Path]:

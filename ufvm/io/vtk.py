@@ -132,10 +132,20 @@ def write_vtp(path: str | Path, points: Any, point_data: Mapping[str, Any] | Non
     return _save_atomic(poly, Path(path))
 
 
+def series_time(t: float) -> float:
+    """The time written into a PVD: rounded to 12 significant digits, so that the same
+    step carries the same label in every run and restart (not its round-off)."""
+    return float(f"{float(t):.12g}")
+
+
 class PVDWriter:
     """A ParaView collection (.pvd): one ``DataSet`` per (time, file); rewritten after every
     :meth:`add` so that a partial run is viewable.  An existing file is read back
-    (restarts append to it; :meth:`truncate_after` drops entries past the restart time)."""
+    (restarts append to it; :meth:`truncate_after` drops entries past the restart time).
+
+    The collection is a set of files, each listed once (adding a file again replaces its
+    entry), ordered by time, and only files that exist are listed: reading back a series
+    a killed run left behind rebuilds it from what is on disk."""
 
     def __init__(self, path: str | Path, resume: bool = True):
         self.path = Path(path)
@@ -144,10 +154,23 @@ class PVDWriter:
             try:
                 root = ET.parse(self.path).getroot()
                 for ds in root.iter("DataSet"):
-                    self.entries.append((float(ds.get("timestep", 0.0)),
+                    self.entries.append((series_time(float(ds.get("timestep", 0.0))),
                                          int(ds.get("part", 0)), ds.get("file", "")))
-            except (ET.ParseError, ValueError):
+            except (ET.ParseError, ValueError, OSError):
                 self.entries = []
+            self._tidy()
+
+    def _tidy(self) -> None:
+        """One entry per existing file (the newest wins), sorted by time."""
+        seen: dict[str, tuple[float, int, str]] = {}
+        for e in self.entries:
+            f = e[2]
+            if not f or Path(f).is_absolute() or ".." in Path(f).parts:
+                continue
+            if not (self.path.parent / f).is_file():
+                continue
+            seen[f] = e
+        self.entries = sorted(seen.values(), key=lambda e: (e[0], e[1], e[2]))
 
     def add(self, time: float, file: str | Path, part: int = 0) -> None:
         f = Path(file)
@@ -155,11 +178,16 @@ class PVDWriter:
             rel = os.path.relpath(f.resolve(), self.path.parent.resolve())
         except ValueError:  # pragma: no cover - other drive on windows
             rel = str(f)
-        self.entries.append((float(time), int(part), Path(rel).as_posix()))
+        rel = Path(rel).as_posix()
+        self.entries = [e for e in self.entries if e[2] != rel]
+        self.entries.append((series_time(time), int(part), rel))
+        self.entries.sort(key=lambda e: (e[0], e[1], e[2]))
         self.write()
 
     def truncate_after(self, time: float) -> None:
-        self.entries = [e for e in self.entries if e[0] <= time]
+        t = series_time(time)
+        self.entries = [e for e in self.entries if e[0] <= t]
+        self._tidy()
         self.write()
 
     def write(self) -> Path:
