@@ -108,28 +108,130 @@ QUICK = {
 
 
 # ------------------------------------------------------------------------------ config
+_STUDY_TABLES = ("study", "quick", "case_overrides")
+#: keys whose default is None: what they take
+_NONE_TYPES = {"out": "path", "runs": "path", "kernel_width": "number"}
+_CHOICES = {"couplings": ("one-way", "two-way", "volumetric"), "precursor": ("jet", "gaussian"),
+            "velocity_scale": ("sqrt", "C"), "rrel_variant": None}
+_PLAIN = __import__("re").compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}$")
+
+
+def _study_error(msg: str, file, key: str | None = None):
+    from ufvm.errors import CaseError
+
+    return CaseError(msg, file=str(file), key=key)
+
+
+def _check_study_value(k: str, v: Any, file, where: str) -> Any:
+    """``v`` for study key ``k`` (from ``where``: "file" or "--set"), or a CaseError naming
+    the file and the key: unknown keys (with the closest valid one), wrong types, names that
+    would become paths."""
+    import difflib
+
+    if k not in DEFAULTS:
+        close = difflib.get_close_matches(k, list(DEFAULTS), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise _study_error(f"unknown study key {k!r}{hint}", file, f"study.{k}")
+    d = DEFAULTS[k]
+    want = _NONE_TYPES.get(k) if d is None else (
+        "bool" if isinstance(d, bool) else "number" if isinstance(d, (int, float)) else
+        "str" if isinstance(d, str) else "list" if isinstance(d, list) else None)
+
+    def num(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+    ok = {"bool": lambda x: isinstance(x, bool), "number": num,
+          "str": lambda x: isinstance(x, str), "path": lambda x: isinstance(x, str),
+          "list": lambda x: isinstance(x, list) and len(x) <= 1000}.get(want, lambda x: True)
+    if not (ok(v) or (d is None and v is None)):
+        raise _study_error(f"expected {'a ' + want if want != 'list' else 'an array'}, got "
+                           f"{v!r:.60} ({type(v).__name__})", file, f"study.{k}")
+    if isinstance(d, list) and d and isinstance(v, list):
+        kind = str if isinstance(d[0], str) else None
+        for x in v:
+            if (kind is str and not isinstance(x, str)) or (kind is None and not num(x)):
+                raise _study_error(f"expected an array of {'strings' if kind else 'numbers'}, "
+                                   f"got the element {x!r:.60}", file, f"study.{k}")
+    if k == "couplings":
+        bad = [c for c in v if c not in _CHOICES["couplings"]]
+        if bad or not v:
+            raise _study_error(f"unknown coupling {bad[0]!r} (allowed: "
+                               f"{', '.join(_CHOICES['couplings'])})" if bad else
+                               "give at least one coupling", file, "study.couplings")
+    if k in ("precursor", "velocity_scale") and v not in _CHOICES[k]:
+        raise _study_error(f"{v!r} is not one of {', '.join(_CHOICES[k])}", file, f"study.{k}")
+    if k in ("name", "mesh") and (not _PLAIN.match(v) or ".." in v):
+        raise _study_error(f"{v!r} is not a plain name (letters, digits, '_', '-', '.'; no "
+                           "'/' or '..'): it names folders", file, f"study.{k}")
+    if want == "path" and v is not None and where == "file":
+        pv = Path(v)
+        if not v or pv.is_absolute() or ".." in pv.parts or v.startswith("~"):
+            raise _study_error(f"{v!r}: a path in a study file must be relative and stay "
+                               "inside the folder the study runs in (no absolute path, no "
+                               "'..'); give another place with --out or --set on the command "
+                               "line", file, f"study.{k}")
+    return v
+
+
 def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -> dict:
     """Study configuration: DEFAULTS < [study] of the file < (QUICK if quick) < overrides
-    (``study.KEY=VALUE``, TOML values; ``case.X.Y=V`` goes to the case template)."""
+    (``study.KEY=VALUE``, TOML values; ``case.X.Y=V`` goes to the case template).
+
+    Every key is checked (unknown keys with the closest valid one, types, names); paths in
+    the file (``out``, ``runs``) must stay inside the current folder.  A CaseError (exit 3)
+    names the file and the key."""
+    from ufvm.case.loader import parse_override, parse_toml
+
     path = Path(path)
-    raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise _study_error(f"cannot read: {e.strerror or e}", path) from None
+    raw = parse_toml(data, file=str(path))  # syntax error: CaseError naming line and column
+    for t, v in raw.items():
+        if t not in _STUDY_TABLES:
+            import difflib
+
+            close = difflib.get_close_matches(t, _STUDY_TABLES, n=1)
+            raise _study_error(f"unknown table [{t}]" + (f"; did you mean [{close[0]}]?" if close
+                                                          else f" (allowed: {', '.join(_STUDY_TABLES)})"),
+                               path, t)
+        if not isinstance(v, dict):
+            raise _study_error(f"[{t}] must be a table", path, t)
+    for t in ("study", "quick"):
+        for k, v in raw.get(t, {}).items():
+            _check_study_value(k, v, path, "file")
+    co = raw.get("case_overrides", {})
+    for k in co:
+        if k != "set":
+            raise _study_error(f"unknown key {k!r} (only set = [\"section.key=value\", ...])",
+                               path, f"case_overrides.{k}")
+    case_over = co.get("set", [])
+    if not isinstance(case_over, list) or not all(isinstance(x, str) for x in case_over):
+        raise _study_error("expected an array of \"section.key=value\" strings", path,
+                           "case_overrides.set")
+    case_over = list(case_over)
+    for o in case_over:
+        parse_override(o)
     st = dict(DEFAULTS)
     st.update(raw.get("study", {}))
-    case_over = list(raw.get("case_overrides", {}).get("set", []))
     ov_study = {}
     for o in overrides or ():
+        if "=" not in o:
+            raise _study_error(f"override {o!r} must look like study.key=value or "
+                               "case.section.key=value", "--set")
         k, _, v = o.partition("=")
         k = k.strip()
         try:
             val = tomllib.loads(f"v = {v}")["v"]
         except tomllib.TOMLDecodeError:
             val = v.strip()
-        if k.startswith("study."):
-            ov_study[k[6:]] = val
-        elif k.startswith("case."):
+        if k.startswith("case."):
+            parse_override(f"{k[5:]}={v}")
             case_over.append(f"{k[5:]}={v}")
-        else:
-            ov_study[k] = val
+            continue
+        k = k[6:] if k.startswith("study.") else k
+        ov_study[k] = _check_study_value(k, val, "--set", "--set")
     if quick is None:
         quick = bool(ov_study.get("quick", st.get("quick", False)))
     if quick:
@@ -147,6 +249,22 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     st["runs"] = str(Path(st["runs"]) if st["runs"] else
                      root / "runs" / (f"{st['name']}-{st['mesh']}-{st['precursor']}" + ("_quick" if quick else "")))
     return st
+
+
+def validate_runs(cfg: dict) -> None:
+    """Build the case of one run of each kind (precursor, each coupling) now, so that a bad
+    case template or ``case.`` override is one CaseError before any run starts (not one
+    traceback per run)."""
+    from ufvm.errors import CaseError
+
+    if not Path(cfg["case_path"]).is_file():
+        raise CaseError("case template not found", file=cfg["study_file"], key="study.case")
+    if not cfg["strengths"]:
+        raise CaseError("give at least one strength", file=cfg["study_file"], key="study.strengths")
+    C = cfg["strengths"][0]
+    make_case(cfg, C)
+    for cp in cfg["couplings"]:
+        make_case(cfg, C, coupling=cp, diameters_um=cfg["diameters_um"][:1])
 
 
 #: the configuration a finished run must match to be reused on resume
@@ -167,6 +285,13 @@ def fingerprint(cfg: dict, name: str | None = None) -> dict:
     return {**{k: cfg[k] for k in keys}, "scheme": SCHEME_VERSION}
 
 
+from ufvm.errors import RunFolderError as _RunFolderError  # noqa: E402
+
+
+class _OtherConfiguration(_RunFolderError, ValueError):
+    """A finished run of another configuration in the study's runs folder (exit 8)."""
+
+
 def check_done(cfg: dict, run_dir: Path) -> bool:
     """True when run_dir holds a finished run of this configuration; a finished run of another
     mesh / precursor / solver scheme version (or, for a coupled run, kernel width) raises
@@ -174,13 +299,20 @@ def check_done(cfg: dict, run_dir: Path) -> bool:
     f = Path(run_dir) / "done.json"
     if not f.is_file():
         return False
-    d = json.loads(f.read_text())
+    try:
+        d = json.loads(f.read_text())
+        d = d if isinstance(d, dict) else {}
+    except (OSError, ValueError, UnicodeDecodeError):
+        from ufvm.errors import RunFolderError
+
+        raise RunFolderError(f"{f}: unreadable record of a finished run; remove the folder to "
+                             "rerun it") from None
     fp = d.get("fingerprint")
     if fp is not None:
         want = fingerprint(cfg, Path(run_dir).name)
         bad = {k: (fp.get(k), want[k]) for k in want if k in fp and fp[k] != want[k]}
         if bad:
-            raise ValueError(f"{f}: finished run of another configuration ({', '.join(f'{k} {a!r} != {b!r}' for k, (a, b) in bad.items())}); "
+            raise _OtherConfiguration(f"{f}: finished run of another configuration ({', '.join(f'{k} {a!r} != {b!r}' for k, (a, b) in bad.items())}); "
                              f"use another study.runs folder")
     return True
 
@@ -205,7 +337,15 @@ def make_case(cfg: dict, C: float, coupling: str | None = None, diameters_um=(),
     """The validated case dict of one run (template + study settings)."""
     from ufvm.case.loader import validate_dict
 
-    raw = tomllib.loads(Path(cfg["case_path"]).read_text(encoding="utf-8"))
+    from ufvm.case.loader import parse_toml
+
+    try:
+        raw = parse_toml(Path(cfg["case_path"]).read_bytes(), file=cfg["case_path"])
+    except OSError as e:
+        from ufvm.errors import CaseError
+
+        raise CaseError(f"cannot read the case template: {e.strerror or e}",
+                        file=cfg["case_path"]) from None
     raw.setdefault("mesh", {})["resolution"] = str(cfg["mesh"])
     raw.setdefault("boundary", {}).setdefault("inlet", {})["C"] = inlet_scale(C, cfg["velocity_scale"])
     tm = raw.setdefault("time", {})
@@ -739,6 +879,33 @@ def _run_one(cfg: dict, run: dict) -> dict:
     return res
 
 
+def _worker_init(parent_pid: int) -> None:
+    """In each worker process: die with the study's process.  Linux asks the kernel to send
+    SIGKILL when the parent dies (prctl PR_SET_PDEATHSIG); everywhere a watchdog thread checks
+    every 0.2 s that the parent is still the parent.  A worker left behind by a SIGKILL of
+    ``ufvm study`` would otherwise go on writing into the runs (or block forever)."""
+    import signal
+    import threading
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.2)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="ufvm-parent-watch", daemon=True).start()
+
+
 def _worker(cfg, run):
     try:
         return {"ok": True, "res": _run_one(cfg, run)}
@@ -755,10 +922,20 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
         cfg["out"] = str(Path(out_dir))
     if workers is not None:
         cfg["workers"] = int(workers)
+    if int(cfg["workers"]) < 1:
+        from ufvm.errors import CaseError
+
+        raise CaseError("workers must be >= 1", file=cfg["study_file"], key="study.workers")
+    validate_runs(cfg)  # a bad template or case. override: one CaseError before any run
     out = Path(cfg["out"])
     runs_dir = Path(cfg["runs"])
-    out.mkdir(parents=True, exist_ok=True)
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        from ufvm.errors import OutputError
+
+        raise OutputError.from_oserror(e, "cannot create the study's folders") from None
     T0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     todo = plan(cfg)
@@ -807,7 +984,8 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
                 raise KeyboardInterrupt(f"signal {signum}")
 
             old = signal.signal(signal.SIGTERM, _term)
-            ex = cf.ProcessPoolExecutor(int(cfg["workers"]), mp_context=mp.get_context("spawn"))
+            ex = cf.ProcessPoolExecutor(int(cfg["workers"]), mp_context=mp.get_context("spawn"),
+                                        initializer=_worker_init, initargs=(os.getpid(),))
             try:
                 futs = {}
                 while pending or futs:
