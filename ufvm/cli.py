@@ -229,9 +229,6 @@ def _cmd_run(args) -> int:
         how = folder.admit(h, case["case"]["name"], resume=restart is not None,
                            overwrite=args.overwrite)
         folder.clean_tmp()
-        if folder.stale:
-            log.warning("%s: the previous run (pid %s) was killed; its lock was taken over",
-                        out, folder.stale.get("pid"))
         if how == "resume" and restart is not None and _inside(restart, out):
             discard_after(out, restart_meta["step"])
         return _run_locked(args, case, out, h, restart, how, folder)
@@ -247,6 +244,11 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
     if args.quiet:
         os.environ["UFVM_QUIET"] = "1"
     setup_logging(out / "ufvm.log", console_level="INFO" if args.verbose else "WARNING")
+    # a full disk must not turn every log record into a traceback on stderr
+    raise_exc, logging.raiseExceptions = logging.raiseExceptions, False
+    if folder.stale:
+        log.info("%s: the previous run (pid %s, started %s) was killed; its stale lock was "
+                 "taken over", out, folder.stale.get("pid"), folder.stale.get("started_utc"))
     summary: dict[str, Any] = {
         "ufvm_version": __version__,
         "python": platform.python_version(),
@@ -346,6 +348,7 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
                 raise OutputError.from_oserror(e, "cannot write summary.json") from None
         finally:
             teardown_logging()
+            logging.raiseExceptions = raise_exc
 
 
 # --------------------------------------------------------------------------------------

@@ -514,8 +514,10 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
     if series is not None and restart is not None:
         series.truncate_after(sim.t)
     out_cad = Cadence(o["every_steps"], o["every_time"])
-    if restart is not None:  # the output times of the uninterrupted run (its cadence, replayed)
-        out_cad.due(sim.step_no, sim.t)
+    if restart is not None:  # the output times of the uninterrupted run: its cadence replayed
+        out_cad.due(max(sim.step_no - 1, 0), sim.t - (sim.solver.last_dt or 0.0))  # to the step before
+        if not out_cad.due(sim.step_no, sim.t) and series is not None:
+            series.drop_step(sim.step_no)  # the last segment's closing frame, off the cadence
     ck = case["checkpoint"]
     t_end = case["time"]["end"]
     max_steps = case["time"]["max_steps"]

@@ -39,6 +39,8 @@ import numpy as np
 
 from ufvm.errors import CheckpointError
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
 MAGIC = b"UFVMCKP2"
 SUFFIX = ".ufvmck"
 _NAME = re.compile(r"^ckpt_(\d+)" + re.escape(SUFFIX) + r"$")
@@ -177,6 +179,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        try:
+            os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would hide results from others
+        except OSError:  # pragma: no cover
+            pass
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

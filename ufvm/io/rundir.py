@@ -134,18 +134,21 @@ class RunFolder:
 
     # ---- identity -----------------------------------------------------------------------
     def identity(self) -> dict | None:
-        """The run this folder holds: run.json's content, or for a folder written before
-        run.json existed, what its other files say; None when it holds no run."""
+        """The run this folder holds, or None when it holds nothing a run would lose.
+
+        A folder holds a run when it has checkpoints, a ParaView series, or the summary of a
+        run that finished, stopped or diverged; its identity is run.json (or, for a folder
+        written before run.json existed, its summary).  What a run that failed before its
+        first result left (a summary, a log, run.json) is not a run: it may be replaced."""
         p = self.path
+        ident: dict[str, Any] = {}
         f = p / RUN_FILE
         if f.is_file():
             try:
                 d = json.loads(f.read_text(encoding="utf-8"))
-                if isinstance(d, dict):
-                    return d
+                ident = d if isinstance(d, dict) else {"damaged": True}
             except (OSError, ValueError, UnicodeDecodeError):
-                pass
-            return {"case_hash": None, "damaged": True}
+                ident = {"damaged": True}
         summ: dict[str, Any] = {}
         if (p / "summary.json").is_file():
             try:
@@ -156,12 +159,17 @@ class RunFolder:
         from ufvm.io.checkpoint import list_checkpoints
 
         has_ck = bool(list_checkpoints(p / "checkpoints"))
-        has_series = any((p / n).exists() for n in ("fields.pvd", "bubbles.pvd", "vtk"))
-        started = bool(summ) and summ.get("stage") != "validation"
-        if not (has_ck or has_series or started):
+        has_series = any((p / n).exists() for n in ("fields.pvd", "bubbles.pvd", "vtk",
+                                                    "bubbles.csv"))
+        finished = summ.get("status") in ("ok", "interrupted", "diverged", "unreadable")
+        if not (has_ck or has_series or finished):
             return None
-        return {"case_hash": summ.get("case_hash"), "case_name": summ.get("case_name"),
-                "status": summ.get("status"), "legacy": True}
+        out = {"case_hash": summ.get("case_hash"), "case_name": summ.get("case_name"),
+               "legacy": not ident}
+        out.update(ident)
+        if summ.get("status"):
+            out["status"] = summ["status"]
+        return out
 
     def holds_run(self) -> bool:
         return self.identity() is not None

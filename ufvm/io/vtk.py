@@ -231,6 +231,19 @@ class VTKSeries:
             written.append(p)
         return written
 
+    def drop_step(self, step: int) -> None:
+        """Forget (and delete) the output of ``step``: a restart continuing from a step whose
+        frame was written only because that run ended there."""
+        for pvd, name in ((self.fields, f"fields_{step:08d}.vtu"),
+                          (self.bubbles, f"bubbles_{step:08d}.vtp")):
+            rel = f"vtk/{name}"
+            if any(e[2] == rel for e in pvd.entries):
+                pvd.entries = [e for e in pvd.entries if e[2] != rel]
+                pvd.write()
+            f = self.out_dir / "vtk" / name
+            if f.is_file():
+                f.unlink()
+
     def truncate_after(self, time: float) -> None:
         """On restart: forget outputs later than the restart time."""
         self.fields.truncate_after(time)
