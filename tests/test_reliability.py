@@ -514,6 +514,19 @@ def test_F17_series_after_restarts_matches_the_uninterrupted_run(tiny, tmp_path,
     np.testing.assert_array_equal(x["flow"]["u"], y["flow"]["u"])
 
 
+def test_F17_a_lost_collection_is_rebuilt_from_the_files(tiny, tmp_path, capsys):
+    case = write(tmp_path / "t.toml", TINY.replace("[output]\nevery_steps = 1",
+                                                   "[output]\nevery_time = 0.002"))
+    straight = tmp_path / "straight"
+    assert run(["run", case, "--out", straight, "--set", "time.end=0.008", "-q"], capsys)[0] == 0
+    out = tmp_path / "pieces"
+    assert run(["run", case, "--out", out, "--set", "time.end=0.004", "-q"], capsys)[0] == 0
+    (out / "fields.pvd").unlink()  # e.g. a kill between a frame's file and its entry
+    assert run(["run", case, "--out", out, "--restart", out, "--set", "time.end=0.008",
+                "-q"], capsys)[0] == 0
+    assert pvd(out / "fields.pvd") == pvd(straight / "fields.pvd")
+
+
 def test_F18_restart_past_time_end_is_refused(finished, tiny, tmp_path, capsys):
     out, _ = finished
     rc, _, err = run(["run", tiny, "--out", out, "--restart", out, "--set", "time.end=0.002"],
@@ -617,3 +630,11 @@ def test_F21_stray_temporaries_are_removed_by_the_next_writer(finished, tiny, ca
                       "-q"], capsys)
     assert rc == 0, err
     assert not [s for s in strays if s.exists()] and keep.read_text() == "mine"
+
+
+def test_restart_without_out_continues_the_run_in_place(tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert run(["run", tiny, "--out", out, "-q"], capsys)[0] == 0
+    rc, _, err = run(["run", tiny, "--restart", out, "--set", "time.end=0.007", "-q"], capsys)
+    assert rc == 0, err
+    assert summary(out)["steps"] == 7 and not (Path("runs") / "tiny").exists()

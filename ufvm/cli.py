@@ -208,8 +208,14 @@ def _cmd_run(args) -> int:
     except UfvmError as e:
         _invalid_case_summary(args, e)
         raise
-    out = Path(args.out) if args.out else Path("runs") / case["case"]["name"]
     h = case_hash(case)
+    if args.out:
+        out = Path(args.out)
+    elif args.restart:  # continue the run where it is: the folder that holds the checkpoint
+        r = checkpoint.resolve(args.restart)
+        out = r.parent.parent if r.parent.name == "checkpoints" else r.parent
+    else:
+        out = Path("runs") / case["case"]["name"]
     # the restart checkpoint is read (and matched to this case) before anything is written
     restart, restart_meta = None, None
     if args.restart:
@@ -449,7 +455,8 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("case", metavar="CASE.toml")
     _add_set(pr)
     pr.add_argument("--out", default=None, metavar="DIR",
-                    help="output folder (default runs/<case name>)")
+                    help="output folder (default: the run folder of --restart, else "
+                         "runs/<case name>)")
     pr.add_argument("--restart", default=None, metavar="PATH",
                     help="checkpoint file, checkpoint folder or previous run folder")
     pr.add_argument("--overwrite", action="store_true",

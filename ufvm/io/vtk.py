@@ -109,9 +109,12 @@ def _save_atomic(obj: Any, path: Path) -> Path:
 
 
 def write_vtu(path: str | Path, mesh, cell_data: Mapping[str, Any],
-              point_data: Mapping[str, Any] | None = None) -> Path:
-    """Write cell (and optional node) fields on ``mesh`` to a .vtu file."""
+              point_data: Mapping[str, Any] | None = None, time: float | None = None) -> Path:
+    """Write cell (and optional node) fields on ``mesh`` to a .vtu file (``time``, if given,
+    as the field data ``TimeValue``: a series can be rebuilt from its files)."""
     grid = mesh_grid(mesh)
+    if time is not None:
+        grid.field_data["TimeValue"] = np.array([series_time(time)])
     n = int(np.asarray(mesh.cell_type).shape[0])
     for name, a in cell_data.items():
         grid.cell_data[name] = _as_vtk_array(name, a, n, "cell field")
@@ -120,13 +123,15 @@ def write_vtu(path: str | Path, mesh, cell_data: Mapping[str, Any],
     return _save_atomic(grid, Path(path))
 
 
-def write_vtp(path: str | Path, points: Any, point_data: Mapping[str, Any] | None = None
-              ) -> Path:
+def write_vtp(path: str | Path, points: Any, point_data: Mapping[str, Any] | None = None,
+              time: float | None = None) -> Path:
     """Write points (e.g. bubble centres, (n, 3)) with point data to a .vtp file.
     Zero points are fine (an empty file that ParaView still opens)."""
     pv = _pv()
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     poly = pv.PolyData(pts)
+    if time is not None:
+        poly.field_data["TimeValue"] = np.array([series_time(time)])
     for name, a in (point_data or {}).items():
         poly.point_data[name] = _as_vtk_array(name, a, pts.shape[0], "bubble field")
     return _save_atomic(poly, Path(path))
@@ -159,6 +164,17 @@ class PVDWriter:
             except (ET.ParseError, ValueError, OSError):
                 self.entries = []
             self._tidy()
+
+    def _recover(self, pattern: str) -> None:
+        """Entries for files matching ``pattern`` (relative to the collection's folder) that
+        carry their time (``TimeValue``): what a lost or damaged collection listed."""
+        for f in sorted(self.path.parent.glob(pattern)):
+            try:
+                t = _pv().read(str(f)).field_data["TimeValue"][0]
+            except Exception:  # a file without its time (older ufvm) or unreadable
+                continue
+            self.entries.append((series_time(float(t)), 0, f.relative_to(self.path.parent)
+                                 .as_posix()))
 
     def _tidy(self) -> None:
         """One entry per existing file (the newest wins), sorted by time."""
@@ -213,6 +229,18 @@ class VTKSeries:
         self.mesh = mesh
         self.fields = PVDWriter(self.out_dir / "fields.pvd", resume=resume)
         self.bubbles = PVDWriter(self.out_dir / "bubbles.pvd", resume=resume)
+        if resume:  # files on disk that the collections do not list (lost or damaged .pvd)
+            for pvd, pat in ((self.fields, "vtk/fields_*.vtu"), (self.bubbles, "vtk/bubbles_*.vtp")):
+                listed = {e[2] for e in pvd.entries}
+                missing = [f for f in sorted(self.out_dir.glob(pat))
+                           if f.relative_to(self.out_dir).as_posix() not in listed]
+                if missing:
+                    extra = PVDWriter(pvd.path, resume=False)
+                    for f in missing:
+                        extra._recover(f.relative_to(self.out_dir).as_posix())
+                    pvd.entries += extra.entries
+                    pvd._tidy()
+                    pvd.write()
 
     def write(self, step: int, time: float, cell_data: Mapping[str, Any] | None = None,
               bubbles: Mapping[str, Any] | None = None) -> list[Path]:
@@ -220,13 +248,14 @@ class VTKSeries:
         arrays.  Returns the files written."""
         written = []
         if cell_data is not None and self.mesh is not None:
-            p = write_vtu(self.out_dir / "vtk" / f"fields_{step:08d}.vtu", self.mesh, cell_data)
+            p = write_vtu(self.out_dir / "vtk" / f"fields_{step:08d}.vtu", self.mesh, cell_data,
+                          time=time)
             self.fields.add(time, p)
             written.append(p)
         if bubbles is not None:
             data = dict(bubbles)
             x = data.pop("x")
-            p = write_vtp(self.out_dir / "vtk" / f"bubbles_{step:08d}.vtp", x, data)
+            p = write_vtp(self.out_dir / "vtk" / f"bubbles_{step:08d}.vtp", x, data, time=time)
             self.bubbles.add(time, p)
             written.append(p)
         return written
