@@ -224,19 +224,26 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=17)
     ap.add_argument("--work", default=None, help="working folder (default: a temporary one)")
     ap.add_argument("--json", default=None, help="write the result here")
+    ap.add_argument("--commit", default=None,
+                    help="the commit measured, when run from an export without .git")
     a = ap.parse_args(argv)
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="ufvm-soak-"))
     work.mkdir(parents=True, exist_ok=True)
     T = time.perf_counter()
     res = soak(a.cycles, a.max_delay, a.seed, work)
     res["wall_s"]["total"] = round(time.perf_counter() - T, 1)
-    try:
-        import subprocess
+    res["commit"] = a.commit
+    if not a.commit:
+        try:
+            import subprocess
 
-        res["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                       text=True, cwd=Path(__file__).parent).stdout.strip()
-    except OSError:
-        pass
+            res["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                           text=True, cwd=Path(__file__).parent).stdout.strip()
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, cwd=Path(__file__).parent).stdout
+            res["working_tree_modified"] = bool(dirty.strip())
+        except OSError:
+            pass
     res["command"] = "python benchmarks/soak_kill_restart.py " + " ".join(argv if argv is not None else sys.argv[1:])
     text = json.dumps(res, indent=2, default=str)
     print(text)

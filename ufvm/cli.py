@@ -11,7 +11,11 @@
 
 Every documented failure prints one line ``ufvm: <kind>: <reason>`` and exits non-zero with
 the code of its :mod:`ufvm.errors` class (3 case, 4 mesh, 5 divergence, 6 checkpoint,
-7 not implemented yet, 143 SIGTERM); ``run`` still writes ``DIR/summary.json``.
+7 not implemented yet, 8 run folder, 9 output not writable, 143 SIGTERM); ``run`` still
+writes ``DIR/summary.json``.  ``run`` treats DIR as a database (:mod:`ufvm.io.rundir`): it
+holds DIR's lock while it writes, refuses a DIR that holds another run unless ``--restart``
+continues it or ``--overwrite`` replaces it, and writes nothing before the case validates
+(docs/reliability.md).
 """
 
 from __future__ import annotations
