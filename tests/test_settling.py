@@ -156,7 +156,7 @@ def test_settled_reaction_eqs_39_44(case):
     assert rx.R_r == pytest.approx(ref.R_r, rel=1e-8)
     assert rx.R_theta == pytest.approx(ref.R_theta, rel=1e-8)
     assert rx.R_net == pytest.approx(ref.R_net, rel=1e-8)
-    assert np.isclose(np.mod(rx.theta_R - ref.theta_R, 2 * np.pi), 0, atol=1e-8)
+    assert abs(np.angle(np.exp(1j * (rx.theta_R - ref.theta_R)))) < 1e-8  # angle difference, wrapped
     assert np.pi / 2 < rx.theta_R < np.pi  # "up and to the left" of the settling point (section V)
 
 
@@ -223,3 +223,63 @@ def test_tabulated_vortex_from_cell_means_gives_the_analytic_settling_point():
         assert abs(got / exact - 1) < 0.02, (d, got / rc, exact / rc)
     with pytest.raises(ValueError, match="two finite"):
         TabulatedVortex([np.nan, 1.0], [0.0, 1.0], [1.0, 1.0], rc)
+
+
+# --------------------------------------------------------------------------- full angle range
+# (issue #16) cases of the sweep cases/gaussian_direct/settling_sweep.py: theta_s < 0, a pair
+# of roots next to the threshold, no settling point; the direct integration settles at the
+# theory's point to 1e-6 r_c and 1e-5 rad, or neither finds one
+_SWEEP_SAMPLE = [
+    (1000e-6, 0.025, 0.015),  # theta_s = -0.0077 (below the horizontal)
+    (600e-6, 0.025, 0.015),  # theta_s = +0.0012, next to zero
+    (300e-6, 0.01, 0.015),  # theta_s = -0.031, slow spiral (settles after ~80 s)
+    (1500e-6, 0.06, 0.005),
+    (1300e-6, 0.01, 0.02),  # no settling point
+    (700e-6, 0.04, 0.01),
+]
+
+
+@pytest.mark.parametrize("d,gamma0,rc", _SWEEP_SAMPLE)
+def test_settling_theory_matches_direct_integration_full_angle(d, gamma0, rc):
+    from ufvm.bubbles.direct import integrate_to_rest
+
+    flow = GaussianVortex(gamma0=gamma0, rc=rc)
+    try:
+        s = settling_location(flow, d)
+    except NoSettlingPoint as e:
+        s = None
+        assert "no stable settling point" in str(e)
+    x0 = flow.point(rc, 0.0)[None]
+    st = integrate_to_rest(flow, [d], x0, flow.velocity(x0))
+    if s is None:
+        assert not st.settled[0]
+        return
+    if not st.settled[0]:  # another basin from r_c: start next to the theory's point
+        x0 = flow.point(1.01 * s.r_s, s.theta_s)[None]
+        st = integrate_to_rest(flow, [d], x0, np.zeros((1, 3)))
+    assert st.settled[0]
+    assert abs(st.r[0] - s.r_s) <= 1e-6 * rc
+    assert abs(np.angle(np.exp(1j * (st.theta[0] - s.theta_s)))) <= 1e-5
+
+
+def test_settling_roots_carry_their_stability():
+    """Every root of the reduced balance is returned with its stability: an inner stable and
+    an outer unstable one for the theta_s < 0 case of the issue."""
+    s = settling_location(GaussianVortex(gamma0=0.025, rc=0.015), 1000e-6)
+    assert s.theta_s == pytest.approx(-0.0077, abs=1e-4)
+    assert [st for _, _, st in s.roots] == [True, False]
+    assert s.roots[0][0] < s.roots[1][0]
+
+
+def test_close_pair_of_roots_found_by_the_maximisation():
+    """Next to the threshold the two roots of H can fall between two bracket samples; the
+    bounded maximisation of H finds them: the same point with 400 or 40 samples."""
+    flow = GaussianVortex(gamma0=0.025, rc=0.015)
+    a = settling_location(flow, 600e-6)
+    b = settling_location(flow, 600e-6, n_grid=40)
+    assert b.r_s == pytest.approx(a.r_s, rel=1e-10) and b.theta_s == pytest.approx(a.theta_s, abs=1e-10)
+
+
+def test_no_settling_point_says_why():
+    with pytest.raises(NoSettlingPoint, match="cannot hold the bubble"):
+        settling_location(GaussianVortex(gamma0=0.01, rc=0.02), 1300e-6)

@@ -114,7 +114,8 @@ class Simulation:
         self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
                                  amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"],
                                  face_interp=s["face_interp"], face_tau=s["face_tau"], face_lambda=s["face_lambda"],
-                                 face_tau_strain=s["face_tau_strain"], poisson_guess=s["poisson_guess"])
+                                 face_tau_strain=s["face_tau_strain"], poisson_guess=s["poisson_guess"],
+                                 pressure_gradient=s["pressure_gradient"])
         init = case["initial"]
         self.solver.set_initial(init["type"], **dict(init["params"]))
         self.t = 0.0
@@ -131,6 +132,9 @@ class Simulation:
         self.stats = {"poisson_iterations": [], "momentum_iterations": [], "continuity_residual": 0.0,
                       "timings": {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "flow_total": 0.0, "bubbles": 0.0,
                                   "coupling": 0.0, "output": 0.0}}
+        from ufvm.diagnostics.momentum import MomentumBudget
+
+        self.budget = MomentumBudget(self)
 
     # ---- bubbles ---------------------------------------------------------------------
     def _setup_bubbles(self):
@@ -240,11 +244,16 @@ class Simulation:
         from ufvm.bubbles.integrate import advance
 
         T = time.perf_counter()
+        budget = getattr(self, "budget", None)
+        if budget is not None:
+            budget.before_bubbles()
         if self.cloud.n:
             advance(self.cloud, self.sampler, t0, t1, dt_b=self.dt_b, scheme=self.bub["integrator"],
                     physics=self.physics, tracker=self.tracker)
         self.t_b = t1
         self._inject(t1, t0)
+        if budget is not None:
+            budget.after_bubbles(t1 - t0)
         self.stats["timings"]["bubbles"] += time.perf_counter() - T
 
     # ---- one step ---------------------------------------------------------------------
@@ -252,7 +261,7 @@ class Simulation:
         s = self.solver
         t0 = self.t
         theta_new = None
-        body = None
+        body = buoy = None
         if self.cloud is not None and self.staggered:
             # Step 1: bubbles t^{n+1/2} -> t^{n+3/2} with the liquid extrapolated from t^{n-1}, t^n
             if self.step_no == 0 and self.t_b == 0.0:
@@ -268,6 +277,7 @@ class Simulation:
                 from ufvm.coupling.modes import body_force
 
                 self._f_pending = 0.5 * body_force(self.mesh, s.theta, cf.f, self.rho_l, self.g)
+                self._buoy_pending = 0.5 * self._buoyancy(s.theta)
                 self.stats["timings"]["coupling"] += time.perf_counter() - T
             snap = self.coupling.snapshot(self.cloud)
             self._advance_bubbles(self.t_b, t0 + 1.5 * dt)
@@ -279,12 +289,15 @@ class Simulation:
             from ufvm.coupling.modes import body_force
 
             body = body_force(self.mesh, s.theta, cf.f, self.rho_l, self.g)
+            buoy = self._buoyancy(s.theta)
             if getattr(self, "_f_pending", None) is not None:
                 body = body + self._f_pending
                 self._f_pending = None
+                buoy = buoy + getattr(self, "_buoy_pending", 0.0)
             self.last_coupling = cf
             self.stats["timings"]["coupling"] += time.perf_counter() - T
         info = s.step(dt, t0, theta_new=theta_new, body_force=body)
+        self.budget.after_flow(None if body is None else dt * buoy)
         self.t = info.t
         self.step_no += 1
         for k in ("momentum", "poisson", "gradients"):
@@ -311,6 +324,11 @@ class Simulation:
                 self.sampler.shift()
             self.stats["timings"]["bubbles"] += time.perf_counter() - T
         return info
+
+    def _buoyancy(self, theta) -> np.ndarray:
+        """sum_c V_c of the displaced-volume force -(1 - Theta_l) rho_l g [N] (body_force's
+        external part; zero for one-/two-way)."""
+        return -self.rho_l * float(self.mesh.cell_volume @ (1.0 - theta)) * self.g
 
     # ---- monitors, output, checkpoints ---------------------------------------------------
     def monitor_state(self):
@@ -417,6 +435,9 @@ class Simulation:
                     self._level_prev = (tprev, self.sampler.levels["b"][1])
                 else:
                     self._level_prev = (tprev, self._level_from_state(pr))
+        from ufvm.diagnostics.momentum import MomentumBudget
+
+        self.budget = MomentumBudget(self)  # the budget of a restarted run starts at the restart
 
     def _level_from_state(self, d: dict):
         """A sampler level from its checkpoint arrays: a LocalLevel (u, u_prev, grad_p, ub,
@@ -443,7 +464,7 @@ class Simulation:
             "mesh": m.name,
             "kinetic_energy": float(s.kinetic_energy()),
             "max_velocity": float(np.sqrt((s.u**2).sum(1)).max()),
-            "liquid_momentum": (self.rho_l * (s.theta * m.cell_volume)[:, None] * s.u).sum(0).tolist(),
+            "liquid_momentum": s.liquid_momentum().tolist(),
             "max_continuity_residual": self.stats["continuity_residual"],
             "poisson_iterations_mean": float(pit.mean()),
             "poisson_iterations_max": int(pit.max()),
@@ -467,7 +488,8 @@ class Simulation:
             if self.coupling.volumetric:
                 out["theta_l_min"] = float(s.theta.min())
                 out["displaced_volume"] = float(m.cell_volume @ (1 - s.theta))
-            out["bubble_momentum"] = (c.rho * c.volume)[:, None].__mul__(c.u).sum(0).tolist() if c.n else [0.0] * 3
+            out["bubble_momentum"] = self.budget.bubbles().tolist()
+        out["momentum_budget"] = self.budget.report()
         return out
 
 

@@ -165,18 +165,20 @@ def fluid_run(gamma: float, mesh: str, t_end: float, t_avg: tuple[float, float],
 
 # ------------------------------------------------------------------------ assembly
 def theory(gamma0: float, d_b: float, rc: float = RC):
+    """Settling point of the theory (eqs 19-23 over the full angle range).  A case with no
+    settling point is said on stderr and gives NaN in the CSV, with the reason."""
+    import sys
+
     from ufvm.analytic.flows import GaussianVortex
     from ufvm.analytic.settling import NoSettlingPoint, settling_location
 
-    # settling_location's 4000-point radial grid misses the root when it lies within a grid
-    # cell of the cos(theta_s) = 1 limit (weak vortex, theta_s -> 0: case 3); retry finer
-    for n_grid in (4000, 40000, 400000):
-        try:
-            s = settling_location(GaussianVortex(gamma0=gamma0, rc=rc), d_b, n_grid=n_grid)
-            return s.r_s, s.theta_s
-        except NoSettlingPoint:
-            continue
-    return np.nan, np.nan
+    try:
+        s = settling_location(GaussianVortex(gamma0=gamma0, rc=rc), d_b)
+        return s.r_s, s.theta_s
+    except NoSettlingPoint as e:
+        print(f"warning: theory for d_b = {d_b * 1e6:.0f} um, Gamma_0 = {gamma0:g} m^2/s, r_c = {rc:g} m: {e}; "
+              "written as NaN", file=sys.stderr)
+        return np.nan, np.nan
 
 
 COLUMNS = ["case", "d_b_um", "Gamma_0", "mesh", "n_samples", "rs_dem", "theta_dem", "rs_dem_std", "theta_dem_std",

@@ -114,3 +114,42 @@ def run_case(case: dict, record_dt: float | None = None) -> Trajectories:
     every = max(1, int(round(interval / dt_b)))
     return run_direct(flow, cloud, case["time"]["end"], dt_b=dt_b, record_every=every, scheme=b["integrator"],
                       physics=physics_from_case(case))
+
+
+@dataclass
+class RestState:
+    r: np.ndarray  # (n,) radius reached [m]
+    theta: np.ndarray  # (n,) polar angle from +x, counter-clockwise [rad]
+    settled: np.ndarray  # (n,) bool: at rest before t_max
+    t_settled: np.ndarray  # (n,) time the rest criterion was first met [s] (nan if never)
+
+
+def integrate_to_rest(flow: AnalyticFlow, d, x0, u0, rho_b: float = C.RHO_AIR, chunk: float = 1.0,
+                      t_max: float = 300.0, rest_tol: float = 1e-9, r_escape: float = 6.0) -> RestState:
+    """Integrate bubbles of diameters ``d`` from ``x0`` / ``u0`` in the steady vortex ``flow``
+    (RK3, adaptive sub-steps) in chunks of ``chunk`` seconds until each is at rest: it moved
+    less than ``rest_tol`` r_c over the last chunk and its speed is below ``rest_tol`` u_c.
+    Stops at ``t_max`` or once every bubble is at rest or beyond ``r_escape`` r_c: a bubble
+    not at rest then has found no settling point (the direct-integration side of the settling
+    theory check, cases/gaussian_direct/settling_sweep.py)."""
+    c = BubbleCloud.create(np.atleast_2d(x0), np.atleast_2d(u0), d=d, rho=rho_b)
+    n = c.n
+    u_scale = getattr(flow, "u_c", None) or float(np.abs(flow.velocity(np.atleast_2d(x0))).max()) or 1.0
+    settled = np.zeros(n, bool)
+    t_at = np.full(n, np.nan)
+    t = 0.0
+    xprev = c.x.copy()
+    while t < t_max and not settled.all():
+        advance_analytic(c, flow, t, t + chunk)
+        t += chunk
+        r, _ = flow.polar(c.x)
+        moved = np.linalg.norm(c.x - xprev, axis=1) / flow.rc
+        speed = np.linalg.norm(c.u, axis=1) / u_scale
+        now = (moved < rest_tol) & (speed < rest_tol) & (c.status == 0) & ~settled
+        t_at[now] = t
+        settled |= now
+        xprev = c.x.copy()
+        if np.all(settled | (r > r_escape * flow.rc) | (c.status != 0)):
+            break
+    r, th = flow.polar(c.x)
+    return RestState(r, th, settled, t_at)

@@ -650,6 +650,13 @@ def _build_default_schema() -> None:
           "non-orthogonal cells (tets, Delaunay prisms); relaxed = the face memory relaxes to a "
           "Rhie-Chow offset over face_tau, or over face_tau_strain strain times 1/max|grad u| "
           "(docs/decisions.md)", choices=["auto", "compact", "increment", "paper", "relaxed"]),
+        K("pressure_gradient", "str", "auto", "cell pressure gradient of A.8: a6 = the paper's "
+          "least-squares reconstruction from the face-normal gradients (momentum conserved on "
+          "orthogonal hex grids only), a6_conservative = A.6 minus the uniform vector that makes "
+          "its cell sum the boundary pressure force (momentum conserved exactly on any cell), "
+          "gauss = Green-Gauss of one face pressure per face (conservative; unstable at steady "
+          "state on tets); auto = a6 on orthogonal hex, a6_conservative elsewhere "
+          "(docs/decisions.md)", choices=["auto", "a6", "a6_conservative", "gauss"]),
         K("poisson_guess", "str", "extrapolate", "initial guess of the pressure solve: p "
           "extrapolated linearly in time, or the previous p (same converged answer to the "
           "tolerance; fewer iterations with extrapolate)", choices=["extrapolate", "previous"]),

@@ -85,6 +85,38 @@ class StepInfo:
     timings: dict = field(default_factory=dict)  # seconds: momentum, poisson, gradients, total
 
 
+def transpose_flux(geom, Gu, c_f):
+    """Viscous transpose face flux c_f A_f (grad u)_f^T N_f (out of the owner), (F, 3), with
+    (grad u)_f the mean of the two cell gradients (the owner's on boundary faces) and c_f a face
+    viscosity [Pa s]; Gu[c, i, j] = du_i/dx_j.  One flux per face, added to the owner and
+    subtracted from the neighbour (``geom.div``), so its sum over the cells is the boundary
+    flux alone (zero in a periodic box): the term conserves momentum exactly."""
+    c_f = np.asarray(c_f, float)
+    if not np.any(c_f):
+        return np.zeros((geom.F, 3))
+    ni = geom.ni
+    Gf = np.empty((geom.F, 3, 3))
+    Gf[:ni] = 0.5 * (Gu[geom.owner[:ni]] + Gu[geom.neigh[:ni]])
+    Gf[ni:] = Gu[geom.owner[ni:]]
+    return (c_f * geom.area)[:, None] * np.einsum("fji,fj->fi", Gf, geom.normal)
+
+
+#: the cell pressure gradient of A.8 (docs/decisions.md "Cell pressure gradient and momentum
+#: conservation"): "a6" the paper's least-squares reconstruction from the face-normal gradients,
+#: whose cell sum sum_c V_c G_c is a boundary sum (momentum conserved) on orthogonal hex grids
+#: only; "a6_conservative" A.6 minus the uniform vector that makes the cell sum equal the
+#: boundary pressure force (the smallest change, in the volume-weighted norm, that conserves
+#: momentum exactly on any cell); "gauss" Green-Gauss of one face pressure per face
+#: (conservative, more accurate on periodic tets, but measured unstable at steady state on tets);
+#: "auto": a6 on orthogonal hex, a6_conservative elsewhere
+PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss")
+
+#: the cell velocity u^{n+1}: "a8" the paper's u^ - dt/rho^{n+1} grad p^{n+1}; "faces" the
+#: least-squares fit of a linear field to the new face velocities u_N^{n+1} over two cell rings
+#: (``Geometry.face_recon``, exact for linear fields); "auto" picks "a8" on uniform hex only
+#: (docs/decisions.md "cell velocity from the face velocities")
+CELL_VELOCITY = ("auto", "a8", "faces")
+
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
 FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed")
 
@@ -98,7 +130,8 @@ FACE_TAU_STRAIN = 1.0
 #: finished run and refuse to reuse runs of another version on resume.  It tracks the scheme
 #: on orthogonal hex grids (the vortex-tube study's): the 2026-12-17 change of "auto" to
 #: "relaxed" on non-orthogonal cells leaves those grids' results unchanged and did not bump it.
-SCHEME_VERSION = 2
+#: 3: the conservative viscous transpose flux (mu_f - mu_l), which changes volumetric runs.
+SCHEME_VERSION = 3
 
 
 class FlowSolver:
@@ -107,7 +140,10 @@ class FlowSolver:
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
                  face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba",
-                 face_tau_strain=FACE_TAU_STRAIN):
+                 face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto"):
+        if pressure_gradient not in PRESSURE_GRADIENT:
+            raise ValueError(f"pressure_gradient must be one of {', '.join(map(repr, PRESSURE_GRADIENT))}, "
+                             f"not {pressure_gradient!r}")
         if nonorth not in ("reconstruct", "corrected", "none"):
             raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
@@ -135,6 +171,15 @@ class FlowSolver:
             else:
                 face_interp = "relaxed"
         self.face_interp = face_interp
+        pg_asked = pressure_gradient
+        if pressure_gradient == "auto":
+            # A.6 on orthogonal hex grids, where its cell sum telescopes (sum_c V_c G_c is a
+            # boundary sum: the vortex-tube grids, uniform boxes); elsewhere A.6 with the uniform
+            # correction that conserves momentum (docs/decisions.md "Cell pressure gradient and
+            # momentum conservation")
+            all_hex = bool(np.all(np.asarray(mesh.cell_type) == 12))
+            pressure_gradient = "a6" if (g.orthogonal and all_hex) else "a6_conservative"
+        self.pressure_gradient = pressure_gradient
         if face_interp == "relaxed" and face_tau is not None and not float(face_tau) > 0:
             raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
         if face_interp == "relaxed" and face_tau is None and face_lambda is not None:
@@ -197,8 +242,9 @@ class FlowSolver:
         tau = ""
         if self.face_interp == "relaxed":
             tau = f", tau = {self.face_tau:g} s" if self.face_tau is not None else f", tau = {self.face_tau_strain:g} / max|grad u|"
-        log.info("flow scheme: face_interp %s%s%s, nonorth %s; cells: max d-N angle %.3g deg, %s",
-                 self.face_interp, " [auto]" if face_interp_asked == "auto" else "", tau, self.nonorth,
+        log.info("flow scheme: face_interp %s%s%s, pressure_gradient %s%s, nonorth %s; cells: max d-N angle %.3g deg, %s",
+                 self.face_interp, " [auto]" if face_interp_asked == "auto" else "", tau, self.pressure_gradient,
+                 " [auto]" if pg_asked == "auto" else "", self.nonorth,
                  float(g.nonorth_deg.max()), "skewed" if g.skewed else "unskewed")
         # ---- state at t^n
         self.t = 0.0
@@ -300,6 +346,19 @@ class FlowSolver:
             gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
         return gN
 
+    def _gauss_grad_p(self, p, g_lag):
+        """Green-Gauss cell pressure gradient V_c G_c = sum_f S_f p_f from one face pressure per
+        face: the midpoint mean plus the skewness correction (x_f - x_mid) . mean(g_lag)
+        (internal faces), the prescribed value on pressure faces, p_own on the others.  A face's two contributions cancel in the sum over cells, so sum_c V_c G_c
+        is a boundary sum (zero in a periodic box); exact for linear p when g_lag is."""
+        g = self.geom
+        ni = g.ni
+        own_b = g.owner[ni:]
+        pf = np.empty(g.F)
+        pf[:ni] = 0.5 * (p[g.owner[:ni]] + p[g.neigh[:ni]]) + g.skew_corr(g_lag)[:ni]
+        pf[ni:] = np.where(self.is_pres, self.p_bnd, p[own_b])
+        return g.div((pf * g.area)[:, None] * g.normal) / g.volume[:, None]
+
     # ------------------------------------------------------------------ public API
     def cfl(self, dt, uN=None):
         """Courant number max_c dt/(2V) sum_f |u_N| A."""
@@ -320,6 +379,13 @@ class FlowSolver:
         """sum_c rho_c^n V_c |u_c|^2 / 2  [J]."""
         rho_n = 0.5 * (self.rho_old + self.rho)
         return float(0.5 * np.sum(rho_n * self.geom.volume * np.einsum("ci,ci->c", self.u, self.u)))
+
+    def liquid_momentum(self):
+        """sum_c V_c rho_c u_c [kg m/s] with the density the solver advances u with at this time
+        level, rho^{n+1} = (rho^{n+1/2} + rho^{n+3/2}) / 2 (Fig. 22): the momentum its steps
+        conserve (ufvm.diagnostics.momentum).  (3,)."""
+        rho = 0.5 * (self.rho_old + self.rho)
+        return ((self.geom.volume * rho)[:, None] * self.u).sum(0)
 
     def continuity_residual(self, dt=None):
         """Per-cell discrete continuity sum_f rho_f u_N A (+ V drho/dt), [kg/s]."""
@@ -512,23 +578,12 @@ class FlowSolver:
         def visc_corr(Gc):
             # deferred non-orthogonal viscous correction  sum_f s mu_f A k_f . mean(grad u_i)
             return g.div(corr_w[:, None] * g.corr(Gc))
-        # transpose term div(mu (grad u)^T) = grad(mu).(grad u)^T + mu grad(div u): the second
-        # part vanishes for the liquid (and, explicit, it is unstable at viscous CFL > 1/2), so
-        # the face flux carries (mu_f - mu_c) A (grad u)_f^T N: exactly zero for uniform
-        # Theta_l mu_l (docs/decisions.md "Viscous transpose term")
-        mu_c = self.mu_l * self.theta
-        if self.transpose and np.ptp(mu_c) > 0.0:
-            Gf = np.empty((F, 3, 3))
-            Gf[:ni] = 0.5 * (Gu[g.owner[:ni]] + Gu[g.neigh[:ni]])
-            Gf[ni:] = Gu[g.owner[ni:]]
-            tf = np.einsum("fji,fj->fi", Gf, g.normal) * A[:, None]
-            own_part = (mu_f - mu_c[g.owner])[:, None] * tf
-            nb_part = np.zeros_like(tf)
-            nb_part[:ni] = (mu_f[:ni] - mu_c[g.neigh[:ni]])[:, None] * tf[:ni]
-            rhs_t = np.stack([np.bincount(g.owner, weights=own_part[:, i], minlength=n)
-                              - np.bincount(g.neigh[:ni], weights=nb_part[:ni, i], minlength=n) for i in range(3)], axis=1)
-        else:
-            rhs_t = 0.0
+        # transpose term div(mu (grad u)^T) (docs/decisions.md "Viscous transpose term"): a face
+        # flux (mu_f - mu_l) A (grad u)_f^T N, the same for both cells of a face, so that it
+        # telescopes (momentum conserved exactly); the constant mu_l grad(div u) it leaves out is
+        # itself a divergence.  Exactly zero where Theta_l = 1.
+        flux_t = transpose_flux(g, Gu, mu_f - self.mu_l) if self.transpose else np.zeros((F, 3))
+        rhs_t = g.div(flux_t)
         rhs = rhs_t + (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
         # known boundary values at n+1 (Dirichlet faces)
         if self.is_dir.any():
@@ -544,7 +599,8 @@ class FlowSolver:
         Gs = Gu
         npass = self.nonorth_iters if self.nonorth != "none" else 1
         for k in range(npass):
-            rhs_k = rhs + visc_corr(0.5 * (Gu + Gs)) if self.nonorth != "none" else rhs
+            Gc_last = 0.5 * (Gu + Gs)
+            rhs_k = rhs + visc_corr(Gc_last) if self.nonorth != "none" else rhs
             ustar, it_k, r_k = self._solve3(M, rhs_k, x0, dinv)
             its.extend(it_k)
             mres = r_k
@@ -554,6 +610,17 @@ class FlowSolver:
                 tg += time.perf_counter() - Tg2
                 x0 = ustar
         tm = time.perf_counter() - Tm
+        # ---- momentum bookkeeping (ufvm.diagnostics.momentum): the boundary forces [N] of the
+        # predictor as the discretisation applies them; the interior fluxes telescope
+        own_b = g.owner[ni:]
+        visc_corr_b = np.where(self.is_dir[:, None], corr_w[ni:, None] * g.corr(Gc_last)[ni:], 0.0) \
+            if self.nonorth != "none" else np.zeros((F - ni, 3))
+        conv_b = (-0.5 * (rf_n * m)[ni:, None] * ubar[ni:]
+                  - np.where(self.is_dir[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
+                  - np.where(self.is_pres[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ustar[own_b], 0.0))
+        visc_bf = (wv[ni:, None] * du[ni:]
+                   + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
+                   + flux_t[ni:] + visc_corr_b)
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
@@ -630,8 +697,33 @@ class FlowSolver:
         # ---- A.6 cell pressure gradient; A.7-A.8 velocity updates
         Tg2 = time.perf_counter()
         gN = self._pressure_face_grad(p_new, Gp_ext)
-        Gp = g.reconstruct(self._recon_input(gN, p_new))
+        Gp = Gp_a6 = g.reconstruct(self._recon_input(gN, p_new))
         tg += time.perf_counter() - Tg2
+        # boundary pressure force -sum_b S_f p_f: the owner's pressure on walls for "a6" and
+        # "gauss" (their own wall values), extrapolated to the face with the A.6 gradient for
+        # "a6_conservative"; the rest of -sum_c V_c G_c is the interior imbalance, zero when
+        # the cell sum telescopes
+        p_b = np.where(self.is_pres, self.p_bnd, p_new[own_b])
+        if self.pressure_gradient == "a6_conservative":
+            p_b = np.where(self.is_pres, p_b, p_new[own_b] + np.einsum(
+                "fi,fi->f", self.mesh.face_centroid[ni:] - self.mesh.cell_centroid[own_b], Gp_a6[own_b]))
+        pres_b = -(p_b * A[ni:])[:, None] * g.normal[ni:]
+        if self.pressure_gradient == "a6_conservative":
+            # the uniform vector that makes sum_c V_c G_c the boundary force (A.8 then changes
+            # the momentum by the boundary impulse alone)
+            Gp = Gp_a6 - ((V[:, None] * Gp_a6).sum(0) + pres_b.sum(0)) / V.sum()
+        elif self.pressure_gradient == "gauss":
+            # the face pressures' skewness correction from A.6's gradient of p^{n+1} (current
+            # time level; the lagged grad p^n made it first order in time on Delaunay prisms)
+            Gp = self._gauss_grad_p(p_new, Gp_a6)
+        pres_total = -(V[:, None] * Gp).sum(0)
+        self.last_impulse = {
+            "body": dt * (V[:, None] * self.body_force).sum(0),
+            "boundary_convective": dt * conv_b.sum(0),
+            "boundary_viscous": dt * visc_bf.sum(0),
+            "boundary_pressure": dt * pres_b.sum(0),
+            "pressure_interior": dt * (pres_total - pres_b.sum(0)),
+        }
         free = np.ones(F, bool)
         free[ni:] = self.is_pres
         uN_new = np.where(free, uhN - dt / rf_n1 * gN, uhN)
