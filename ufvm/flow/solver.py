@@ -111,12 +111,6 @@ def transpose_flux(geom, Gu, c_f):
 #: "auto": a6 on orthogonal hex, a6_conservative elsewhere
 PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss")
 
-#: the cell velocity u^{n+1}: "a8" the paper's u^ - dt/rho^{n+1} grad p^{n+1}; "faces" the
-#: least-squares fit of a linear field to the new face velocities u_N^{n+1} over two cell rings
-#: (``Geometry.face_recon``, exact for linear fields); "auto" picks "a8" on uniform hex only
-#: (docs/decisions.md "cell velocity from the face velocities")
-CELL_VELOCITY = ("auto", "a8", "faces")
-
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
 FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed")
 
