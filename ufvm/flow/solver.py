@@ -39,6 +39,11 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   offset -lambda/rho (g_N - mean(grad p).N), lambda = face_lambda or tau: second order in time
   on prisms, where increment is not; docs/decisions.md "relaxed face velocity").
   skew: skewness correction of the A.4 interpolation (default off).
+  cell_velocity: "auto" (default: "a8" on every mesh), "a8" (A.8) or "faces" (u^{n+1} = the
+  least-squares fit of a quadratic field to the face velocities u_N^{n+1} over two cell rings,
+  ``Geometry.face_recon``; face_interp "auto" is then "increment"): second order in space on
+  irregular cells where A.8 is first order, but first order in time there;
+  docs/decisions.md "cell velocity from the face velocities".
   a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
   All choices are measured in docs/decisions.md.
 Attributes (current time level t^n): ``u`` (n,3), ``p`` (n,) dynamic pressure, ``uN`` (F,)
@@ -111,6 +116,12 @@ def transpose_flux(geom, Gu, c_f):
 #: "auto": a6 on orthogonal hex, a6_conservative elsewhere
 PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss")
 
+#: the cell velocity u^{n+1}: "a8" the paper's u^ - dt/rho^{n+1} grad p^{n+1}; "faces" the
+#: least-squares fit of a quadratic field to the new face velocities u_N^{n+1} over two cell
+#: rings (``Geometry.face_recon``, exact for quadratic fields); "auto" picks "a8" (the
+#: measured trade-off: docs/decisions.md "cell velocity from the face velocities")
+CELL_VELOCITY = ("auto", "a8", "faces")
+
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
 FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed")
 
@@ -134,7 +145,7 @@ class FlowSolver:
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
                  face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba",
-                 face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto"):
+                 cell_velocity="auto", face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto"):
         if pressure_gradient not in PRESSURE_GRADIENT:
             raise ValueError(f"pressure_gradient must be one of {', '.join(map(repr, PRESSURE_GRADIENT))}, "
                              f"not {pressure_gradient!r}")
@@ -150,7 +161,23 @@ class FlowSolver:
         if face_interp not in FACE_INTERP:
             raise ValueError(f"face_interp must be one of {', '.join(map(repr, FACE_INTERP))}, not {face_interp!r}")
         face_interp_asked = face_interp
-        if face_interp == "auto":
+        if cell_velocity not in CELL_VELOCITY:
+            raise ValueError(f"cell_velocity must be one of {', '.join(map(repr, CELL_VELOCITY))}, not {cell_velocity!r}")
+        cv_asked = cell_velocity
+        if cell_velocity == "auto":
+            # "a8" on every mesh.  On irregular cells the A.8 cell velocity carries the O(h)
+            # pointwise truncation of the cell operators in modes the face velocities do not
+            # see (first order in h at high Reynolds number, e.g. the Rankine study), which
+            # "faces" removes; but "faces" is first order in dt there and loses the space order
+            # on tets, so it is not the default (docs/decisions.md "cell velocity from the face
+            # velocities")
+            cell_velocity = "a8"
+        self.cell_velocity = cell_velocity
+        if cell_velocity == "faces" and face_interp == "auto":
+            # the face velocity is the prognostic variable, carried by increments (compact and
+            # relaxed re-impose the interpolation of the cells every step)
+            face_interp = "increment"
+        if face_interp == "auto":  # with cell_velocity "a8"
             # "compact" where it is second order in time and keeps no face memory (orthogonal
             # cells whose face centroids sit at the midpoint of the two cell centroids: uniform
             # hex); "increment" on orthogonal skewed or graded cells (split boxes, graded hex),
@@ -240,6 +267,7 @@ class FlowSolver:
                  self.face_interp, " [auto]" if face_interp_asked == "auto" else "", tau, self.pressure_gradient,
                  " [auto]" if pg_asked == "auto" else "", self.nonorth,
                  float(g.nonorth_deg.max()), "skewed" if g.skewed else "unskewed")
+        log.info("cell velocity: %s%s", self.cell_velocity, " [auto]" if cv_asked == "auto" else "")
         # ---- state at t^n
         self.t = 0.0
         self.nstep = 0
@@ -410,6 +438,9 @@ class FlowSolver:
         self.uN = self._interp_uN(self.u, self.ub)
         if project:
             self._initial_projection()
+        if self.cell_velocity == "faces":
+            self.u = g.face_recon(self.uN)
+            self.u_prev = self.u.copy()
         self.uN_old = self.uN.copy()
         gp0 = g.grad_int(self.p)
         self.gN = self._pressure_face_grad(self.p, gp0)
@@ -722,6 +753,8 @@ class FlowSolver:
         free[ni:] = self.is_pres
         uN_new = np.where(free, uhN - dt / rf_n1 * gN, uhN)
         u_new = uhat - (dt / rho_n1)[:, None] * Gp
+        if self.cell_velocity == "faces":
+            u_new = g.face_recon(uN_new)  # the fit to the new face velocities (replaces A.8)
         # ---- continuity residual (every cell)
         cres = g.div(rf_n1 * uN_new * A) + V * self._drho
         scale = self._abs_sum(np.abs(flux))

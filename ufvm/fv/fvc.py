@@ -18,6 +18,10 @@ Operators:
   div(flux)                 sum_f s_cf flux_f   (not divided by volume)
   snGrad(phi, phib, g)      face-normal gradient (phi_nb - phi_c)/dn + k . mean(g)  (A.4 +
                             deferred correction; g=None gives the plain two-point A.4)
+  face_recon(uN)            cell vectors from face-normal components: quadratic (or linear)
+                            least-squares fit over the faces of two cell rings, exact for
+                            quadratic fields (built on first use; docs/decisions.md "cell
+                            velocity from the face velocities")
 """
 
 from __future__ import annotations
@@ -146,6 +150,42 @@ class Geometry:
         g3 = gcell[:, None, :] if gcell.ndim == 2 else gcell
         out = K.face_grad_corr(self.owner, self.neigh, self.rskew, np.ascontiguousarray(g3), self.ni)
         return out[:, 0] if gcell.ndim == 2 else out
+
+    def face_recon(self, uN, use_bnd=None, quadratic=True):
+        """Cell vectors (n,3) from face-normal components uN (F,): u_c = a of the weighted
+        least-squares fit u(x) = a + B (x - x_c) [+ Q(x - x_c, x - x_c)/2 if ``quadratic``] to
+        uN at the face centroids of the cells within two rings (three where two cannot
+        determine the fit; periodic images placed by face_shift; weights |x_f - x_c|^-2).
+        Exact for linear (quadratic) fields on any cell, so second (third) order pointwise on
+        irregular cells, where A.6 (sum A N N^T)^-1 sum A N uN is exact only for constant
+        fields.  The quadratic fit falls back to the linear one where the stencil cannot
+        determine it.  ``use_bnd`` (F-ni,) bool: the boundary faces that take part (default
+        all).  Stencil and weights are built on first use per choice."""
+        key = (bool(quadratic), None if use_bnd is None else np.asarray(use_bnd, bool).tobytes())
+        cache = self.__dict__.setdefault("_recon", {})
+        if key not in cache:
+            m = self.mesh
+            use = np.ones(self.F, np.bool_)
+            if use_bnd is not None:
+                use[self.ni:] = np.asarray(use_bnd, bool)
+            hc = np.cbrt(self.volume)
+            args = (self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.ni,
+                    np.ascontiguousarray(m.face_centroid, dtype=np.float64),
+                    np.ascontiguousarray(m.face_shift, dtype=np.float64),
+                    np.ascontiguousarray(m.cell_centroid, dtype=np.float64), self.d)
+            # two rings; three where two cannot determine the fit (corner cells of tet boxes,
+            # wall cells for the quadratic fit)
+            rings = np.full(self.n, 2, np.int64)
+            st = K.face_recon_stencil(*args, rings)
+            W, rl, rq = K.face_recon_weights(*st, self.normal, hc, use, bool(quadratic))
+            short = (rl < 12) | ((rq < 30) if quadratic else False)
+            if short.any():
+                rings[short] = 3
+                st = K.face_recon_stencil(*args, rings)
+                W, rl, rq = K.face_recon_weights(*st, self.normal, hc, use, bool(quadratic))
+            cache[key] = (st[0], st[1], W)
+        ptr, idx, W = cache[key]
+        return K.face_recon_apply(ptr, idx, W, np.ascontiguousarray(uN, dtype=np.float64))
 
     def corr(self, gcell):
         """Deferred non-orthogonal correction k_f . mean(grad) on every face; (n,3) -> (F,)

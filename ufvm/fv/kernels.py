@@ -189,3 +189,178 @@ def scatter_matrix(owner, neigh, n_internal, slot_on, slot_no, diag_slot, a_on, 
     for c in range(diag_c.shape[0]):
         data[diag_slot[c]] += diag_c[c]
     return data
+
+
+# --------------------------------------------------------------------------------------------
+# Cell velocity from face-normal velocities: a linear least-squares fit over two rings
+# (docs/decisions.md "cell velocity from the face velocities").  For each cell c, the vector
+# field u(x) = a + B (x - x_c) (12 unknowns) is fitted to the face-normal components u_N,f at the
+# face centroids of c, its face neighbours and theirs (weights |x_f - x_c|^-2); u_c = a.  Exact
+# for linear fields on any cell, so second-order accurate pointwise.
+
+@nb.njit(cache=True)
+def _recon_cells(cfp, cfi, cfs, owner, neigh, n_internal, d, c, maxc, rings):
+    """Cells of the ``rings``-ring neighbourhood of c with the offsets of their images from c
+    (periodic images kept apart by their offsets, duplicates removed)."""
+    ids = np.empty(maxc, np.int64)
+    off = np.zeros((maxc, 3))
+    ids[0] = c
+    k = 1
+    start = 0
+    for _ring in range(rings):
+        stop = k
+        for a in range(start, stop):
+            ca = ids[a]
+            for j in range(cfp[ca], cfp[ca + 1]):
+                f0 = cfi[j]
+                if f0 >= n_internal:
+                    continue
+                s = cfs[j]
+                nbc = neigh[f0] if s > 0 else owner[f0]
+                o0 = off[a, 0] + s * d[f0, 0]
+                o1 = off[a, 1] + s * d[f0, 1]
+                o2 = off[a, 2] + s * d[f0, 2]
+                tol = 1e-9 * (abs(o0) + abs(o1) + abs(o2) + 1e-300)
+                dup = False
+                for b in range(k):
+                    if ids[b] == nbc and abs(off[b, 0] - o0) + abs(off[b, 1] - o1) + abs(off[b, 2] - o2) < tol:
+                        dup = True
+                        break
+                if not dup and k < maxc:
+                    ids[k] = nbc
+                    off[k, 0] = o0
+                    off[k, 1] = o1
+                    off[k, 2] = o2
+                    k += 1
+        start = stop
+    return ids[:k], off[:k]
+
+
+@nb.njit(cache=True)
+def face_recon_stencil(cfp, cfi, cfs, owner, neigh, n_internal, face_centroid, face_shift, cell_centroid, d, rings):
+    """CSR stencil of the face-velocity reconstruction: per cell c, the faces of the cells
+    within rings[c] rings (ptr (n+1,), idx) and each face centroid's position relative to the
+    cell (rel)."""
+    n = cfp.shape[0] - 1
+    maxc = 192
+    cnt = np.zeros(n + 1, np.int64)
+    for c in range(n):
+        ids, off = _recon_cells(cfp, cfi, cfs, owner, neigh, n_internal, d, c, maxc, rings[c])
+        k = 0
+        for a in range(ids.shape[0]):
+            k += cfp[ids[a] + 1] - cfp[ids[a]]
+        cnt[c + 1] = k
+    ptr = np.cumsum(cnt)
+    idx = np.empty(ptr[-1], np.int64)
+    rel = np.empty((ptr[-1], 3))
+    for c in range(n):
+        ids, off = _recon_cells(cfp, cfi, cfs, owner, neigh, n_internal, d, c, maxc, rings[c])
+        q = ptr[c]
+        for a in range(ids.shape[0]):
+            ca = ids[a]
+            for j in range(cfp[ca], cfp[ca + 1]):
+                f = cfi[j]
+                idx[q] = f
+                for i in range(3):
+                    rel[q, i] = off[a, i] + face_centroid[f, i] - cell_centroid[ca, i] - (0.0 if cfs[j] > 0 else face_shift[f, i])
+                q += 1
+    return ptr, idx, rel
+
+
+@nb.njit(cache=True)
+def _recon_fit(phi, wt, nu, out_rows):
+    """First three rows of the pseudo-inverse of sum w phi phi^T (nu unknowns) applied to the
+    rows w phi: out_rows (m, 3).  Returns the rank (eigenvalues above 1e-10 of the largest)."""
+    m = phi.shape[0]
+    M = np.zeros((nu, nu))
+    for k in range(m):
+        for p in range(nu):
+            wp = wt[k] * phi[k, p]
+            for q in range(nu):
+                M[p, q] += wp * phi[k, q]
+    ev, V = np.linalg.eigh(M)
+    emax = ev.max()
+    Mi = np.zeros((3, nu))
+    rank = 0
+    for e in range(nu):
+        if ev[e] > 1e-10 * emax:
+            rank += 1
+            for p in range(3):
+                for q in range(nu):
+                    Mi[p, q] += V[p, e] * V[q, e] / ev[e]
+    for k in range(m):
+        for p in range(3):
+            acc = 0.0
+            for q in range(nu):
+                acc += Mi[p, q] * phi[k, q]
+            out_rows[k, p] = acc * wt[k]
+    return rank
+
+
+@nb.njit(cache=True, parallel=True)
+def face_recon_weights(ptr, idx, rel, normal, hc, use_face, quadratic):
+    """Weights W (nnz, 3) with u_c = sum_k W[k] u_N[idx[k]]: the first three rows of the
+    pseudo-inverse of the weighted normal equations of the fit (lengths scaled by the cell size
+    hc; directions with eigenvalue < 1e-10 of the largest dropped; faces with use_face[f] False
+    weigh 0).  ``quadratic``: u(x) = a + B r + Q(r, r)/2 (30 unknowns, exact for quadratic
+    fields), falling back to the linear fit (12 unknowns) where the stencil cannot determine
+    the quadratic one (rank < 30 and rank of the linear fit 12).  Also returns the ranks of the
+    linear and the quadratic fits per cell."""
+    n = ptr.shape[0] - 1
+    W = np.zeros((ptr[-1], 3))
+    rank_l = np.zeros(n, np.int64)
+    rank_q = np.zeros(n, np.int64)
+    for c in nb.prange(n):
+        a = ptr[c]
+        b = ptr[c + 1]
+        nu = 30 if quadratic else 12
+        phi = np.zeros((b - a, 30))
+        wt = np.zeros(b - a)
+        h2 = hc[c] * hc[c]
+        for k in range(a, b):
+            f = idx[k]
+            rr = rel[k, 0] ** 2 + rel[k, 1] ** 2 + rel[k, 2] ** 2
+            wt[k - a] = h2 / max(rr, 1e-30 * h2) if use_face[f] else 0.0
+            x0 = rel[k, 0] / hc[c]
+            x1 = rel[k, 1] / hc[c]
+            x2 = rel[k, 2] / hc[c]
+            for i in range(3):
+                ni_ = normal[f, i]
+                phi[k - a, i] = ni_
+                phi[k - a, 3 + 3 * i] = ni_ * x0
+                phi[k - a, 4 + 3 * i] = ni_ * x1
+                phi[k - a, 5 + 3 * i] = ni_ * x2
+                phi[k - a, 12 + 6 * i] = ni_ * x0 * x0
+                phi[k - a, 13 + 6 * i] = ni_ * x1 * x1
+                phi[k - a, 14 + 6 * i] = ni_ * x2 * x2
+                phi[k - a, 15 + 6 * i] = ni_ * x0 * x1
+                phi[k - a, 16 + 6 * i] = ni_ * x0 * x2
+                phi[k - a, 17 + 6 * i] = ni_ * x1 * x2
+        rows = np.zeros((b - a, 3))
+        rl_rows = np.zeros((b - a, 3))
+        rl = _recon_fit(phi[:, :12], wt, 12, rl_rows)
+        rank_l[c] = rl
+        if quadratic:
+            rq = _recon_fit(phi, wt, 30, rows)
+            rank_q[c] = rq
+            if rq < 30 and rl == 12:
+                rows = rl_rows
+        else:
+            rows = rl_rows
+        for k in range(a, b):
+            for p in range(3):
+                W[k, p] = rows[k - a, p]
+    return W, rank_l, rank_q
+
+
+@nb.njit(cache=True, parallel=True)
+def face_recon_apply(ptr, idx, W, uN):
+    """u_c = sum_k W[k] u_N[idx[k]] (n, 3): a gather per cell (bitwise the same on any thread count)."""
+    n = ptr.shape[0] - 1
+    out = np.zeros((n, 3))
+    for c in nb.prange(n):
+        for k in range(ptr[c], ptr[c + 1]):
+            v = uN[idx[k]]
+            for p in range(3):
+                out[c, p] += W[k, p] * v
+    return out
