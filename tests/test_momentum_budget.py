@@ -168,3 +168,18 @@ def test_transpose_flux_telescopes_and_converges(kind, jitter):
         assert np.all(fo >= 1.9) and np.all(do >= 1.8)
     else:
         assert np.all(fo >= 0.9)
+
+
+def test_run_case_reports_the_budget(tmp_path, caplog):
+    """ufvm run: summary.json carries the budget and ufvm.log one line with it."""
+    import logging
+
+    from ufvm.loop import run_case
+
+    case = box_case("volumetric", "hex", gravity=(0.0, -9.81, 0.0))
+    case["time"]["end"] = 20 * 2e-4
+    with caplog.at_level(logging.INFO, logger="ufvm.loop"):
+        summ = run_case(case, tmp_path / "run")
+    b = summ["momentum_budget"]
+    assert b["relative_residual"] <= 1e-10 and b["since_step"] == 0
+    assert any("momentum budget since step 0" in r.getMessage() for r in caplog.records)

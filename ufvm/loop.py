@@ -604,7 +604,22 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
     summ = sim.summary()
     summ["wall_loop_s"] = round(time.perf_counter() - T0, 3)
     summ["final_checkpoint"] = str(final)
+    _log_budget(summ["momentum_budget"])
     return summ
+
+
+def _log_budget(b: dict):
+    """One ufvm.log line for the momentum budget of summary.json (ufvm.diagnostics.momentum)."""
+    imp = {k: v for k, v in b["impulses"].items() if any(v)}
+    log.info("momentum budget since step %d [kg m/s]: liquid %s + bubbles %s = %s, initial %s, impulses %s; "
+             "residual %s (%.2e of the scale %.3e)%s", b["since_step"], _vec(b["liquid"]), _vec(b["bubbles"]),
+             _vec(b["total"]), _vec(b["initial_total"]), {k: _vec(v) for k, v in imp.items()} or "none",
+             _vec(b["residual"]), b["relative_residual"], b["scale"],
+             f"; A.6 interior pressure imbalance {_vec(b['pressure_interior'])}" if any(b["pressure_interior"]) else "")
+
+
+def _vec(v) -> str:
+    return "(" + ", ".join(f"{x:.4g}" for x in v) + ")"
 
 
 def _run_analytic(case: dict, out_dir: Path) -> dict:
