@@ -1,0 +1,128 @@
+"""One-time compilation of ufvm's numba kernels, with progress (``ufvm warmup``).
+
+Every kernel is compiled with ``cache=True``: the first process that calls it compiles it
+(tens of seconds for the whole code on a small machine) and writes the machine code to numba's
+cache (``__pycache__`` beside the modules, or ``NUMBA_CACHE_DIR``); later runs load it in well
+under a second.  :func:`warmup` runs tiny cases through every code path a run can take (flow on
+hex, prisms and tets, walls and periodic faces, the three couplings, the analytic bubble
+integrator) so that this happens once, up front, with a progress bar, instead of silently inside
+a user's first run.  :func:`cache_is_cold` tells ``ufvm run`` whether to say so.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: a kernel every flow run compiles; its cache index says whether the cache is warm
+_PROBE = ("ufvm/fv", "kernels.lsq_grad-")
+
+
+def cache_is_cold() -> bool | None:
+    """True when numba has no cached machine code of ufvm's kernels yet (the next run compiles
+    them), False when it has, None when the cache location cannot be told."""
+    import ufvm
+
+    pkg = Path(ufvm.__file__).resolve().parent
+    sub, stem = _PROBE
+    where = [pkg / sub.split("/", 1)[1] / "__pycache__"]
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        where = [Path(env)]
+    try:
+        for d in where:
+            if glob.glob(str(d / "**" / f"{stem}*.nbi"), recursive=True):
+                return False
+        return True
+    except OSError:
+        return None
+
+
+def _box(kind, periodic, n=4, nz=1, walls=()):
+    from ufvm.mesh.generate import box
+
+    return box(n, n, nz, (0, 0, 0), (1e-2, 1e-2, 1e-2 * nz / n), periodic=periodic, kind=kind)
+
+
+def _flow(kind, periodic, walls):
+    from ufvm.flow.solver import FlowSolver
+
+    m = _box(kind, periodic, nz=1 if kind != "tet" else 2)
+    s = FlowSolver(m, 1000.0, 1e-3, {w: "wall" for w in walls})
+    s.set_initial("taylor_green", U=0.01, L=1e-2)
+    for _ in range(3):
+        s.step(1e-3)
+
+
+def _bubbles(coupling):
+    from ufvm.case.loader import validate_dict
+    from ufvm.loop import Simulation
+
+    raw = {"case": {"name": "warmup"},
+           "mesh": {"generator": "box", "params": {"nx": 6, "ny": 6, "nz": 1, "lo": [0, 0, 0],
+                                                     "hi": [0.01, 0.01, 0.01 / 6], "periodic": "xz"}},
+           "boundary": {"ymin": {"type": "wall"}, "ymax": {"type": "wall"}},
+           "time": {"dt": 2e-4, "end": 1.0},
+           "bubbles": {"enabled": True, "coupling": coupling, "kernel_width": 1.0,
+                       "inject": [{"position": [0.005, 0.005, 0.0008], "diameter": 5e-4}]},
+           "output": {"vtk": False}}
+    sim = Simulation(validate_dict(raw))
+    for _ in range(3):
+        sim.step(2e-4)
+
+
+def _analytic():
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.analytic.settling import settling_location
+    from ufvm.bubbles.direct import integrate_to_rest
+
+    flow = GaussianVortex()
+    settling_location(flow, 900e-6)
+    x0 = flow.point(flow.rc, 0.0)[None]
+    integrate_to_rest(flow, [900e-6], x0, flow.velocity(x0), t_max=0.01, chunk=0.01)
+
+
+#: (what, how) in the order they run
+STEPS = (
+    ("flow on hex, periodic", lambda: _flow("hex", "xyz", ())),
+    ("flow on prisms, walls", lambda: _flow("prism", "xz", ("ymin", "ymax"))),
+    ("flow on tets, periodic", lambda: _flow("tet", "xyz", ())),
+    ("bubbles, one-way", lambda: _bubbles("one-way")),
+    ("bubbles, two-way", lambda: _bubbles("two-way")),
+    ("bubbles, volumetric", lambda: _bubbles("volumetric")),
+    ("analytic flows and settling theory", _analytic),
+)
+
+
+def warmup(progress: bool = True, stream=None) -> dict:
+    """Compile (or load from the cache) every kernel by running the tiny cases of STEPS, saying
+    each step on ``stream`` (stderr) with ``progress``; returns the seconds per step."""
+    import logging
+    import sys
+
+    stream = stream or sys.stderr
+    out = {}
+    quiet = logging.getLogger("ufvm")
+    level = quiet.level
+    quiet.setLevel(logging.WARNING)
+    T0 = time.perf_counter()
+    try:
+        with np.errstate(all="ignore"):
+            for k, (what, fn) in enumerate(STEPS):
+                if progress:
+                    print(f"ufvm warmup [{k + 1}/{len(STEPS)}] {what} ...", end="", file=stream, flush=True)
+                T = time.perf_counter()
+                fn()
+                out[what] = round(time.perf_counter() - T, 2)
+                if progress:
+                    print(f" {out[what]:.1f} s", file=stream, flush=True)
+    finally:
+        quiet.setLevel(level)
+    if progress:
+        print(f"ufvm warmup: done in {time.perf_counter() - T0:.1f} s; the kernels are cached for later runs",
+              file=stream, flush=True)
+    return out
