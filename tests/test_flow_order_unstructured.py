@@ -32,7 +32,7 @@ def _normal_comp(m, g, field):
 @pytest.mark.parametrize("kind,jitter,periodic", [("hex", 0.2, ""), ("prism", 0.2, ""), ("tet", 0.15, ""),
                                                   ("prism", 0.0, "z"), ("tet", 0.0, "z")])
 def test_face_recon_exact_for_polynomials(kind, jitter, periodic):
-    m = box(6, 5, 4, (0, 0, 0), (1.0, 1.2, 0.8), periodic=periodic, kind=kind, jitter=jitter, seed=2)
+    m = box(12, 10, 8, (0, 0, 0), (1.0, 1.2, 0.8), periodic=periodic, kind=kind, jitter=jitter, seed=2)
     g = Geometry(m)
     B = np.array([[0.4, -1.1, 0.3], [0.7, 0.2, -0.5], [0.1, 0.6, -0.6]])
     if "z" in periodic:
@@ -53,9 +53,14 @@ def test_face_recon_exact_for_polynomials(kind, jitter, periodic):
     # the quadratic fit: round-off amplified on the worst-conditioned corner cells
     assert np.abs(g.face_recon(_normal_comp(m, g, lin)) - lin(m.cell_centroid)).max() < 1e-8
     err = np.abs(g.face_recon(_normal_comp(m, g, quad)) - quad(m.cell_centroid)).max(1)
-    # exact for quadratic fields wherever two (or three) rings determine it; where they do not
-    # (corner cells of the box), it falls back to the linear fit
-    assert np.mean(err < 1e-8) > 0.6
+    # exact for quadratic fields wherever two rings determine the fit: on every cell at least
+    # 2.5 cells away from a wall (nearer, it falls back to the linear fit)
+    x = m.cell_centroid
+    lo, hi = np.array([0, 0, 0.0]), np.array([1.0, 1.2, 0.8])
+    hcell = (hi - lo) / np.array([12, 10, 8])
+    far = np.all((x - lo > 2.5 * hcell) & (hi - x > 2.5 * hcell) | (np.array(["xyz"[i] in periodic for i in range(3)])), axis=1)
+    assert far.sum() > 0
+    assert err[far].max() < 1e-8
     # A.6 is not exact for linear fields on irregular cells: the fit is what makes the difference
     if jitter > 0:
         assert np.abs(g.reconstruct(_normal_comp(m, g, lin)) - lin(m.cell_centroid)).max() > 1e-3

@@ -4,25 +4,35 @@ Fig. 5): single-phase flow only.
 Physics: Rankine vortex (eq. 24; Gamma = 1.91511 m^2/s, r_c = 9.486 mm, rho = 1000 kg/m^3,
 water mu = 1e-3 Pa s), clockwise, centred in a disc of radius R = 5 r_c with a no-slip wall,
 periodic in z (meshes/rankine.py: Delaunay triangles extruded into prisms).  The solver starts
-from eq. 24 (velocity) and eq. 25 (pressure) and runs at fixed CFL, so dt ~ h.
+from eq. 24 (velocity) and eq. 25 (pressure) and runs at fixed CFL, so dt ~ h.  ``--flows``
+adds the smooth control: a Lamb-Oseen vortex of the same circulation and core radius (eq. 16
+shape) against its exact viscous decay.
 
-What the error measures: u_err = |u_comp - u_model| / u_max over the cells (volume-weighted L2,
-horizontal components), u_max = Gamma / (2 pi r_c) = 32.1 m/s.  The Rankine vortex is a steady
-solution of the Euler equations, not of Navier-Stokes: its vorticity jump at r_c diffuses, but
-over the simulated time (about 0.5 ms, 1/4 of a core revolution) the diffusion length
-sqrt(nu t) ~ 20 um is far below the cell size (0.4-1.6 mm), and the no-slip wall (u_theta(R) =
-6.4 m/s) only adds a start-up layer a few cells thick.  The error is therefore the spatial and
-temporal discretisation error of a steady inviscid state with a kink in u_theta at r_c, plus
-the wall start-up; its slope over the levels is the observed order of the scheme for this
-non-smooth flow.
+What the error measures (the paper's u_err = |u_comp - u_model| / u_max, u_max = Gamma /
+(2 pi r_c) = 32.1 m/s, volume-weighted L2 over the cells, horizontal components), two ways:
+  centroid   u_model at the cell centroids (the committed study before issue #14);
+  average    u_model averaged over each cell (a finite-volume value is a cell average; for the
+             Rankine vortex the two differ by O(h) in the cells cut by r_c, where u_theta has a
+             kink, i.e. by O(h^1.5) in L2);
+plus the error of the face velocities u_N (area-weighted over the internal faces).
+The Rankine vortex is a steady solution of the Euler equations, not of Navier-Stokes, but
+over the simulated time (0.5 ms, 1/4 of a core revolution) the diffusion length sqrt(nu t) ~
+20 um is far below the cell size (0.4-1.6 mm); the no-slip wall (u_theta(R) = 6.4 m/s) adds a
+start-up layer a few cells thick.
 
-Levels: tiny (59^2 x 2), small (118^2 x 3, Table III), medium (236^2 x 4, Table III).  The
-large level (472^2 x 8, ~1.8 M cells) does not fit this 2-core machine (estimated ~6 h), so the
-coarser "tiny" level stands in as the third level.
+Schemes (``--cell-velocity``, comma-separated): "a8" the default (the paper's A.8 cell
+velocity, u^ - dt/rho grad p), "faces" (the cell velocity fitted to the face velocities,
+docs/decisions.md "cell velocity from the face velocities").
 
-Cost on the shared 2-core machine (load ~12), one thread: tiny 4 s, small 4 min, medium 22 min.
-Run:   python cases/rankine/run_study.py [--levels tiny,small,medium] [--t-end 5e-4]
-Writes results/rankine/{rankine_errors.csv, rankine_study.json, rankine_fig5.png}.
+Levels: tiny (59^2 x 2), small (118^2 x 3, Table III), medium (236^2 x 4, Table III); large
+(472^2 x 8, about 1.8 M prisms, Table III) is a documented level (``--levels
+tiny,small,medium,large``), estimated at about 2 h per scheme on this 2-core machine; the
+meshes not shipped are built with gmsh into ``--mesh-cache``.
+
+Run:   python cases/rankine/run_study.py            (tiny, small, medium; both flows; both
+       schemes: about 15 min on the shared 2-core machine)
+Writes results/rankine/{rankine_study.json, rankine_errors.csv, rankine_fig5.png,
+rankine_orders.png}.
 """
 
 from __future__ import annotations
@@ -34,6 +44,8 @@ import pathlib
 import platform
 import sys
 import time
+
+import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -48,106 +60,184 @@ def _mesh(level, cache):
     if not p.exists():
         p = pathlib.Path(cache) / f"rankine-{level}.msh"
         if not p.exists():
+            p.parent.mkdir(parents=True, exist_ok=True)
             t0 = time.perf_counter()
             R.build(level, p)
             print(f"  built {p} in {time.perf_counter() - t0:.1f} s", flush=True)
     return load(p, periodic=R.PERIODIC), R
 
 
+def cell_average(mesh, f, nsub=4):
+    """Volume average over each prism of a planar field f(x (k,3)) -> (k,3): the bottom
+    triangle split into 4^nsub similar triangles, each sampled at its centroid."""
+    ct = np.asarray(mesh.cell_type)
+    if not np.all(ct == 13):
+        raise ValueError("cell_average expects wedges (extruded triangles)")
+    nodes = np.asarray(mesh.cell_node_idx).reshape(-1, 6)[:, :3]
+    P = mesh.points[nodes]  # (n, 3 vertices, 3)
+    z = mesh.cell_centroid[:, 2]
+    # barycentric centroids of the 4^nsub sub-triangles
+    tri = [np.eye(3)]
+    for _ in range(nsub):
+        nxt = []
+        for t in tri:
+            m01, m12, m20 = (t[0] + t[1]) / 2, (t[1] + t[2]) / 2, (t[2] + t[0]) / 2
+            nxt += [np.array([t[0], m01, m20]), np.array([m01, t[1], m12]), np.array([m20, m12, t[2]]), np.array([m01, m12, m20])]
+        tri = nxt
+    bary = np.array([t.mean(0) for t in tri])  # (k, 3)
+    out = np.zeros((mesh.n_cells, 3))
+    for b in bary:
+        x = np.einsum("j,cjd->cd", b, P)
+        x[:, 2] = z
+        out += f(x)
+    return out / len(bary)
+
+
+def run_level(level, flow_name, cell_velocity, a):
+    import numba  # noqa: F401
+
+    from ufvm import constants as C
+    from ufvm.analytic.flows import LambOseenVortex, RankineVortex
+    from ufvm.flow import FlowSolver
+
+    u_max = C.RANKINE_GAMMA / (2 * np.pi * C.RANKINE_RC)
+    T0 = time.perf_counter()
+    m, Rmod = _mesh(level, a.mesh_cache)
+    nz = len(np.unique(np.round(m.cell_centroid[:, 2] / Rmod.LZ, 6)))
+    h = float(np.sqrt(np.pi * Rmod.R ** 2 / (m.n_cells / nz)))
+    kw = {} if cell_velocity == "default" else {"cell_velocity": cell_velocity}
+    s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "wall"}, **kw)
+    if flow_name == "rankine":
+        fl = RankineVortex(sense=-1.0)
+        s.set_initial("rankine", sense=-1.0)
+    else:
+        par = dict(gamma0=C.RANKINE_GAMMA, rc=C.RANKINE_RC, sense=-1.0, rho_l=C.RANKINE_RHO_L, mu_l=C.MU_WATER)
+        fl = LambOseenVortex(**par)
+        s.set_initial("lamb_oseen", **par)
+    t_setup = time.perf_counter() - T0
+    V = m.cell_volume
+    g = s.geom
+
+    def errs(t, average=False):
+        ue = cell_average(m, lambda x: fl.velocity(x, t)) if average else fl.velocity(m.cell_centroid, t)
+        d = (s.u - ue)[:, :2]
+        return float(np.sqrt(np.sum((d * d).sum(1) * V) / V.sum()) / u_max)
+
+    dt = a.cfl * h / u_max  # fixed CFL based on the peak velocity
+    nst = int(np.ceil(a.t_end / dt))
+    dt = a.t_end / nst
+    every = max(1, nst // a.samples)
+    series = [(0.0, errs(0.0))]
+    T1 = time.perf_counter()
+    for k in range(1, nst + 1):
+        s.step(dt)
+        if k % every == 0 or k == nst:
+            series.append((s.t, errs(s.t)))
+    t_run = time.perf_counter() - T1
+    uNe = np.einsum("fi,fi->f", fl.velocity(m.face_centroid, s.t), g.normal)
+    ni = g.ni
+    e_face = float(np.sqrt(np.sum((s.uN - uNe)[:ni] ** 2 * g.area[:ni]) / g.area[:ni].sum()) / u_max)
+    row = dict(level=level, flow=flow_name, scheme=f"{s.cell_velocity}/{s.face_interp}", cells=m.n_cells, h=h, dt=dt,
+               steps=nst, cfl=s.cfl(dt), error_centroid=series[-1][1], error_average=errs(s.t, average=True),
+               error_face=e_face, seconds_run=t_run, seconds_setup=t_setup,
+               us_per_cell_step=1e6 * t_run / (m.n_cells * nst), series=series)
+    print(f"{flow_name:10s} {row['scheme']:16s} {level:7s} {m.n_cells:8d} cells, dt={dt:.3e} s x {nst}: "
+          f"error centroid {row['error_centroid']:.4e}, average {row['error_average']:.4e}, faces {e_face:.4e}  "
+          f"({t_run:.0f} s + setup {t_setup:.0f} s)", flush=True)
+    return row
+
+
+def orders(rows, key):
+    h = np.array([r["h"] for r in rows])
+    e = np.array([r[key] for r in rows])
+    return (np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])).tolist()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--levels", default="tiny,small,medium")
+    ap.add_argument("--flows", default="rankine,lamb_oseen")
+    ap.add_argument("--cell-velocity", default="a8,faces", help="schemes, comma-separated (a8, faces, default)")
     ap.add_argument("--t-end", type=float, default=5e-4, help="simulated time [s]")
     ap.add_argument("--cfl", type=float, default=0.5)
     ap.add_argument("--samples", type=int, default=10, help="error samples over time")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (1 on a loaded machine)")
     ap.add_argument("--out", default=str(ROOT / "results" / "rankine"))
     ap.add_argument("--mesh-cache", default="/tmp/ufvm-rankine-meshes")
+    argv = sys.argv[1:] if argv is None else argv
     a = ap.parse_args(argv)
 
     import numba
-    import numpy as np
 
     numba.set_num_threads(min(a.threads, numba.config.NUMBA_NUM_THREADS))
-    from ufvm import constants as C
-    from ufvm.analytic.flows import RankineVortex
-    from ufvm.flow import FlowSolver
+    from ufvm.provenance import git_commit, git_dirty
 
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    fl = RankineVortex(sense=-1.0)
-    u_max = C.RANKINE_GAMMA / (2 * np.pi * C.RANKINE_RC)
-    rows, summary = [], {}
-    for level in a.levels.split(","):
-        T0 = time.perf_counter()
-        m, Rmod = _mesh(level, a.mesh_cache)
-        h = float(np.sqrt(np.pi * Rmod.R**2 / (m.n_cells / max(1, len(np.unique(np.round(m.cell_centroid[:, 2] / Rmod.LZ, 6)))))))
-        s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "wall"})
-        s.set_initial("rankine", sense=-1.0)
-        ue = fl.velocity(m.cell_centroid, 0.0)
-        V = m.cell_volume
-
-        def err():
-            d = (s.u - ue)[:, :2]
-            return float(np.sqrt(np.sum((d * d).sum(1) * V) / V.sum()) / u_max)
-
-        dt = a.cfl * h / u_max  # fixed CFL based on the peak velocity
-        nst = int(np.ceil(a.t_end / dt))
-        dt = a.t_end / nst
-        every = max(1, nst // a.samples)
-        rows.append((level, m.n_cells, 0.0, err()))
-        t_mom = t_poi = t_grad = 0.0
-        pits = []
-        for k in range(1, nst + 1):
-            info = s.step(dt)
-            t_mom += info.timings["momentum"]
-            t_poi += info.timings["poisson"]
-            t_grad += info.timings["gradients"]
-            pits.append(info.poisson_iterations)
-            if k % every == 0 or k == nst:
-                rows.append((level, m.n_cells, s.t, err()))
-        wall = time.perf_counter() - T0
-        summary[level] = dict(cells=m.n_cells, h=h, dt=dt, steps=nst, cfl=s.cfl(dt), error_final=rows[-1][3],
-                              seconds=wall, momentum_s=t_mom, poisson_s=t_poi, gradients_s=t_grad,
-                              poisson_iterations_mean=float(np.mean(pits)), continuity_residual=info.continuity_residual)
-        print(f"{level}: {m.n_cells} cells, h={h * 1e3:.3f} mm, dt={dt:.3e} s x {nst}, "
-              f"L2 error at t={s.t:.2e}: {rows[-1][3]:.4e}  ({wall:.1f} s)", flush=True)
-    levels = list(summary)
-    hs = np.array([summary[k]["h"] for k in levels])
-    es = np.array([summary[k]["error_final"] for k in levels])
-    orders = (np.log(es[:-1] / es[1:]) / np.log(hs[:-1] / hs[1:])).tolist() if len(levels) > 1 else []
-    # order over time (pairs of levels at matching sample times)
-    from ufvm.provenance import git_commit, git_dirty
-
-    commit = git_commit(short=False, root=ROOT)
-    dirty = git_dirty(["ufvm", "cases"], root=ROOT)
-    meta = dict(command="python " + " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
-                git_commit=commit, working_tree_dirty=dirty, machine=platform.node(), python=platform.python_version(),
-                numba_threads=numba.get_num_threads(), t_end=a.t_end, cfl=a.cfl, u_max=u_max,
-                error_definition="sqrt(sum_c V_c |u_h,c - u_model(x_c)|^2 / sum V) / u_max, horizontal components",
-                levels=summary, observed_orders_final=orders)
+    groups = {}
+    for flow_name in a.flows.split(","):
+        for cv in a.cell_velocity.split(","):
+            rows = [run_level(lv, flow_name, cv, a) for lv in a.levels.split(",")]
+            groups[f"{flow_name}/{rows[0]['scheme']}"] = dict(
+                flow=flow_name, scheme=rows[0]["scheme"], levels=rows,
+                orders_centroid=orders(rows, "error_centroid"), orders_average=orders(rows, "error_average"),
+                orders_face=orders(rows, "error_face"))
+            gr = groups[f"{flow_name}/{rows[0]['scheme']}"]
+            print(f"  orders: centroid {gr['orders_centroid']}, average {gr['orders_average']}, faces {gr['orders_face']}", flush=True)
+    meta = dict(command="python " + " ".join([os.path.relpath(__file__, ROOT)] + list(argv)),
+                git_commit=git_commit(short=False, root=ROOT), working_tree_dirty=git_dirty(["ufvm", "cases"], root=ROOT),
+                machine=platform.node(), python=platform.python_version(), numba_threads=numba.get_num_threads(),
+                t_end=a.t_end, cfl=a.cfl,
+                error_definition="sqrt(sum_c V_c |u_h,c - u_model,c|^2 / sum V) / u_max, horizontal components; "
+                                 "u_model,c at the centroid ('centroid') or averaged over the cell ('average'); "
+                                 "faces: area-weighted L2 of u_N - u_model(x_f).N over internal faces / u_max",
+                groups=groups)
     (out / "rankine_study.json").write_text(json.dumps(meta, indent=2))
     with open(out / "rankine_errors.csv", "w") as f:
-        f.write("level,cells,t,L2_error\n")
-        for r in rows:
-            f.write(f"{r[0]},{r[1]},{r[2]:.6e},{r[3]:.6e}\n")
+        f.write("flow,scheme,level,cells,t,L2_error_centroid\n")
+        for gr in groups.values():
+            for r in gr["levels"]:
+                for t, e in r["series"]:
+                    f.write(f"{gr['flow']},{gr['scheme']},{r['level']},{r['cells']},{t:.6e},{e:.6e}\n")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 4))
-    for level in levels:
-        t = [r[2] for r in rows if r[0] == level]
-        e = [r[3] for r in rows if r[0] == level]
-        ax.semilogy(np.array(t) * 1e3, e, "o-", ms=3, label=f"{level} ({summary[level]['cells']} cells)")
+    ls = {"rankine": "-", "lamb_oseen": "--"}
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for gr in groups.values():
+        for r in gr["levels"]:
+            t = np.array([v[0] for v in r["series"]]) * 1e3
+            ax.semilogy(t, [v[1] for v in r["series"]], ls[gr["flow"]], marker="o", ms=2, lw=1,
+                        label=f"{gr['flow']} {gr['scheme']} {r['level']}")
     ax.set_xlabel("t [ms]")
     ax.set_ylabel(r"$L_2$ error of horizontal velocity / $u_{max}$")
-    ax.set_title("Rankine vortex (cf. Fig. 5)" + (f"; order {orders[-1]:.2f}" if orders else ""))
-    ax.legend()
+    ax.set_title("Rankine vortex and Lamb-Oseen control (cf. Fig. 5)", fontsize=9)
+    ax.legend(fontsize=5, ncol=2)
     fig.tight_layout()
-    fig.savefig(out / "rankine_fig5.png", dpi=120)
-    print("observed orders (final time):", orders)
+    fig.savefig(out / "rankine_fig5.png", dpi=130)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for gr in groups.values():
+        h = np.array([r["h"] for r in gr["levels"]]) * 1e3
+        e = [r["error_average" if gr["flow"] == "rankine" else "error_centroid"] for r in gr["levels"]]
+        o = orders(gr["levels"], "error_average" if gr["flow"] == "rankine" else "error_centroid")
+        axes[0].loglog(h, e, ls[gr["flow"]], marker="o", label=f"{gr['flow']} {gr['scheme']} (orders " + ", ".join(f"{v:.2f}" for v in o) + ")")
+        cost = [r["seconds_run"] for r in gr["levels"]]
+        axes[1].loglog(cost, e, ls[gr["flow"]], marker="o", label=f"{gr['flow']} {gr['scheme']}")
+    hs = np.array(sorted({r["h"] * 1e3 for gr in groups.values() for r in gr["levels"]}))
+    e0 = min(r["error_centroid"] for gr in groups.values() for r in gr["levels"])
+    axes[0].loglog(hs, e0 * (hs / hs[0]) ** 2, "k:", lw=0.8, label="slope 2")
+    axes[0].loglog(hs, e0 * (hs / hs[0]) ** 1, "k-.", lw=0.8, label="slope 1")
+    axes[0].set_xlabel("h [mm]")
+    axes[0].set_ylabel("L2 error / u_max at t_end (Rankine: vs cell averages)")
+    axes[1].set_xlabel("wall time of the run [s] (1 thread)")
+    axes[1].set_ylabel("L2 error / u_max")
+    for ax in axes:
+        ax.legend(fontsize=6)
+    fig.suptitle(f"Rankine study at {meta['git_commit'][:7]}: error vs h, error vs cost", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "rankine_orders.png", dpi=130)
     return meta
 
 

@@ -11,7 +11,7 @@ solution:
   inviscid  nu = 0, T = 2, CFL 0.5 on 2 pi/N: velocity error and E(T)/E0 - 1
 
 Run:   python cases/taylor_green/run_convergence.py [--tests space,time,moving,inviscid]
-       [--kinds hex,prism,delaunay,tet]       (about 4 min on one core)
+       [--kinds hex,prism,delaunay,tet] [--cell-velocity faces --out DIR]  (about 4 min on one core)
 Writes results/taylor_green/{verification.csv, verification.json, verification.png, README.md}.
 """
 
@@ -39,37 +39,39 @@ def make_mesh(kind, N, tmp):
     return tg_delaunay_mesh(N, tmp) if kind == "delaunay" else tg_mesh(N, kind)
 
 
-def run(tests, kinds):
+def run(tests, kinds, kw=None):
     from ufvm.flow import FlowSolver
     from ufvm.flow.verification import l2, observed_orders, run_tg, run_tg_advected
 
+    kw = dict(kw or {})
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for kind in kinds:
             Ns = LEVELS[kind]
             meshes = {N: make_mesh(kind, N, tmp) for N in Ns}
-            scheme = FlowSolver(meshes[Ns[0]], 1.0, 0.0, {}).face_interp
+            s_ = FlowSolver(meshes[Ns[0]], 1.0, 0.0, {}, **kw)
+            scheme = s_.face_interp if s_.cell_velocity == "a8" else f"{s_.face_interp}/{s_.cell_velocity}"
             for test in tests:
                 t0 = time.perf_counter()
                 extra = {}
                 if test == "space":
                     x = [1 / N for N in Ns]
-                    e = [run_tg(meshes[N], 0.05, 0.1 / N, 0.25) for N in Ns]
+                    e = [run_tg(meshes[N], 0.05, 0.1 / N, 0.25, **kw) for N in Ns]
                 elif test == "time":
                     m = meshes[Ns[1]]
-                    ref = run_tg(m, 0.02, 1 / 128, 1.0, return_solver=True)[1].u
+                    ref = run_tg(m, 0.02, 1 / 128, 1.0, return_solver=True, **kw)[1].u
                     x = [1 / 8, 1 / 16, 1 / 32]
-                    e = [l2(run_tg(m, 0.02, 1 / n, 1.0, return_solver=True)[1].u, ref, m.cell_volume) for n in (8, 16, 32)]
+                    e = [l2(run_tg(m, 0.02, 1 / n, 1.0, return_solver=True, **kw)[1].u, ref, m.cell_volume) for n in (8, 16, 32)]
                 elif test == "moving":
                     x = [1 / N for N in Ns]
-                    e = [run_tg_advected(meshes[N], 0.05, 3.0, h=2 * np.pi / N) for N in Ns]
+                    e = [run_tg_advected(meshes[N], 0.05, 3.0, h=2 * np.pi / N, **kw) for N in Ns]
                 elif test == "inviscid":
                     x = [1 / N for N in Ns]
                     e, dE = [], []
                     for N in Ns:
                         n = int(np.ceil(2.0 / (0.5 * 2 * np.pi / N)))
-                        err, s, _ = run_tg(meshes[N], 0.0, 2.0 / n, 2.0, return_solver=True)
-                        s0 = FlowSolver(meshes[N], 1.0, 0.0, {})
+                        err, s, _ = run_tg(meshes[N], 0.0, 2.0 / n, 2.0, return_solver=True, **kw)
+                        s0 = FlowSolver(meshes[N], 1.0, 0.0, {}, **kw)
                         s0.set_initial("taylor_green")
                         e.append(err)
                         dE.append(s.kinetic_energy() / s0.kinetic_energy() - 1.0)
@@ -139,10 +141,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tests", default="space,time,moving,inviscid")
     ap.add_argument("--kinds", default="hex,prism,delaunay,tet")
+    ap.add_argument("--cell-velocity", default=None, help="FlowSolver cell_velocity (default: the solver's)")
     ap.add_argument("--out", default=str(ROOT / "results" / "taylor_green"))
     argv = sys.argv[1:] if argv is None else argv
     a = ap.parse_args(argv)
-    rows = run(a.tests.split(","), a.kinds.split(","))
+    rows = run(a.tests.split(","), a.kinds.split(","), {} if a.cell_velocity is None else {"cell_velocity": a.cell_velocity})
     write(rows, pathlib.Path(a.out), argv)
 
 

@@ -155,7 +155,7 @@ class Geometry:
         """Cell vectors (n,3) from face-normal components uN (F,): u_c = a of the weighted
         least-squares fit u(x) = a + B (x - x_c) [+ Q(x - x_c, x - x_c)/2 if ``quadratic``] to
         uN at the face centroids of the cells within two rings (three where two cannot
-        determine the fit; periodic images placed by face_shift; weights |x_f - x_c|^-2).
+        determine the linear fit; periodic images placed by face_shift; weights |x_f - x_c|^-2).
         Exact for linear (quadratic) fields on any cell, so second (third) order pointwise on
         irregular cells, where A.6 (sum A N N^T)^-1 sum A N uN is exact only for constant
         fields.  The quadratic fit falls back to the linear one where the stencil cannot
@@ -173,12 +173,14 @@ class Geometry:
                     np.ascontiguousarray(m.face_centroid, dtype=np.float64),
                     np.ascontiguousarray(m.face_shift, dtype=np.float64),
                     np.ascontiguousarray(m.cell_centroid, dtype=np.float64), self.d)
-            # two rings; three where two cannot determine the fit (corner cells of tet boxes,
-            # wall cells for the quadratic fit)
+            # two rings; three where two cannot determine the linear fit (corner cells of tet
+            # boxes).  Where two rings cannot determine the quadratic fit (cells at walls) the
+            # linear one is used: three one-sided rings there were measured worse (Lamb-Oseen
+            # on the small cylinder mesh: L2 error 4.45e-4 against 2.64e-4)
             rings = np.full(self.n, 2, np.int64)
             st = K.face_recon_stencil(*args, rings)
             W, rl, rq = K.face_recon_weights(*st, self.normal, hc, use, bool(quadratic))
-            short = (rl < 12) | ((rq < 30) if quadratic else False)
+            short = rl < 12
             if short.any():
                 rings[short] = 3
                 st = K.face_recon_stencil(*args, rings)
