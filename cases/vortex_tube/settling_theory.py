@@ -9,6 +9,8 @@ last checkpoint, separates the two: if (b) matches our one-way runs, a differenc
 paper comes from the vortex the jet made, not from the bubble model.
 
     python cases/vortex_tube/settling_theory.py [--runs runs/vortex_tube-full-2d-jet]
+    python cases/vortex_tube/settling_theory.py --from-profiles   # the theory again, from the
+                                                                  # profiles stored in the JSON
 
 Writes results/vortex_tube/settling_theory.csv and .json (with the commit) and prints a table.
 The vortex is translating; in its frame the image-induced velocity cancels the translation
@@ -72,13 +74,52 @@ def theory_rs(vortex, d_um, bub, fluid, rc):
         return float("nan"), float("nan")
 
 
+def _from_profiles(a):
+    """The theory columns again, from the measured profiles a full run stored in
+    settling_theory.json (the study's run folders are not part of a checkout)."""
+    cfg = study.load_study(a.study, quick=a.quick or None)
+    rc = cfg["core_radius"]
+    out = Path(a.out)
+    old = json.loads((out / "settling_theory.json").read_text())
+    prof = old["profiles"]
+    rows = []
+    for r0 in old["rows"]:
+        C = r0["C"]
+        tag = study._ctag(C)
+        bub = study.make_case(cfg, C, "one-way", [500])["bubbles"]
+        fluid = study.make_case(cfg, C)["fluid"]
+        vortices = {"paper_gaussian": GaussianVortex(gamma0=study.GAMMA_PAPER[round(C, 1)], rc=rc)}
+        for key, name in (("inject", "measured_inject"), ("end", "measured_end")):
+            p = prof.get(f"{tag}_{key}")
+            if p is not None:
+                vortices[name] = TabulatedVortex(np.array(p["r"]), np.array(p["u_theta"]), np.array(p["omega"]), rc)
+        row = dict(r0)
+        for name, v in vortices.items():
+            row[f"rs_{name}"], row[f"theta_{name}"] = theory_rs(v, r0["d_um"], bub, fluid, rc)
+        rows.append(row)
+    keys = ["C", "d_um"] + [f"{q}_{n}" for n in ("paper_gaussian", "measured_inject", "measured_end") for q in ("rs", "theta")] \
+        + ["case", "rs_paper_one_way", "rs_run_one_way"]
+    study._write_csv(out / "settling_theory.csv", keys, [[r.get(k, float("nan")) for k in keys] for r in rows])
+    study._write_json(out / "settling_theory.json", {
+        "rows": rows, "profiles": prof, "commit": git_commit(), "dirty": git_dirty(untracked=False),
+        "runs": old.get("runs"), "profiles_from_commit": old.get("profiles_from_commit", old.get("commit")),
+        "command": "python cases/vortex_tube/settling_theory.py --from-profiles"})
+    print(f"wrote {out / 'settling_theory.csv'} from the profiles of commit {old.get('commit')}")
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--study", default=str(ROOT / "cases/vortex_tube/study.toml"))
     ap.add_argument("--runs", default=None, help="run folders (default: the study's)")
     ap.add_argument("--out", default=str(ROOT / "results/vortex_tube"))
     ap.add_argument("--quick", action="store_true", help="the reduced study (tiny mesh; pipeline check)")
+    ap.add_argument("--from-profiles", action="store_true",
+                    help="recompute the theory from the profiles stored in OUT/settling_theory.json "
+                         "(no run folders needed)")
     a = ap.parse_args(argv)
+    if a.from_profiles:
+        return _from_profiles(a)
     from ufvm.io import checkpoint
     from ufvm.loop import Simulation
 
