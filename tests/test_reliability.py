@@ -273,6 +273,46 @@ def test_F7_sigterm_is_honoured_within_a_second(tmp_path):
     assert dt < 1.0, f"SIGTERM took {dt:.2f} s"
 
 
+def test_F7_sigterm_stops_a_step_that_never_ends(bub, tmp_path):
+    """A step of a million bubble sub-steps (the most a case may ask for) takes far longer
+    than a second: SIGTERM does not wait for it."""
+    case = write(tmp_path / "c.toml", BUBBLES.replace('coupling = "one-way"',
+                                                      'coupling = "one-way"\ndt = 1e-9'))
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:  # the set-up is done: the first step has begun
+            log = out / "ufvm.log"
+            if log.is_file() and "cells" in log.read_text():
+                break
+            time.sleep(0.05)
+        time.sleep(0.5)
+        assert p.poll() is None
+        t = time.perf_counter()
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=30)
+        dt = time.perf_counter() - t
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143 and "did not end within" in one_line(err)
+    assert dt < 1.0, f"SIGTERM took {dt:.2f} s"
+    s = summary(out)
+    assert s["status"] == "interrupted" and s["exit_code"] == 143
+
+
+def test_F7_cost_bombs_of_the_bubbles_are_case_errors(bub, capsys):
+    for over, key in ((["time.dt=1e3", "time.end=1e4"], "bubbles.inject[0].diameter"),
+                      (["bubbles.inject.0.diameter=1e-300"], "bubbles.inject[0].diameter"),
+                      (["bubbles.dt=1e-300"], "bubbles.dt"),
+                      (["bubbles.inject.0.density=0", "bubbles.C_AM=0"], "density")):
+        rc, _, err = run(["check", bub, "--no-mesh", *[a for o in over for a in ("--set", o)]],
+                         capsys)
+        assert rc == 3 and key in one_line(err), (over, err)
+
+
 def test_F8_string_in_expression_is_a_case_error(tmp_path, capsys):
     case = write(tmp_path / "c.toml", INLET.replace("EXPR", '\\"abc\\"*3'))
     rc, _, err = run(["run", case, "--out", tmp_path / "run"], capsys)

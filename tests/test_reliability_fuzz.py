@@ -2,9 +2,11 @@
 Whatever the input: a documented exit code, a one-line message ``ufvm: <kind>: ...`` (no
 traceback), and no file written outside --out (docs/reliability.md)."""
 
+import contextlib
 import json
 import os
 import random
+import signal
 import tempfile
 from pathlib import Path
 
@@ -18,6 +20,25 @@ from ufvm.cli import main
 from ufvm.io import checkpoint
 
 DOCUMENTED = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 143}
+LIMIT_S = int(os.environ.get('UFVM_FUZZ_LIMIT_S', 20))  # "nothing hangs": one example (two steps of a 4x4 box) takes well under 1 s
+
+
+class Hung(BaseException):
+    """Raised by SIGALRM: a BaseException, so that no handler of ufvm's can take it."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds: int):
+    def handler(signum, frame):
+        raise Hung(f"still running after {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, handler)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
 
 #: keys a received case may set (the mesh's size is left alone: a huge mesh is a cost, not a
 #: fault)
@@ -99,10 +120,18 @@ def test_fuzz_case_files_and_overrides(sets, bubbles, garble, junk, capsys):
         for k, v in sets:
             argv += ["--set", f"{k}={toml_literal(v)}"]
         argv += ["--set", "time.max_steps=2"]  # bounded cost, whatever the fuzz set
-        rc = main(argv)
+        try:
+            with time_limit(LIMIT_S):
+                rc = main(argv)
+        except Hung as e:
+            raise AssertionError(f"{e}: ufvm {' '.join(argv)} with {case.read_text()!r}") from None
         _, err = capsys.readouterr()
         check_outcome(rc, err, root, before, out)
-        rc = main(["check", str(case), *argv[5:]])
+        try:
+            with time_limit(LIMIT_S):
+                rc = main(["check", str(case), *argv[5:]])
+        except Hung as e:
+            raise AssertionError(f"{e}: ufvm check {' '.join(argv[5:])}") from None
         _, err = capsys.readouterr()
         check_outcome(rc, err, root, before, out)
     finally:
@@ -164,8 +193,12 @@ def test_fuzz_checkpoints(good_checkpoint, op, pick, arr, meta, seed, capsys):
     bad.write_bytes(data)
     out = root / "out"
     before = snapshot(root)
-    rc = main(["run", str(case), "--out", str(out), "--restart", str(bad), "--set",
-               "time.end=0.008", "-q"])
+    try:
+        with time_limit(LIMIT_S):
+            rc = main(["run", str(case), "--out", str(out), "--restart", str(bad), "--set",
+                       "time.end=0.008", "-q"])
+    except Hung as e:
+        raise AssertionError(f"{e}: restart from a checkpoint mutated by {op}") from None
     _, err = capsys.readouterr()
     check_outcome(rc, err, root, before, out, allowed={0, 3, 5, 6})
     if op in ("bytes", "truncate"):

@@ -21,6 +21,7 @@ continues it or ``--overwrite`` replaces it, and writes nothing before the case 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import importlib
 import json
@@ -202,6 +203,65 @@ def _invalid_case_summary(args, e: UfvmError) -> None:
         folder.release()
 
 
+#: after SIGTERM, how long the current step may take to end (and the final checkpoint to be
+#: written) before the run stops without it: a run stops within a second of SIGTERM
+SIGTERM_GRACE_S = 0.8
+
+
+@contextlib.contextmanager
+def _sigterm_deadline(out: Path, summary: dict):
+    """Chain a SIGTERM handler onto graceful_termination's: the first SIGTERM also arms a
+    timer; if the step in progress has not ended when it fires (a step that costs more than
+    a second, however it came to), the process writes summary.json (status "interrupted",
+    the newest checkpoint on disk) and exits 143 at once."""
+    import signal
+    import threading
+
+    armed: list[threading.Timer] = []
+
+    def hard_exit():
+        try:
+            from ufvm.io import checkpoint
+
+            last = checkpoint.latest(out / "checkpoints")
+            msg = (f"SIGTERM: the step in progress did not end within {SIGTERM_GRACE_S:g} s; "
+                   "stopped without a final checkpoint"
+                   + (f" (newest checkpoint {last})" if last else " (no checkpoint yet)"))
+            try:
+                _write_json(out / "summary.json", {
+                    **summary, "status": "interrupted", "exit_code": 143, "finished_utc": _now(),
+                    "last_good_checkpoint": str(last) if last else None,
+                    "error": {"type": "Interrupted", "message": msg}})
+            except Exception:  # pragma: no cover - a full disk: the message still goes out
+                pass
+            sys.stderr.write(f"ufvm: interrupted: {msg}\n")
+            sys.stderr.flush()
+        finally:
+            os._exit(143)
+
+    def handler(signum, frame):
+        if callable(prev):
+            prev(signum, frame)
+        if not armed:
+            t = threading.Timer(SIGTERM_GRACE_S, hard_exit)
+            t.daemon = True
+            armed.append(t)
+            t.start()
+
+    try:
+        prev = signal.getsignal(signal.SIGTERM)
+        signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: no signals here
+        yield
+        return
+    try:
+        yield
+    finally:
+        for t in armed:
+            t.cancel()
+        signal.signal(signal.SIGTERM, prev)
+
+
 def _cmd_run(args) -> int:
     from ufvm.case.loader import case_hash
     from ufvm.io import checkpoint
@@ -293,7 +353,9 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
             raise FeatureUnavailable("ufvm run needs ufvm.loop.run_case (not there yet)")
         from ufvm.monitors import graceful_termination
 
-        with graceful_termination():  # the loop polls ufvm.monitors.stop_requested()
+        # the loop polls ufvm.monitors.stop_requested() after each step; a step that does not
+        # end within SIGTERM_GRACE_S is not waited for
+        with graceful_termination(), _sigterm_deadline(out, summary):
             try:
                 result = loop.run_case(case, out, restart) or {}
             except OSError as e:  # read-only, disk full: one line, exit 9
@@ -498,7 +560,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``ufvm`` console script; returns the exit code."""
+    """Entry point of the ``ufvm`` console script; returns the exit code.
+
+    As the program itself (``argv`` None: the console script, ``python -m ufvm``), ``run``
+    leaves with ``os._exit`` once its output is flushed and closed: the interpreter's
+    teardown of numba, VTK and numpy takes about 0.5 s, which would make a SIGTERM wait
+    for it (docs/reliability.md: a run stops within a second)."""
+    as_program = argv is None
+    rc = _main(argv)
+    if as_program and _RAN.get("run"):
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(rc)
+    return rc
+
+
+_RAN: dict[str, bool] = {}
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
     ap = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     # `ufvm bench --quick ...`: everything after the verb belongs to benchmarks/run_all.py
@@ -511,6 +593,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         args = ap.parse_args(argv)
     args.argv = argv
+    _RAN["run"] = args.func is _cmd_run
     try:
         return int(args.func(args) or 0)
     except UfvmError as e:

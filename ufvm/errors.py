@@ -22,7 +22,8 @@ code  class                   meaning
 9     OutputError             the output cannot be written (read-only folder,
                               disk full, permission); checkpoints already on
                               disk stay intact and loadable
-143   Interrupted             SIGTERM received; final checkpoint written
+143   Interrupted             SIGTERM received; final checkpoint written (unless
+                              the step in progress did not end within 0.8 s)
 ====  ======================  ==============================================
 """
 

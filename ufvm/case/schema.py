@@ -867,6 +867,46 @@ def _check_viscosity(case: dict, ctx: Context) -> None:
                         "bubbles.enabled = false", "fluid.mu")
 
 
+#: the most bubble sub-steps per flow step a case may ask for (fixed bubbles.dt, or the
+#: adaptive step's bound 0.5 tau_b from the Stokes response time)
+MAX_SUBSTEPS = 1.0e6
+MIN_DIAMETER = 1.0e-9  # [m] below it the point-bubble volume underflows (d^3 ~ 1e-27)
+
+
+@register_check
+def _check_bubble_cost(case: dict, ctx: Context) -> None:
+    """A received case cannot make one flow step cost more than MAX_SUBSTEPS bubble
+    sub-steps (a run that never ends), nor give a bubble no mass or no volume."""
+    b = case["bubbles"]
+    if not b["enabled"]:
+        return
+    t = case["time"]
+    dt = t["dt"] if not t["adaptive"] else (t["dt_max"] or t["dt"])
+    rho_l, mu = case["fluid"]["rho"], case["fluid"]["mu"]
+    if dt and b["dt"] and dt / b["dt"] > MAX_SUBSTEPS:
+        raise ctx.error(f"bubbles.dt = {b['dt']:g} s asks for {dt / b['dt']:.3g} bubble "
+                        f"sub-steps per flow step of {dt:g} s (at most {MAX_SUBSTEPS:g})",
+                        "bubbles.dt")
+    for k, inj in enumerate(b["inject"]):
+        d, rho_b = inj["diameter"], inj["density"]
+        if d < MIN_DIAMETER:
+            raise ctx.error(f"diameter {d:g} m is below {MIN_DIAMETER:g} m (a point bubble of "
+                            "no volume)", f"bubbles.inject[{k}].diameter")
+        m = rho_b + b["C_AM"] * rho_l
+        if m <= 0.0:
+            raise ctx.error("density 0 with C_AM = 0: a bubble of no mass has no equation of "
+                            "motion", f"bubbles.inject[{k}].density")
+        if dt and b["dt"] is None and mu > 0.0:
+            tau = m * d * d / (18.0 * mu)
+            n = dt / (0.5 * tau)
+            if n > MAX_SUBSTEPS:
+                raise ctx.error(f"a bubble of {d:g} m relaxes in tau_b = {tau:.3g} s: the "
+                                f"adaptive bubble step (<= tau_b / 2) needs {n:.3g} sub-steps "
+                                f"per flow step of {dt:g} s (at most {MAX_SUBSTEPS:g}); give a "
+                                "smaller time.dt or a larger diameter",
+                                f"bubbles.inject[{k}].diameter")
+
+
 @register_check
 def _check_bubbles(case: dict, ctx: Context) -> None:
     b = case["bubbles"]
