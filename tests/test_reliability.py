@@ -469,6 +469,8 @@ def test_F15_read_only_output_is_exit_9(tiny, tmp_path):
             r = ufvm("run", tiny, "--out", out)
             assert r.returncode == 9, r.stderr
             assert "Read-only file system" in one_line(r.stderr)
+        r = ufvm("mesh", "build", "gaussian_box", "--out", ro / "sub" / "m.msh")
+        assert r.returncode == 9 and "Read-only file system" in one_line(r.stderr)
 
 
 def test_F15_read_only_output_is_exit_9_without_root(tiny, tmp_path, capsys, monkeypatch):

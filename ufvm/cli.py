@@ -86,7 +86,10 @@ def _cmd_mesh_build(args) -> int:
     res = args.res
     out = Path(args.out) if args.out else Path(f"{args.name}" + (f"_{res}" if res else "")
                                                  + ".msh")
-    path = build_shipped_mesh(args.name, res, out)
+    try:
+        path = build_shipped_mesh(args.name, res, out)
+    except OSError as e:  # a read-only or full --out
+        raise OutputError.from_oserror(e, f"cannot write {out}") from None
     print(f"wrote {path}")
     return 0
 
