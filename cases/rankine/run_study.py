@@ -6,7 +6,10 @@ water mu = 1e-3 Pa s), clockwise, centred in a disc of radius R = 5 r_c with a n
 periodic in z (meshes/rankine.py: Delaunay triangles extruded into prisms).  The solver starts
 from eq. 24 (velocity) and eq. 25 (pressure) and runs at fixed CFL, so dt ~ h.  ``--flows``
 adds the smooth control: a Lamb-Oseen vortex of the same circulation and core radius (eq. 16
-shape) against its exact viscous decay.
+shape) against its exact viscous decay, with a slip wall (``--control-wall``): the exact decay
+has no wall layer, and against a no-slip wall (u_theta(R) = 6.4 m/s) the Stokes layer that the
+finer levels start to resolve is a model error of the reference that grows as h falls (measured
+on medium: 98 % of the control's squared error within 0.1 r_c of the wall).
 
 What the error measures (the paper's u_err = |u_comp - u_model| / u_max, u_max = Gamma /
 (2 pi r_c) = 32.1 m/s, volume-weighted L2 over the cells, horizontal components), two ways:
@@ -14,6 +17,7 @@ What the error measures (the paper's u_err = |u_comp - u_model| / u_max, u_max =
   average    u_model averaged over each cell (a finite-volume value is a cell average; for the
              Rankine vortex the two differ by O(h) in the cells cut by r_c, where u_theta has a
              kink, i.e. by O(h^1.5) in L2);
+  r <= 3 r_c the centroid error over the cells within 3 r_c (away from the wall);
 plus the error of the face velocities u_N (area-weighted over the internal faces).
 The Rankine vortex is a steady solution of the Euler equations, not of Navier-Stokes, but
 over the simulated time (0.5 ms, 1/4 of a core revolution) the diffusion length sqrt(nu t) ~
@@ -106,7 +110,8 @@ def run_level(level, flow_name, cell_velocity, a):
     nz = len(np.unique(np.round(m.cell_centroid[:, 2] / Rmod.LZ, 6)))
     h = float(np.sqrt(np.pi * Rmod.R ** 2 / (m.n_cells / nz)))
     kw = {} if cell_velocity == "default" else {"cell_velocity": cell_velocity}
-    s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "wall"}, **kw)
+    wall = "wall" if flow_name == "rankine" else a.control_wall
+    s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": wall}, **kw)
     if flow_name == "rankine":
         fl = RankineVortex(sense=-1.0)
         s.set_initial("rankine", sense=-1.0)
@@ -118,10 +123,14 @@ def run_level(level, flow_name, cell_velocity, a):
     V = m.cell_volume
     g = s.geom
 
-    def errs(t, average=False):
+    core = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) <= 3.0 * C.RANKINE_RC
+
+    def errs(t, average=False, mask=None):
         ue = cell_average(m, lambda x: fl.velocity(x, t)) if average else fl.velocity(m.cell_centroid, t)
-        d = (s.u - ue)[:, :2]
-        return float(np.sqrt(np.sum((d * d).sum(1) * V) / V.sum()) / u_max)
+        d2 = ((s.u - ue)[:, :2] ** 2).sum(1) * V
+        if mask is not None:
+            return float(np.sqrt(np.sum(d2[mask]) / V[mask].sum()) / u_max)
+        return float(np.sqrt(np.sum(d2) / V.sum()) / u_max)
 
     dt = a.cfl * h / u_max  # fixed CFL based on the peak velocity
     nst = int(np.ceil(a.t_end / dt))
@@ -137,12 +146,14 @@ def run_level(level, flow_name, cell_velocity, a):
     uNe = np.einsum("fi,fi->f", fl.velocity(m.face_centroid, s.t), g.normal)
     ni = g.ni
     e_face = float(np.sqrt(np.sum((s.uN - uNe)[:ni] ** 2 * g.area[:ni]) / g.area[:ni].sum()) / u_max)
-    row = dict(level=level, flow=flow_name, scheme=f"{s.cell_velocity}/{s.face_interp}", cells=m.n_cells, h=h, dt=dt,
+    row = dict(level=level, flow=flow_name, wall=wall, scheme=f"{s.cell_velocity}/{s.face_interp}", cells=m.n_cells, h=h, dt=dt,
                steps=nst, cfl=s.cfl(dt), error_centroid=series[-1][1], error_average=errs(s.t, average=True),
+               error_core=errs(s.t, mask=core),
                error_face=e_face, seconds_run=t_run, seconds_setup=t_setup,
                us_per_cell_step=1e6 * t_run / (m.n_cells * nst), series=series)
     print(f"{flow_name:10s} {row['scheme']:16s} {level:7s} {m.n_cells:8d} cells, dt={dt:.3e} s x {nst}: "
-          f"error centroid {row['error_centroid']:.4e}, average {row['error_average']:.4e}, faces {e_face:.4e}  "
+          f"error centroid {row['error_centroid']:.4e}, average {row['error_average']:.4e}, r <= 3 r_c {row['error_core']:.4e}, "
+          f"faces {e_face:.4e}  "
           f"({t_run:.0f} s + setup {t_setup:.0f} s)", flush=True)
     return row
 
@@ -158,6 +169,8 @@ def main(argv=None):
     ap.add_argument("--levels", default="tiny,small,medium")
     ap.add_argument("--flows", default="rankine,lamb_oseen")
     ap.add_argument("--cell-velocity", default="a8,faces", help="schemes, comma-separated (a8, faces, default)")
+    ap.add_argument("--control-wall", default="slip", choices=["slip", "wall"],
+                    help="wall condition of the Lamb-Oseen control (the exact decay has no wall layer)")
     ap.add_argument("--t-end", type=float, default=5e-4, help="simulated time [s]")
     ap.add_argument("--cfl", type=float, default=0.5)
     ap.add_argument("--samples", type=int, default=10, help="error samples over time")
@@ -181,9 +194,10 @@ def main(argv=None):
             groups[f"{flow_name}/{rows[0]['scheme']}"] = dict(
                 flow=flow_name, scheme=rows[0]["scheme"], levels=rows,
                 orders_centroid=orders(rows, "error_centroid"), orders_average=orders(rows, "error_average"),
-                orders_face=orders(rows, "error_face"))
+                orders_core=orders(rows, "error_core"), orders_face=orders(rows, "error_face"))
             gr = groups[f"{flow_name}/{rows[0]['scheme']}"]
-            print(f"  orders: centroid {gr['orders_centroid']}, average {gr['orders_average']}, faces {gr['orders_face']}", flush=True)
+            print(f"  orders: centroid {gr['orders_centroid']}, average {gr['orders_average']}, r <= 3 r_c {gr['orders_core']}, "
+                  f"faces {gr['orders_face']}", flush=True)
     meta = dict(command="python " + " ".join([os.path.relpath(__file__, ROOT)] + list(argv)),
                 git_commit=git_commit(short=False, root=ROOT), working_tree_dirty=git_dirty(["ufvm", "cases"], root=ROOT),
                 machine=platform.node(), python=platform.python_version(), numba_threads=numba.get_num_threads(),
