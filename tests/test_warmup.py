@@ -21,3 +21,18 @@ def test_warmup_runs_every_step_and_says_so():
     assert list(out) == [w for w, _ in W.STEPS]
     text = buf.getvalue()
     assert text.count("ufvm warmup [") == len(W.STEPS) and "done in" in text
+
+
+def test_run_says_when_it_will_compile(tmp_path, monkeypatch, capsys):
+    """ufvm run on a cold numba cache says, before the silence of the compilation, that it
+    compiles once and that `ufvm warmup` does it ahead."""
+    from ufvm import cli
+
+    monkeypatch.setattr(W, "cache_is_cold", lambda: True)
+    case = tmp_path / "c.toml"
+    case.write_text('[case]\nname = "w"\n[mesh]\ngenerator = "box"\n'
+                    'params = { nx = 4, ny = 4, nz = 1, periodic = "xyz" }\n'
+                    '[time]\ndt = 1e-3\nend = 2e-3\n[output]\nvtk = false\n')
+    assert cli.main(["run", str(case), "--out", str(tmp_path / "r")]) == 0
+    err = capsys.readouterr().err
+    assert "first run on this install" in err and "ufvm warmup" in err

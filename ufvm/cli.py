@@ -317,6 +317,13 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
     if args.quiet:
         os.environ["UFVM_QUIET"] = "1"
     setup_logging(out / "ufvm.log", console_level="INFO" if args.verbose else "WARNING")
+    if not args.quiet:
+        from ufvm.warmup import cache_is_cold
+
+        if cache_is_cold():
+            print("ufvm: first run on this install: compiling the numba kernels (once, about a "
+                  "minute on 2 cores; cached for later runs; `ufvm warmup` does it ahead with "
+                  "progress)", file=sys.stderr, flush=True)
     # a full disk must not turn every log record into a traceback on stderr
     raise_exc, logging.raiseExceptions = logging.raiseExceptions, False
     if folder.stale:
@@ -559,7 +566,19 @@ def build_parser() -> argparse.ArgumentParser:
                                      "on.")
     pbn.add_argument("bench_args", nargs=argparse.REMAINDER, metavar="ARGS")
     pbn.set_defaults(func=_cmd_bench)
+    pw = sub.add_parser("warmup", help="compile the numba kernels once, with progress",
+                        description="Compile (or load from numba's cache) every kernel by "
+                                    "running tiny cases through each code path, one line per "
+                                    "step; later runs start without compiling.")
+    pw.set_defaults(func=_cmd_warmup)
     return ap
+
+
+def _cmd_warmup(args) -> int:
+    from ufvm.warmup import warmup
+
+    warmup(progress=not getattr(args, "quiet", False))
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
