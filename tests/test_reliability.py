@@ -680,3 +680,16 @@ def test_restart_without_out_continues_the_run_in_place(tiny, tmp_path, capsys):
     rc, _, err = run(["run", tiny, "--restart", out, "--set", "time.end=0.007", "-q"], capsys)
     assert rc == 0, err
     assert summary(out)["steps"] == 7 and not (Path("runs") / "tiny").exists()
+
+
+def test_shipped_cases_validate_without_noise(capsys):
+    """The new validation (trial evaluations, injection and cost checks) accepts every shipped
+    case and prints nothing on stderr (a singular point of an initial flow is no warning)."""
+    from ufvm import study
+
+    root = Path(study.__file__).parents[1] / "cases"
+    cases = sorted(root.glob("*/case.toml"))
+    assert len(cases) >= 4
+    for c in cases:
+        rc, _, err = run(["check", c, "--no-mesh"], capsys)
+        assert rc == 0 and err == "", (c, err)

@@ -835,12 +835,16 @@ def _check_model_params(case: dict, ctx: Context) -> None:
             try:
                 f = reg.get(name)(**case["initial"]["params"])
                 if callable(f):  # evaluate once at two points: bad values fail now
+                    import warnings
+
                     import numpy as np
 
-                    u, p = f(np.array([[0.0, 0.0, 0.0], [1e-3, 2e-3, 0.0]]))
-                    np.asarray(u, float)
-                    if p is not None:
-                        np.asarray(p, float)
+                    with np.errstate(all="ignore"), warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # a singular point is not an error
+                        u, p = f(np.array([[0.0, 0.0, 0.0], [1e-3, 2e-3, 0.0]]))
+                        np.asarray(u, float)
+                        if p is not None:
+                            np.asarray(p, float)
             except Exception as e:
                 raise ctx.error(f"initial condition {name!r}: {_exc_text(e)}",
                                 "initial.params") from None
