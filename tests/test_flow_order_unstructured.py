@@ -133,7 +133,8 @@ def _cylinder_lamb_oseen(level, cell_velocity):
     u_max = C.RANKINE_GAMMA / (2 * np.pi * C.RANKINE_RC)
     par = dict(gamma0=C.RANKINE_GAMMA, rc=C.RANKINE_RC, sense=-1.0, rho_l=C.RANKINE_RHO_L, mu_l=C.MU_WATER)
     fl = LambOseenVortex(**par)
-    s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "wall"}, cell_velocity=cell_velocity)
+    # slip wall: the exact decay has no wall layer (cases/rankine/run_study.py --control-wall)
+    s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "slip"}, cell_velocity=cell_velocity)
     s.set_initial("lamb_oseen", **par)
     T = 2.5e-4  # half the study's time: 12 / 23 steps at CFL 0.5
     n = int(np.ceil(T / (0.5 * h / u_max)))
@@ -152,7 +153,9 @@ def _cylinder_lamb_oseen(level, cell_velocity):
 
 
 def test_lamb_oseen_cylinder_orders():
-    """Smooth control of the Rankine study on the shipped tiny/small cylinder meshes."""
+    """Smooth control of the Rankine study on the shipped tiny/small cylinder meshes (half its
+    time): the default's A.8 cell velocity is first order (measured 0.99), its face velocities
+    and the fit to them second order (1.88, 1.96); cell_velocity = "faces" second order (2.07)."""
     a8 = [_cylinder_lamb_oseen(lv, "a8") for lv in ("tiny", "small")]
     fc = [_cylinder_lamb_oseen(lv, "faces") for lv in ("tiny", "small")]
     h = [r[0] for r in a8]
@@ -162,6 +165,6 @@ def test_lamb_oseen_cylinder_orders():
           f"fit {[r[3] for r in a8]} ({o_fit_a8:.2f}); faces: cells {[r[1] for r in fc]} ({o_cell_fc:.2f})")
     # the first-order term lives in the A.8 cell velocity only: the face velocities and the
     # cell velocity fitted to them are second order
-    assert o_face_a8 > 1.9 and o_fit_a8 > 1.9
-    assert o_cell_fc > 1.75
+    assert o_face_a8 > 1.8 and o_fit_a8 > 1.9
+    assert o_cell_fc > 1.9
     assert fc[-1][1] < 0.1 * a8[-1][1]

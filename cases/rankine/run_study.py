@@ -187,6 +187,7 @@ def main(argv=None):
 
     out = pathlib.Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    commit, dirty = git_commit(short=False, root=ROOT), git_dirty(["ufvm", "cases"], root=ROOT)  # at the start
     groups = {}
     for flow_name in a.flows.split(","):
         for cv in a.cell_velocity.split(","):
@@ -199,7 +200,7 @@ def main(argv=None):
             print(f"  orders: centroid {gr['orders_centroid']}, average {gr['orders_average']}, r <= 3 r_c {gr['orders_core']}, "
                   f"faces {gr['orders_face']}", flush=True)
     meta = dict(command="python " + " ".join([os.path.relpath(__file__, ROOT)] + list(argv)),
-                git_commit=git_commit(short=False, root=ROOT), working_tree_dirty=git_dirty(["ufvm", "cases"], root=ROOT),
+                git_commit=commit, working_tree_dirty=dirty,
                 machine=platform.node(), python=platform.python_version(), numba_threads=numba.get_num_threads(),
                 t_end=a.t_end, cfl=a.cfl,
                 error_definition="sqrt(sum_c V_c |u_h,c - u_model,c|^2 / sum V) / u_max, horizontal components; "
