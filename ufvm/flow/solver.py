@@ -40,9 +40,9 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   on prisms, where increment is not; docs/decisions.md "relaxed face velocity").
   skew: skewness correction of the A.4 interpolation (default off).
   cell_velocity: "auto" (default: "a8" on every mesh), "a8" (A.8) or "faces" (u^{n+1} = the
-  least-squares fit of a quadratic field to the face velocities u_N^{n+1} over two cell rings,
-  ``Geometry.face_recon``; face_interp "auto" is then "increment"): second order in space on
-  irregular cells where A.8 is first order, but first order in time there;
+  least-squares fit of a linear field to the face velocities u_N^{n+1} over two cell rings,
+  ``Geometry.face_recon(quadratic=False)``; face_interp "auto" is then "increment"): second
+  order in space on irregular cells where A.8 is first order, but first order in time there;
   docs/decisions.md "cell velocity from the face velocities".
   a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
   All choices are measured in docs/decisions.md.
@@ -117,9 +117,10 @@ def transpose_flux(geom, Gu, c_f):
 PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss")
 
 #: the cell velocity u^{n+1}: "a8" the paper's u^ - dt/rho^{n+1} grad p^{n+1}; "faces" the
-#: least-squares fit of a quadratic field to the new face velocities u_N^{n+1} over two cell
-#: rings (``Geometry.face_recon``, exact for quadratic fields); "auto" picks "a8" (the
-#: measured trade-off: docs/decisions.md "cell velocity from the face velocities")
+#: least-squares fit of a linear field to the new face velocities u_N^{n+1} over two cell rings
+#: (``Geometry.face_recon(quadratic=False)``, exact for linear fields; the quadratic fit made
+#: the step unstable on the medium cylinder mesh); "auto" picks "a8" (the measured trade-off:
+#: docs/decisions.md "cell velocity from the face velocities")
 CELL_VELOCITY = ("auto", "a8", "faces")
 
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
@@ -439,7 +440,7 @@ class FlowSolver:
         if project:
             self._initial_projection()
         if self.cell_velocity == "faces":
-            self.u = g.face_recon(self.uN)
+            self.u = g.face_recon(self.uN, quadratic=False)
             self.u_prev = self.u.copy()
         self.uN_old = self.uN.copy()
         gp0 = g.grad_int(self.p)
@@ -754,7 +755,7 @@ class FlowSolver:
         uN_new = np.where(free, uhN - dt / rf_n1 * gN, uhN)
         u_new = uhat - (dt / rho_n1)[:, None] * Gp
         if self.cell_velocity == "faces":
-            u_new = g.face_recon(uN_new)  # the fit to the new face velocities (replaces A.8)
+            u_new = g.face_recon(uN_new, quadratic=False)  # the fit to the new face velocities (replaces A.8)
         # ---- continuity residual (every cell)
         cres = g.div(rf_n1 * uN_new * A) + V * self._drho
         scale = self._abs_sum(np.abs(flux))
