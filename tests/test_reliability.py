@@ -693,3 +693,14 @@ def test_shipped_cases_validate_without_noise(capsys):
     for c in cases:
         rc, _, err = run(["check", c, "--no-mesh"], capsys)
         assert rc == 0 and err == "", (c, err)
+
+
+@pytest.mark.parametrize("U,what", [(87955, "broke down inside a step"), (7, "last good state")])
+def test_fuzz_found_a_flow_beyond_the_step_is_a_one_line_divergence(tiny, tmp_path, capsys, U,
+                                                                     what):
+    """Found by the case fuzz: a Courant number of 1e7 made the momentum solve divide by zero
+    (a traceback), and a monitor's stop printed a second line on stderr."""
+    out = tmp_path / "run"
+    rc, _, err = run(["run", tiny, "--out", out, "--set", f"initial.params.U={U}", "-q"], capsys)
+    assert rc == 5 and what in one_line(err)
+    assert summary(out)["status"] == "diverged"

@@ -371,6 +371,16 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
             except OSError as e:  # read-only, disk full: one line, exit 9
                 failing_output = True
                 raise OutputError.from_oserror(e) from None
+            except (ZeroDivisionError, FloatingPointError, OverflowError) as e:
+                # arithmetic that broke down inside a step (a flow far beyond what the time
+                # step resolves, e.g. a Courant number of 1e7): a divergence, exit 5; the
+                # traceback goes to ufvm.log
+                from ufvm.errors import DivergenceError
+
+                log.debug("arithmetic failure inside the run", exc_info=True)
+                raise DivergenceError(
+                    f"the solution broke down inside a step ({type(e).__name__}: {e}); reduce "
+                    "time.dt or set time.adaptive = true", quantity=type(e).__name__) from None
         # the loop's keys (docs/summary-keys.md); the CLI's own keys take precedence
         summary.update({k: v for k, v in dict(result).items() if k not in summary})
         summary["status"] = "ok"
@@ -388,6 +398,9 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
         partial = getattr(e, "summary", None)
         if isinstance(partial, dict):
             summary.update({k: v for k, v in partial.items() if k not in summary})
+            if isinstance(e, DivergenceError) and partial.get("last_good_checkpoint") and e.args:
+                e.args = (f"{e.args[0]}; last good state {partial['last_good_checkpoint']}",
+                          *e.args[1:])
         summary["status"] = ("diverged" if isinstance(e, DivergenceError) else
                              "interrupted" if isinstance(e, Interrupted) else "failed")
         summary["exit_code"] = e.exit_code

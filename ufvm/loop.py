@@ -578,7 +578,8 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
                     last_good = checkpoint.write(ck_dir, good[0], step=good[1], time=good[2], case_hash=h,
                                                  keep=None, extra={"note": f"last good state before: {e}"})
                 if last_good is not None:
-                    log.error("stopped: %s; last good state written to %s", e, last_good)
+                    log.error("stopped: %s; last good state written to %s", e, last_good,
+                              extra={"file_only": True})  # the CLI's one line names it
                     e.summary["last_good_checkpoint"] = str(last_good)
                 raise
             log.debug("step %d t=%.6g dt=%.3g poisson %d it res %.2e cont %.2e", sim.step_no, sim.t, dt,
