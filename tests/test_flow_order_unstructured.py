@@ -4,7 +4,7 @@ The cell velocity fitted to the face velocities (``Geometry.face_recon``) is exa
 (linear fit) and quadratic (quadratic fit) fields on every cell type and third-order accurate on
 the Taylor-Green field; on the shipped cylinder meshes the default solver's face velocities
 converge at second order where its A.8 cell velocity is first order, and
-``cell_velocity = "faces"`` makes the cell velocity second order (docs/decisions.md "cell
+``cell_velocity = "faces"`` (the linear fit) makes the cell velocity second order (docs/decisions.md "cell
 velocity from the face velocities").  Coarse levels: about 40 s together."""
 
 import pathlib
@@ -155,7 +155,7 @@ def _cylinder_lamb_oseen(level, cell_velocity):
 def test_lamb_oseen_cylinder_orders():
     """Smooth control of the Rankine study on the shipped tiny/small cylinder meshes (half its
     time): the default's A.8 cell velocity is first order (measured 0.99), its face velocities
-    and the fit to them second order (1.88, 1.96); cell_velocity = "faces" second order (2.07)."""
+    and the fit to them second order (1.88, 1.96); cell_velocity = "faces" second order (1.98)."""
     a8 = [_cylinder_lamb_oseen(lv, "a8") for lv in ("tiny", "small")]
     fc = [_cylinder_lamb_oseen(lv, "faces") for lv in ("tiny", "small")]
     h = [r[0] for r in a8]
