@@ -601,15 +601,17 @@ class FlowSolver:
         corr_mask[ni:] = self.is_dir
         corr_w = np.where(corr_mask, mu_f * A, 0.0)
 
-        def visc_corr(Gc):
-            # deferred non-orthogonal viscous correction  sum_f s mu_f A k_f . mean(grad u_i)
-            return g.div(corr_w[:, None] * g.corr(Gc))
+        def visc_corr_flux(Gc):
+            # deferred non-orthogonal viscous correction flux mu_f A k_f . mean(grad u_i) (zero on
+            # boundary faces other than Dirichlet ones)
+            return corr_w[:, None] * g.corr(Gc)
         # transpose term div(mu (grad u)^T) (docs/decisions.md "Viscous transpose term"): a face
         # flux (mu_f - mu_l) A (grad u)_f^T N, the same for both cells of a face, so that it
         # telescopes (momentum conserved exactly); the constant mu_l grad(div u) it leaves out is
         # itself a divergence.  Exactly zero where Theta_l = 1.
-        flux_t = transpose_flux(g, Gu, mu_f - self.mu_l) if self.transpose else np.zeros((F, 3))
-        rhs_t = g.div(flux_t)
+        c_t = mu_f - self.mu_l
+        flux_t = transpose_flux(g, Gu, c_t) if (self.transpose and np.any(c_t)) else None
+        rhs_t = g.div(flux_t) if flux_t is not None else 0.0
         rhs = rhs_t + (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
         # known boundary values at n+1 (Dirichlet faces)
         if self.is_dir.any():
@@ -624,9 +626,13 @@ class FlowSolver:
         mres = 0.0
         Gs = Gu
         npass = self.nonorth_iters if self.nonorth != "none" else 1
+        cflux = None
         for k in range(npass):
-            Gc_last = 0.5 * (Gu + Gs)
-            rhs_k = rhs + visc_corr(Gc_last) if self.nonorth != "none" else rhs
+            if self.nonorth != "none":
+                cflux = visc_corr_flux(0.5 * (Gu + Gs))
+                rhs_k = rhs + g.div(cflux)
+            else:
+                rhs_k = rhs
             ustar, it_k, r_k = self._solve3(M, rhs_k, x0, dinv)
             its.extend(it_k)
             mres = r_k
@@ -639,14 +645,13 @@ class FlowSolver:
         # ---- momentum bookkeeping (ufvm.diagnostics.momentum): the boundary forces [N] of the
         # predictor as the discretisation applies them; the interior fluxes telescope
         own_b = g.owner[ni:]
-        visc_corr_b = np.where(self.is_dir[:, None], corr_w[ni:, None] * g.corr(Gc_last)[ni:], 0.0) \
-            if self.nonorth != "none" else np.zeros((F - ni, 3))
+        visc_corr_b = cflux[ni:] if cflux is not None else 0.0  # the last pass's, as solved
         conv_b = (-0.5 * (rf_n * m)[ni:, None] * ubar[ni:]
                   - np.where(self.is_dir[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
                   - np.where(self.is_pres[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ustar[own_b], 0.0))
         visc_bf = (wv[ni:, None] * du[ni:]
                    + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
-                   + flux_t[ni:] + visc_corr_b)
+                   + (flux_t[ni:] if flux_t is not None else 0.0) + visc_corr_b)
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
