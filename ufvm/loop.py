@@ -244,16 +244,13 @@ class Simulation:
         from ufvm.bubbles.integrate import advance
 
         T = time.perf_counter()
-        budget = getattr(self, "budget", None)
-        if budget is not None:
-            budget.before_bubbles()
+        self.budget.before_bubbles()
         if self.cloud.n:
             advance(self.cloud, self.sampler, t0, t1, dt_b=self.dt_b, scheme=self.bub["integrator"],
                     physics=self.physics, tracker=self.tracker)
         self.t_b = t1
         self._inject(t1, t0)
-        if budget is not None:
-            budget.after_bubbles(t1 - t0)
+        self.budget.after_bubbles(t1 - t0)
         self.stats["timings"]["bubbles"] += time.perf_counter() - T
 
     # ---- one step ---------------------------------------------------------------------

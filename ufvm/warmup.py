@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 #: a kernel every flow run compiles; its cache index says whether the cache is warm
-_PROBE = ("ufvm/fv", "kernels.lsq_grad-")
+_PROBE = ("fv", "kernels.lsq_grad-")  # (package subfolder, cache file stem)
 
 
 def cache_is_cold() -> bool | None:
@@ -29,7 +29,7 @@ def cache_is_cold() -> bool | None:
 
     pkg = Path(ufvm.__file__).resolve().parent
     sub, stem = _PROBE
-    where = [pkg / sub.split("/", 1)[1] / "__pycache__"]
+    where = [pkg / sub / "__pycache__"]
     env = os.environ.get("NUMBA_CACHE_DIR")
     if env:
         where = [Path(env)]
@@ -42,7 +42,7 @@ def cache_is_cold() -> bool | None:
         return None
 
 
-def _box(kind, periodic, n=4, nz=1, walls=()):
+def _box(kind, periodic, n=4, nz=1):
     from ufvm.mesh.generate import box
 
     return box(n, n, nz, (0, 0, 0), (1e-2, 1e-2, 1e-2 * nz / n), periodic=periodic, kind=kind)

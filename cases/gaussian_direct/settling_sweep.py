@@ -10,7 +10,7 @@ chunk below the tolerances) or ``--t-max`` is reached; a bubble still moving the
 settling point.  Where the theory has a point the direct run did not reach from r_c (another
 basin), a second run starts next to the theory's point.
 
-    python cases/gaussian_direct/settling_sweep.py            # 312 cases, a few minutes
+    python cases/gaussian_direct/settling_sweep.py            # 312 cases, ~20 s on 2 cores
     python cases/gaussian_direct/settling_sweep.py --quick    # a 24-case sample
 
 Writes results/gaussian_direct/settling_sweep.{csv,json,png}.

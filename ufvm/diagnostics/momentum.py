@@ -109,18 +109,17 @@ class MomentumBudget:
         internal = f["pressure"] + f["drag"] + f["lift"] + f["added_mass"]
         if not self.two_way:
             self.acc["reaction_not_returned"] += interval * internal[felt].sum(0)
+        impulse = interval * (f["gravity"] + internal)  # what each bubble received this interval
         # released: their momentum at release, m u_0 = m u_now - (impulse since release)
         if new.any():
-            tot = f["gravity"] + internal
-            self.acc["bubbles_injected"] += (m[new, None] * c.u[new] - interval * tot[new]).sum(0)
+            self.acc["bubbles_injected"] += (m[new, None] * c.u[new] - impulse[new]).sum(0)
         # stopped during the interval: what they would have had minus what is still counted
         stopped = felt & (c.status != ACTIVE)
         if stopped.any():
-            tot = f["gravity"] + internal
             u0 = np.zeros((c.n, 3))
             u0[:n_old] = pre["u"] if pre is not None else 0.0
-            start = np.where(new[:, None], (m[:, None] * c.u - interval * tot), m[:, None] * u0)
-            self.acc["bubbles_stopped"] -= (start[stopped] + interval * tot[stopped]).sum(0)
+            start = np.where(new[:, None], m[:, None] * c.u - impulse, m[:, None] * u0)
+            self.acc["bubbles_stopped"] -= (start[stopped] + impulse[stopped]).sum(0)
         self._pre = None
 
     # ---- liquid ------------------------------------------------------------------------

@@ -369,16 +369,16 @@ class FlowSolver:
             gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
         return gN
 
-    def _gauss_grad_p(self, p, g_lag):
+    def _gauss_grad_p(self, p, g_skew):
         """Green-Gauss cell pressure gradient V_c G_c = sum_f S_f p_f from one face pressure per
-        face: the midpoint mean plus the skewness correction (x_f - x_mid) . mean(g_lag)
+        face: the midpoint mean plus the skewness correction (x_f - x_mid) . mean(g_skew)
         (internal faces), the prescribed value on pressure faces, p_own on the others.  A face's two contributions cancel in the sum over cells, so sum_c V_c G_c
-        is a boundary sum (zero in a periodic box); exact for linear p when g_lag is."""
+        is a boundary sum (zero in a periodic box); exact for linear p when g_skew is."""
         g = self.geom
         ni = g.ni
         own_b = g.owner[ni:]
         pf = np.empty(g.F)
-        pf[:ni] = 0.5 * (p[g.owner[:ni]] + p[g.neigh[:ni]]) + g.skew_corr(g_lag)[:ni]
+        pf[:ni] = 0.5 * (p[g.owner[:ni]] + p[g.neigh[:ni]]) + g.skew_corr(g_skew)[:ni]
         pf[ni:] = np.where(self.is_pres, self.p_bnd, p[own_b])
         return g.div((pf * g.area)[:, None] * g.normal) / g.volume[:, None]
 
