@@ -208,7 +208,7 @@ def _invalid_case_summary(args, e: UfvmError) -> None:
 
 #: after SIGTERM, how long the current step may take to end (and the final checkpoint to be
 #: written) before the run stops without it: a run stops within a second of SIGTERM
-SIGTERM_GRACE_S = 0.8
+SIGTERM_GRACE_S = 0.6
 
 
 @contextlib.contextmanager
@@ -242,27 +242,62 @@ def _sigterm_deadline(out: Path, summary: dict):
         finally:
             os._exit(143)
 
+    lock = threading.Lock()
+
+    def arm():
+        with lock:
+            if not armed:
+                t = threading.Timer(SIGTERM_GRACE_S, hard_exit)
+                t.daemon = True
+                armed.append(t)
+                t.start()
+
     def handler(signum, frame):
         if callable(prev):
             prev(signum, frame)
-        if not armed:
-            t = threading.Timer(SIGTERM_GRACE_S, hard_exit)
-            t.daemon = True
-            armed.append(t)
-            t.start()
+        arm()
+
+    # Python runs `handler` on the main thread only between bytecodes, so a long compiled
+    # kernel delays it; the C-level handler writes the signal number to the wakeup socket at
+    # once, and this watcher thread arms the deadline from there without the main thread.
+    import socket
+
+    rsock, wsock = socket.socketpair()
+    wsock.setblocking(False)
+    stop = threading.Event()
+
+    def watch():
+        while not stop.is_set():
+            try:
+                data = rsock.recv(64)
+            except OSError:
+                return
+            if not data:
+                return
+            if signal.SIGTERM in data:
+                arm()
 
     try:
         prev = signal.getsignal(signal.SIGTERM)
         signal.signal(signal.SIGTERM, handler)
+        prev_fd = signal.set_wakeup_fd(wsock.fileno(), warn_on_full_buffer=False)
     except ValueError:  # not the main thread: no signals here
+        rsock.close()
+        wsock.close()
         yield
         return
+    watcher = threading.Thread(target=watch, name="ufvm-sigterm-watch", daemon=True)
+    watcher.start()
     try:
         yield
     finally:
+        stop.set()
+        signal.set_wakeup_fd(prev_fd)
         for t in armed:
             t.cancel()
         signal.signal(signal.SIGTERM, prev)
+        wsock.close()  # the watcher's recv returns b"" and it ends
+        rsock.close()
 
 
 def _cmd_run(args) -> int:

@@ -23,7 +23,7 @@ code  class                   meaning
                               disk full, permission); checkpoints already on
                               disk stay intact and loadable
 143   Interrupted             SIGTERM received; final checkpoint written (unless
-                              the step in progress did not end within 0.8 s)
+                              the step in progress did not end within 0.6 s)
 ====  ======================  ==============================================
 """
 
