@@ -1,0 +1,112 @@
+"""Domain decomposition (issue 19): partitions, halos, the distributed Poisson solve.
+
+The partition and the emulated solver run in this process; the two-rank checks run
+``tests/mpi/poisson_check.py`` under ``mpiexec -n 2`` and skip, saying why, where mpi4py or
+an ``mpiexec`` is not installed (``pip install -e .[mpi]`` brings both)."""
+
+import importlib.util
+import json
+import logging
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ufvm.mesh.generate import box
+from ufvm.parallel.partition import halo_layers, partition_cells, partition_stats
+
+HERE = Path(__file__).parent
+HAS_METIS = importlib.util.find_spec("pymetis") is not None
+
+
+def _mpiexec():
+    if importlib.util.find_spec("mpi4py") is None:
+        return None
+    exe = Path(sys.executable).with_name("mpiexec")
+    return str(exe) if exe.exists() else shutil.which("mpiexec")
+
+
+@pytest.fixture(scope="module")
+def tetbox():
+    return box(8, 8, 4, hi=(1, 1, 0.5), periodic="xyz", kind="tet")
+
+
+@pytest.mark.parametrize("method", ["rcb", pytest.param("metis", marks=pytest.mark.skipif(not HAS_METIS, reason="pymetis not installed"))])
+@pytest.mark.parametrize("P", [2, 3, 8])
+def test_partition_covers_every_cell_once_and_balances(tetbox, method, P):
+    part = partition_cells(tetbox, P, method)
+    counts = np.bincount(part, minlength=P)
+    assert part.shape == (tetbox.n_cells,) and counts.sum() == tetbox.n_cells and (counts > 0).all()
+    assert counts.max() / counts.mean() <= (1.0 + 1.0 / counts.mean() if method == "rcb" else 1.05)
+    st = partition_stats(tetbox, part, method)
+    ni = tetbox.n_internal
+    cut = int(np.sum(part[tetbox.face_owner[:ni]] != part[tetbox.face_neighbour[:ni]]))
+    assert st.edge_cut == cut > 0 and "edge cut" in st.line()
+
+
+def test_halo_layers_are_the_face_neighbour_shells(tetbox):
+    part = partition_cells(tetbox, 4, "rcb")
+    l1, l2 = halo_layers(tetbox, part, 1, 2)
+    ptr, idx = tetbox.cell_cell_ptr, tetbox.cell_cell_idx
+    nbrs = lambda cells: {int(j) for c in cells for j in idx[ptr[c]:ptr[c + 1]]}  # noqa: E731
+    own = set(np.flatnonzero(part == 1).tolist())
+    want1 = nbrs(own) - own
+    want2 = nbrs(want1) - own - want1
+    assert set(l1.tolist()) == want1 and set(l2.tolist()) == want2 and want2
+
+
+def test_distributed_amg_iterations_do_not_grow_with_the_parts():
+    """The hybrid Gauss-Seidel cycle over the serial hierarchy (emulated on 1-64 parts of a
+    12,288-cell periodic tet box): CG iterations within +3 of one part."""
+    logging.disable(logging.INFO)
+    try:
+        from ufvm.flow.solver import FlowSolver
+        from ufvm.parallel.dpoisson import emulate_iterations
+
+        m = box(16, 16, 8, hi=(1, 1, 0.5), periodic="xyz", kind="tet")
+        s = FlowSolver(m, 1.0, 0.01, {})
+        b = np.random.default_rng(1).standard_normal(m.n_cells)
+        its = {P: emulate_iterations(s.lap, partition_cells(m, P, "rcb"), b, s.singular, tol=1e-10) for P in (1, 8, 64)}
+    finally:
+        logging.disable(logging.NOTSET)
+    for P, (it, res) in its.items():
+        assert res <= 1e-10 * 1.0001, (P, res)
+    assert max(it for it, _ in its.values()) <= its[1][0] + 3, its
+
+
+def _run(args, n=2):
+    exe = _mpiexec()
+    if exe is None:
+        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    p = subprocess.run([exe, "-n", str(n), sys.executable, str(HERE / "mpi" / "poisson_check.py"), *args],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("args", [("hex", "periodic", "rcb", "amg"), ("tet", "walls", "rcb", "amg"),
+                                  ("prism", "periodic", "rcb", "block_jacobi")])
+def test_two_ranks_solve_the_serial_poisson_problem(args):
+    """mpiexec -n 2: the halo exchange delivers every neighbour's value; the distributed
+    solution equals the serial one to 1e-10 (both converged to 1e-12); with the AMG
+    preconditioner the iterations are the emulation's on two parts, exactly."""
+    out = _run(args)
+    assert out["ranks"] == 2 and out["halo_ok"] and out["converged"]
+    assert out["residual"] <= 1e-11 and out["rel_diff"] <= 1e-10, out
+    if args[3] == "amg":
+        from ufvm.flow.solver import FlowSolver
+        from ufvm.parallel.dpoisson import emulate_iterations
+
+        kind, bcs_kind = args[0], args[1]
+        n = {"hex": 24, "prism": 16, "tet": 10}[kind]
+        m = box(n, n, 2, hi=(1, 1, 0.1), periodic="xyz" if bcs_kind == "periodic" else "z", kind=kind)
+        bcs = {} if bcs_kind == "periodic" else {p: {"type": "wall"} for p in ("xmin", "xmax", "ymin", "ymax")}
+        s = FlowSolver(m, 1.0, 0.01, bcs)
+        b = np.random.default_rng(3).standard_normal(m.n_cells) * m.cell_volume
+        it, _ = emulate_iterations(s.lap, partition_cells(m, 2, "rcb"), b, s.singular, tol=1e-12, maxiter=500)
+        assert out["its"] == it, (out["its"], it)

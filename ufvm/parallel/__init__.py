@@ -1,0 +1,14 @@
+"""Domain decomposition over MPI (issue 19): the building blocks.
+
+* ``partition``: cells split into parts by METIS (pymetis) or recursive coordinate bisection,
+  halo layers, partition statistics (cells, halo fraction, edge cut).
+* ``halo``: a rank's local numbering (owned cells first, then its halo) and the non-blocking
+  exchange of cell values with the ranks it borders.
+* ``dpoisson``: the A.5 Poisson solve over the partition, CG with global reductions
+  preconditioned by one AMG cycle on each rank's block (block Jacobi), and its single-process
+  emulation (the same preconditioner on any number of parts) that measures iterations vs
+  ranks.
+
+mpi4py and pymetis are optional (``pip install -e .[mpi]``): everything here imports without
+them; what needs them raises ``FeatureUnavailable`` naming the package.
+"""
