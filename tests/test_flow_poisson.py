@@ -115,8 +115,9 @@ def test_regular_system_dirichlet_patch():
 def test_iterations_bounded_independent_of_size(kind, sizes, grow, cap):
     """O(N): the iteration count of the chosen hierarchy (>= 3 levels on these meshes) must not
     grow like a one-level method's (x2 per doubling of n) over 8-27x the cells.  Measured
-    (pyamg 5.4, this rhs): hex 4096/32768/110592 cells 10, 12, 12 (1e6-cell TG: 13); prism
-    8192/65536/128000 cells 19, 23, 24 - SA on these wedges creeps up by ~log N."""
+    (pyamg 5.4, this rhs, Chebyshev smoother): hex 4096/32768/110592 cells 11, 13, 13; prism
+    8192/65536/128000 cells 19, 22, 23 - SA on these wedges creeps up by ~log N (symmetric
+    Gauss-Seidel: 10, 12, 12 and 19, 23, 24)."""
     its = []
     for n in sizes:
         A, singular, m = a5_matrix(n, kind)
@@ -130,9 +131,10 @@ def test_iterations_bounded_independent_of_size(kind, sizes, grow, cap):
 
 
 def test_cycle_is_pyamg_v_cycle():
-    """The own cycle over CSR levels is pyamg's V-cycle (same arithmetic, no residual norms)."""
+    """The own Gauss-Seidel cycle over CSR levels is pyamg's V-cycle (same arithmetic, no
+    residual norms)."""
     A, singular, m = a5_matrix(16, "hex")
-    s = PoissonSolver(A, singular)
+    s = PoissonSolver(A, singular, smoother="gauss_seidel")
     assert len(s.ml.levels) >= 2
     assert all(lvl.A.format == "csr" for lvl in s.ml.levels)
     r = divergence_rhs(m)

@@ -8,12 +8,17 @@ or periodic) are solved on the complement of the constants: the right side is ma
 and the solution's mean removed.  Every solve logs its iterations and residuals (logger
 ``ufvm.flow``).
 
-Cost (docs/decisions.md "Poisson solver cost"): the smoothed-aggregation hierarchy is pyamg's
-default one, but its levels are stored as CSR (pyamg keeps the coarse operators as BSR with 1x1
-blocks, whose block Gauss-Seidel is 3x slower than the scalar one - same arithmetic), the cycle
-is run here over the levels (pyamg's ``aspreconditioner`` evaluates two fine-level residual
-norms per application that CG never uses), and the CG vector updates are fused numba loops
-(serial: bitwise reproducible on any thread count).
+Cost (docs/decisions.md "Poisson solver cost"; issue 18): the smoothed-aggregation hierarchy is
+pyamg's default one, set up once per operator (the A.5 matrix does not change between steps),
+its levels stored as scalar CSR.  The cycle is run here over the levels with the kernels of
+``ufvm.linalg.kernels``: Chebyshev smoothing in the Jacobi-scaled operator D^-1 A (degree 2,
+on [lambda_max / 10, lambda_max]; lambda_max estimated once per level by Lanczos from a
+seeded start), residual, restriction and prolongation as numba ``prange`` loops over rows,
+and the CG vector updates fused.  Every reduction is summed over fixed blocks of rows in a
+fixed order, so the solve is bitwise the same on any number of threads.  The serial
+symmetric Gauss-Seidel cycle of before (``smoother="gauss_seidel"``, pyamg's SA default
+arithmetic) remains for reference; the same polynomial before and after the coarse correction
+keeps the Chebyshev cycle symmetric, as CG needs.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ import numpy as np
 import pyamg
 from pyamg.relaxation.smoothing import change_smoothers
 from scipy.sparse.linalg import LinearOperator
+
+from ufvm.linalg import kernels as K
 
 log = logging.getLogger("ufvm.flow")
 
@@ -140,21 +147,101 @@ def _update_d(d, z, beta):
         d[i] = z[i] + beta * d[i]
 
 
+class _Level:
+    """One level of the cycle: its CSR arrays, 1/diag, Chebyshev coefficients, work vectors."""
+
+    def __init__(self, A, P=None, R=None, dtype=np.float64):
+        self.n = A.shape[0]
+        self.A = (A.indptr, A.indices, A.data.astype(dtype, copy=False))
+        self.P = None if P is None else (P.indptr, P.indices, P.data.astype(dtype, copy=False))
+        self.R = None if R is None else (R.indptr, R.indices, R.data.astype(dtype, copy=False))
+        dg = A.diagonal()
+        self.dinv = np.where(dg != 0.0, 1.0 / np.where(dg != 0.0, dg, 1.0), 0.0).astype(dtype)
+        self.ops = K.ops(self.n)
+        self.b = np.zeros(self.n, dtype)  # right side (levels > 0)
+        self.x = np.zeros(self.n, dtype)  # correction (levels > 0)
+        self.r = np.zeros(self.n, dtype)
+        self.d = np.zeros(self.n, dtype)
+        self.dn = np.zeros(self.n, dtype)
+        self.res = np.zeros(self.n, dtype)
+        self.cheb = None  # (1/theta, c1 (deg-1,), c2 (deg-1,)), lambda_max
+
+    def set_chebyshev(self, lam_max, ratio, degree):
+        """Chebyshev coefficients of the degree-``degree`` smoother on [lam_max/ratio, lam_max]
+        (Saad, Iterative Methods, Alg. 12.1, in D^-1 A)."""
+        b = float(lam_max)
+        a = b / ratio
+        theta, delta = 0.5 * (b + a), 0.5 * (b - a)
+        sigma = theta / delta
+        rho = 1.0 / sigma
+        c1, c2 = [], []
+        for _ in range(degree - 1):
+            rho_n = 1.0 / (2.0 * sigma - rho)
+            c1.append(rho_n * rho)
+            c2.append(2.0 * rho_n / delta)
+            rho = rho_n
+        self.cheb = (1.0 / theta, c1, c2)
+        self.lam_max = b
+
+    def smooth(self, x, b, zero):
+        """x <- x + p(D^-1 A) D^-1 (b - A x); ``zero``: x is zero on entry (no product)."""
+        o = self.ops
+        ip, ix, a = self.A
+        inv_theta, c1, c2 = self.cheb
+        if zero:
+            o.cheb_zero(self.dinv, b, self.r, self.d, inv_theta)
+        else:
+            o.cheb_init(ip, ix, a, self.dinv, b, x, self.r, self.d, inv_theta)
+        d, dn = self.d, self.dn
+        for j in range(len(c1)):
+            o.cheb_step(ip, ix, a, self.dinv, d, self.r, x, dn, c1[j], c2[j])
+            d, dn = dn, d
+        o.axpy(x, d, 1.0)
+
+
+def _lanczos_lambda_max(A, dinv_sqrt):
+    """Largest eigenvalue of D^-1 A (= of D^-1/2 A D^-1/2, symmetric) by pyamg's Lanczos from a
+    start vector of a fixed seed (the caller seeds numpy's RNG)."""
+    from pyamg.util.linalg import approximate_spectral_radius
+    import scipy.sparse as sp
+
+    S = sp.diags(dinv_sqrt) @ A @ sp.diags(dinv_sqrt)
+    return float(approximate_spectral_radius(S.tocsr(), tol=1e-3, maxiter=30, restart=5, symmetric=True))
+
+
 class PoissonSolver:
-    """``PoissonSolver(A, singular, tol=1e-10, amg="smoothed_aggregation", maxiter=200, cycle="V")``.
+    """``PoissonSolver(A, singular, tol=1e-10, amg="smoothed_aggregation", maxiter=200, cycle="V",
+    smoother="chebyshev", degree=2, ratio=10.0, boost=1.05, precision="float64")``.
 
     A: SPD (or positive semi-definite when ``singular``) scipy CSR matrix (the negated A.5
     Laplacian).  ``tol``: relative residual ||b - A x|| <= tol ||b||.  ``amg``:
-    "smoothed_aggregation" or "ruge_stuben"; ``cycle``: "V" or "W" (one cycle per CG step)."""
+    "smoothed_aggregation" or "ruge_stuben"; ``cycle``: "V" or "W" (one cycle per CG step).
+    ``smoother``: "chebyshev" (parallel; ``degree`` products per sweep on
+    [boost lambda_max / ratio, boost lambda_max] of D^-1 A) or "gauss_seidel" (serial symmetric
+    Gauss-Seidel, pyamg's SA default).  ``precision``: "float32" stores the cycle's levels and
+    vectors in single precision (CG itself, its products with A and its stopping test stay in
+    double; the preconditioner is a fixed operator either way)."""
 
-    def __init__(self, A, singular: bool, tol: float = 1e-10, amg: str = "smoothed_aggregation", maxiter: int = 200, cycle: str = "V"):
+    def __init__(self, A, singular: bool, tol: float = 1e-10, amg: str = "smoothed_aggregation", maxiter: int = 200, cycle: str = "V",
+                 smoother: str = "chebyshev", degree: int = 2, ratio: float = 10.0, boost: float = 1.05, precision: str = "float64"):
         self.tol = float(tol)
         self.maxiter = int(maxiter)
         self.singular = bool(singular)
         self.amg = amg
         if cycle not in ("V", "W"):
             raise ValueError(f"cycle must be 'V' or 'W', not {cycle!r}")
+        if smoother not in ("chebyshev", "gauss_seidel"):
+            raise ValueError(f"smoother must be 'chebyshev' or 'gauss_seidel', not {smoother!r}")
+        if precision not in ("float64", "float32"):
+            raise ValueError(f"precision must be 'float64' or 'float32', not {precision!r}")
+        if int(degree) < 1:
+            raise ValueError("degree must be >= 1")
         self.cycle = cycle
+        self.smoother = smoother
+        self.degree = int(degree)
+        self.ratio = float(ratio)
+        self.boost = float(boost)
+        self.precision = precision
         self.setup(A)
 
     def setup(self, A):
@@ -169,23 +256,43 @@ class PoissonSolver:
         np.random.seed(12345)
         try:
             self._build()
+            # every level as scalar CSR (SA leaves the coarse A, P, R as BSR with 1x1 blocks)
+            for lvl in self.ml.levels:
+                lvl.A = lvl.A.tocsr()
+                lvl.A.sort_indices()
+                for k in ("P", "R"):
+                    if hasattr(lvl, k):
+                        setattr(lvl, k, getattr(lvl, k).tocsr())
+                for k in ("B", "AggOp", "T", "C", "splitting"):  # setup-only data
+                    if hasattr(lvl, k):
+                        delattr(lvl, k)
+            # pyamg's own smoothers are set to the symmetric Gauss-Seidel sweep so that
+            # ml.aspreconditioner() stays the reference of the gauss_seidel cycle (test_flow_poisson)
+            change_smoothers(self.ml, _SMOOTHER, _SMOOTHER)
+            dt = np.float32 if self.precision == "float32" else np.float64
+            levels = self.ml.levels
+            self._lv = []
+            for k, lvl in enumerate(levels):
+                last = k == len(levels) - 1
+                L = _Level(lvl.A, None if last else lvl.P, None if last else lvl.R, dt)
+                if not last and self.smoother == "chebyshev":
+                    dg = lvl.A.diagonal()
+                    lam = _lanczos_lambda_max(lvl.A, 1.0 / np.sqrt(np.where(dg > 0, dg, 1.0)))
+                    L.set_chebyshev(self.boost * lam, self.ratio, self.degree)
+                self._lv.append(L)
         finally:
             np.random.set_state(rng_state)
-        # every level as scalar CSR (SA leaves the coarse A, P, R as BSR with 1x1 blocks)
-        for lvl in self.ml.levels:
-            lvl.A = lvl.A.tocsr()
-            for k in ("P", "R"):
-                if hasattr(lvl, k):
-                    setattr(lvl, k, getattr(lvl, k).tocsr())
-        # our cycle sweeps with _sym_gauss_seidel; pyamg's own smoothers are set to the same
-        # sweep so that ml.aspreconditioner() stays the reference cycle (test_flow_poisson)
-        change_smoothers(self.ml, _SMOOTHER, _SMOOTHER)
-        self._dpos = [_diag_pos(lvl.A.indptr, lvl.A.indices) for lvl in self.ml.levels]
+        self._dpos = [_diag_pos(lvl.A.indptr, lvl.A.indices) for lvl in self.ml.levels] if self.smoother == "gauss_seidel" else None
         n = A.shape[0]
-        self.M = LinearOperator((n, n), matvec=self.precondition, dtype=float)
+        self._ops = K.ops(n)
+        self._z = np.zeros(n)
+        self._q = np.zeros(n)
+        self._dcg = np.zeros(n)
+        self._r = np.zeros(n)
+        self.M = LinearOperator((n, n), matvec=lambda r: self.precondition(r).copy(), dtype=float)
         self.setup_seconds = time.perf_counter() - t0
-        log.info("poisson setup: %s (%s-cycle, CSR levels), %d levels, %d unknowns, operator complexity %.2f, %.3f s",
-                 self.amg, self.cycle, len(self.ml.levels), n, self.ml.operator_complexity(), self.setup_seconds)
+        log.info("poisson setup: %s (%s-cycle, %s smoother, %s, CSR levels), %d levels, %d unknowns, operator complexity %.2f, %.3f s",
+                 self.amg, self.cycle, self.smoother, self.precision, len(self.ml.levels), n, self.ml.operator_complexity(), self.setup_seconds)
 
     def _build(self):
         if self.amg == "smoothed_aggregation":
@@ -195,17 +302,67 @@ class PoissonSolver:
         else:
             raise ValueError(f"unknown amg {self.amg!r} (smoothed_aggregation, ruge_stuben)")
 
+    def memory_bytes(self) -> int:
+        """Bytes held by the hierarchy and the work vectors (the fine matrix included)."""
+        tot = self.A.data.nbytes + self.A.indices.nbytes + self.A.indptr.nbytes
+        for L in self._lv:
+            for t in (L.A, L.P, L.R):
+                if t is not None:
+                    tot += sum(a.nbytes for a in t) if t is not L.A or L.n != self.A.shape[0] or t[2] is not self.A.data else 0
+            tot += L.dinv.nbytes + 6 * L.b.nbytes
+        for lvl in self.ml.levels:
+            for k in ("A", "P", "R"):
+                M = getattr(lvl, k, None)
+                if M is not None and not (k == "A" and lvl is self.ml.levels[0]):
+                    tot += M.data.nbytes + M.indices.nbytes + M.indptr.nbytes
+        return int(tot + 4 * self._z.nbytes)
+
     # ---- preconditioner: one cycle from a zero initial guess
     def precondition(self, r):
+        """z = M^-1 r (one cycle from zero); returns an internal work array (overwritten by the
+        next call)."""
         r = np.ravel(np.asarray(r, float))
         levels = self.ml.levels
         if len(levels) == 1:
-            return np.asarray(self.ml.coarse_solver(levels[0].A, r), float).ravel()
-        z = np.zeros_like(r)
-        self._cycle(0, z, r)
-        return z
+            z = self._z
+            z[:] = np.asarray(self.ml.coarse_solver(levels[0].A, r), float).ravel()
+            return z
+        if self.smoother == "gauss_seidel":
+            z = self._z
+            z[:] = 0.0
+            self._cycle_gs(0, z, r)
+            return z
+        L0 = self._lv[0]
+        if L0.b.dtype == np.float64:
+            b0, x0 = r, self._z
+        else:
+            L0.b[:] = r
+            b0, x0 = L0.b, L0.x
+        x0[:] = 0.0
+        self._cycle(0, x0, b0, True)
+        if x0 is not self._z:
+            self._z[:] = x0
+        return self._z
 
-    def _cycle(self, k, x, b):
+    def _cycle(self, k, x, b, zero):
+        L = self._lv[k]
+        o = L.ops
+        L.smooth(x, b, zero)
+        o.residual(*L.A, x, b, L.res)
+        C = self._lv[k + 1]
+        o_c = C.ops
+        o_c.spmv(*L.R, L.res, C.b)
+        if k + 1 == len(self._lv) - 1:
+            C.x[:] = np.asarray(self.ml.coarse_solver(self.ml.levels[-1].A, C.b), float).ravel()
+        else:
+            C.x[:] = 0.0
+            self._cycle(k + 1, C.x, C.b, True)
+            if self.cycle == "W":
+                self._cycle(k + 1, C.x, C.b, False)
+        o.spmv_add(*L.P, C.x, x)
+        L.smooth(x, b, False)
+
+    def _cycle_gs(self, k, x, b):
         levels = self.ml.levels
         lvl = levels[k]
         A = lvl.A
@@ -218,56 +375,64 @@ class PoissonSolver:
             cx = np.asarray(self.ml.coarse_solver(levels[-1].A, cb), float).ravel()
         else:
             cx = np.zeros_like(cb)
-            self._cycle(k + 1, cx, cb)
+            self._cycle_gs(k + 1, cx, cb)
             if self.cycle == "W":
-                self._cycle(k + 1, cx, cb)
+                self._cycle_gs(k + 1, cx, cb)
         x += lvl.P @ cx
         _sym_gauss_seidel(A.indptr, A.indices, A.data, dp, x, b)  # = lvl.postsmoother
+
+    def _center_dot(self, z, r):
+        o = self._ops
+        m = o.total(z) / z.size if self.singular else 0.0
+        return o.shift_dot(z, r, m) if self.singular else o.dot(r, z)
 
     def _pcg(self, b, x, r, res, atol):
         """CG preconditioned by one AMG cycle; stops on the true residual ||b - A x||_2.
         r = b - A x on entry (res its norm); the recurrence residual is checked against a
         recomputed one at exit."""
-        A = self.A
-        ip, ix, da = A.indptr, A.indices, A.data
+        o = self._ops
+        ip, ix, da = self.A.indptr, self.A.indices, self.A.data
         z = self.precondition(r)
-        rz = _center_dot(z, r, self.singular)
-        d = z.copy()
-        q = np.empty_like(b)
+        rz = self._center_dot(z, r)
+        d = self._dcg
+        d[:] = z
+        q = self._q
         it = 0
         while res > atol and it < self.maxiter:
-            alpha = rz / _spmv_dot(ip, ix, da, d, q)
-            res = _update_xr(x, r, d, q, alpha)
+            alpha = rz / o.spmv_dot(ip, ix, da, d, q, d)
+            res = np.sqrt(o.update_xr(x, r, d, q, alpha))
             it += 1
             if res <= atol:
                 break
             z = self.precondition(r)
-            rz_new = _center_dot(z, r, self.singular)
-            _update_d(d, z, rz_new / rz)
+            rz_new = self._center_dot(z, r)
+            o.update_d(d, z, rz_new / rz)
             rz = rz_new
         return x, it
 
     def solve(self, b, x0=None):
         t0 = time.perf_counter()
+        o = self._ops
         b = np.array(b, float).ravel()
         if self.singular:
             b -= b.mean()
         x = np.zeros_like(b) if x0 is None else np.array(x0, float).ravel()
         A = self.A
-        bn = float(np.linalg.norm(b))
-        r = np.empty_like(b)
-        r0 = float(_residual(A.indptr, A.indices, A.data, x, b, r))
+        ip, ix, da = A.indptr, A.indices, A.data
+        bn = float(np.sqrt(o.dot(b, b)))
+        r = self._r
+        r0 = float(np.sqrt(o.residual(ip, ix, da, x, b, r)))
         res = r0
         it = 0
         if not (bn == 0.0 or r0 <= self.tol * bn):
             x, it = self._pcg(b, x, r, r0, self.tol * bn)
             # the true residual (the criterion), not the CG recurrence
-            res = float(_residual(A.indptr, A.indices, A.data, x, b, r))
+            res = float(np.sqrt(o.residual(ip, ix, da, x, b, r)))
             while res > self.tol * bn and it < self.maxiter:
                 # recurrence drifted below the true residual: restart from the true one
                 x, it2 = self._pcg(b, x, r, res, self.tol * bn)
                 it += max(it2, 1)
-                res = float(_residual(A.indptr, A.indices, A.data, x, b, r))
+                res = float(np.sqrt(o.residual(ip, ix, da, x, b, r)))
         if self.singular:
             x -= x.mean()
         ok = bn == 0.0 or res <= 10 * self.tol * bn
