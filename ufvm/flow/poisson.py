@@ -289,7 +289,7 @@ class PoissonSolver:
         self._q = np.zeros(n)
         self._dcg = np.zeros(n)
         self._r = np.zeros(n)
-        self.M = LinearOperator((n, n), matvec=lambda r: self.precondition(r).copy(), dtype=float)
+        self.M = LinearOperator((n, n), matvec=self.precondition, dtype=float)
         self.setup_seconds = time.perf_counter() - t0
         log.info("poisson setup: %s (%s-cycle, %s smoother, %s, CSR levels), %d levels, %d unknowns, operator complexity %.2f, %.3f s",
                  self.amg, self.cycle, self.smoother, self.precision, len(self.ml.levels), n, self.ml.operator_complexity(), self.setup_seconds)
@@ -319,8 +319,11 @@ class PoissonSolver:
 
     # ---- preconditioner: one cycle from a zero initial guess
     def precondition(self, r):
-        """z = M^-1 r (one cycle from zero); returns an internal work array (overwritten by the
-        next call)."""
+        """z = M^-1 r: one cycle from a zero initial guess (a new array)."""
+        return self._precondition(r).copy()
+
+    def _precondition(self, r):
+        """precondition(r) into an internal work array (overwritten by the next call)."""
         r = np.ravel(np.asarray(r, float))
         levels = self.ml.levels
         if len(levels) == 1:
@@ -392,7 +395,7 @@ class PoissonSolver:
         recomputed one at exit."""
         o = self._ops
         ip, ix, da = self.A.indptr, self.A.indices, self.A.data
-        z = self.precondition(r)
+        z = self._precondition(r)
         rz = self._center_dot(z, r)
         d = self._dcg
         d[:] = z
@@ -404,7 +407,7 @@ class PoissonSolver:
             it += 1
             if res <= atol:
                 break
-            z = self.precondition(r)
+            z = self._precondition(r)
             rz_new = self._center_dot(z, r)
             o.update_d(d, z, rz_new / rz)
             rz = rz_new
