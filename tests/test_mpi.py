@@ -110,3 +110,53 @@ def test_two_ranks_solve_the_serial_poisson_problem(args):
         b = np.random.default_rng(3).standard_normal(m.n_cells) * m.cell_volume
         it, _ = emulate_iterations(s.lap, partition_cells(m, 2, "rcb"), b, s.singular, tol=1e-12, maxiter=500)
         assert out["its"] == it, (out["its"], it)
+
+
+@pytest.mark.parametrize("kind", ["tet", "prism", "hex"])
+def test_local_mesh_gives_owned_cells_the_serial_gradient_bitwise(kind):
+    """A rank's local mesh (owned cells + two halo layers): the least-squares gradient of
+    every owned cell is bitwise the one on the whole mesh (same faces in the same order)."""
+    from ufvm.fv.fvc import Geometry
+    from ufvm.parallel.halo import build_plan
+    from ufvm.parallel.submesh import HALO_PATCH, local_mesh
+
+    m = box(8, 8, 4, hi=(1, 1, 0.5), periodic="xyz" if kind == "tet" else "z", kind=kind,
+            jitter=0.2 if kind == "hex" else 0.0)
+    part = partition_cells(m, 3, "rcb")
+    x = m.cell_centroid
+    phi = np.sin(3 * x[:, 0]) * np.cos(2 * x[:, 1]) + x[:, 2] ** 2
+    phib = np.sin(3 * m.face_centroid[m.n_internal:, 0])
+    g_glob = Geometry(m).grad(phi, phib)
+    for r in range(3):
+        plan = build_plan(m, part, r, 2)
+        lm, gface = local_mesh(m, plan)
+        assert HALO_PATCH in lm.patch_names and lm.n_cells == plan.n_local
+        assert np.isclose(lm.cell_volume.sum(), m.cell_volume[plan.local_ids].sum(), rtol=1e-14)
+        gb = gface[lm.n_internal:]
+        lb = np.zeros(gb.size)
+        isg = gb >= m.n_internal  # a global boundary face (the rest: the halo cut)
+        lb[isg] = phib[gb[isg] - m.n_internal]
+        g_loc = Geometry(lm).grad(phi[plan.local_ids], lb)
+        assert np.array_equal(g_loc[:plan.n_owned], g_glob[plan.owned])
+
+
+def _run_flow(kind, steps=10, n=2):
+    exe = _mpiexec()
+    if exe is None:
+        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    p = subprocess.run([exe, "-n", str(n), sys.executable, str(HERE / "mpi" / "flow_check.py"), kind, str(steps)],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("kind", ["hex", "prism"])
+def test_two_ranks_step_the_taylor_green_vortex_as_one(kind):
+    """mpiexec -n 2, 10 steps of Taylor-Green on a periodic box: the velocity equals the
+    serial run's to 1e-12 of its maximum (both linear solves converged to 1e-13/1e-14; the
+    difference is the order of the global sums).  Tets are not yet equal: their relaxed face
+    velocity and the a6_conservative gradient take cell maxima/sums over the local mesh
+    (docs/parallel.md)."""
+    out = _run_flow(kind)
+    assert out["ranks"] == 2 and out["du"] <= 1e-12 and out["dp"] <= 1e-11, out

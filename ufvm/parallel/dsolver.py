@@ -1,0 +1,208 @@
+"""The flow solver over a partition: each rank runs the serial ``FlowSolver`` on its local mesh
+(owned cells + two halo layers, ``ufvm.parallel.submesh``), with the two linear solves made
+global and the halo refreshed after each step.
+
+Why it equals the serial solver: every owned cell's step reads at most two face hops of data
+(a gradient of a halo cell, then the face value that uses it), all of it current in a two-layer
+halo; the momentum and Poisson systems are solved over the owned rows of the whole partition
+(``DistributedPoisson``; a distributed Jacobi-BiCGSTAB here); their solutions are exchanged
+before anything reads them.  What the halo cells compute is overwritten by the exchange that
+ends each step (cell state, and the face state of faces that touch no owned cell, which the
+rank of the face's owner cell sends).
+
+Limits of this version (docs/parallel.md): the global mesh and the Poisson hierarchy are
+replicated on every rank (set-up and memory do not fall with the ranks); the cell sums inside
+a step (the "a6_conservative" gradient's uniform correction, the momentum-budget impulses, the
+continuity and CFL diagnostics) are taken over the local mesh, so the pressure gradient is exact
+only where "a6" applies (orthogonal all-hex meshes); bubbles and coupling do not run here yet.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ufvm.flow.solver import FlowSolver
+from ufvm.parallel.dpoisson import DistributedPoisson
+from ufvm.parallel.halo import build_plan
+from ufvm.parallel.partition import partition_cells
+from ufvm.parallel.submesh import HALO_PATCH, local_mesh
+
+#: FlowSolver attributes of the cell state (first axis = cells) refreshed after each step
+CELL_STATE = ("u", "u_prev", "p", "p_prev", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "body_force")
+#: ... and of the face state (first axis = faces)
+FACE_STATE = ("uN", "uN_old", "gN")
+#: options resolved from the mesh ("auto") that the local mesh must not re-decide
+RESOLVED = ("face_interp", "cell_velocity", "pressure_gradient", "nonorth")
+
+
+class _PoissonOverPartition:
+    """The ``PoissonSolver.solve`` contract on the local vector: the owned rows solved over
+    the partition, the halo filled by exchange."""
+
+    def __init__(self, comm, plan, dp):
+        self.comm, self.plan, self.dp = comm, plan, dp
+
+    def solve(self, b, x0=None):
+        no = self.plan.n_owned
+        x, info = self.dp.solve(np.asarray(b)[:no], None if x0 is None else np.asarray(x0)[:no])
+        out = np.empty(self.plan.n_local)
+        out[:no] = x
+        self.plan.exchange(self.comm, out)
+        return out, info
+
+
+class _FaceExchange:
+    """The faces of the local mesh that touch no owned cell get their values from the rank
+    that owns their (global) owner cell."""
+
+    def __init__(self, comm, mesh, part, plan, lmesh, gface):
+        rank = comm.rank
+        ni = lmesh.n_internal
+        no = plan.n_owned
+        own, nb = lmesh.face_owner[:ni], lmesh.face_neighbour[:ni]
+        need = np.flatnonzero((own >= no) & (nb >= no))
+        src = part[mesh.face_owner[gface[need]]]
+        self.recv = {}
+        asks = [[] for _ in range(comm.size)]
+        for q in np.unique(src):
+            w = need[src == q]
+            self.recv[int(q)] = w
+            asks[int(q)] = gface[w].tolist()
+        got = comm.alltoall(asks)  # what each rank asks of us, as global face ids
+        lut = {int(g): i for i, g in enumerate(gface[:ni])}
+        self.send = {q: np.array([lut[g] for g in ids], np.int64) for q, ids in enumerate(got) if ids and q != rank}
+
+    def exchange(self, comm, arr):
+        reqs, bufs = [], []
+        recv_bufs = {}
+        for q, idx in self.recv.items():
+            buf = np.empty((idx.size,) + arr.shape[1:])
+            recv_bufs[q] = buf
+            reqs.append(comm.Irecv(buf, source=q, tag=79))
+        for q, idx in self.send.items():
+            buf = np.ascontiguousarray(arr[idx])
+            bufs.append(buf)
+            reqs.append(comm.Isend(buf, dest=q, tag=79))
+        if reqs:
+            from mpi4py import MPI
+
+            MPI.Request.Waitall(reqs)
+        for q, idx in self.recv.items():
+            arr[idx] = recv_bufs[q]
+
+
+def _bicgstab(comm, matvec, dinv, b, x, tol, maxiter):
+    """Jacobi-preconditioned BiCGSTAB on the owned rows, global dot products; stops on the
+    true relative residual ||b - M x|| <= tol ||b||.  Returns (x, iterations, residual)."""
+    dot = lambda a, c: float(comm.allreduce(float(a @ c)))  # noqa: E731
+    bn = np.sqrt(dot(b, b))
+    if bn == 0.0:
+        return np.zeros_like(b), 0, 0.0
+    r = b - matvec(x)
+    res = np.sqrt(dot(r, r)) / bn
+    rh = r.copy()
+    rho = alpha = omega = 1.0
+    v = np.zeros_like(b)
+    p = np.zeros_like(b)
+    it = 0
+    while res > tol and it < maxiter:
+        rho_new = dot(rh, r)
+        if rho_new == 0.0:
+            break
+        beta = (rho_new / rho) * (alpha / omega)
+        p = r + beta * (p - omega * v)
+        ph = dinv * p
+        v = matvec(ph)
+        alpha = rho_new / dot(rh, v)
+        s = r - alpha * v
+        sh = dinv * s
+        t = matvec(sh)
+        tt = dot(t, t)
+        omega = dot(t, s) / tt if tt > 0.0 else 0.0
+        x = x + alpha * ph + omega * sh
+        r = s - omega * t
+        rho = rho_new
+        it += 1
+        res = np.sqrt(dot(r, r)) / bn
+        if omega == 0.0:
+            break
+    r = b - matvec(x)
+    return x, it, np.sqrt(dot(r, r)) / bn
+
+
+class PartitionedFlowSolver(FlowSolver):
+    """``PartitionedFlowSolver(comm, mesh, rho_l, mu_l, bcs, part=None, method="metis",
+    **FlowSolver options)``: the rank's share of the flow; ``gather(name)`` returns a cell
+    field of the whole mesh (on every rank)."""
+
+    def __init__(self, comm, mesh, rho_l, mu_l, bcs=None, part=None, method="metis", **opts):
+        self.comm = comm
+        self.global_mesh = mesh
+        if part is None:
+            part = partition_cells(mesh, comm.size, method) if comm.rank == 0 else None
+            part = comm.bcast(part, root=0)
+        self.part = np.asarray(part)
+        self.plan = build_plan(mesh, self.part, comm.rank, layers=2)
+        lmesh, self.gface = local_mesh(mesh, self.plan)
+        # the global operator and the "auto" choices: from the whole mesh (replicated set-up)
+        ref = FlowSolver(mesh, rho_l, mu_l, bcs, **opts)
+        resolved = {k: getattr(ref, k) for k in RESOLVED}
+        bcs_l = dict(bcs or {})
+        bcs_l[HALO_PATCH] = {"type": "slip"}  # what it does reaches only the outer halo layer
+        super().__init__(lmesh, rho_l, mu_l, bcs_l, **{**opts, **resolved})
+        if self.singular != ref.singular:
+            self.singular = ref.singular
+        dp = DistributedPoisson(comm, self.part, ref.lap, ref.singular, tol=ref.poisson.tol, maxiter=ref.poisson.maxiter)
+        self.poisson = _PoissonOverPartition(comm, self.plan, dp)
+        self.faces_x = _FaceExchange(comm, mesh, self.part, self.plan, lmesh, self.gface)
+        del ref
+
+    def set_initial(self, init, project=True, **params):
+        super().set_initial(init, project=project, **params)
+        self._refresh()
+
+    def _solve3(self, M, rhs, x0, dinv):
+        no = self.plan.n_owned
+        Mo = M[:no]
+        ext = np.zeros(self.plan.n_local)
+
+        def matvec(v):
+            ext[:no] = v
+            self.plan.exchange(self.comm, ext)
+            return Mo @ ext
+
+        out = np.array(x0, float, copy=True)
+        its, res = [], 0.0
+        for i in range(3):
+            xi, it, ri = _bicgstab(self.comm, matvec, dinv[:no], rhs[:no, i], out[:no, i].copy(), self.momentum_tol, 500)
+            out[:no, i] = xi
+            its.append(it)
+            res = max(res, ri)
+        self.plan.exchange(self.comm, out)
+        return out, its, float(res)
+
+    def _refresh(self):
+        for k in CELL_STATE:
+            a = getattr(self, k)
+            if isinstance(a, np.ndarray) and a.shape[:1] == (self.plan.n_local,):
+                a = np.ascontiguousarray(a)
+                self.plan.exchange(self.comm, a)
+                setattr(self, k, a)
+        for k in FACE_STATE:
+            a = np.ascontiguousarray(getattr(self, k))
+            self.faces_x.exchange(self.comm, a)
+            setattr(self, k, a)
+
+    def step(self, dt, t=None, theta_new=None, body_force=None):
+        info = super().step(dt, t=t, theta_new=theta_new, body_force=body_force)
+        self._refresh()
+        return info
+
+    def gather(self, name: str) -> np.ndarray:
+        """A cell field of the whole mesh, on every rank."""
+        a = getattr(self, name)[:self.plan.n_owned]
+        pieces = self.comm.allgather((self.plan.owned, a))
+        out = np.zeros((self.global_mesh.n_cells,) + a.shape[1:])
+        for ids, v in pieces:
+            out[ids] = v
+        return out
