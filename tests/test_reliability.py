@@ -204,7 +204,7 @@ def test_F5_study_file_paths_and_names_are_confined(tmp_path, key, value):
     from ufvm import study
     from ufvm.errors import CaseError
 
-    f = write(tmp_path / "s.toml", f'[study]\ncase = "{Path(study.__file__).parents[1]}/cases/'
+    f = write(tmp_path / "s.toml", f'[study]\ncase = "{Path(study.__file__).parents[2]}/cases/'
                                    f'vortex_tube/case.toml"\n{key} = {value}\n')
     with pytest.raises(CaseError, match=f"study.{key}"):
         study.load_study(f)
@@ -215,7 +215,7 @@ def test_F5_study_name_outside_creates_nothing(tmp_path, monkeypatch, capsys):
 
     cwd = tmp_path / "a" / "b"
     cwd.mkdir(parents=True)
-    f = write(cwd / "s.toml", f'[study]\ncase = "{Path(study.__file__).parents[1]}/cases/'
+    f = write(cwd / "s.toml", f'[study]\ncase = "{Path(study.__file__).parents[2]}/cases/'
                               'vortex_tube/case.toml"\nname = "../../evil"\n')
     monkeypatch.chdir(cwd)
     before = files_under(tmp_path)
@@ -580,7 +580,7 @@ def test_F18_restart_past_time_end_is_refused(finished, tiny, tmp_path, capsys):
 def test_F19_study_workers_die_with_their_parent(tmp_path):
     from ufvm import study
 
-    st = Path(study.__file__).parents[1] / "cases" / "vortex_tube" / "study.toml"
+    st = Path(study.__file__).parents[2] / "cases" / "vortex_tube" / "study.toml"
     runs = tmp_path / "runs"
     p = subprocess.Popen([sys.executable, "-m", "ufvm", "study", str(st), "--quick", "--workers",
                           "2", "--set", f'study.runs="{runs}"', "--out", str(tmp_path / "out")],
@@ -638,7 +638,7 @@ def test_F20_study_file_errors_are_one_line_before_any_run(tmp_path, monkeypatch
                                                            key):
     from ufvm import study
 
-    tpl = Path(study.__file__).parents[1] / "cases" / "vortex_tube" / "case.toml"
+    tpl = Path(study.__file__).parents[2] / "cases" / "vortex_tube" / "case.toml"
     f = write(tmp_path / "s.toml", STUDY_HEAD.replace("CASE", str(tpl)) + body)
     monkeypatch.chdir(tmp_path)
     rc, _, err = run(["study", f, "--workers", "1", "--set", f'study.runs="{tmp_path / "runs"}"',
@@ -650,7 +650,7 @@ def test_F20_study_file_errors_are_one_line_before_any_run(tmp_path, monkeypatch
 def test_F20_bad_case_override_on_the_command_line(tmp_path, monkeypatch, capsys):
     from ufvm import study
 
-    st = Path(study.__file__).parents[1] / "cases" / "vortex_tube" / "study.toml"
+    st = Path(study.__file__).parents[2] / "cases" / "vortex_tube" / "study.toml"
     monkeypatch.chdir(tmp_path)
     rc, _, err = run(["study", st, "--quick", "--workers", "1", "--max-runs", "1",
                       "--set", "case.fluid.mu=-1",
@@ -687,7 +687,7 @@ def test_shipped_cases_validate_without_noise(capsys):
     case and prints nothing on stderr (a singular point of an initial flow is no warning)."""
     from ufvm import study
 
-    root = Path(study.__file__).parents[1] / "cases"
+    root = Path(study.__file__).parents[2] / "cases"
     cases = sorted(root.glob("*/case.toml"))
     assert len(cases) >= 4
     for c in cases:

@@ -102,18 +102,18 @@ def test_interrupted_study_resumes(tmp_path):
     # interrupted in the precursor
     rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra, "study.stop_after_steps=7"),
                          quick=True, workers=1)
-    assert rc == 3
+    assert rc == study.INCOMPLETE  # runs left: run again to resume (not 3, a case error)
     assert not (b / "runs" / "pre_C1.0" / "done.json").exists()
     assert list((b / "runs" / "pre_C1.0" / "checkpoints").glob("ckpt_*"))
     # resumed: the precursor finishes (max_runs=1: the bubble run is not started)
     rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1, max_runs=1)
-    assert rc == 3
+    assert rc == study.INCOMPLETE  # runs left: run again to resume (not 3, a case error)
     assert (b / "runs" / "pre_C1.0" / "done.json").exists()
     done_pre = (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns
     # the bubble run is interrupted in its turn
     rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra, "study.stop_after_steps=3"),
                          quick=True, workers=1)
-    assert rc == 3
+    assert rc == study.INCOMPLETE  # runs left: run again to resume (not 3, a case error)
     assert not (b / "runs" / "C1.0_one-way" / "done.json").exists()
     assert list((b / "runs" / "C1.0_one-way" / "checkpoints").glob("ckpt_*"))
     rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1)

@@ -6,7 +6,7 @@
     ufvm check cases/gaussian_vortex/case.toml
     ufvm run cases/gaussian_vortex/case.toml --set time.end=0.1 --out runs/gaussian
     ufvm run cases/gaussian_vortex/case.toml --restart runs/gaussian
-    ufvm study studies/settling.toml
+    ufvm study cases/rankine/study.toml --quick
     ufvm bench
 
 Every documented failure prints one line ``ufvm: <kind>: <reason>`` and exits non-zero with
@@ -485,6 +485,27 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
 # study / bench
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """While ``ufvm study`` runs (the program, not the library call): SIGTERM raises
+    KeyboardInterrupt in the main thread, so that the pool's workers are stopped with the
+    study; the previous handler is restored after."""
+    import signal
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        old = signal.signal(signal.SIGTERM, _term)
+    except ValueError:  # not the main thread: no signals here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def _cmd_study(args) -> int:
     path = Path(args.study)
     if not path.is_file():
@@ -506,13 +527,16 @@ def _cmd_study(args) -> int:
         wanted["workers"] = args.workers
     if args.max_runs is not None:
         wanted["max_runs"] = args.max_runs
+    if getattr(args, "debug", False):
+        wanted["debug"] = True
     params = inspect.signature(fn).parameters
     takes_any = any(p.kind is p.VAR_KEYWORD for p in params.values())
     for k in wanted:
         if k not in params and not takes_any:
             raise FeatureUnavailable(f"ufvm study: option for {k!r} is not supported by "
                                      "ufvm.study.run_study yet")
-    result = fn(path, **wanted)
+    with _sigterm_as_interrupt():  # the program's SIGTERM stops the workers with the study
+        result = fn(path, **wanted)
     return int(result) if isinstance(result, int) else 0
 
 
@@ -542,7 +566,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "flows (Finn, Shams & Apte 2010).",
         epilog="Exit codes: 0 ok, 1 error, 2 usage, 3 case, 4 mesh, 5 divergence, "
                "6 checkpoint, 7 not implemented yet, 8 run folder (another run, locked), "
-               "9 output not writable (read-only, disk full), 143 SIGTERM.")
+               "9 output not writable (read-only, disk full), 10 study incomplete (runs left: "
+               "run it again to resume), 143 SIGTERM.")
     ap.add_argument("--version", action="version", version=f"ufvm {__version__}")
     ap.add_argument("-v", "--verbose", action="store_true", help="log INFO to stderr")
     ap.add_argument("--debug", action="store_true",

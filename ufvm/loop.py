@@ -29,30 +29,24 @@ from pathlib import Path
 
 import numpy as np
 
-from ufvm.errors import CaseError, DivergenceError, Interrupted
+from ufvm.diagnostics.vortex import vorticity
+from ufvm.driver import time_step  # noqa: F401  (re-exported: the step of a case)
+from ufvm.errors import CaseError
 
 log = logging.getLogger("ufvm.loop")
 
 
 # --------------------------------------------------------------------------- helpers
-def _progress(total: float, desc: str):
-    try:
-        from ufvm.progress import progress_bar
+class Injector:
+    """Releases the bubbles of the [[bubbles.inject]] tables at their times.
 
-        return progress_bar(total=total, desc=desc)
-    except Exception:  # progress is optional
-        return None
+    Extension point (the injection schedule): ``place(t_release, table) -> position`` (m),
+    when set, gives the release point of each bubble instead of the table's ``position``
+    (e.g. the vortex-tube study releases at a point fixed relative to the moving core);
+    ``spread`` still applies."""
 
-
-def _vorticity(solver) -> np.ndarray:
-    Gu = solver.geom.grad(solver.u, solver.ub)
-    return np.stack([Gu[:, 2, 1] - Gu[:, 1, 2], Gu[:, 0, 2] - Gu[:, 2, 0], Gu[:, 1, 0] - Gu[:, 0, 1]], axis=1)
-
-
-class _Injector:
-    """Releases the bubbles of the [[bubbles.inject]] tables at their times."""
-
-    def __init__(self, case: dict):
+    def __init__(self, case: dict, place=None):
+        self.place = place
         b = case["bubbles"]
         self.rng = np.random.default_rng(b.get("seed", 0))
         ev = []
@@ -69,7 +63,10 @@ class _Injector:
         out = []
         while self.next < len(self.events) and self.events[self.next][0] <= t_end + 1e-12:
             t_rel, k = self.events[self.next]
-            out.append((t_rel, self.tables[k]))
+            tbl = self.tables[k]
+            if self.place is not None:
+                tbl = {**tbl, "position": self.place(t_rel, tbl)}
+            out.append((t_rel, tbl))
             self.next += 1
         return out
 
@@ -153,7 +150,7 @@ class Simulation:
         self.sampler = MeshFieldSampler(self.mesh, self.tracker)
         self.physics = physics_from_case(self.case)
         self.cloud = BubbleCloud.create(np.zeros((0, 3)))
-        self.injector = _Injector(self.case)
+        self.injector = Injector(self.case)
         self.coupling = make_coupling(b["coupling"], self.mesh, width=b["kernel_width"], unit=b["kernel_width_unit"],
                                       theta_min=self.case["monitors"]["theta_l_min"] or 0.0,
                                       theta_clip=b["theta_min"])
@@ -365,7 +362,7 @@ class Simulation:
         if "pressure" in want:
             out["pressure"] = s.p
         if "vorticity" in want:
-            out["vorticity"] = _vorticity(s)
+            out["vorticity"] = vorticity(s)
         if "theta_l" in want:
             out["theta_l"] = s.theta
         if "grad_p" in want:
@@ -468,7 +465,7 @@ class Simulation:
             "timings_s": {k: round(v, 4) for k, v in tim.items()},
             "time_per_cell_step_s": tim["flow_total"] / cells_steps,
         }
-        w = _vorticity(s)[:, 2]
+        w = vorticity(s)[:, 2]
         out["max_abs_vorticity_z"] = float(np.abs(w).max())
         if self.cloud is not None:
             c = self.cloud
@@ -498,17 +495,21 @@ def _level_state(level) -> dict:
 
 
 # --------------------------------------------------------------------------- run
-def _dt_for(sim: Simulation, case: dict) -> float:
-    tm = case["time"]
-    if tm["adaptive"]:
-        dt_max = tm["dt_max"] or tm["dt"] or np.inf
-        dt = sim.solver.dt_for_cfl(tm["cfl"], dt_max=dt_max)
-        if not np.isfinite(dt):
-            raise CaseError("adaptive time step: the flow is at rest; give time.dt_max", key="time.dt_max")
-        return dt
-    if tm["dt"] is None:
-        raise CaseError("time.dt is required unless time.adaptive = true", key="time.dt")
-    return tm["dt"]
+def run_plugins(sim: Simulation, case: dict, out_dir: Path, restart=None, case_hash: str | None = None,
+                extra=()) -> list:
+    """The plugins of ``ufvm run``, in their order: monitors (the last good state written
+    when one rejects a step), the step log, the progress bar, the VTK series, checkpoints,
+    the signal stop; then ``extra`` (e.g. the case's ``[[plugins]]``)."""
+    from ufvm.plugins import Checkpoints, MonitorGuard, ProgressBar, SignalStop, StepLog, VTKOutput
+
+    o, ck = case["output"], case["checkpoint"]
+    cks = Checkpoints(out_dir / "checkpoints", case_hash=case_hash, every_steps=ck["every_steps"], keep=ck["keep"])
+    plugins = [MonitorGuard(cks), StepLog(case["output"].get("log_every", 100)),
+               ProgressBar(case["case"]["name"] or "run")]
+    if o["vtk"]:
+        plugins.append(VTKOutput(out_dir, o["every_steps"], o["every_time"], restart=restart is not None))
+    plugins += [cks, SignalStop(cks), *extra]
+    return plugins
 
 
 def run_case(case: dict, out_dir, restart=None) -> dict:
@@ -517,88 +518,20 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
     if case["flow"]["mode"] == "analytic":
         return _run_analytic(case, out_dir)
     from ufvm.case.loader import case_hash
+    from ufvm.driver import Driver, make_plugins
     from ufvm.io import checkpoint
-    from ufvm.io.vtk import VTKSeries
-    from ufvm.monitors import Cadence, stop_requested
+    from ufvm.plugins import Checkpoints
 
     sim = Simulation(case, out_dir)
     h = case_hash(case)
-    ck_dir = out_dir / "checkpoints"
     if restart is not None:
         st, meta = checkpoint.read(restart, case_hash=h)
         checkpoint.restore_state(sim, st, restart)  # field by field: CheckpointError, never a traceback
         log.info("restarted from %s at step %d, t = %.6g s", restart, sim.step_no, sim.t)
-    o = case["output"]
-    series = VTKSeries(out_dir, sim.mesh, resume=restart is not None) if o["vtk"] else None
-    if series is not None and restart is not None:
-        series.truncate_after(sim.t)
-    out_cad = Cadence(o["every_steps"], o["every_time"])
-    if restart is not None:  # the output times of the uninterrupted run: its cadence replayed
-        out_cad.due(max(sim.step_no - 1, 0), sim.t - (sim.solver.last_dt or 0.0))  # to the step before
-        if not out_cad.due(sim.step_no, sim.t) and series is not None:
-            series.drop_step(sim.step_no)  # the last segment's closing frame, off the cadence
-    ck = case["checkpoint"]
-    t_end = case["time"]["end"]
-    max_steps = case["time"]["max_steps"]
-
-    written = {"step": None}
-
-    def write_output():
-        if series is None:
-            return
-        T = time.perf_counter()
-        series.write(sim.step_no, sim.t, sim.cell_data(), sim.bubble_data())
-        written["step"] = sim.step_no
-        sim.stats["timings"]["output"] += time.perf_counter() - T
-
-    def write_checkpoint():
-        return checkpoint.write(ck_dir, sim.state(), step=sim.step_no, time=sim.t, case_hash=h, keep=ck["keep"])
-
-    if restart is None:
-        write_output()
-    last_good = None
-    bar = _progress(t_end - sim.t, case["case"]["name"] or "run")
+    plugins = run_plugins(sim, case, out_dir, restart, h, extra=make_plugins(case.get("plugins", ())))
     T0 = time.perf_counter()
-    try:
-        while sim.t < t_end * (1 - 1e-12) and (max_steps is None or sim.step_no < max_steps):
-            dt = min(_dt_for(sim, case), t_end - sim.t)
-            sim.dt = dt
-            t_before = sim.t
-            # the state before the step: written if a monitor rejects the step's result
-            good = (sim.state(), sim.step_no, sim.t) if len(sim.monitors) else None
-            sim.step(dt)
-            try:
-                sim.monitors(sim.monitor_state())
-            except DivergenceError as e:
-                e.summary = sim.summary()
-                if good is not None:
-                    last_good = checkpoint.write(ck_dir, good[0], step=good[1], time=good[2], case_hash=h,
-                                                 keep=None, extra={"note": f"last good state before: {e}"})
-                if last_good is not None:
-                    log.error("stopped: %s; last good state written to %s", e, last_good,
-                              extra={"file_only": True})  # the CLI's one line names it
-                    e.summary["last_good_checkpoint"] = str(last_good)
-                raise
-            log.debug("step %d t=%.6g dt=%.3g poisson %d it res %.2e cont %.2e", sim.step_no, sim.t, dt,
-                      sim.last_info.poisson_iterations, sim.last_info.poisson_residual,
-                      sim.last_info.continuity_residual)
-            if bar is not None:
-                bar.update(sim.t - t_before)
-            if out_cad.due(sim.step_no, sim.t):
-                write_output()
-            if ck["every_steps"] and sim.step_no % ck["every_steps"] == 0:
-                last_good = write_checkpoint()
-            if stop_requested():
-                p = write_checkpoint()
-                err = Interrupted(f"stopped by a signal at step {sim.step_no}, t = {sim.t:.6g} s; checkpoint {p}")
-                err.summary = sim.summary()
-                raise err
-    finally:
-        if bar is not None:
-            bar.close()
-    final = write_checkpoint()
-    if written["step"] != sim.step_no:
-        write_output()  # the final fields are always written
+    Driver(sim, plugins, case=case).run()
+    final = next(p for p in plugins if isinstance(p, Checkpoints)).last
     summ = sim.summary()
     summ["wall_loop_s"] = round(time.perf_counter() - T0, 3)
     summ["final_checkpoint"] = str(final)

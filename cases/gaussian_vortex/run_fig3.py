@@ -79,10 +79,10 @@ def vortex_state(mesh, solver, seed, rc=RC):
     """(centre (2,), fitted Gamma_0, fitted r_c, circulation within 2 r_c) of the clockwise
     vortex: eq. 28 centroid of omega_z < 0 in a 2 r_c window, eq. 18 fitted to the radial
     vorticity profile about it (r < 2.5 r_c)."""
-    from ufvm.diagnostics.vortex import circulation, fit_gaussian_profile, radial_profile, vorticity_centroid
-    from ufvm.loop import _vorticity
+    from ufvm.diagnostics.vortex import (circulation, fit_gaussian_profile, radial_profile, vorticity,
+                                         vorticity_centroid)
 
-    om = _vorticity(solver)[:, 2]
+    om = vorticity(solver)[:, 2]
     X = mesh.cell_centroid
     V = mesh.cell_volume
     c = np.array(vorticity_centroid(X, om, V, seed=seed, radius=2 * rc, sign=-1))
@@ -121,7 +121,9 @@ def fluid_run(gamma: float, mesh: str, t_end: float, t_avg: tuple[float, float],
               dt_b: float | None = None, record_dt: float = 0.05, log=print) -> dict:
     """One Navier-Stokes Gaussian-vortex run with the Table I bubbles of ``gamma``; returns the
     samples (time series) as arrays."""
+    from ufvm.driver import Driver
     from ufvm.loop import Simulation
+    from ufvm.plugins import Probe
 
     case = build_case(gamma, mesh, t_end, dt_b=dt_b)
     T0 = time.perf_counter()
@@ -133,7 +135,7 @@ def fluid_run(gamma: float, mesh: str, t_end: float, t_avg: tuple[float, float],
     rec_every = max(1, int(round(record_dt / dt)))
     T, XB, CEN, GF, RF, CIRC, ST = [], [], [], [], [], [], []
 
-    def sample():
+    def sample(drv=None):
         nonlocal seed
         c, gf, rf, ci = vortex_state(sim.mesh, sim.solver, seed)
         seed = c
@@ -146,16 +148,18 @@ def fluid_run(gamma: float, mesh: str, t_end: float, t_avg: tuple[float, float],
         RF.append(rf)
         CIRC.append(ci)
 
-    sample()
-    for n in range(1, n_steps + 1):
-        sim.step(dt)
+    def due(drv):  # in the averaging window every sample_every steps, else every record_dt
+        n = drv.n
         in_avg = t_avg[0] - 1e-9 <= sim.t <= t_avg[1] + 1e-9
-        if (in_avg and n % sample_every == 0) or n % rec_every == 0 or n == n_steps:
-            sample()
-        if n % max(1, n_steps // 20) == 0:
-            log(f"G={gamma} {mesh}: step {n}/{n_steps} t={sim.t:.4f} wall={time.perf_counter() - T0:.0f}s "
-                f"centre=({CEN[-1][0] * 1e3:.3f},{CEN[-1][1] * 1e3:.3f}) mm Gfit={GF[-1]:.5f} rcfit={RF[-1] * 1e3:.3f} mm",
-                flush=True)
+        return (in_avg and n % sample_every == 0) or n % rec_every == 0 or n == n_steps
+
+    def report(drv):
+        log(f"G={gamma} {mesh}: step {drv.n}/{n_steps} t={sim.t:.4f} wall={time.perf_counter() - T0:.0f}s "
+            f"centre=({CEN[-1][0] * 1e3:.3f},{CEN[-1][1] * 1e3:.3f}) mm Gfit={GF[-1]:.5f} rcfit={RF[-1] * 1e3:.3f} mm",
+            flush=True)
+
+    plugins = [Probe(sample, when=due, at_start=True), Probe(report, every=max(1, n_steps // 20))]
+    Driver(sim, plugins, n_steps=n_steps, dt=dt).run()
     return dict(gamma=gamma, mesh=mesh, n_cells=sim.mesh.n_cells, case_ids=np.array(ids),
                 d_b=np.array([d for _, d in table_cases(gamma)]), t=np.array(T), xb=np.array(XB),
                 status=np.array(ST), centre=np.array(CEN), gamma_fit=np.array(GF), rc_fit=np.array(RF),

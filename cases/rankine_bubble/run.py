@@ -68,7 +68,9 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
            save_every: int = 10, centroid_every: int = 5) -> dict:
     """Navier-Stokes run on one mesh; the bubble recorded at every flow step.  ``save(d)`` is
     called with the partial record every ``save_every`` steps (d["complete"] = False)."""
+    from ufvm.driver import Driver
     from ufvm.loop import Simulation
+    from ufvm.plugins import Probe, vortex_centre
 
     T0 = time.perf_counter()
     case = build_case(level, t_end, coupling=coupling)
@@ -81,36 +83,35 @@ def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = No
     tb = []
     TC, CEN = [], []  # vorticity centroid (eq. 28, clockwise vorticity, 2 r_c window)
 
-    def centroid():
-        from ufvm.diagnostics.vortex import vorticity_centroid
-        from ufvm.loop import _vorticity
-
-        seed = CEN[-1] if CEN else (0.0, 0.0)
-        c = vorticity_centroid(sim.mesh.cell_centroid, _vorticity(sim.solver)[:, 2], sim.mesh.cell_volume,
-                               seed=seed, radius=2 * 9.486e-3, sign=-1)
-        TC.append(sim.t)
-        CEN.append(c)
-
-    centroid()
-    for k in range(1, n + 1):
-        sim.step(dt)
+    def record(drv):
         T.append(sim.t)
         X.append(sim.cloud.x[0].copy())
         U.append(sim.cloud.u[0].copy())
         S.append(int(sim.cloud.status[0]))
         tb.append(sim.t_b)
-        if k % centroid_every == 0 or k == n:
-            centroid()
-        if save is not None and k % save_every == 0 and k < n:
-            save(dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
-                      coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
-                      status=np.array(S), t_b=np.array(tb), u_max_end=np.nan, wall_s=time.perf_counter() - T0,
-                      setup_s=t_setup, t_end=t_end, complete=False, t_centroid=np.array(TC),
-                      centroid=np.array(CEN)))
-        if k % max(1, n // 10) == 0 or k == n:
-            r = np.hypot(*X[-1][:2]) / 9.486e-3
-            log(f"{level}: step {k}/{n} t={sim.t * 1e3:.3f} ms r/r_c={r:.4f} wall={time.perf_counter() - T0:.0f}s",
-                flush=True)
+
+    def centroid(drv=None):
+        c = vortex_centre(sim, seed=CEN[-1] if CEN else (0.0, 0.0), radius=2 * 9.486e-3, sign=-1)
+        TC.append(sim.t)
+        CEN.append(c)
+
+    def partial(drv):
+        save(dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
+                  coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
+                  status=np.array(S), t_b=np.array(tb), u_max_end=np.nan, wall_s=time.perf_counter() - T0,
+                  setup_s=t_setup, t_end=t_end, complete=False, t_centroid=np.array(TC),
+                  centroid=np.array(CEN)))
+
+    def report(drv):
+        r = np.hypot(*X[-1][:2]) / 9.486e-3
+        log(f"{level}: step {drv.n}/{n} t={sim.t * 1e3:.3f} ms r/r_c={r:.4f} wall={time.perf_counter() - T0:.0f}s",
+            flush=True)
+
+    plugins = [Probe(record), Probe(centroid, when=lambda d: d.n % centroid_every == 0 or d.n == n, at_start=True),
+               Probe(report, when=lambda d: d.n % max(1, n // 10) == 0 or d.n == n)]
+    if save is not None:
+        plugins.insert(2, Probe(partial, when=lambda d: d.n % save_every == 0 and d.n < n))
+    Driver(sim, plugins, n_steps=n, dt=dt).run()
     s = sim.solver
     umax = float(np.sqrt((s.u ** 2).sum(1)).max())
     return dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,

@@ -40,13 +40,7 @@ def parse_override(text: str) -> tuple[list[str | int], Any]:
     dotted, _, raw = text.partition("=")
     dotted = dotted.strip()
     raw = raw.strip()
-    parts: list[str | int] = []
-    for p in dotted.split("."):
-        p = p.strip()
-        if not p or not _KEY_PART.match(p):
-            raise CaseError(f"override {text!r}: bad key {dotted!r} (dotted names like "
-                            "time.end)", file="--set")
-        parts.append(int(p) if p.isdigit() else p)
+    parts = split_key(dotted, text)
     if len(parts) < 2 and not (len(parts) == 1 and isinstance(parts[0], str)):
         raise CaseError(f"override {text!r}: bad key {dotted!r}", file="--set")
     try:
@@ -63,6 +57,54 @@ def _dotted(parts: Sequence[str | int]) -> str:
     return out
 
 
+def split_key(dotted: str, text: str | None = None) -> list[str | int]:
+    """``"bubbles.inject.0.diameter"`` -> ["bubbles", "inject", 0, "diameter"] (a CaseError
+    naming ``text``, the override it came from, when a part is not a plain name)."""
+    text = dotted if text is None else text
+    parts: list[str | int] = []
+    for p in str(dotted).split("."):
+        p = p.strip()
+        if not p or not _KEY_PART.match(p):
+            raise CaseError(f"override {text!r}: bad key {dotted!r} (dotted names like "
+                            "time.end)", file="--set")
+        parts.append(int(p) if p.isdigit() else p)
+    return parts
+
+
+def set_value(data: dict, parts: Sequence[str | int], value: Any, text: str = "") -> None:
+    """Set ``data[parts...] = value`` in place, creating tables on the way (the one
+    implementation behind ``--set``, study sweeps and study ``[base]`` tables)."""
+    text = text or f"{_dotted(parts)}={value!r}"
+    node: Any = data
+    for i, p in enumerate(parts[:-1]):
+        nxt = parts[i + 1]
+        if isinstance(p, int):
+            if not isinstance(node, list) or p >= len(node):
+                n = len(node) if isinstance(node, list) else 0
+                raise CaseError(f"override {text!r}: index {p} out of range "
+                                f"(there are {n} entries)", file="--set",
+                                key=_dotted(parts[: i + 1]))
+            node = node[p]
+        else:
+            if not isinstance(node, dict):
+                raise CaseError(f"override {text!r}: {_dotted(parts[:i])} is not a "
+                                "table", file="--set", key=_dotted(parts[: i + 1]))
+            if p not in node:
+                node[p] = [] if isinstance(nxt, int) else {}
+            node = node[p]
+    last = parts[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise CaseError(f"override {text!r}: index {last} out of range",
+                            file="--set", key=_dotted(parts))
+        node[last] = value
+    else:
+        if not isinstance(node, dict):
+            raise CaseError(f"override {text!r}: {_dotted(parts[:-1])} is not a table",
+                            file="--set", key=_dotted(parts))
+        node[last] = value
+
+
 def apply_overrides(raw: dict, overrides: Sequence[str]) -> tuple[dict, list[str]]:
     """A copy of ``raw`` with the overrides applied, and their dotted keys."""
     data = copy.deepcopy(raw)
@@ -70,34 +112,19 @@ def apply_overrides(raw: dict, overrides: Sequence[str]) -> tuple[dict, list[str
     for text in overrides:
         parts, value = parse_override(text)
         keys.append(_dotted(parts))
-        node: Any = data
-        for i, p in enumerate(parts[:-1]):
-            nxt = parts[i + 1]
-            if isinstance(p, int):
-                if not isinstance(node, list) or p >= len(node):
-                    n = len(node) if isinstance(node, list) else 0
-                    raise CaseError(f"override {text!r}: index {p} out of range "
-                                    f"(there are {n} entries)", file="--set",
-                                    key=_dotted(parts[: i + 1]))
-                node = node[p]
-            else:
-                if not isinstance(node, dict):
-                    raise CaseError(f"override {text!r}: {_dotted(parts[:i])} is not a "
-                                    "table", file="--set", key=_dotted(parts[: i + 1]))
-                if p not in node:
-                    node[p] = [] if isinstance(nxt, int) else {}
-                node = node[p]
-        last = parts[-1]
-        if isinstance(last, int):
-            if not isinstance(node, list) or last >= len(node):
-                raise CaseError(f"override {text!r}: index {last} out of range",
-                                file="--set", key=_dotted(parts))
-            node[last] = value
-        else:
-            if not isinstance(node, dict):
-                raise CaseError(f"override {text!r}: {_dotted(parts[:-1])} is not a table",
-                                file="--set", key=_dotted(parts))
-            node[last] = value
+        set_value(data, parts, value, text)
+    return data, keys
+
+
+def apply_values(raw: dict, values: dict[str, Any]) -> tuple[dict, list[str]]:
+    """A copy of ``raw`` with ``{"dotted.key": value}`` set (parsed values: a study's sweep
+    and ``[base]``), and their dotted keys."""
+    data = copy.deepcopy(raw)
+    keys = []
+    for dotted, value in values.items():
+        parts = split_key(dotted)
+        keys.append(_dotted(parts))
+        set_value(data, parts, copy.deepcopy(value))
     return data, keys
 
 
@@ -154,10 +181,12 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> dict:
     return load_case_text(text, file=str(p), base_dir=p.resolve().parent, overrides=overrides)
 
 
-def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>") -> dict:
-    """Validate a case given as a Python dict (the Python API for what a file cannot say)."""
+def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>",
+                  base_dir: Path | None = None) -> dict:
+    """Validate a case given as a Python dict (the Python API for what a file cannot say);
+    ``base_dir`` resolves its relative paths (default: as given)."""
     data, keys = apply_overrides(raw, overrides)
-    case = schema.validate(data, file=name, overrides=keys)
+    case = schema.validate(data, file=name, base_dir=base_dir, overrides=keys)
     case["_source"] = {"file": name, "overrides": list(overrides)}
     if not case["case"]["name"]:
         case["case"]["name"] = "case"

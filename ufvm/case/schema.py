@@ -280,7 +280,7 @@ _TYPE_TEXT = {
     "float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
     "path": "a file path (string)", "vec3": "an array of 3 numbers", "table": "a table",
     "list[float]": "an array of numbers", "list[int]": "an array of integers",
-    "list[str]": "an array of strings",
+    "list[str]": "an array of strings", "list": "an array",
 }
 
 
@@ -322,6 +322,10 @@ def _coerce(t: str, v: Any) -> Any:
         raise _Mismatch
     if t == "table":
         if isinstance(v, dict):
+            return copy.deepcopy(v)
+        raise _Mismatch
+    if t == "list":  # an array of anything (a study's swept values)
+        if isinstance(v, list):
             return copy.deepcopy(v)
         raise _Mismatch
     if t == "vec3":
@@ -474,6 +478,17 @@ def validate(raw: Any, file: str = "<case>", base_dir: Path | None = None,
     for chk in _checks:
         chk(case, ctx)
     return case
+
+
+def validate_section(sec: Section, raw: Any, file: str, overrides: Sequence[str] = (),
+                     base_dir: Path | None = None) -> dict:
+    """Validate ``raw`` against another tree of sections built with the same engine (a
+    study file: :mod:`ufvm.study.sweep`): unknown keys with the closest valid one, types,
+    ranges, names; errors name ``file`` (or "--set" for the ``overrides`` keys)."""
+    ctx = Context(file, base_dir, tuple(overrides))
+    out = _validate_table(sec, raw, "", ctx)
+    _resolve_paths(sec, out, ctx)
+    return out
 
 
 def _resolve_paths(sec: Section, data: Any, ctx: Context) -> None:

@@ -16,6 +16,7 @@ positive).
 * :func:`circulation`, :func:`circulation_line`, :func:`gamma0_gaussian`   Gamma of the vortex
 * :func:`angular_momentum`   L_vx of eq. 30 (and its Gaussian-vortex integral)
 * :func:`peak_vorticity`   omega_p of eq. 29
+* :func:`vorticity`   curl u of a flow solver's cell velocity (the LSQ gradient) [1/s]
 """
 
 from __future__ import annotations
@@ -25,6 +26,12 @@ from dataclasses import dataclass
 import numpy as np
 
 ETA1 = 1.27  # eq. 16, Table II
+
+
+def vorticity(solver) -> np.ndarray:
+    """(n_cells, 3) curl u [1/s] of ``solver`` (a FlowSolver) from its cell gradient of u."""
+    Gu = solver.geom.grad(solver.u, solver.ub)
+    return np.stack([Gu[:, 2, 1] - Gu[:, 1, 2], Gu[:, 0, 2] - Gu[:, 2, 0], Gu[:, 1, 0] - Gu[:, 0, 1]], axis=1)
 
 
 # ----------------------------------------------------------------------------- helpers

@@ -446,11 +446,10 @@ class Track:
             self.seed = (cfg["gaussian_x0"] * H_JET, cfg["gaussian_y0"] * H_JET)
 
     def measure(self, sim, t):
-        from ufvm.diagnostics.vortex import measure_vortex
-        from ufvm.loop import _vorticity
+        from ufvm.diagnostics.vortex import measure_vortex, vorticity
 
         m = sim.mesh
-        om = _vorticity(sim.solver)[:, 2]
+        om = vorticity(sim.solver)[:, 2]
         jet = (self.jet and t <= T_JET + 1e-9) or self.seed is None
         R = None if jet else self.cfg["window_radius"] * self.rc
         seed = None if jet else self.seed
@@ -519,8 +518,7 @@ def _snapshot(sim, om, centre, r_max):
 
 
 # ------------------------------------------------------------------------------ runs
-class _Stop(Exception):
-    pass
+from ufvm.study.pool import Stopped as _Stop  # noqa: E402  (a run stopped on purpose: stop_after_steps)
 
 
 def _ckpt_dir(run_dir: Path) -> Path:
@@ -562,10 +560,23 @@ def _progress(name: str, frac: float, t: float, xc: float, t0: float):
           f"X_c/h_jet = {xc / H_JET:.3f}  ({time.perf_counter() - t0:.0f} s)", flush=True)
 
 
+def _study_step(drv, cfg, run_dir, extra) -> None:
+    """After each step of a study run: its checkpoint every checkpoint_every steps, and the
+    testing stop after stop_after_steps steps of this call (checkpoint, then _Stop)."""
+    sim = drv.sim
+    if sim.step_no % int(cfg["checkpoint_every"]) == 0:
+        _save(sim, run_dir, extra())
+    if cfg["stop_after_steps"] and drv.n >= cfg["stop_after_steps"]:
+        _save(sim, run_dir, extra())
+        raise _Stop(f"{run_dir.name}: stopped after {drv.n} steps (stop_after_steps)")
+
+
 def run_precursor(cfg: dict, C: float, run_dir: Path) -> dict:
     """Jet pulse -> roll-up -> travel to X_c = x_inject; final state in run_dir/inject/."""
+    from ufvm.diagnostics.vortex import vorticity
+    from ufvm.driver import Driver, Plugin
     from ufvm.io import checkpoint
-    from ufvm.loop import Simulation, _dt_for
+    from ufvm.loop import Simulation
 
     run_dir = Path(run_dir)
     case = make_case(cfg, C)
@@ -590,32 +601,38 @@ def run_precursor(cfg: dict, C: float, run_dir: Path) -> dict:
     x_inj = cfg["x_inject"] * H_JET
     t_max = cfg["t_max_precursor"]
     T0 = time.perf_counter()
-    steps_here = 0
-    xc = tr.rows[-1][1] if tr.rows else 0.0
-    next_report = time.perf_counter() + 30
-    while True:
-        if sim.t >= t_max * (1 - 1e-12):
-            break
-        if sim.t > t_after and xc >= x_inj:
-            break
-        dt = min(_dt_for(sim, case), t_max - sim.t)
-        sim.dt = dt
-        sim.step(dt)
-        steps_here += 1
-        if sim.step_no % int(cfg["track_every"]) == 0 or sim.t > t_after:
-            s = tr.measure(sim, sim.t)
-            xc = s.xc
-            if "fig11a" not in snaps and sim.t > t_after and xc >= (cfg["x_fig11a"] * H_JET if not gauss else 0):
-                sn = _snapshot(sim, tr.last_omega, (s.xc, s.yc), 2.5 * cfg["core_radius"])
-                snaps["fig11a"] = {"t": np.array(sim.t), "xc": np.array(s.xc), "cells": sn["cells"]}
-        if sim.step_no % int(cfg["checkpoint_every"]) == 0:
-            _save(sim, run_dir, {"track": tr.state(), **snaps})
-        if cfg["stop_after_steps"] and steps_here >= cfg["stop_after_steps"]:
-            _save(sim, run_dir, {"track": tr.state(), **snaps})
-            raise _Stop(f"{run_dir.name}: stopped after {steps_here} steps (stop_after_steps)")
-        if time.perf_counter() > next_report:
-            next_report = time.perf_counter() + 60
-            _progress(run_dir.name, max(sim.t / t_max, xc / x_inj), sim.t, xc, T0)
+
+    class Hooks(Plugin):
+        """Track the core every track_every steps (every step after the jet), the Fig 11a
+        snapshot, checkpoints; stop when X_c reaches x_inject."""
+
+        def __init__(self):
+            self.xc = tr.rows[-1][1] if tr.rows else 0.0
+            self.next_report = time.perf_counter() + 30
+
+        def arrived(self):
+            return sim.t > t_after and self.xc >= x_inj
+
+        def start(self, drv):
+            if self.arrived():
+                drv.stop("X_c reached x_inject")
+
+        def after_step(self, drv):
+            if sim.step_no % int(cfg["track_every"]) == 0 or sim.t > t_after:
+                s = tr.measure(sim, sim.t)
+                self.xc = s.xc
+                if "fig11a" not in snaps and sim.t > t_after and \
+                        self.xc >= (cfg["x_fig11a"] * H_JET if not gauss else 0):
+                    sn = _snapshot(sim, tr.last_omega, (s.xc, s.yc), 2.5 * cfg["core_radius"])
+                    snaps["fig11a"] = {"t": np.array(sim.t), "xc": np.array(s.xc), "cells": sn["cells"]}
+            _study_step(drv, cfg, run_dir, lambda: {"track": tr.state(), **snaps})
+            if time.perf_counter() > self.next_report:
+                self.next_report = time.perf_counter() + 60
+                _progress(run_dir.name, max(sim.t / t_max, self.xc / x_inj), sim.t, self.xc, T0)
+            if self.arrived():
+                drv.stop("X_c reached x_inject")
+
+    Driver(sim, [Hooks()], case=case, t_end=t_max).run()
     s = tr.measure(sim, sim.t) if not tr.rows or tr.rows[-1][0] != sim.t else None
     a = tr.arrays()
     # final state for the bubble runs
@@ -623,7 +640,7 @@ def run_precursor(cfg: dict, C: float, run_dir: Path) -> dict:
     st["study"] = _flat({"track": tr.state()})
     inj = checkpoint.write(run_dir / "inject", st, step=sim.step_no, time=sim.t, keep=1)
     # results
-    om = __import__("ufvm.loop", fromlist=["_vorticity"])._vorticity(sim.solver)[:, 2]
+    om = vorticity(sim.solver)[:, 2]
     centre = (a["xc"][-1], a["yc"][-1])
     sn = _snapshot(sim, om, centre, 2.5 * cfg["core_radius"])
     res = _precursor_summary(cfg, C, a, sim, t_after)
@@ -678,35 +695,12 @@ def _precursor_summary(cfg, C, a, sim, t_after=T_JET) -> dict:
     return res
 
 
-class _CoreInjector:
-    """Wraps the loop's injector: each release happens at the point fixed relative to the
-    moving core (latest tracked centre + core velocity x elapsed time + offset)."""
-
-    def __init__(self, inner, locate):
-        self.inner = inner
-        self.locate = locate
-
-    def __getattr__(self, k):
-        return getattr(self.inner, k)
-
-    def __setattr__(self, k, v):
-        if k in ("inner", "locate"):
-            object.__setattr__(self, k, v)
-        else:
-            setattr(self.inner, k, v)
-
-    def due(self, t_end):
-        return [(t, {**inj, "position": self.locate(t)}) for t, inj in self.inner.due(t_end)]
-
-    def position(self, inj):
-        return self.inner.position(inj)
-
-
 def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pre_dir: Path) -> dict:
     """Restart from the precursor's injection state, release the bubbles relative to the core,
     run until X_c passes x_stop; every step: track + bubble positions."""
+    from ufvm.driver import Driver, Plugin
     from ufvm.io import checkpoint
-    from ufvm.loop import Simulation, _dt_for
+    from ufvm.loop import Simulation
 
     run_dir = Path(run_dir)
     pre = json.loads((Path(pre_dir) / "done.json").read_text())
@@ -731,10 +725,10 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
         y = float(np.clip(y, bb[0, 1] + h, bb[1, 1] - h))
         return [x, y, 0.5 * (bb[0, 2] + bb[1, 2])]
 
-    sim.injector = _CoreInjector(sim.injector, locate)
+    sim.injector.place = lambda t, inj: locate(t)  # the injection schedule: relative to the core
     nb_total = len(diameters) * int(cfg["n_bubbles"])
     # ids are given in release order (events sorted by (time, table)): id -> diameter
-    d_of_id = [diameters[k] for _, k in sim.injector.inner.events]
+    d_of_id = [diameters[k] for _, k in sim.injector.events]
     bx: list[np.ndarray] = []  # per sample: (nb_total, 3) x, y, status (NaN before release)
     last = checkpoint.latest(_ckpt_dir(run_dir))
     snaps: dict[str, Any] = {}
@@ -757,8 +751,6 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
     x_stop = cfg["x_stop"] * H_JET
     t_end = case["time"]["end"]
     T0 = time.perf_counter()
-    steps_here = 0
-    next_report = time.perf_counter() + 30
 
     def bubble_rows():
         out = np.full((nb_total, 3), np.nan)
@@ -776,26 +768,33 @@ def run_bubbles(cfg: dict, C: float, coupling: str, diameters, run_dir: Path, pr
         e.update(snaps)
         return e
 
-    while sim.t < t_end * (1 - 1e-12) and tr.rows[-1][1] < x_stop:
-        dt = min(_dt_for(sim, case), t_end - sim.t)
-        sim.dt = dt
-        sim.step(dt)
-        steps_here += 1
-        s = tr.measure(sim, sim.t)
-        bx.append(bubble_rows())
-        if "fig16" not in snaps and s.xc >= cfg["x_fig16"] * H_JET:
-            sn = _snapshot(sim, tr.last_omega, (s.xc, s.yc), 2.5 * cfg["core_radius"])
-            snaps["fig16"] = {"t": np.array(sim.t), "xc": np.array(s.xc), "yc": np.array(s.yc),
-                              "cells": sn["cells"]}
-        if sim.step_no % int(cfg["checkpoint_every"]) == 0:
-            _save(sim, run_dir, extra())
-        if cfg["stop_after_steps"] and steps_here >= cfg["stop_after_steps"]:
-            _save(sim, run_dir, extra())
-            raise _Stop(f"{run_dir.name}: stopped after {steps_here} steps (stop_after_steps)")
-        if time.perf_counter() > next_report:
-            next_report = time.perf_counter() + 60
-            x0 = cfg["x_inject"] * H_JET
-            _progress(run_dir.name, (s.xc - x0) / max(x_stop - x0, 1e-9), sim.t, s.xc, T0)
+    class Hooks(Plugin):
+        """Every step: the core, the bubble rows, the Fig 16 snapshot, checkpoints; stop when
+        X_c passes x_stop."""
+
+        def __init__(self):
+            self.next_report = time.perf_counter() + 30
+
+        def start(self, drv):
+            if tr.rows[-1][1] >= x_stop:
+                drv.stop("X_c passed x_stop")
+
+        def after_step(self, drv):
+            s = tr.measure(sim, sim.t)
+            bx.append(bubble_rows())
+            if "fig16" not in snaps and s.xc >= cfg["x_fig16"] * H_JET:
+                sn = _snapshot(sim, tr.last_omega, (s.xc, s.yc), 2.5 * cfg["core_radius"])
+                snaps["fig16"] = {"t": np.array(sim.t), "xc": np.array(s.xc), "yc": np.array(s.yc),
+                                  "cells": sn["cells"]}
+            _study_step(drv, cfg, run_dir, extra)
+            if time.perf_counter() > self.next_report:
+                self.next_report = time.perf_counter() + 60
+                x0 = cfg["x_inject"] * H_JET
+                _progress(run_dir.name, (s.xc - x0) / max(x_stop - x0, 1e-9), sim.t, s.xc, T0)
+            if tr.rows[-1][1] >= x_stop:
+                drv.stop("X_c passed x_stop")
+
+    Driver(sim, [Hooks()], case=case, t_end=t_end).run()
     a = tr.arrays()
     B = np.array(bx, float).reshape(-1, nb_total, 3)
     # series CSV: one row per step
@@ -849,22 +848,12 @@ def settling(cfg, a, B, diameters, d_of_id=None) -> dict:
 
 # ------------------------------------------------------------------------------ driver
 def _run_one(cfg: dict, run: dict) -> dict:
-    os.environ.setdefault("UFVM_QUIET", "1")
+    from ufvm.study.pool import claim
+
     runs = Path(cfg["runs"])
     d = runs / run["name"]
     d.mkdir(parents=True, exist_ok=True)
-    lock = d / "running.pid"
-    if lock.is_file():  # another live process on this run (e.g. an orphaned worker): refuse
-        try:
-            pid = int(lock.read_text().split()[0])
-            if pid != os.getpid():
-                os.kill(pid, 0)
-                raise RuntimeError(f"{run['name']} is being run by process {pid} ({lock})")
-        except (ValueError, ProcessLookupError, IndexError):
-            pass
-        except PermissionError:
-            raise RuntimeError(f"{run['name']} is being run by another process ({lock})") from None
-    lock.write_text(f"{os.getpid()}\n")
+    lock = claim(d, run["name"])
     T = time.perf_counter()
     try:
         if run["kind"] == "precursor":
@@ -879,44 +868,31 @@ def _run_one(cfg: dict, run: dict) -> dict:
     return res
 
 
-def _worker_init(parent_pid: int) -> None:
-    """In each worker process: die with the study's process.  Linux asks the kernel to send
-    SIGKILL when the parent dies (prctl PR_SET_PDEATHSIG); everywhere a watchdog thread checks
-    every 0.2 s that the parent is still the parent.  A worker left behind by a SIGKILL of
-    ``ufvm study`` would otherwise go on writing into the runs (or block forever)."""
-    import signal
-    import threading
+class _RunOne:
+    """The picklable ``fn(run)`` of the pool: one run of this configuration."""
 
-    try:
-        import ctypes
+    def __init__(self, cfg):
+        self.cfg = cfg
 
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(1)
-
-    def watch():
-        while True:
-            time.sleep(0.2)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="ufvm-parent-watch", daemon=True).start()
+    def __call__(self, run):
+        return _run_one(self.cfg, run)
 
 
 def _worker(cfg, run):
-    try:
-        return {"ok": True, "res": _run_one(cfg, run)}
-    except _Stop as e:
-        return {"ok": False, "stopped": True, "error": str(e)}
-    except Exception as e:  # recorded, the others go on
-        return {"ok": False, "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+    from ufvm.study.pool import call
+
+    return call(_run_one, cfg, run)
 
 
-def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_runs=None) -> int:
-    """Run (or resume) the study; returns 0 when every run finished and the results are written."""
+#: exit code of a study that stopped with runs left (--max-runs, a stopped run): run it again
+INCOMPLETE = 10
+
+
+def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_runs=None, debug=False) -> int:
+    """Run (or resume) the study; returns 0 when every run finished and the results are
+    written, 1 when a run failed, INCOMPLETE (10) when runs are left for a later call."""
+    from ufvm.study.pool import run_graph
+
     cfg = load_study(path, overrides or (), quick)
     if out_dir is not None:
         cfg["out"] = str(Path(out_dir))
@@ -940,96 +916,21 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     todo = plan(cfg)
     done = {r["name"] for r in todo if check_done(cfg, runs_dir / r["name"])}
-    failed: dict[str, str] = {}
     print(f"ufvm study {cfg['name']}{' [' + cfg['label'] + ']' if cfg['label'] else ''}: {len(todo)} runs, "
           f"{len(done)} already done, mesh {cfg['mesh']}, {cfg['workers']} worker(s); runs in {runs_dir}",
           flush=True)
-    pending = [r for r in todo if r["name"] not in done]
-    n_started = 0
-    stopped = False
-    if pending:
-        if int(cfg["workers"]) <= 1:
-            for r in pending:
-                if max_runs is not None and n_started >= max_runs:
-                    stopped = True
-                    break
-                if any(dp in failed for dp in r["deps"]):
-                    failed[r["name"]] = "dependency failed"
-                    continue
-                n_started += 1
-                o = _worker(cfg, r)
-                if o["ok"]:
-                    done.add(r["name"])
-                    print(f"[{len(done)}/{len(todo)}] {r['name']} done ({o['res']['wall_s']:.0f} s)", flush=True)
-                else:
-                    failed[r["name"]] = o["error"]
-                    print(f"{r['name']}: {o['error']}\n{o.get('traceback', '')}", flush=True)
-                    if o.get("stopped"):
-                        stopped = True
-                        break
-        else:
-            import concurrent.futures as cf
-            import multiprocessing as mp
+    done_now = set(done)
 
-            # one thread per worker process: set for the spawned children, restored below so
-            # that the caller's process (e.g. a later numba compile in the same pytest run)
-            # keeps its own settings
-            thread_vars = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-            saved_env = {k: os.environ.get(k) for k in thread_vars}
-            for k in thread_vars:
-                os.environ[k] = "1"
-            import signal
+    def on_done(r, res):
+        done_now.add(r["name"])
+        print(f"[{len(done_now)}/{len(todo)}] {r['name']} done ({res['wall_s']:.0f} s)", flush=True)
 
-            def _term(signum, frame):
-                raise KeyboardInterrupt(f"signal {signum}")
-
-            old = signal.signal(signal.SIGTERM, _term)
-            ex = cf.ProcessPoolExecutor(int(cfg["workers"]), mp_context=mp.get_context("spawn"),
-                                        initializer=_worker_init, initargs=(os.getpid(),))
-            try:
-                futs = {}
-                while pending or futs:
-                    ready = ready_runs(pending, done)
-                    for r in [r for r in pending if any(dp in failed for dp in r["deps"])]:
-                        failed[r["name"]] = "dependency failed"
-                        pending.remove(r)
-                    while ready and len(futs) < int(cfg["workers"]) and not stopped and \
-                            (max_runs is None or n_started < max_runs):
-                        r = ready.pop(0)
-                        pending.remove(r)
-                        futs[ex.submit(_worker, cfg, r)] = r
-                        n_started += 1
-                    if not futs:
-                        stopped = stopped or bool(pending)
-                        break
-                    fin, _ = cf.wait(list(futs), return_when=cf.FIRST_COMPLETED)
-                    for f in fin:
-                        r = futs.pop(f)
-                        o = f.result()
-                        if o["ok"]:
-                            done.add(r["name"])
-                            print(f"[{len(done)}/{len(todo)}] {r['name']} done ({o['res']['wall_s']:.0f} s)",
-                                  flush=True)
-                        else:
-                            failed[r["name"]] = o["error"]
-                            print(f"{r['name']}: {o['error']}\n{o.get('traceback', '')}", flush=True)
-                            if o.get("stopped"):
-                                stopped = True
-            except BaseException:
-                # stop the workers too (an orphaned worker would go on writing into the runs)
-                for p in list(getattr(ex, "_processes", {}).values()):
-                    p.terminate()
-                ex.shutdown(wait=False, cancel_futures=True)
-                raise
-            else:
-                ex.shutdown(wait=True)
-            finally:
-                signal.signal(signal.SIGTERM, old)
-                for k, v in saved_env.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
+    w = int(cfg["workers"])
+    # parallel: precursors first (each one gates the bubble runs of its strength: the critical
+    # path), then plan order
+    done, failed, stopped = run_graph(todo, done, _RunOne(cfg), workers=w, max_runs=max_runs, debug=debug,
+                                      order=(lambda r: r["kind"] != "precursor") if w > 1 else None,
+                                      on_done=on_done)
     wall = time.perf_counter() - T0
     complete = all(r["name"] in done for r in todo)
     summ = analyse(cfg, runs_dir, out) if done else {}
@@ -1049,7 +950,10 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
     _write_json(prev, summ)
     print(f"ufvm study: {len(done)}/{len(todo)} runs done, {len(failed)} failed; this call {wall:.0f} s; "
           f"results in {out}", flush=True)
-    return 0 if complete and not failed else (3 if stopped else 1)
+    if not complete and not failed:
+        print(f"ufvm study: {len(todo) - len(done)} runs left; run the same command again to resume", flush=True)
+    hard = [v for v in failed.values() if v != "dependency failed" and "(stop_after_steps)" not in v]
+    return 0 if complete and not failed else (1 if hard else INCOMPLETE)
 
 
 # ------------------------------------------------------------------------------ analysis
@@ -1405,18 +1309,3 @@ def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
     fig.tight_layout()
     fig.savefig(out / "fig21.png", dpi=110)
     plt.close(fig)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m ufvm.study", description=__doc__.splitlines()[0])
-    ap.add_argument("study")
-    ap.add_argument("--out", default=None)
-    ap.add_argument("--set", action="append", default=[])
-    ap.add_argument("--quick", action="store_true", help="reduced configuration (tiny mesh, short times)")
-    ap.add_argument("--workers", type=int, default=None)
-    a = ap.parse_args(argv)
-    return run_study(a.study, out_dir=a.out, overrides=a.set, quick=True if a.quick else None, workers=a.workers)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

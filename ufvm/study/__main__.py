@@ -1,0 +1,5 @@
+import sys
+
+from ufvm.study import main
+
+sys.exit(main())
