@@ -91,10 +91,15 @@ class _FaceExchange:
             arr[idx] = recv_bufs[q]
 
 
-def _bicgstab(comm, matvec, dinv, b, x, tol, maxiter):
+def _bicgstab(comm, matvec, dinv, b, x, tol, maxiter, counts=None):
     """Jacobi-preconditioned BiCGSTAB on the owned rows, global dot products; stops on the
     true relative residual ||b - M x|| <= tol ||b||.  Returns (x, iterations, residual)."""
-    dot = lambda a, c: float(comm.allreduce(float(a @ c)))  # noqa: E731
+    counts = {} if counts is None else counts
+    counts.setdefault("reductions", 0)
+
+    def dot(a, c):
+        counts["reductions"] += 1
+        return float(comm.allreduce(float(a @ c)))
     bn = np.sqrt(dot(b, b))
     if bn == 0.0:
         return np.zeros_like(b), 0, 0.0
@@ -155,7 +160,16 @@ class PartitionedFlowSolver(FlowSolver):
         dp = DistributedPoisson(comm, self.part, ref.lap, ref.singular, tol=ref.poisson.tol, maxiter=ref.poisson.maxiter)
         self.poisson = _PoissonOverPartition(comm, self.plan, dp)
         self.faces_x = _FaceExchange(comm, mesh, self.part, self.plan, lmesh, self.gface)
+        self.momentum_counts = {"reductions": 0}
+        self._dp = dp
         del ref
+
+    def comm_counts(self) -> dict:
+        """Messages of this rank so far: halo exchanges (and bytes sent), global reductions
+        (Poisson CG and its AMG cycle, momentum BiCGSTAB), AMG-level exchanges."""
+        return {"halo_exchanges": self.plan.counts["exchanges"], "halo_bytes_sent": self.plan.counts["bytes_sent"],
+                "reductions_poisson": self._dp.reductions, "reductions_momentum": self.momentum_counts["reductions"],
+                "amg_level_exchanges": getattr(self._dp.M, "exchanges", 0)}
 
     def set_initial(self, init, project=True, **params):
         super().set_initial(init, project=project, **params)
@@ -174,7 +188,8 @@ class PartitionedFlowSolver(FlowSolver):
         out = np.array(x0, float, copy=True)
         its, res = [], 0.0
         for i in range(3):
-            xi, it, ri = _bicgstab(self.comm, matvec, dinv[:no], rhs[:no, i], out[:no, i].copy(), self.momentum_tol, 500)
+            xi, it, ri = _bicgstab(self.comm, matvec, dinv[:no], rhs[:no, i], out[:no, i].copy(), self.momentum_tol, 500,
+                                   self.momentum_counts)
             out[:no, i] = xi
             its.append(it)
             res = max(res, ri)

@@ -31,6 +31,7 @@ class HaloPlan:
     recv_from: dict  # rank q -> (start, stop) slice of the halo (local index - n_owned)
     send_to: dict  # rank q -> local indices (into owned) of the values q receives, in q's order
     g2l: dict = field(default_factory=dict, repr=False)
+    counts: dict = field(default_factory=lambda: {"exchanges": 0, "bytes_sent": 0}, repr=False)
 
     @property
     def n_owned(self) -> int:
@@ -88,6 +89,8 @@ class HaloPlan:
         if not values.flags.c_contiguous:
             raise ValueError("halo exchange needs a C-contiguous array")
         self.finish(self.start(comm, values))
+        self.counts["exchanges"] += 1
+        self.counts["bytes_sent"] += sum(idx.size for idx in self.send_to.values()) * values[:1].nbytes
         return values
 
 
