@@ -150,7 +150,7 @@ def _update_d(d, z, beta):
 class _Level:
     """One level of the cycle: its CSR arrays, 1/diag, Chebyshev coefficients, work vectors."""
 
-    def __init__(self, A, P=None, R=None, dtype=np.float64):
+    def __init__(self, A, P=None, R=None, dtype=np.float64, fine=False):
         self.n = A.shape[0]
         self.A = (A.indptr, A.indices, A.data.astype(dtype, copy=False))
         self.P = None if P is None else (P.indptr, P.indices, P.data.astype(dtype, copy=False))
@@ -158,8 +158,10 @@ class _Level:
         dg = A.diagonal()
         self.dinv = np.where(dg != 0.0, 1.0 / np.where(dg != 0.0, dg, 1.0), 0.0).astype(dtype)
         self.ops = K.ops(self.n)
-        self.b = np.zeros(self.n, dtype)  # right side (levels > 0)
-        self.x = np.zeros(self.n, dtype)  # correction (levels > 0)
+        # right side and correction of levels > 0 (and of level 0 in float32)
+        fine64 = fine and dtype == np.float64
+        self.b = None if fine64 else np.zeros(self.n, dtype)
+        self.x = None if fine64 else np.zeros(self.n, dtype)
         self.r = np.zeros(self.n, dtype)
         self.d = np.zeros(self.n, dtype)
         self.dn = np.zeros(self.n, dtype)
@@ -246,7 +248,9 @@ class PoissonSolver:
 
     def setup(self, A):
         t0 = time.perf_counter()
-        A = A.tocsr().astype(float)
+        # the caller's CSR matrix itself where it is one already (no copy: 88 B per cell on a
+        # hex mesh); its indices are sorted in place (the same matrix)
+        A = A.tocsr().astype(np.float64, copy=False)
         A.sort_indices()
         self.A = A
         # pyamg estimates spectral radii from random vectors drawn from numpy's global RNG:
@@ -274,7 +278,7 @@ class PoissonSolver:
             self._lv = []
             for k, lvl in enumerate(levels):
                 last = k == len(levels) - 1
-                L = _Level(lvl.A, None if last else lvl.P, None if last else lvl.R, dt)
+                L = _Level(lvl.A, None if last else lvl.P, None if last else lvl.R, dt, fine=k == 0)
                 if not last and self.smoother == "chebyshev":
                     dg = lvl.A.diagonal()
                     lam = _lanczos_lambda_max(lvl.A, 1.0 / np.sqrt(np.where(dg > 0, dg, 1.0)))
@@ -303,19 +307,27 @@ class PoissonSolver:
             raise ValueError(f"unknown amg {self.amg!r} (smoothed_aggregation, ruge_stuben)")
 
     def memory_bytes(self) -> int:
-        """Bytes held by the hierarchy and the work vectors (the fine matrix included)."""
-        tot = self.A.data.nbytes + self.A.indices.nbytes + self.A.indptr.nbytes
-        for L in self._lv:
-            for t in (L.A, L.P, L.R):
-                if t is not None:
-                    tot += sum(a.nbytes for a in t) if t is not L.A or L.n != self.A.shape[0] or t[2] is not self.A.data else 0
-            tot += L.dinv.nbytes + 6 * L.b.nbytes
+        """Bytes of the arrays this solver holds: the levels' matrices (the fine one included,
+        which is the caller's), float32 copies where ``precision`` asks, work vectors."""
+        seen = {}
+
+        def add(*arrs):
+            for a in arrs:
+                if a is not None:
+                    seen[id(a) if a.base is None else id(a.base)] = a.nbytes if a.base is None else a.base.nbytes
+
         for lvl in self.ml.levels:
             for k in ("A", "P", "R"):
                 M = getattr(lvl, k, None)
-                if M is not None and not (k == "A" and lvl is self.ml.levels[0]):
-                    tot += M.data.nbytes + M.indices.nbytes + M.indptr.nbytes
-        return int(tot + 4 * self._z.nbytes)
+                if M is not None:
+                    add(M.data, M.indices, M.indptr)
+        for L in self._lv:
+            for t in (L.A, L.P, L.R):
+                if t is not None:
+                    add(*t)
+            add(L.dinv, L.b, L.x, L.r, L.d, L.dn, L.res)
+        add(self._z, self._q, self._dcg, self._r)
+        return int(sum(seen.values()))
 
     # ---- preconditioner: one cycle from a zero initial guess
     def precondition(self, r):
@@ -336,7 +348,7 @@ class PoissonSolver:
             self._cycle_gs(0, z, r)
             return z
         L0 = self._lv[0]
-        if L0.b.dtype == np.float64:
+        if L0.b is None:
             b0, x0 = r, self._z
         else:
             L0.b[:] = r
