@@ -160,3 +160,18 @@ def test_two_ranks_step_the_taylor_green_vortex_as_one(kind):
     (docs/parallel.md)."""
     out = _run_flow(kind)
     assert out["ranks"] == 2 and out["du"] <= 1e-12 and out["dp"] <= 1e-11, out
+
+
+@pytest.mark.parametrize("kind", ["hex", "prism"])
+def test_a_two_rank_state_restarts_serially_and_the_reverse(kind):
+    """The whole-mesh state of a 2-rank run after 5 steps continues as a serial run, and a
+    serial state continues on 2 ranks: both equal 10 serial steps to 1e-13 of max |u|."""
+    exe = _mpiexec()
+    if exe is None:
+        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    p = subprocess.run([exe, "-n", "2", sys.executable, str(HERE / "mpi" / "restart_check.py"), kind],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["to_serial"] <= 1e-13 and out["from_serial"] <= 1e-13, out

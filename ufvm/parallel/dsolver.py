@@ -213,6 +213,107 @@ class PartitionedFlowSolver(FlowSolver):
         self._refresh()
         return info
 
+    # ---- checkpoints in the serial layout: restart on any number of ranks
+    def _face_maps(self):
+        """(faces of this rank's authority: local ids, their global ids), and the local faces
+        that mirror a global one with the orientation flipped (cut faces of a neighbour)."""
+        if not hasattr(self, "_fmaps"):
+            gm, lm = self.global_mesh, self.mesh
+            no = self.plan.n_owned
+            gface = self.gface
+            owner_l = lm.face_owner
+            is_cut = np.zeros(lm.n_faces, bool)
+            a, b = lm.patch_slices[HALO_PATCH]
+            is_cut[a:b] = True
+            # authority: the face's global owner cell is ours (cut faces never: their global
+            # owner may be beyond the halo)
+            gown = gm.face_owner[gface]
+            mine = (~is_cut) & (self.part[gown] == self.comm.rank)
+            flipped = is_cut & (gm.face_owner[gface] != self.plan.local_ids[np.clip(owner_l, 0, None)])
+            self._fmaps = (np.flatnonzero(mine), gface[mine], is_cut, flipped)
+        return self._fmaps
+
+    def global_state(self) -> dict:
+        """The state of the whole mesh in ``FlowSolver.state()``'s layout (on every rank): a
+        checkpoint of it restarts a serial run or a run on any number of ranks."""
+        d = self.state()
+        gm = self.global_mesh
+        gni = gm.n_internal
+        mine_l, mine_g, _, _ = self._face_maps()
+        no = self.plan.n_owned
+        out = {}
+        for k, v in d.items():
+            if k in ("t", "nstep", "last_dt"):
+                out[k] = v
+                continue
+            v = np.asarray(v)
+            if k.startswith("bc:"):
+                continue  # per-patch BC states: below
+            if v.shape[:1] == (self.plan.n_local,):
+                pieces = self.comm.allgather((self.plan.owned, v[:no]))
+                full = np.zeros((gm.n_cells,) + v.shape[1:])
+            elif v.shape[:1] == (self.mesh.n_faces,):
+                pieces = self.comm.allgather((mine_g, v[mine_l]))
+                full = np.zeros((gm.n_faces,) + v.shape[1:])
+            elif v.shape[:1] == (self.mesh.n_faces - self.mesh.n_internal,):
+                sel = mine_l[mine_l >= self.mesh.n_internal]
+                pieces = self.comm.allgather((self.gface[sel] - gni, v[sel - self.mesh.n_internal]))
+                full = np.zeros((gm.n_faces - gni,) + v.shape[1:])
+            else:
+                raise ValueError(f"state key {k!r} of shape {v.shape} has no global layout")
+            for ids, vals in pieces:
+                full[ids] = vals
+            out[k] = full
+        for name, bc in self.bcs.items():
+            if name == HALO_PATCH or getattr(bc, "ub", None) is None:
+                continue
+            a, b = self.mesh.patch_slices[name]
+            ga, gb = gm.patch_slices[name]
+            loc = np.arange(a, b)
+            keep = np.isin(loc, mine_l)
+            pieces = self.comm.allgather((self.gface[loc[keep]] - ga, np.asarray(bc.ub)[keep]))
+            full = np.zeros((gb - ga,) + np.asarray(bc.ub).shape[1:])
+            for ids, vals in pieces:
+                full[ids] = vals
+            out[f"bc:{name}:ub"] = full
+        return out
+
+    def set_global_state(self, d: dict):
+        """Take this rank's part of a whole-mesh state (``global_state`` or a serial
+        ``FlowSolver.state()``)."""
+        gm, lm = self.global_mesh, self.mesh
+        gni, lni = gm.n_internal, lm.n_internal
+        _, _, is_cut, flipped = self._face_maps()
+        gl = self.plan.local_ids
+        loc = {}
+        for k, v in d.items():
+            if k in ("t", "nstep", "last_dt") or k.startswith("bc:"):
+                loc[k] = v
+                continue
+            v = np.asarray(v)
+            if v.shape[:1] == (gm.n_cells,):
+                loc[k] = v[gl]
+            elif v.shape[:1] == (gm.n_faces,):
+                lv = v[self.gface].copy()
+                lv[flipped] = -lv[flipped]  # a face-normal quantity seen from the other side
+                loc[k] = lv
+            elif v.shape[:1] == (gm.n_faces - gni,):
+                lb = np.zeros((lm.n_faces - lni,) + v.shape[1:])
+                gb = self.gface[lni:]
+                isg = ~is_cut[lni:]
+                lb[isg] = v[gb[isg] - gni]
+                loc[k] = lb
+            else:
+                raise ValueError(f"state key {k!r} of shape {v.shape} does not fit mesh {gm.name!r}")
+        for name in list(loc):
+            if name.startswith("bc:"):
+                pname = name.split(":")[1]
+                a, b = lm.patch_slices[pname]
+                ga, _ = gm.patch_slices[pname]
+                loc[name] = np.asarray(d[name])[self.gface[a:b] - ga]
+        self.set_state(loc)
+        self._refresh()
+
     def gather(self, name: str) -> np.ndarray:
         """A cell field of the whole mesh, on every rank."""
         a = getattr(self, name)[:self.plan.n_owned]
