@@ -175,3 +175,20 @@ def test_a_two_rank_state_restarts_serially_and_the_reverse(kind):
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["to_serial"] <= 1e-13 and out["from_serial"] <= 1e-13, out
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_bubbles_migrate_between_ranks_and_track_as_one(ranks):
+    """400 bubbles in a periodic tet box, 6 moves (periodic faces crossed, ~100-200 bubbles
+    change rank): every bubble on exactly one rank, in an owned cell, at bitwise the serial
+    tracker's position and cell (three halo layers)."""
+    exe = _mpiexec()
+    if exe is None:
+        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    p = subprocess.run([exe, "-n", str(ranks), sys.executable, str(HERE / "mpi" / "bubbles_check.py"), "3"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["ids_ok"] and out["cells_ok"] and out["owned_ok"] and out["x_diff"] == 0.0, out
+    assert out["migrated"] > 50 and out["wrapped"] > 50, out

@@ -137,17 +137,21 @@ def _bicgstab(comm, matvec, dinv, b, x, tol, maxiter, counts=None):
 
 class PartitionedFlowSolver(FlowSolver):
     """``PartitionedFlowSolver(comm, mesh, rho_l, mu_l, bcs, part=None, method="metis",
-    **FlowSolver options)``: the rank's share of the flow; ``gather(name)`` returns a cell
-    field of the whole mesh (on every rank)."""
+    halo_layers=2, **FlowSolver options)``: the rank's share of the flow; ``gather(name)``
+    returns a cell field of the whole mesh (on every rank).  ``halo_layers``: 2 for the flow;
+    3 where bubbles are tracked (a sub-cell move near an edge of a tet mesh can cross three
+    face layers: tests/mpi/bubbles_check.py)."""
 
-    def __init__(self, comm, mesh, rho_l, mu_l, bcs=None, part=None, method="metis", **opts):
+    def __init__(self, comm, mesh, rho_l, mu_l, bcs=None, part=None, method="metis", halo_layers=2, **opts):
         self.comm = comm
         self.global_mesh = mesh
         if part is None:
             part = partition_cells(mesh, comm.size, method) if comm.rank == 0 else None
             part = comm.bcast(part, root=0)
         self.part = np.asarray(part)
-        self.plan = build_plan(mesh, self.part, comm.rank, layers=2)
+        if int(halo_layers) < 2:
+            raise ValueError(f"halo_layers must be >= 2 (the step's two-hop stencils), not {halo_layers}")
+        self.plan = build_plan(mesh, self.part, comm.rank, layers=int(halo_layers))
         lmesh, self.gface = local_mesh(mesh, self.plan)
         # the global operator and the "auto" choices: from the whole mesh (replicated set-up)
         ref = FlowSolver(mesh, rho_l, mu_l, bcs, **opts)
