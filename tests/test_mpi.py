@@ -192,3 +192,19 @@ def test_bubbles_migrate_between_ranks_and_track_as_one(ranks):
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["ids_ok"] and out["cells_ok"] and out["owned_ok"] and out["x_diff"] == 0.0, out
     assert out["migrated"] > 50 and out["wrapped"] > 50, out
+
+
+def test_two_ranks_write_a_pvtu_series_pyvista_opens(tmp_path):
+    """Each rank writes its owned cells; the .pvtu opens in pyvista as the whole mesh (every
+    global cell once, the fields equal the gathered ones) and the PVD lists both times."""
+    exe = _mpiexec()
+    if exe is None:
+        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    p = subprocess.run([exe, "-n", "2", sys.executable, str(HERE / "mpi" / "pvtu_check.py"), str(tmp_path)],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["n_cells"] == out["mesh_cells"] and out["ids_ok"] and out["u_diff"] == 0.0, out
+    assert out["times"] == [0.0, 0.05]
+    assert sorted(f.name for f in tmp_path.glob("fields_0001*")) == ["fields_0001.pvtu", "fields_0001_p0.vtu", "fields_0001_p1.vtu"]
