@@ -574,6 +574,19 @@ def build_parser() -> argparse.ArgumentParser:
                     help="show tracebacks for documented errors too")
     sub = ap.add_subparsers(dest="verb", metavar="VERB")
     sub.required = True
+    # -v and --debug are accepted after the verb too (`ufvm run case.toml -v`)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help="log INFO to stderr")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks for documented errors too")
+    _add_parser = sub.add_parser
+
+    def add_parser(name, **kw):
+        kw.setdefault("parents", [common])
+        return _add_parser(name, **kw)
+
+    sub.add_parser = add_parser  # type: ignore[method-assign]
 
     pm = sub.add_parser("mesh", help="build a shipped mesh or import a gmsh file",
                         description="Meshes: build a shipped gmsh script, import a .msh to "

@@ -20,10 +20,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
 
-from ufvm import study  # noqa: E402
-from ufvm.provenance import git_commit, git_dirty  # noqa: E402
+from ufvm import study
+from ufvm.provenance import git_commit, git_dirty
 
 
 def main(argv=None):

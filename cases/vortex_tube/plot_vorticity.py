@@ -25,7 +25,8 @@ def main(argv=None):
     import matplotlib.pyplot as plt
 
     from ufvm.io import checkpoint
-    from ufvm.loop import Simulation, _vorticity
+    from ufvm.diagnostics.vortex import vorticity as _vorticity
+    from ufvm.loop import Simulation
     from ufvm.study import load_study, make_case
 
     p = Path(a.ckpt)

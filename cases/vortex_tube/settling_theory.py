@@ -22,18 +22,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT))
 
-from ufvm import study  # noqa: E402
-from ufvm.analytic.flows import GaussianVortex  # noqa: E402
-from ufvm.analytic.settling import NoSettlingPoint, TabulatedVortex, settling_location  # noqa: E402
-from ufvm.provenance import git_commit, git_dirty  # noqa: E402
+from ufvm import study
+from ufvm.analytic.flows import GaussianVortex
+from ufvm.analytic.settling import NoSettlingPoint, TabulatedVortex, settling_location
+from ufvm.provenance import git_commit, git_dirty
 
 DR = 0.5e-3  # [m] annulus width of the measured profile (cells are 1.25 mm)
 R_PROFILE = 2.5  # [r_c] profile extent (bubbles settle inside 0.5 r_c)
@@ -46,7 +44,7 @@ def measured_profile(cfg, sim, state, centre):
     (the mean of u_theta on a circle is its circulation over 2 pi r, whatever the frame: the
     lab-frame cell velocities would carry the tube's translation into sparse inner annuli)."""
     from ufvm.diagnostics.vortex import radial_profile
-    from ufvm.loop import _vorticity
+    from ufvm.diagnostics.vortex import vorticity as _vorticity
 
     sim.set_state(state)
     x, V = sim.mesh.cell_centroid, sim.mesh.cell_volume

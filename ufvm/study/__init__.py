@@ -2,9 +2,11 @@
 
 Two kinds of study file, told apart by their tables:
 
-* a *sweep study* (``[base]`` and ``[[sweep]]`` tables, :mod:`ufvm.study.sweep`): any case,
+* a *sweep study* (``[study] type = "sweep"``, or ``[base]``, ``[[sweep]]``, ``[[metric]]``,
+  ``[[chart]]`` or ``[precursor]`` tables; :mod:`ufvm.study.sweep`): any case,
   sweeps over any case keys, dependencies, metrics and charts; the generic engine;
-* the *vortex-tube study* (``[study]`` with the vortex-tube keys, :mod:`ufvm.study.vortex_tube`):
+* the *vortex-tube study* (``[study] type = "vortex_tube"``, the default of a file with only
+  ``[study]``, ``[quick]`` and ``[case_overrides]`` tables; :mod:`ufvm.study.vortex_tube`):
   the paper's section IV (precursors that track the moving core, bubbles released relative
   to it, Tables VI-VII), whose runs and analysis are specific to that flow.
 
@@ -42,7 +44,8 @@ def study_kind(path) -> str:
         raw = parse_toml(p.read_bytes(), file=str(p))
     except OSError as e:
         raise CaseError(f"cannot read: {e.strerror or e}", file=str(p)) from None
-    if "base" in raw or "sweep" in raw or raw.get("study", {}).get("type") == "sweep":
+    st = raw.get("study", {}) if isinstance(raw.get("study"), dict) else {}
+    if st.get("type") == "sweep" or any(t in raw for t in ("base", "sweep", "metric", "chart", "precursor")):
         return "sweep"
     return "vortex_tube"
 

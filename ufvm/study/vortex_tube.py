@@ -51,6 +51,7 @@ GAMMA_PAPER = {1.0: 0.0159, 1.3: 0.0207, 1.6: 0.0254}
 INLET_COEFFS = [62278.0, -47082.0, 13686.0, -2062.0, 159.5, -1.289, 0.006]
 
 DEFAULTS: dict[str, Any] = {
+    "type": "vortex_tube",          # the kind of study file (ufvm.study)
     "name": "vortex_tube",
     "case": "case.toml",            # template, relative to the study file
     "out": None,                    # results folder (default: results/<name>)
@@ -158,6 +159,9 @@ def _check_study_value(k: str, v: Any, file, where: str) -> Any:
             raise _study_error(f"unknown coupling {bad[0]!r} (allowed: "
                                f"{', '.join(_CHOICES['couplings'])})" if bad else
                                "give at least one coupling", file, "study.couplings")
+    if k == "type" and v != "vortex_tube":
+        raise _study_error(f"{v!r}: this is a vortex-tube study file (type = \"vortex_tube\"); a sweep "
+                           "study has [[sweep]] tables", file, "study.type")
     if k in ("precursor", "velocity_scale") and v not in _CHOICES[k]:
         raise _study_error(f"{v!r} is not one of {', '.join(_CHOICES[k])}", file, f"study.{k}")
     if k in ("name", "mesh") and (not _PLAIN.match(v) or ".." in v):

@@ -1,0 +1,216 @@
+"""Sweep studies (ufvm/study/sweep.py, issue #15): a study file over any case keys,
+validated up front, with a precursor, metrics, charts, resume, --quick and --set."""
+
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from ufvm.cli import main
+from ufvm.errors import CaseError
+from ufvm.study import sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CASE = textwrap.dedent(
+    """
+    [case]
+    name = "tg"
+    [mesh]
+    generator = "box"
+    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
+    [fluid]
+    rho = 1000.0
+    mu = 1e-3
+    [initial]
+    type = "taylor_green"
+    params = {U = 0.01, L = 0.01}
+    [time]
+    dt = 1e-3
+    end = 0.004
+    [boundary.xmin]
+    type = "slip"
+    [boundary.xmax]
+    type = "slip"
+    [boundary.ymin]
+    type = "slip"
+    [boundary.ymax]
+    type = "slip"
+    [output]
+    vtk = false
+    """
+)
+
+STUDY = textwrap.dedent(
+    """
+    [study]
+    name = "tgsweep"
+    case = "case.toml"
+    exact_steps = true
+    checkpoint_every = 1
+
+    [base]
+    time.end = 0.004
+
+    [precursor]
+    set = { time = { end = 0.002 } }
+
+    [[sweep]]
+    name = "mu"
+    key = "fluid.mu"
+    values = [1e-3, 4e-3]
+    labels = ["mu1", "mu4"]
+
+    [[metric]]
+    name = "rms"
+    type = "error_norm"
+    flow = "quiescent"
+
+    [[metric]]
+    name = "ke"
+    type = "summary"
+    key = "kinetic_energy"
+
+    [[metric]]
+    name = "h"
+    type = "spacing"
+
+    [[metric]]
+    name = "cost"
+    type = "cost"
+
+    [[chart]]
+    x = "mu"
+    y = ["rms"]
+    log = true
+    orders = true
+
+    [quick]
+    study.label = "quick"
+    sweep.mu = [1e-3]
+    """
+)
+
+
+def _files(tmp_path, study=STUDY, case=CASE):
+    (tmp_path / "case.toml").write_text(case)
+    (tmp_path / "study.toml").write_text(study)
+    return tmp_path / "study.toml"
+
+
+def _run(argv, capsys):
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_rankine_and_gaussian_study_files_plan_the_shipped_levels():
+    cfg = sweep.load_study(ROOT / "cases" / "rankine" / "study.toml")
+    runs = sweep.plan(cfg)
+    assert [r["name"] for r in runs] == ["tiny", "small", "medium"]
+    assert [r["values"]["mesh.resolution"] for r in runs] == ["tiny", "small", "medium"]
+    # the steps of cases/rankine/run_study.py: 0.5 ms / 23, 46, 91
+    assert [round(5e-4 / r["values"]["time.dt"]) for r in runs] == [23, 46, 91]
+    assert [sweep.make_case(cfg, r)["mesh"]["resolution"] for r in runs] == ["tiny", "small", "medium"]
+    q = sweep.load_study(ROOT / "cases" / "rankine" / "study.toml", quick=True)
+    assert [r["name"] for r in sweep.plan(q)] == ["tiny", "small"]
+    g = sweep.load_study(ROOT / "cases" / "gaussian_vortex" / "study.toml", quick=True)
+    cases = [sweep.make_case(g, r) for r in sweep.plan(g)]
+    assert [c["initial"]["params"]["gamma"] for c in cases] == [0.03, 0.05]
+    assert {c["mesh"]["resolution"] for c in cases} == {"16x2"}
+    assert next(m for m in g["metric"] if m["name"] == "settling")["window"] == [0.15, 0.2]
+
+
+def test_the_command_line_wins_over_quick(tmp_path):
+    f = _files(tmp_path)
+    cfg = sweep.load_study(f, ["sweep.mu=[4e-3]", "study.label=\"mine\""], quick=True)
+    assert [r["name"] for r in sweep.plan(cfg)] == ["precursor", "mu4"]  # label of the file's value kept
+    assert cfg["study"]["label"] == "mine"
+    cfg = sweep.load_study(f, quick=True)
+    assert [r["name"] for r in sweep.plan(cfg)] == ["precursor", "mu1"] and cfg["study"]["label"] == "quick"
+
+
+@pytest.mark.parametrize("body,key", [
+    ("[study]\ntype = \"sweep\"\nname = \"x\"\ncase = \"case.toml\"\nworkers = \"fast\"\n", "study.workers"),
+    ("[study]\ntype = \"sweep\"\ncase = \"case.toml\"\nwrokers = 2\n", "did you mean 'study.workers'"),
+    ("[study]\ncase = \"case.toml\"\n[[sweep]]\nkey = \"time.dt\"\nvalues = [1e-3]\nvaleus = 1\n",
+     "did you mean 'sweep[0].values'"),
+    ("[study]\ncase = \"case.toml\"\n[[metric]]\nname = \"e\"\ntype = \"error_nrom\"\n",
+     "did you mean 'error_norm'"),
+    ("[study]\ncase = \"case.toml\"\n[[sweep]]\nkey = \"bubbles.coupling\"\nvalues = [\"one-way\", \"volumetrc\"]\n",
+     "did you mean 'volumetric'"),
+    ("[study]\ncase = \"case.toml\"\n[[sweep]]\nkey = \"time.dtt\"\nvalues = [1e-3]\n", "time.dtt"),
+])
+def test_bad_study_files_are_one_line_before_any_run(tmp_path, monkeypatch, capsys, body, key):
+    f = _files(tmp_path, study=body)
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = _run(["study", f, "--max-runs", "0"], capsys)
+    assert rc == 3, err
+    assert len(err.strip().splitlines()) == 1 and key in err and "Traceback" not in err
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "results").exists()
+
+
+def test_bad_override_names_the_sweep(tmp_path):
+    f = _files(tmp_path)
+    with pytest.raises(CaseError, match="did you mean 'mu'"):
+        sweep.load_study(f, ["sweep.muu=[1e-3]"])
+
+
+def test_sweep_with_precursor_metrics_resume_and_orders(tmp_path, monkeypatch, capsys):
+    f = _files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(["study", f, "--max-runs", "0"], capsys)
+    assert rc == sweep.INCOMPLETE and "3 runs left" in out, (out, err)  # not 3 (a case error)
+    rc, out, _ = _run(["study", f, "--max-runs", "1"], capsys)
+    assert rc == sweep.INCOMPLETE
+    pre = tmp_path / "runs" / "tgsweep" / "precursor" / "done.json"
+    t_pre = pre.stat().st_mtime_ns
+    rc, out, err = _run(["study", f], capsys)
+    assert rc == 0, (out, err)
+    assert pre.stat().st_mtime_ns == t_pre  # resumed: the finished precursor was not rerun
+    s = json.loads((tmp_path / "results" / "tgsweep" / "summary.json").read_text())
+    assert s["complete"] and sorted(s["runs_done"]) == ["mu1", "mu4", "precursor"]
+    runs = {r["name"]: r for r in s["runs"]}
+    # the swept runs start from the precursor's final state (t = 2 ms) and end at 4 ms
+    assert runs["precursor"]["steps"] == 2 and runs["mu1"]["steps"] == 4 and runs["mu1"]["time"] == pytest.approx(4e-3)
+    for r in ("mu1", "mu4"):
+        m = runs[r]["metrics"]
+        # the norm against the quiescent flow is the rms velocity: sqrt(2 KE / (rho V))
+        assert m["rms"] == pytest.approx(math.sqrt(2 * m["ke"] / (1000.0 * 0.01 * 0.01 * 0.0025)), rel=1e-12)
+        assert m["h"] == pytest.approx(0.0025)
+    # more viscous: the vortex decays faster over the same 2 ms after the common precursor
+    assert runs["mu4"]["metrics"]["ke"] < runs["mu1"]["metrics"]["ke"] < runs["precursor"]["metrics"]["ke"]
+    ch = s["charts"][0]
+    assert ch["x_values"] == pytest.approx([1e-3, 4e-3])
+    e = ch["series"]["rms"]["values"]
+    assert ch["series"]["rms"]["orders"][0] == pytest.approx(math.log(e[0] / e[1]) / math.log(0.25))
+    assert (tmp_path / "results" / "tgsweep" / ch["file"]).stat().st_size > 1000
+    rows = (tmp_path / "results" / "tgsweep" / "runs.csv").read_text().splitlines()
+    assert rows[0].startswith("run,mu,cells") and len(rows) == 3
+
+
+def test_a_precursor_does_not_seed_another_mesh(tmp_path, monkeypatch, capsys):
+    body = STUDY.replace('key = "fluid.mu"\nvalues = [1e-3, 4e-3]', 'key = "mesh.params.nx"\nvalues = [8]').replace(
+        'labels = ["mu1", "mu4"]', 'labels = ["n8"]').replace('x = "mu"', 'x = "h"')
+    f = _files(tmp_path, study=body)
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(["study", f], capsys)
+    assert rc == 1 and "n8: failed: CaseError" in out and "its own mesh" in out and "Traceback" not in out
+
+
+def test_a_failed_run_is_one_line_without_debug(tmp_path, monkeypatch, capsys):
+    body = STUDY.replace('key = "kinetic_energy"', 'key = "no_such_key"').replace("[precursor]\nset = { time = { end = 0.002 } }\n", "")
+    f = _files(tmp_path, study=body)
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(["study", f, "--quick"], capsys)
+    assert rc == 1
+    lines = [ln for ln in out.splitlines() if "failed:" in ln]
+    assert len(lines) == 1 and "no_such_key" in lines[0] and "Traceback" not in out + err
+
+
+def test_observed_orders_known_answer():
+    assert sweep._orders([1.0, 0.5, 0.25], [4.0, 1.0, 0.25]) == pytest.approx([2.0, 2.0])

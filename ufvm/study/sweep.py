@@ -1,0 +1,706 @@
+"""Sweep studies: ``ufvm study STUDY.toml`` over any case.
+
+A study file names a base case, sweeps over any of its keys, an optional precursor whose
+final state seeds every swept run, metrics measured on each run, and charts::
+
+    [study]
+    name = "rankine_convergence"
+    case = "case.toml"              # the base case (relative to the study file)
+    exact_steps = true              # fixed time.dt: round(time.end / dt) steps of exactly dt
+
+    [base]                          # case keys set in every run (TOML dotted keys)
+    time.end = 5e-4
+
+    [[sweep]]                       # one axis; keys in one axis vary together
+    name = "level"
+    keys = ["mesh.resolution", "time.dt"]
+    values = [["tiny", 2.17e-5], ["small", 1.09e-5]]
+
+    [[metric]]                      # measured at the end of each run
+    name = "error"
+    type = "error_norm"             # | settling | summary | spacing | cost
+    flow = "rankine"
+
+    [[chart]]
+    x = "spacing"                   # a metric, a sweep name, or "cost"
+    y = ["error"]
+    log = true
+    orders = true                   # observed orders between neighbouring points
+
+    [quick]                         # --quick: these replace the file's values (never --set's)
+    study.label = "quick"
+    sweep.level = [["tiny", 2.17e-5]]
+
+The whole file is validated up front with the case schema engine (unknown keys with the
+closest valid one, types, ranges) and every run's case is built and validated before any run
+starts.  Runs go through the one driver loop (:mod:`ufvm.driver`) with checkpoints, so a killed
+study resumes (finished runs have ``done.json``; an unfinished one restarts from its newest
+checkpoint).  Results: ``<out>/summary.json`` (every run's metrics and cost, observed orders),
+``<out>/runs.csv``, one PNG per chart.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from ufvm.case.schema import REQUIRED as REQ
+from ufvm.case.schema import Key, Section, validate_section
+from ufvm.errors import CaseError
+
+INCOMPLETE = 10  # exit code: runs left for a later call (the same as the vortex-tube study)
+
+
+# ------------------------------------------------------------------------------ the schema
+def _schema() -> Section:
+    root = Section("", "A ufvm sweep-study file.")
+    st = Section("study", "The study.")
+    for k in (Key("type", "str", "sweep", "kind of study file", choices=("sweep",)),
+              Key("name", "str", None, "study name (default: the file's name); names the folders"),
+              Key("case", "path", None, "base case file, relative to the study file (required)"),
+              Key("out", "str", None, "results folder (default results/<name>[_quick])"),
+              Key("runs", "str", None, "run folders (default runs/<name>[_quick])"),
+              Key("label", "str", "", "a line on every chart"),
+              Key("workers", "int", 1, "runs at a time (processes)", min=1, max=64),
+              Key("exact_steps", "bool", False, "fixed time.dt: round(time.end / dt) steps of exactly dt "
+                  "(no shortened last step)"),
+              Key("checkpoint_every", "int", 200, "steps between a run's checkpoints (resume)", min=1)):
+        st.add(k)
+    root.add(st)
+    root.add(Key("base", "table", {}, "case keys set in every run (a partial case)"))
+    pre = Section("precursor", "A run whose final state seeds every swept run.")
+    pre.add(Key("set", "table", {}, "case keys of the precursor over [base] (a partial case)"))
+    pre.add(Key("name", "str", "precursor", "its run name"))
+    pre.add(Key("enabled", "bool", True, "false: no precursor"))
+    root.add(pre)
+    sw = Section("sweep", "One sweep axis.", kind="array")
+    for k in (Key("name", "str", None, "axis name (default: its first key)"),
+              Key("key", "str", None, "the swept case key (one key)"),
+              Key("keys", "list[str]", None, "the swept case keys (varying together)"),
+              Key("values", "list", REQ, "the values (with keys: one array per value)"),
+              Key("labels", "list[str]", None, "run-name labels of the values"),
+              Key("precursor", "bool", True, "false: these runs do not start from the precursor")):
+        sw.add(k)
+    root.add(sw)
+    me = Section("metric", "A quantity measured on each run.", kind="array", discriminator="type")
+    me.add(Key("type", "str", REQ, "metric kind",
+               choices=("error_norm", "settling", "summary", "spacing", "cost")))
+    me.add(Key("name", "str", REQ, "its name (in summary.json, charts)"))
+    me.variants = {
+        "error_norm": [Key("flow", "str", REQ, "analytic flow (ufvm.analytic.flows)"),
+                       Key("params", "table", {}, "its parameters"),
+                       Key("components", "list[int]", [0, 1, 2], "velocity components compared", min=0, max=2),
+                       Key("scale", "float", 1.0, "the norm is divided by it (e.g. u_max)", unit="m/s",
+                           min=0.0, min_inclusive=False),
+                       Key("radius", "float", None, "only cells with sqrt(x^2 + y^2) <= radius", unit="m",
+                           min=0.0, min_inclusive=False)],
+        "settling": [Key("window", "list[float]", REQ, "averaging window [t0, t1]", unit="s"),
+                     Key("every", "int", 5, "steps between samples in the window", min=1),
+                     Key("r_c", "float", REQ, "core radius: r_s is given in r_c and the vortex centroid "
+                         "window is 2 r_c", unit="m", min=0.0, min_inclusive=False),
+                     Key("sense", "int", -1, "sign of the vortex's omega_z", min=-1, max=1),
+                     Key("theory_gamma_factor", "float", None, "also the eqs 19-23 settling point of "
+                         "this fraction of initial.params.gamma (e.g. 0.88)", min=0.0, min_inclusive=False)],
+        "summary": [Key("key", "str", REQ, "a key of the run's summary (docs/summary-keys.md); dotted "
+                        "for nested keys")],
+        "spacing": [Key("dims", "int", 2, "2: in-plane spacing sqrt(A / n) of layered meshes; 3: "
+                        "(V / n)^(1/3)", min=2, max=3),
+                    Key("area", "float", None, "dims = 2: the cross-section A (default: the mesh's, "
+                        "V / L_z)", unit="m^2", min=0.0, min_inclusive=False)],
+        "cost": [],
+    }
+    root.add(me)
+    ch = Section("chart", "A chart of the results.", kind="array")
+    for k in (Key("x", "str", REQ, "a metric, a sweep axis, or \"cost\""),
+              Key("y", "list[str]", REQ, "metrics"),
+              Key("log", "bool", False, "log-log axes"),
+              Key("orders", "bool", False, "observed orders log(e_i/e_j)/log(x_i/x_j) between neighbours"),
+              Key("file", "str", None, "PNG name (default <y>_vs_<x>.png)")):
+        ch.add(k)
+    root.add(ch)
+    q = Section("quick", "--quick: values that replace the file's (never the command line's).")
+    q.add(Key("study", "table", {}, "[study] keys"))
+    q.add(Key("base", "table", {}, "case keys over [base]"))
+    q.add(Key("precursor", "table", {}, "case keys over [precursor].set"))
+    q.add(Key("sweep", "table", {}, "axis name -> values"))
+    q.add(Key("metric", "table", {}, "metric name -> {key = value} (e.g. a settling window)"))
+    root.add(q)
+    return root
+
+
+SCHEMA = None
+
+
+def schema() -> Section:
+    global SCHEMA
+    if SCHEMA is None:
+        SCHEMA = _schema()
+    return SCHEMA
+
+
+# ------------------------------------------------------------------------------ config
+def _merge(dst: dict, src: dict) -> dict:
+    """Deep merge of tables (src wins)."""
+    for k, v in src.items():
+        if isinstance(v, dict) and isinstance(dst.get(k), dict):
+            _merge(dst[k], v)
+        else:
+            dst[k] = copy.deepcopy(v)
+    return dst
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        full = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict) and v:
+            out.update(_flatten(v, full))
+        else:
+            out[full] = v
+    return out
+
+
+def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -> dict:
+    """The validated study: file < [quick] (with quick) < --set (``study.KEY=V``,
+    ``sweep.NAME=[...]``, ``case.SECTION.KEY=V`` / ``base.SECTION.KEY=V``: the case keys of every
+    run).  Values are parsed by the case loader's ``--set`` parser.  CaseError (exit 3)."""
+    from ufvm.case.loader import parse_override, parse_toml
+
+    path = Path(path)
+    try:
+        raw = parse_toml(path.read_bytes(), file=str(path))
+    except OSError as e:
+        raise CaseError(f"cannot read: {e.strerror or e}", file=str(path)) from None
+    base_dir = path.resolve().parent
+    cfg0 = validate_section(schema(), raw, file=str(path), base_dir=base_dir)  # the file as written
+    set_study, set_sweep, set_case, set_metric = {}, {}, [], {}
+    for o in overrides or ():
+        parts, value = parse_override(o)
+        head = parts[0]
+        rest = ".".join(str(p) for p in parts[1:])
+        if head == "study" and len(parts) == 2:
+            set_study[rest] = value
+        elif head == "sweep" and len(parts) == 2:
+            set_sweep[rest] = value
+        elif head == "metric" and len(parts) == 3:
+            set_metric.setdefault(str(parts[1]), {})[str(parts[2])] = value
+        elif head in ("case", "base") and len(parts) >= 3:
+            set_case.append(o.split(".", 1)[1])
+        else:
+            raise CaseError(f"override {o!r}: give study.KEY=V, sweep.NAME=[...], metric.NAME.KEY=V or "
+                            "case.SECTION.KEY=V", file="--set")
+    quick = bool(set_study.get("quick", False)) if quick is None else bool(quick)
+    set_study.pop("quick", None)
+    merged = copy.deepcopy(raw)
+    merged.setdefault("study", {})
+    if quick:  # [quick] replaces the file's values ...
+        q = cfg0["quick"]
+        merged["study"].update(q["study"])
+        _merge(merged.setdefault("base", {}), q["base"])
+        _merge(merged.setdefault("precursor", {}).setdefault("set", {}), q["precursor"])
+        for name, vals in q["sweep"].items():
+            set_sweep.setdefault(name, vals)  # ... and the command line's replace [quick]'s
+        ms = {m.get("name"): m for m in merged.get("metric", []) if isinstance(m, dict)}
+        for name, kv in q["metric"].items():
+            if name not in ms or not isinstance(kv, dict):
+                raise CaseError(f"[quick.metric.{name}]: no metric named {name!r} (a table of its keys)",
+                                file=str(path), key=f"quick.metric.{name}")
+            ms[name].update(kv)
+    ms = {m.get("name"): m for m in merged.get("metric", []) if isinstance(m, dict)}
+    for name, kv in set_metric.items():  # the command line last
+        if name not in ms:
+            raise CaseError(f"no metric named {name!r} (metrics: {', '.join(map(str, ms)) or 'none'})",
+                            file="--set", key=f"metric.{name}")
+        ms[name].update(kv)
+    merged["study"].update(set_study)
+    cfg = validate_section(schema(), merged, file=str(path), base_dir=base_dir,
+                           overrides=[f"study.{k}" for k in set_study])
+    for m in cfg["metric"]:
+        if m["type"] == "settling" and (len(m["window"]) != 2 or m["window"][0] > m["window"][1]):
+            raise CaseError(f"expected [t0, t1] with t0 <= t1, got {m['window']!r}", file=str(path),
+                            key=f"metric {m['name']}.window")
+    cfg["has_precursor"] = "precursor" in raw and cfg["precursor"]["enabled"]
+    st = cfg["study"]
+    if not cfg["study"]["case"]:
+        raise CaseError("missing required key 'study.case' (the base case file)", file=str(path), key="study.case")
+    cfg["case_overrides"] = set_case
+    cfg["quick_mode"] = bool(quick)
+    cfg["study_file"] = str(path.resolve())
+    cfg["name"] = st["name"] or path.stem
+    names = []
+    for i, ax in enumerate(cfg["sweep"]):
+        keys = ax["keys"] or ([ax["key"]] if ax["key"] else None)
+        if not keys:
+            raise CaseError("a sweep needs key = \"section.key\" or keys = [...]", file=str(path),
+                            key=f"sweep[{i}]")
+        ax["keys"] = keys
+        ax["name"] = ax["name"] or keys[0]
+        names.append(ax["name"])
+        named = dict(zip(map(json.dumps, ax["values"]), ax["labels"] or ()))
+        if ax["name"] in set_sweep:
+            ax["values"] = set_sweep.pop(ax["name"])
+            if not isinstance(ax["values"], list):
+                raise CaseError(f"expected an array, got {ax['values']!r}", file="--set", key=f"sweep.{ax['name']}")
+        if len(keys) > 1:
+            for v in ax["values"]:
+                if not isinstance(v, list) or len(v) != len(keys):
+                    raise CaseError(f"each value of a {len(keys)}-key sweep is an array of {len(keys)}, got "
+                                    f"{v!r:.60}", file=str(path), key=f"sweep[{i}].values")
+        if not ax["values"]:
+            raise CaseError("a sweep needs at least one value", file=str(path), key=f"sweep[{i}].values")
+        # the values may have changed (--set, [quick]): the file's label of each value kept
+        ax["labels"] = [named.get(json.dumps(v)) or _label(v) for v in ax["values"]]
+    if set_sweep:
+        import difflib
+
+        k = next(iter(set_sweep))
+        close = difflib.get_close_matches(k, names, n=1)
+        raise CaseError(f"unknown sweep {k!r}" + (f"; did you mean {close[0]!r}?" if close else
+                                                   f" (sweeps: {', '.join(names) or 'none'})"),
+                        file="--set", key=f"sweep.{k}")
+    metrics = {m["name"] for m in cfg["metric"]}
+    for i, ch in enumerate(cfg["chart"]):
+        for y in ch["y"]:
+            if y not in metrics:
+                raise CaseError(f"unknown metric {y!r} (metrics: {', '.join(sorted(metrics)) or 'none'})",
+                                file=str(path), key=f"chart[{i}].y")
+        if ch["x"] not in metrics | set(names) | {"cost"}:
+            raise CaseError(f"unknown x {ch['x']!r} (a metric, a sweep or \"cost\")", file=str(path),
+                            key=f"chart[{i}].x")
+    root = Path.cwd()
+    tag = "_quick" if quick else ""
+    cfg["out"] = str(Path(st["out"]) if st["out"] else root / "results" / (cfg["name"] + tag))
+    cfg["runs"] = str(Path(st["runs"]) if st["runs"] else root / "runs" / (cfg["name"] + tag))
+    return cfg
+
+
+# ------------------------------------------------------------------------------ plan
+def _label(v) -> str:
+    s = "-".join(_label(x) for x in v) if isinstance(v, list) else (f"{v:g}" if isinstance(v, float) else str(v))
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in s)[:60]
+
+
+def plan(cfg: dict) -> list[dict]:
+    """The runs: the precursor (if any), then the product of the sweep axes, each with its
+    case values and deps."""
+    import itertools
+
+    runs = []
+    pre = cfg["precursor"]
+    has_pre = cfg["has_precursor"]
+    if has_pre:
+        runs.append({"name": pre["name"], "kind": "precursor", "values": _flatten(pre["set"]), "deps": [],
+                     "point": {}})
+    axes = cfg["sweep"]
+    combos = itertools.product(*[list(enumerate(ax["values"])) for ax in axes]) if axes else [()]
+    for combo in combos:
+        values, point, tags, use_pre = {}, {}, [], True
+        for ax, (i, v) in zip(axes, combo):
+            vs = v if len(ax["keys"]) > 1 else [v]
+            values.update(dict(zip(ax["keys"], vs)))
+            point[ax["name"]] = v
+            tags.append(ax["labels"][i] if ax["labels"] else _label(v))
+            use_pre = use_pre and ax["precursor"]
+        name = "_".join(tags) or "run"
+        runs.append({"name": name, "kind": "run", "values": values, "point": point,
+                     "deps": [pre["name"]] if has_pre and use_pre else []})
+    return runs
+
+
+def make_case(cfg: dict, run: dict) -> dict:
+    """The validated case of one run: base case file < [base] < (precursor set) < the run's
+    values < --set case keys."""
+    from ufvm.case.loader import apply_values, parse_toml, validate_dict
+
+    p = Path(cfg["study"]["case"])
+    try:
+        raw = parse_toml(p.read_bytes(), file=str(p))
+    except OSError as e:
+        raise CaseError(f"cannot read the base case: {e.strerror or e}", file=cfg["study_file"],
+                        key="study.case") from None
+    raw, _ = apply_values(raw, _flatten(cfg["base"]))
+    raw, keys = apply_values(raw, run["values"])
+    raw.setdefault("case", {})["name"] = f"{cfg['name']}_{run['name']}"
+    where = f"{cfg['study_file']} [run {run['name']}]"
+    case = validate_dict(raw, cfg["case_overrides"], name=where, base_dir=p.parent)
+    case["_source"]["base_case"] = str(p)
+    return case
+
+
+# ------------------------------------------------------------------------------ metrics
+class _Settling:
+    """Sampler of the settling metric: bubble positions about the eq-28 vortex centroid,
+    every ``every`` steps inside the window."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.rows: list[list[float]] = []  # t, xc, yc, then x, y per bubble id
+        self.seed = (0.0, 0.0)
+
+    def after_step(self, drv):
+        t0, t1 = self.spec["window"]
+        sim = drv.sim
+        if not (t0 - 1e-9 <= sim.t <= t1 + 1e-9) or sim.step_no % self.spec["every"]:
+            return
+        import numpy as np
+
+        from ufvm.plugins import vortex_centre
+
+        c = vortex_centre(sim, seed=self.seed, radius=2 * self.spec["r_c"], sign=self.spec["sense"])
+        self.seed = (float(c[0]), float(c[1]))
+        order = np.argsort(sim.cloud.id)
+        xb = sim.cloud.x[order, :2]
+        self.rows.append([sim.t, *self.seed, *xb.ravel().tolist()])
+
+    def state(self):
+        import numpy as np
+
+        rows = np.array(self.rows, float) if self.rows else np.zeros((0, 0))
+        return {"rows": rows, "seed": np.array(self.seed)}
+
+    def set_state(self, st):
+        self.rows = [list(r) for r in st["rows"]]
+        self.seed = tuple(float(x) for x in st["seed"])
+
+    def value(self, sim, case):
+        import numpy as np
+
+        if not self.rows:
+            return {"error": "no samples in the window"}
+        a = np.array(self.rows)
+        dx = a[:, 3::2] - a[:, 1:2]
+        dy = a[:, 4::2] - a[:, 2:3]
+        rc = self.spec["r_c"]
+        r = np.hypot(dx, dy).mean(0) / rc
+        th = np.arctan2(dy, dx).mean(0)
+        out = {"r_s_over_rc": r.tolist(), "theta_s": th.tolist(), "n_samples": int(a.shape[0])}
+        f = self.spec["theory_gamma_factor"]
+        if f is not None:
+            from ufvm.analytic.flows import GaussianVortex
+            from ufvm.analytic.settling import NoSettlingPoint, settling_location
+
+            g = f * float(case["initial"]["params"]["gamma"])
+            # ids are in release order: all released at the same time here, table order
+            d = [inj["diameter"] for inj in case["bubbles"]["inject"] for _ in range(inj["count"])]
+            rt, tt, dist = [], [], []
+            for j, db in enumerate(d):
+                try:
+                    s = settling_location(GaussianVortex(gamma0=g, rc=rc), db)
+                    rt.append(s.r_s / rc)
+                    tt.append(s.theta_s)
+                    dist.append(float(np.hypot(r[j] * np.cos(th[j]) - rt[-1] * np.cos(tt[-1]),
+                                               r[j] * np.sin(th[j]) - rt[-1] * np.sin(tt[-1]))))
+                except NoSettlingPoint:
+                    rt.append(float("nan"))
+                    tt.append(float("nan"))
+                    dist.append(float("nan"))
+            out.update({"theory_r_s_over_rc": rt, "theory_theta_s": tt, "distance_to_theory_over_rc": dist,
+                        "mean_distance_to_theory_over_rc": float(np.nanmean(dist)) if dist else None})
+        return out
+
+
+def _metric_value(spec: dict, sim, case: dict, summary: dict, sampler=None):
+    import numpy as np
+
+    t = spec["type"]
+    if t == "error_norm":
+        from ufvm.analytic.flows import make_flow
+
+        fl = make_flow(spec["flow"], dict(spec["params"]))
+        m = sim.mesh
+        V = m.cell_volume
+        ue = fl.velocity(m.cell_centroid, sim.t)
+        comp = list(spec["components"])
+        d2 = ((sim.solver.u - ue)[:, comp] ** 2).sum(1) * V
+        if spec["radius"] is not None:
+            mask = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) <= spec["radius"]
+            return float(np.sqrt(np.sum(d2[mask]) / V[mask].sum()) / spec["scale"])
+        return float(np.sqrt(np.sum(d2) / V.sum()) / spec["scale"])
+    if t == "spacing":
+        m = sim.mesh
+        if spec["dims"] == 3:
+            return float((m.cell_volume.sum() / m.n_cells) ** (1 / 3))
+        z = m.cell_centroid[:, 2]
+        lz = float(m.bbox[1, 2] - m.bbox[0, 2])
+        nz = len(np.unique(np.round(z / lz, 6)))
+        area = spec["area"] if spec["area"] is not None else m.cell_volume.sum() / lz
+        return float(np.sqrt(area / (m.n_cells / nz)))
+    if t == "summary":
+        v: Any = summary
+        parts = spec["key"].split(".")
+        for i, part in enumerate(parts):
+            if not isinstance(v, dict) or part not in v:
+                if i > 0 and parts[0] == "metrics":  # an earlier metric without that value (no samples)
+                    return None
+                raise CaseError(f"summary key {spec['key']!r} not in the run's summary (docs/summary-keys.md)",
+                                key=f"metric {spec['name']}")
+            v = v[part]
+        return v
+    if t == "settling":
+        return sampler.value(sim, case)
+    if t == "cost":
+        return summary.get("wall_loop_s")
+    raise ValueError(t)  # pragma: no cover - the schema allows no other
+
+
+# ------------------------------------------------------------------------------ one run
+def _fingerprint(case: dict) -> str:
+    from ufvm.case.loader import case_hash
+
+    return case_hash(case)
+
+
+def run_one(cfg: dict, run: dict) -> dict:
+    """One run of the study in its folder: restart from its newest checkpoint (resume) or
+    from the precursor's final state, the driver loop with checkpoints and the metrics'
+    samplers, then the metrics; writes done.json and returns it."""
+    from ufvm.driver import Driver
+    from ufvm.io import checkpoint
+    from ufvm.loop import Simulation
+    from ufvm.plugins import Checkpoints
+    from ufvm.study.pool import claim
+
+    d = Path(cfg["runs"]) / run["name"]
+    d.mkdir(parents=True, exist_ok=True)
+    lock = claim(d, run["name"])
+    T = time.perf_counter()
+    try:
+        case = make_case(cfg, run)
+        h = _fingerprint(case)
+        sim = Simulation(case, d)
+        samplers = {m["name"]: _Settling(m) for m in cfg["metric"] if m["type"] == "settling"}
+
+        def extra():
+            return {f"{k}__{a}": v for k, s in samplers.items() for a, v in s.state().items()}
+
+        class StudyCheckpoints(Checkpoints):
+            def write(self, drv):
+                st = drv.sim.state()
+                st["study"] = extra()
+                self.last = self.write_state(st, drv.sim.step_no, drv.sim.t)
+                return self.last
+
+        last = checkpoint.latest(d / "checkpoints")
+        if last is not None:
+            st, _ = checkpoint.read(last)
+            sim.set_state(st)
+            for k, s in samplers.items():
+                sv = st.get("study", {})
+                if f"{k}__rows" in sv:
+                    s.set_state({"rows": sv[f"{k}__rows"], "seed": sv[f"{k}__seed"]})
+        elif run["deps"]:
+            pre = checkpoint.latest(Path(cfg["runs"]) / run["deps"][0] / "final")
+            st, _ = checkpoint.read(pre)
+            n_pre = len(st["flow"]["u"]) if "u" in st["flow"] else sim.mesh.n_cells
+            if n_pre != sim.mesh.n_cells:
+                raise CaseError(f"the precursor's state has {n_pre} cells, this run's mesh {sim.mesh.n_cells}: a "
+                                "precursor seeds runs on its own mesh (precursor = false on a mesh sweep)",
+                                file=cfg["study_file"], key=f"sweep {run['name']}")
+            sim.set_state({k: v for k, v in st.items() if k in ("flow", "t", "step")})
+            if sim.cloud is not None:
+                sim.t_b = sim.t
+                sim.reset_levels(both=sim.staggered)
+        tm = case["time"]
+        kw: dict[str, Any] = {}
+        if cfg["study"]["exact_steps"] and not tm["adaptive"]:
+            n_total = int(round(tm["end"] / tm["dt"]))
+            kw = {"n_steps": max(0, n_total - sim.step_no), "dt": tm["dt"]}
+        cks = StudyCheckpoints(d / "checkpoints", case_hash=h, every_steps=cfg["study"]["checkpoint_every"],
+                               keep=2, final=False)
+        T0 = time.perf_counter()
+        Driver(sim, [*samplers.values(), cks], case=case, **kw).run()
+        wall = time.perf_counter() - T0
+        summ = sim.summary()
+        summ["wall_loop_s"] = wall
+        final = checkpoint.write(d / "final", sim.state(), step=sim.step_no, time=sim.t, case_hash=h, keep=1)
+        metrics: dict[str, Any] = {}
+        for m in cfg["metric"]:  # in file order: a summary metric may name an earlier one (metrics.NAME)
+            metrics[m["name"]] = _metric_value(m, sim, case, {**summ, "metrics": metrics}, samplers.get(m["name"]))
+        res = {"name": run["name"], "point": run["point"], "values": run["values"], "metrics": metrics,
+               "cells": sim.mesh.n_cells, "steps": sim.step_no, "time": sim.t, "wall_loop_s": wall,
+               "wall_s": time.perf_counter() - T, "cost_cell_steps": sim.mesh.n_cells * sim.step_no,
+               "case_hash": h, "final_checkpoint": str(final)}
+        _write_json(d / "done.json", res)
+        return res
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+class _RunOne:
+    def __init__(self, cfg):
+        self.cfg = cfg
+
+    def __call__(self, run):
+        return run_one(self.cfg, run)
+
+
+def _write_json(path: Path, data) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def check_done(cfg: dict, run: dict) -> bool:
+    """True when the run's folder holds a finished run of this very case (its case hash);
+    a finished run of another case is an error naming the folder (not reused)."""
+    from ufvm.errors import RunFolderError
+
+    f = Path(cfg["runs"]) / run["name"] / "done.json"
+    if not f.is_file():
+        return False
+    try:
+        d = json.loads(f.read_text())
+    except (OSError, ValueError):
+        raise RunFolderError(f"{f}: unreadable record of a finished run; remove the folder to rerun it") from None
+    want = _fingerprint(make_case(cfg, run))
+    if d.get("case_hash") != want:
+        raise RunFolderError(f"{f}: a finished run of another case (hash {d.get('case_hash')} != {want}); "
+                             "use another study.runs folder")
+    return True
+
+
+# ------------------------------------------------------------------------------ analysis
+def _orders(x, y) -> list[float | None]:
+    out = []
+    for i in range(len(x) - 1):
+        try:
+            out.append(math.log(y[i] / y[i + 1]) / math.log(x[i] / x[i + 1]))
+        except (ValueError, ZeroDivisionError, TypeError):
+            out.append(None)
+    return out
+
+
+def _xval(res: dict, x: str):
+    if x == "cost":
+        return res["wall_loop_s"]
+    if x in res["metrics"]:
+        return res["metrics"][x]
+    return res["point"].get(x)
+
+
+def analyse(cfg: dict, results: list[dict], out: Path) -> dict:
+    """summary.json's charts part: per chart the series (x, y per metric) and the observed
+    orders; writes runs.csv and the PNGs."""
+    rows = [r for r in results if not (cfg["has_precursor"] and r.get("name") == cfg["precursor"]["name"])]
+    charts = []
+    for ch in cfg["chart"]:
+        pts = sorted(((_xval(r, ch["x"]), r) for r in rows if _xval(r, ch["x"]) is not None),
+                     key=lambda p: (isinstance(p[0], str), p[0]))
+        entry = {"x": ch["x"], "y": list(ch["y"]), "x_values": [p[0] for p in pts], "series": {}}
+        for y in ch["y"]:
+            ys = [p[1]["metrics"].get(y) for p in pts]
+            ser = {"values": ys}
+            if ch["orders"] and all(isinstance(v, (int, float)) for v in ys) and \
+                    all(isinstance(v, (int, float)) for v in entry["x_values"]):
+                ser["orders"] = _orders(entry["x_values"], ys)
+            entry["series"][y] = ser
+        entry["file"] = ch["file"] or f"{'_'.join(ch['y'])}_vs_{ch['x']}.png".replace("/", "_")
+        charts.append(entry)
+        if not pts:
+            entry["file"] = None  # nothing finished yet for this chart
+            continue
+        try:
+            _plot(cfg, ch, entry, out / entry["file"])
+        except ImportError:  # matplotlib missing: the numbers are in summary.json
+            entry["file"] = None
+        except ValueError as e:  # e.g. log axes with a zero value: said, the numbers are kept
+            entry["file"], entry["plot_error"] = None, str(e)
+    # runs.csv
+    names = sorted({k for r in rows for k, v in r["metrics"].items() if isinstance(v, (int, float))})
+    axes = [ax["name"] for ax in cfg["sweep"]]
+    lines = [",".join(["run", *axes, "cells", "steps", "wall_loop_s", *names])]
+    for r in rows:
+        lines.append(",".join([r["name"], *[json.dumps(r["point"].get(a)).replace(",", ";") for a in axes],
+                               str(r["cells"]), str(r["steps"]), f"{r['wall_loop_s']:.4g}",
+                               *[("" if r["metrics"].get(n) is None else f"{r['metrics'][n]:.9g}") for n in names]]))
+    (out / "runs.csv").write_text("\n".join(lines) + "\n")
+    return {"charts": charts}
+
+
+def _plot(cfg, ch, entry, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    xs = entry["x_values"]
+    for y, ser in entry["series"].items():
+        lab = y
+        if ser.get("orders"):
+            lab += " (orders " + ", ".join("-" if o is None else f"{o:.2f}" for o in ser["orders"]) + ")"
+        ax.plot(xs, ser["values"], "o-", label=lab)
+    if ch["log"]:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel(ch["x"] + (" [s]" if ch["x"] == "cost" else ""))
+    ax.set_ylabel(", ".join(ch["y"]))
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{cfg['name']} {cfg['study']['label']}".strip(), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------ driver
+def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_runs=None, debug=False) -> int:
+    """Run (or resume) a sweep study: 0 when every run finished and the results are written,
+    1 when a run failed, INCOMPLETE (10) when runs are left for a later call."""
+    from ufvm.provenance import git_commit
+    from ufvm.study.pool import run_graph
+
+    cfg = load_study(path, overrides or (), quick)
+    if out_dir is not None:
+        cfg["out"] = str(Path(out_dir))
+    w = int(workers if workers is not None else cfg["study"]["workers"])
+    if w < 1:
+        raise CaseError("workers must be >= 1", file="--workers")
+    todo = plan(cfg)
+    for r in todo:  # every run's case is valid before any run starts
+        make_case(cfg, r)
+    out, runs_dir = Path(cfg["out"]), Path(cfg["runs"])
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        from ufvm.errors import OutputError
+
+        raise OutputError.from_oserror(e, "cannot create the study's folders") from None
+    done = {r["name"] for r in todo if check_done(cfg, r)}
+    print(f"ufvm study {cfg['name']}{' [' + cfg['study']['label'] + ']' if cfg['study']['label'] else ''}: "
+          f"{len(todo)} runs, {len(done)} already done, {w} worker(s); runs in {runs_dir}", flush=True)
+    T0 = time.perf_counter()
+    n_done = [len(done)]
+
+    def on_done(r, res):
+        n_done[0] += 1
+        ms = ", ".join(f"{k} {v:.4g}" for k, v in res["metrics"].items() if isinstance(v, (int, float)))
+        print(f"[{n_done[0]}/{len(todo)}] {r['name']} done ({res['wall_s']:.1f} s){': ' + ms if ms else ''}",
+              flush=True)
+
+    done, failed, stopped = run_graph(todo, done, _RunOne(cfg), workers=w, max_runs=max_runs, debug=debug,
+                                      on_done=on_done)
+    results = [json.loads((runs_dir / r["name"] / "done.json").read_text()) for r in todo if r["name"] in done]
+    complete = len(done) == len(todo)
+    summ: dict[str, Any] = {"study": cfg["name"], "study_file": cfg["study_file"], "label": cfg["study"]["label"],
+                            "quick": cfg["quick_mode"], "commit": git_commit(short=False),
+                            "command": ["ufvm", "study", str(path), *[f"--set={o}" for o in overrides or ()]]
+                            + (["--quick"] if cfg["quick_mode"] else []),
+                            "runs_total": len(todo), "runs_done": sorted(done), "runs_failed": failed,
+                            "complete": complete, "wall_s_this_call": time.perf_counter() - T0,
+                            "runs": results}
+    if results:
+        summ.update(analyse(cfg, results, out))
+    _write_json(out / "summary.json", summ)
+    print(f"ufvm study: {len(done)}/{len(todo)} runs done, {len(failed)} failed; results in {out}", flush=True)
+    if not complete and not failed:
+        print(f"ufvm study: {len(todo) - len(done)} runs left; run the same command again to resume", flush=True)
+    hard = [v for v in failed.values() if v != "dependency failed"]
+    return 0 if complete and not failed else (1 if hard else INCOMPLETE)
