@@ -104,7 +104,7 @@ def test_face_recon_identical_on_one_and_two_threads():
 def test_cell_velocity_faces_restart_is_bitwise():
     m = tg_mesh(8, "prism")
     a = FlowSolver(m, 1.0, 0.01, {}, cell_velocity="faces")
-    assert (a.cell_velocity, a.face_interp) == ("faces", "increment")
+    assert (a.cell_velocity, a.face_interp, a.pressure_gradient, a.convection_face) == ("faces", "consistent", "fit", "centroid")
     assert FlowSolver(m, 1.0, 0.01, {}).cell_velocity == "a8"
     a.set_initial("taylor_green")
     for _ in range(3):

@@ -41,9 +41,17 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   skew: skewness correction of the A.4 interpolation (default off).
   cell_velocity: "auto" (default: "a8" on every mesh), "a8" (A.8) or "faces" (u^{n+1} = the
   least-squares fit of a linear field to the face velocities u_N^{n+1} over two cell rings,
-  ``Geometry.face_recon(quadratic=False)``; face_interp "auto" is then "increment"): second
-  order in space on irregular cells where A.8 is first order, but first order in time there;
-  docs/decisions.md "cell velocity from the face velocities".
+  ``Geometry.face_recon(quadratic=False)``; the "auto" choices are then face_interp
+  "consistent", pressure_gradient "fit" and convection_face "centroid"): second order in space
+  and time on prisms where A.8 is first order; docs/decisions.md "cell velocity from the face
+  velocities" and "consistent face-velocity scheme".
+  face_interp "consistent" (with cell_velocity "faces" only): u^_N = u_N^n + mean(u** - u^n +
+  dt/rho G^n).N, G^n the predictor's cell pressure gradient, u** the predictor with its implicit
+  half re-evaluated explicitly at the face-consistent u~* = fit(u^_N) - dt/rho G^n.
+  pressure_gradient "fit": the cell pressure gradient fitted to the face-normal gradients like
+  the velocity (``Geometry.face_recon`` over internal and pressure faces).
+  convection_face: "auto", "mean" (skew-symmetric) or "centroid" (the mean moved to the face
+  centroid with the extrapolated grad u^{n+1/2}).
   a6_boundary: A.6 rows of wall faces: "neumann" (P' = 0, default), "lsq", "lagged", "drop".
   All choices are measured in docs/decisions.md.
 Attributes (current time level t^n): ``u`` (n,3), ``p`` (n,) dynamic pressure, ``uN`` (F,)
@@ -114,7 +122,7 @@ def transpose_flux(geom, Gu, c_f):
 #: momentum exactly on any cell); "gauss" Green-Gauss of one face pressure per face
 #: (conservative, more accurate on periodic tets, but measured unstable at steady state on tets);
 #: "auto": a6 on orthogonal hex, a6_conservative elsewhere
-PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss")
+PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss", "fit")
 
 #: the cell velocity u^{n+1}: "a8" the paper's u^ - dt/rho^{n+1} grad p^{n+1}; "faces" the
 #: least-squares fit of a linear field to the new face velocities u_N^{n+1} over two cell rings
@@ -123,8 +131,20 @@ PRESSURE_GRADIENT = ("auto", "a6", "a6_conservative", "gauss")
 #: docs/decisions.md "cell velocity from the face velocities")
 CELL_VELOCITY = ("auto", "a8", "faces")
 
+#: the fit of cell vectors to face-normal components with cell_velocity "faces" (the cell
+#: velocity and the "fit" pressure gradient): "linear" (12 unknowns) or "quadratic" (30, linear
+#: where two rings cannot determine it), ``Geometry.face_recon``
+FACE_FIT = ("linear", "quadratic")
+
+#: the face value of the convected velocity in the momentum flux: "mean" the arithmetic mean of
+#: the two cells (skew-symmetric, conserves kinetic energy exactly; Mahesh et al. 2004);
+#: "centroid" the mean moved to the face centroid, + (x_f - x_mid) . grad u^{n+1/2} (second-order
+#: face flux on skewed faces, not exactly skew-symmetric); "auto": centroid with cell_velocity
+#: "faces", mean with "a8"
+CONVECTION_FACE = ("auto", "mean", "centroid")
+
 #: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
-FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed")
+FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed", "consistent")
 
 #: "relaxed" face velocity without a fixed face_tau: the face memory relaxes over this many
 #: strain times of the flow, tau = FACE_TAU_STRAIN / max|grad u| (docs/decisions.md "relaxed
@@ -146,7 +166,7 @@ class FlowSolver:
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
                  face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba",
-                 cell_velocity="auto", face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto"):
+                 cell_velocity="auto", face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto", convection_face="auto", face_fit="linear"):
         if pressure_gradient not in PRESSURE_GRADIENT:
             raise ValueError(f"pressure_gradient must be one of {', '.join(map(repr, PRESSURE_GRADIENT))}, "
                              f"not {pressure_gradient!r}")
@@ -176,8 +196,11 @@ class FlowSolver:
         self.cell_velocity = cell_velocity
         if cell_velocity == "faces" and face_interp == "auto":
             # the face velocity is the prognostic variable, carried by increments (compact and
-            # relaxed re-impose the interpolation of the cells every step)
-            face_interp = "increment"
+            # relaxed re-impose the interpolation of the cells every step); "consistent": the
+            # increment of the pressure-free predictor with its implicit half at the
+            # face-consistent state (second order in dt where "increment" is first order:
+            # docs/decisions.md "consistent face-velocity scheme")
+            face_interp = "consistent"
         if face_interp == "auto":  # with cell_velocity "a8"
             # "compact" where it is second order in time and keeps no face memory (orthogonal
             # cells whose face centroids sit at the midpoint of the two cell centroids: uniform
@@ -193,14 +216,36 @@ class FlowSolver:
             else:
                 face_interp = "relaxed"
         self.face_interp = face_interp
+        if convection_face not in CONVECTION_FACE:
+            raise ValueError(f"convection_face must be one of {', '.join(map(repr, CONVECTION_FACE))}, not {convection_face!r}")
+        if face_interp == "consistent" and cell_velocity != "faces":
+            raise ValueError("face_interp 'consistent' needs cell_velocity 'faces' (it advances the face velocity)")
+        cf_asked = convection_face
+        if convection_face == "auto":
+            # the face centroid with the fitted cell velocity (whose face velocity is the state:
+            # the mean's O(h) skewness error in the face flux is the moving vortex's first order
+            # on split-box prisms); the skew-symmetric mean (exact kinetic-energy conservation)
+            # with A.8 (docs/decisions.md "consistent face-velocity scheme")
+            convection_face = "centroid" if cell_velocity == "faces" else "mean"
+        self.convection_face = convection_face
+        if face_fit not in FACE_FIT:
+            raise ValueError(f"face_fit must be one of {', '.join(map(repr, FACE_FIT))}, not {face_fit!r}")
+        self.face_fit = face_fit
+        self.fit_quadratic = face_fit == "quadratic"
         pg_asked = pressure_gradient
         if pressure_gradient == "auto":
             # A.6 on orthogonal hex grids, where its cell sum telescopes (sum_c V_c G_c is a
             # boundary sum: the vortex-tube grids, uniform boxes); elsewhere A.6 with the uniform
             # correction that conserves momentum (docs/decisions.md "Cell pressure gradient and
             # momentum conservation")
+            # With the fitted cell velocity, the fit to the face-normal gradients (the predictor's
+            # pressure gradient must interpolate back to g_N to second order, else the
+            # consistent face increment keeps an O(h) memory: docs/decisions.md "consistent
+            # face-velocity scheme")
             all_hex = bool(np.all(np.asarray(mesh.cell_type) == 12))
             pressure_gradient = "a6" if (g.orthogonal and all_hex) else "a6_conservative"
+            if cell_velocity == "faces":
+                pressure_gradient = "fit"
         self.pressure_gradient = pressure_gradient
         if face_interp == "relaxed" and face_tau is not None and not float(face_tau) > 0:
             raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
@@ -268,7 +313,8 @@ class FlowSolver:
                  self.face_interp, " [auto]" if face_interp_asked == "auto" else "", tau, self.pressure_gradient,
                  " [auto]" if pg_asked == "auto" else "", self.nonorth,
                  float(g.nonorth_deg.max()), "skewed" if g.skewed else "unskewed")
-        log.info("cell velocity: %s%s", self.cell_velocity, " [auto]" if cv_asked == "auto" else "")
+        log.info("cell velocity: %s%s, convection face value: %s%s", self.cell_velocity, " [auto]" if cv_asked == "auto" else "",
+                 self.convection_face, " [auto]" if cf_asked == "auto" else "")
         # ---- state at t^n
         self.t = 0.0
         self.nstep = 0
@@ -369,6 +415,12 @@ class FlowSolver:
             gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
         return gN
 
+    def _fit_grad_p(self, gN):
+        """Cell pressure gradient fitted to the face-normal gradients gN (linear least squares
+        over two cell rings, ``Geometry.face_recon``), over internal and pressure faces (the
+        wall faces' gN is not a pressure gradient: u_N is fixed there)."""
+        return self.geom.face_recon(gN, use_bnd=self.is_pres, quadratic=self.fit_quadratic)
+
     def _gauss_grad_p(self, p, g_skew):
         """Green-Gauss cell pressure gradient V_c G_c = sum_f S_f p_f from one face pressure per
         face: the midpoint mean plus the skewness correction (x_f - x_mid) . mean(g_skew)
@@ -437,15 +489,22 @@ class FlowSolver:
         self.p_prev = self.p.copy()
         self.ub = self.boundary_velocity(self.t)
         self.uN = self._interp_uN(self.u, self.ub)
+        if self.cell_velocity == "faces":
+            # the face velocity is the state: the flow's own value at the face centroids (the
+            # mean of the two cells is first order on skewed faces)
+            uf = np.array(f(self.mesh.face_centroid)[0], float).reshape(g.F, 3)
+            self.uN[: g.ni] = np.einsum("fi,fi->f", uf[: g.ni], g.normal[: g.ni])
         if project:
             self._initial_projection()
         if self.cell_velocity == "faces":
-            self.u = g.face_recon(self.uN, quadratic=False)
+            self.u = g.face_recon(self.uN, quadratic=self.fit_quadratic)
             self.u_prev = self.u.copy()
         self.uN_old = self.uN.copy()
         gp0 = g.grad_int(self.p)
         self.gN = self._pressure_face_grad(self.p, gp0)
         self.grad_p = g.reconstruct(self._recon_input(self.gN, self.p))
+        if self.pressure_gradient == "fit":
+            self.grad_p = self._fit_grad_p(self.gN)
         self.grad_p_old = self.grad_p.copy()
         self.grad_u_old = self._grad_u(self.u, self.ub)
 
@@ -597,6 +656,11 @@ class FlowSolver:
         wv = 0.5 * mu_f * self.coef
         wv[ni:] = np.where(self.is_dir, wv[ni:], np.where(self.is_slip, 2.0 * wv[ni:], 0.0))
         Fx += wv[:, None] * du
+        if self.convection_face == "centroid" and g.skewed:
+            # convective face value moved to the face centroid, r_f . grad u^{n+1/2} (grad u
+            # extrapolated from t^n and t^{n-1}): second-order face fluxes on skewed faces
+            Gh = 1.5 * Gu - 0.5 * self.grad_u_old if self.nstep > 0 else Gu
+            Fx -= (rf_n1 * m)[:, None] * g.skew_corr(Gh)
         corr_mask = np.ones(F, bool)
         corr_mask[ni:] = self.is_dir
         corr_w = np.where(corr_mask, mu_f * A, 0.0)
@@ -673,6 +737,19 @@ class FlowSolver:
                 tg += time.perf_counter() - Tg2
             inc = self._interp_uN(du_c, du_b, Gus)
             uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
+        elif self.face_interp == "consistent":
+            # (cell_velocity "faces") u^_N = u_N^n + mean(u** - u^n + dt/rho G^n).N with G^n the
+            # cell pressure gradient the predictor used and u** the predictor whose implicit half
+            # is taken at the face-consistent u~* = fit(u^_N) - dt/rho G^n (one explicit pass)
+            Gr = (dt / rho_n1)[:, None] * self.grad_p
+            du_b = ub_n1 - ub_n
+            uh_fixed = self._interp_uN(ustar, ub_n1)
+            uhN1 = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, du_b), uh_fixed)
+            dlt = ustar - (g.face_recon(uhN1, quadratic=self.fit_quadratic) - Gr)
+            # rho V/dt u** + H u~* = rhs with M = rho V/dt + H, M u* = rhs:
+            # u** = u* + dt/(rho V) (M - rho V/dt)(u* - u~*)
+            ustar = ustar + (dt / (rho_n1 * V))[:, None] * (M @ dlt) - dlt
+            uhN = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, du_b), uh_fixed)
         elif self.face_interp == "relaxed":
             # the face memory delta = u_N - mean(u).N relaxes towards the Rhie-Chow offset
             # -lambda/rho D, D = g_N - mean(grad p).N, over a fixed time tau (exponential
@@ -747,6 +824,8 @@ class FlowSolver:
             # the face pressures' skewness correction from A.6's gradient of p^{n+1} (current
             # time level; the lagged grad p^n made it first order in time on Delaunay prisms)
             Gp = self._gauss_grad_p(p_new, Gp_a6)
+        elif self.pressure_gradient == "fit":
+            Gp = self._fit_grad_p(gN)
         pres_total = -(V[:, None] * Gp).sum(0)
         self.last_impulse = {
             "body": dt * (V[:, None] * self.body_force).sum(0),
@@ -760,7 +839,7 @@ class FlowSolver:
         uN_new = np.where(free, uhN - dt / rf_n1 * gN, uhN)
         u_new = uhat - (dt / rho_n1)[:, None] * Gp
         if self.cell_velocity == "faces":
-            u_new = g.face_recon(uN_new, quadratic=False)  # the fit to the new face velocities (replaces A.8)
+            u_new = g.face_recon(uN_new, quadratic=self.fit_quadratic)  # the fit to the new face velocities (replaces A.8)
         # ---- continuity residual (every cell)
         cres = g.div(rf_n1 * uN_new * A) + V * self._drho
         scale = self._abs_sum(np.abs(flux))

@@ -79,3 +79,55 @@ def observed_orders(h, e):
     h = np.asarray(h, float)
     e = np.asarray(e, float)
     return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])
+
+
+#: amplitude a of the grading map x -> x + a sin(x) of the graded Taylor-Green meshes: cell size
+#: ratio (1 + a) / (1 - a) = 1.67 across the box (issue #14 asks >= 1.5)
+TG_GRADING = 0.25
+
+
+def graded(x, a=TG_GRADING):
+    """The periodic grading map of [0, 2 pi] onto itself, x + a sin(x) (x and y)."""
+    x = np.array(x, float)
+    x[..., :2] = x[..., :2] + a * np.sin(x[..., :2])
+    return x
+
+
+def tg_graded_delaunay_mesh(N, workdir, a=TG_GRADING):
+    """Frontal-Delaunay prisms of ``tg_delaunay_mesh`` with their nodes moved by ``graded``:
+    cells (1 + a)/(1 - a) times larger at x, y = pi than at 0 (the map keeps the periodic
+    node matching)."""
+    from pathlib import Path
+
+    import gmsh
+
+    from ufvm.case.loader import build_shipped_mesh
+    from ufvm.mesh import load
+
+    msh = build_shipped_mesh("taylor_green_box", f"{N}x1-prism", Path(workdir) / f"tg{N}.msh")
+    out = Path(workdir) / f"tg{N}-graded.msh"
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(msh))
+        tags, xyz, _ = gmsh.model.mesh.getNodes()
+        new = graded(xyz.reshape(-1, 3), a)
+        for t, x in zip(tags, new):
+            gmsh.model.mesh.setNode(int(t), list(x), [])
+        gmsh.write(str(out))
+    finally:
+        gmsh.finalize()
+    return load(out, periodic=["xmin:xmax", "ymin:ymax", "zmin:zmax"], cache=False)
+
+
+def tg_graded_tet_mesh(N, a=TG_GRADING):
+    """``tg_mesh(N, "tet")`` with its nodes moved by ``graded`` (size ratio (1 + a)/(1 - a))."""
+    from ufvm.mesh.build import build_mesh  # noqa: F401  (the box builder's own path)
+    import ufvm.mesh.generate as G
+
+    grid = G._grid
+    try:
+        G._grid = lambda *args, **kw: graded(grid(*args, **kw), a)
+        return tg_mesh(N, "tet")
+    finally:
+        G._grid = grid

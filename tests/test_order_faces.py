@@ -1,0 +1,103 @@
+"""Issue #14: orders of the consistent face-velocity scheme (``cell_velocity = "faces"``: the
+cell velocity fitted to the face velocities, face_interp "consistent", pressure_gradient
+"fit", convection_face "centroid"; docs/decisions.md "consistent face-velocity scheme") on the
+irregular meshes where the A.8 default is first order in time or in the moving / inviscid
+vortex.  Coarse levels; each assertion is an observed order that fails if it drops."""
+
+import numba
+import numpy as np
+import pytest
+
+from ufvm.flow import FlowSolver
+from ufvm.flow.verification import (l2, observed_orders, run_tg, run_tg_advected, tg_delaunay_mesh, tg_graded_delaunay_mesh,
+                                    tg_mesh)
+
+FACES = {"cell_velocity": "faces"}
+
+
+def _time_errors(m, ns=(8, 16, 32), nref=128, **kw):
+    """TG (nu = 0.02, T = 1) at dt = T/n against the dt = T/nref run of the same scheme."""
+    ref = run_tg(m, 0.02, 1.0 / nref, 1.0, return_solver=True, **kw)[1].u
+    return [l2(run_tg(m, 0.02, 1.0 / n, 1.0, return_solver=True, **kw)[1].u, ref, m.cell_volume) for n in ns]
+
+
+def test_faces_scheme_auto_choices():
+    m = tg_mesh(6, "prism")
+    s = FlowSolver(m, 1.0, 0.01, {}, **FACES)
+    assert (s.face_interp, s.pressure_gradient, s.convection_face, s.face_fit) == ("consistent", "fit", "centroid", "linear")
+    d = FlowSolver(m, 1.0, 0.01, {})
+    assert (d.cell_velocity, d.convection_face) == ("a8", "mean")  # the default keeps the skew-symmetric A.8 scheme
+    with pytest.raises(ValueError, match="consistent"):
+        FlowSolver(m, 1.0, 0.01, {}, face_interp="consistent")
+    with pytest.raises(ValueError, match="convection_face"):
+        FlowSolver(m, 1.0, 0.01, {}, convection_face="upwind")
+
+
+def test_faces_time_order_split_box_prisms():
+    """Measured: 3.50e-4, 9.99e-5, 2.58e-5 (orders 1.81, 1.95); the increment form of the same
+    cell velocity (the option before this scheme) 5.8e-3, 2.6e-3, 1.0e-3 (1.15, 1.33)."""
+    m = tg_mesh(24, "prism")
+    e = _time_errors(m, **FACES)
+    o = observed_orders([1, 0.5, 0.25], e)
+    print(f"faces time order, split-box prisms N = 24: {e} ({o})")
+    assert np.all(o >= 1.8)
+    assert e[-1] < 5e-5
+
+
+def test_faces_time_order_delaunay_prisms(tmp_path):
+    """Measured: 2.71e-4, 7.23e-5, 2.02e-5 (orders 1.91, 1.84); increment form 1.26e-3, 7.42e-4,
+    3.85e-4 (0.76, 0.95)."""
+    m = tg_delaunay_mesh(32, tmp_path)
+    e = _time_errors(m, **FACES)
+    o = observed_orders([1, 0.5, 0.25], e)
+    print(f"faces time order, Delaunay prisms N = 32: {e} ({o})")
+    assert np.all(o >= 1.8)
+
+
+def test_faces_moving_vortex_split_box_prisms():
+    """The TG vortex carried by U0 = (1, 0.5) to T = 3: measured 0.174, 4.82e-2 (1.85; N = 48:
+    1.34e-2, 1.84); the A.8 default (increment) 6.02e-2, 4.15e-2, 3.30e-2 (0.54, 0.33)."""
+    Ns = (12, 24)
+    e = [run_tg_advected(tg_mesh(N, "prism"), 0.05, 3.0, h=2 * np.pi / N, **FACES) for N in Ns]
+    o = observed_orders([1 / N for N in Ns], e)
+    print(f"faces moving vortex, split-box prisms: {e} ({o})")
+    assert np.all(o >= 1.8)
+
+
+def test_faces_inviscid_split_box_prisms():
+    """Inviscid TG to T = 2 at CFL 0.5: measured 4.69e-2, 1.27e-2 (1.89; N = 48: 3.72e-3, 1.77);
+    the A.8 default 0.193, 8.1e-2, 3.65e-2 (1.25, 1.15)."""
+    Ns = (12, 24)
+    e = []
+    for N in Ns:
+        n = int(np.ceil(2.0 / (0.5 * 2 * np.pi / N)))
+        e.append(run_tg(tg_mesh(N, "prism"), 0.0, 2.0 / n, 2.0, **FACES))
+    o = observed_orders([1 / N for N in Ns], e)
+    print(f"faces inviscid, split-box prisms: {e} ({o})")
+    assert np.all(o >= 1.8)
+
+
+def test_faces_step_identical_on_one_and_two_threads_and_restart():
+    m = tg_mesh(8, "prism")
+    nt = numba.get_num_threads()
+    res = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            s = FlowSolver(m, 1.0, 0.01, {}, **FACES)
+            s.set_initial("taylor_green")
+            for _ in range(3):
+                s.step(0.05)
+            st = s.state()
+            for _ in range(2):
+                s.step(0.05)
+            b = FlowSolver(m, 1.0, 0.01, {}, **FACES)
+            b.set_state(st)
+            for _ in range(2):
+                b.step(0.05)
+            assert np.array_equal(s.u, b.u) and np.array_equal(s.uN, b.uN) and np.array_equal(s.p, b.p)
+            res.append((s.u.copy(), s.uN.copy(), s.p.copy()))
+    finally:
+        numba.set_num_threads(nt)
+    for a, b in zip(*res):
+        assert np.array_equal(a, b)
