@@ -29,7 +29,19 @@ def fake_meshes(tmp_path, monkeypatch):
     d.mkdir()
     (d / "fake.py").write_text(SCRIPT)
     (d / "_helper.py").write_text("X = 1\n")
-    monkeypatch.setattr(loader, "meshes_dir", lambda: d)
+    import importlib.util
+
+    from ufvm.mesh import library
+
+    def get(name):
+        spec = importlib.util.spec_from_file_location(f"fake_meshes_{name}", d / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+
+    monkeypatch.setattr(library, "HERE", d)  # the shipped meshes' package folder
+    monkeypatch.setattr(library, "get", get)
+    monkeypatch.setenv("UFVM_MESH_CACHE", str(d / "cache"))
     return d
 
 

@@ -1,14 +1,13 @@
-"""The shipped gmsh meshes (meshes/*.py): geometry, patches, periodicity, importer.
+"""The shipped gmsh meshes (ufvm/mesh/library/*.py): geometry, patches, periodicity, importer.
 
 Every shipped mesh kind is built at a small resolution into a temporary directory and
-checked twice: on the raw meshio data (meshes/_inspect.py: cell counts, physical groups,
+checked twice: on the raw meshio data (ufvm/mesh/library/_inspect.py: cell counts, physical groups,
 per-cell closedness, positive volumes, exact domain volume and patch areas, every
 boundary face in exactly one group, node-for-node periodic pairing) and through
 ``ufvm.mesh.load`` (the Mesh contract of docs/architecture.md).
 """
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
@@ -17,19 +16,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-MESHES = ROOT / "meshes"
-if str(MESHES) not in sys.path:
-    sys.path.insert(0, str(MESHES))
+import ufvm.mesh.library._inspect as I
+from ufvm.mesh import library
 
-import _inspect as I  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+MESHES = ROOT / "meshes"  # the shipped .msh files and the compatibility shims
 
 
 def script(name):
-    spec = importlib.util.spec_from_file_location(f"test_meshes_{name}", MESHES / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return library.get(name)
 
 
 GB = script("gaussian_box")
@@ -219,10 +214,13 @@ def test_rankine_small_matches_table_iii(built):
     assert mi.cell_counts()["wedge"] == 3 * n_tri
 
 
-def test_cli_writes_file(tmp_path):
+@pytest.mark.parametrize("how", ["module", "shim"])
+def test_cli_writes_file(tmp_path, how):
+    """``python -m ufvm.mesh.library.NAME`` and the compatibility shim meshes/NAME.py."""
     out = tmp_path / "gb.msh"
-    r = subprocess.run([sys.executable, str(MESHES / "gaussian_box.py"), "--res", "8x1",
-                        "--out", str(out)], capture_output=True, text=True, timeout=60)
+    cmd = ["-m", "ufvm.mesh.library.gaussian_box"] if how == "module" else [str(MESHES / "gaussian_box.py")]
+    r = subprocess.run([sys.executable, *cmd, "--res", "8x1", "--out", str(out)], capture_output=True, text=True,
+                       timeout=60)
     assert r.returncode == 0, r.stderr
     assert I.MeshInfo(out).cell_counts() == {"hexahedron": 64}
 

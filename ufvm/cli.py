@@ -544,8 +544,10 @@ def _cmd_bench(args) -> int:
     import ufvm
 
     script = Path(ufvm.__file__).resolve().parents[1] / "benchmarks" / "run_all.py"
-    if not script.is_file():
-        raise FeatureUnavailable(f"ufvm bench is not implemented yet ({script} is missing)")
+    if not script.is_file():  # an installed package: the benchmarks are not part of it
+        raise FeatureUnavailable(f"ufvm bench runs benchmarks/run_all.py of a source checkout, and this ufvm "
+                                 f"({Path(ufvm.__file__).resolve().parent}) is not in one; run it from a git "
+                                 "clone (pip install -e .)")
     return subprocess.call([sys.executable, str(script), *args.bench_args])
 
 
@@ -593,11 +595,12 @@ def build_parser() -> argparse.ArgumentParser:
                                     "the native .npz cache, or list the shipped meshes.")
     msub = pm.add_subparsers(dest="mesh_verb", metavar="ACTION")
     msub.required = True
-    pl = msub.add_parser("list", help="list the shipped meshes (meshes/*.py)",
+    pl = msub.add_parser("list", help="list the shipped meshes (ufvm/mesh/library/*.py)",
                          description="List the shipped mesh scripts.")
     pl.set_defaults(func=_cmd_mesh_list)
     pb = msub.add_parser("build", help="build a shipped mesh to .msh",
-                         description="Run meshes/NAME.py's build(resolution, path).")
+                         description="Run the shipped mesh NAME's build(resolution, path) "
+                                     "(ufvm.mesh.library.NAME).")
     pb.add_argument("name", metavar="NAME", help="shipped mesh name (see `ufvm mesh list`)")
     pb.add_argument("--res", default=None, help="resolution (script-specific, e.g. 64x4)")
     pb.add_argument("--out", default=None, help="output .msh (default NAME_RES.msh)")

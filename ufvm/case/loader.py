@@ -225,7 +225,7 @@ _CONTENT_CACHE: dict[tuple, str] = {}
 
 def mesh_content_hash(case: dict) -> str:
     """What the case's mesh *is*, not where it is: the sha256 of mesh.file's bytes, or of the
-    shipped generator script (meshes/<name>.py and its helpers); "" when neither applies
+    shipped generator module (ufvm/mesh/library/<name>.py and its helpers); "" when neither applies
     (structured generators: their params are in the case).  A missing file hashes as
     "missing" (the run then fails on the mesh, exit 4)."""
     m = case.get("mesh") or {}
@@ -250,7 +250,7 @@ def mesh_content_hash(case: dict) -> str:
             _CONTENT_CACHE[key] = h.hexdigest()[:16]
         return _CONTENT_CACHE[key]
     name = m.get("generator")
-    if name and _NAME_OK.match(str(name)) and (meshes_dir() / f"{name}.py").is_file():
+    if name and _NAME_OK.match(str(name)) and str(name) in shipped_meshes():
         return "script:" + _scripts_hash(str(name))
     return ""
 
@@ -260,56 +260,65 @@ def mesh_content_hash(case: dict) -> str:
 
 
 def meshes_dir() -> Path:
-    """The shipped gmsh scripts: meshes/ next to the ufvm package."""
-    import ufvm
+    """The shipped gmsh meshes: the package folder ufvm/mesh/library/."""
+    from ufvm.mesh import library
 
-    return Path(ufvm.__file__).resolve().parents[1] / "meshes"
+    return library.HERE
 
 
 def shipped_meshes() -> list[str]:
-    """Names of the shipped mesh scripts (meshes/<name>.py)."""
-    d = meshes_dir()
-    if not d.is_dir():
-        return []
-    return sorted(p.stem for p in d.glob("*.py") if not p.stem.startswith("_"))
+    """Names of the shipped meshes (ufvm/mesh/library/<name>.py)."""
+    from ufvm.mesh import library
+
+    return library.names()
+
+
+def mesh_cache_dir() -> Path:
+    """Where built shipped meshes are cached: ``$UFVM_MESH_CACHE`` if set; else meshes/cache/
+    of a source checkout (the folder next to the package, when it exists); else the user's
+    cache (``$XDG_CACHE_HOME/ufvm/meshes``, default ``~/.cache/ufvm/meshes``)."""
+    import os
+
+    env = os.environ.get("UFVM_MESH_CACHE", "").strip()
+    if env:
+        return Path(env).expanduser()
+    import ufvm
+
+    checkout = Path(ufvm.__file__).resolve().parents[1] / "meshes"
+    if checkout.is_dir():
+        return checkout / "cache"
+    base = os.environ.get("XDG_CACHE_HOME", "").strip() or str(Path.home() / ".cache")
+    return Path(base) / "ufvm" / "meshes"
 
 
 _NAME_OK = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_\-]*$")
 
 
 def _load_script(name: str):
+    """The module of shipped mesh ``name`` (a MeshError naming the known ones otherwise)."""
     if not isinstance(name, str) or not _NAME_OK.match(name):
         raise MeshError(f"{name!r} is not a shipped mesh name (letters, digits, '_' and '-'; "
                         f"see `ufvm mesh list`)")
-    path = meshes_dir() / f"{name}.py"
-    if not path.is_file():
-        known = shipped_meshes()
+    known = shipped_meshes()
+    if name not in known:
         import difflib
 
         close = difflib.get_close_matches(name, known, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise MeshError(f"no shipped mesh {name!r}{hint} (known: {', '.join(known) or 'none'})")
-    import sys
+    from ufvm.mesh import library
 
-    spec = importlib.util.spec_from_file_location(f"ufvm_meshes_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    added = str(path.parent) not in sys.path
-    if added:  # the scripts import their helpers (meshes/_*.py) as top-level modules
-        sys.path.insert(0, str(path.parent))
     try:
-        spec.loader.exec_module(mod)
-    except Exception as e:
-        raise MeshError(f"mesh script {path} failed to load: {e}") from e
-    finally:
-        if added and str(path.parent) in sys.path:
-            sys.path.remove(str(path.parent))
+        mod = library.get(name)
+    except ImportError as e:  # gmsh missing, most often
+        raise MeshError(f"shipped mesh {name!r} cannot be built here: {e}") from e
     if not callable(getattr(mod, "build", None)):
-        raise MeshError(f"mesh script {path} has no build(resolution, path) function")
+        raise MeshError(f"mesh module {mod.__name__} has no build(resolution, path) function")
     return mod
 
 
 def build_shipped_mesh(name: str, resolution: str | int | None, out: Path) -> Path:
-    """Run meshes/<name>.py's ``build(resolution, path)``; returns the .msh written."""
+    """Run shipped mesh ``name``'s ``build(resolution, path)``; returns the .msh written."""
     mod = _load_script(name)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -327,10 +336,11 @@ def build_shipped_mesh(name: str, resolution: str | int | None, out: Path) -> Pa
 
 
 def _scripts_hash(name: str) -> str:
-    """Hash of meshes/<name>.py and the shared helpers (meshes/_*.py)."""
+    """Hash of ufvm/mesh/library/<name>.py and the shared helpers (_*.py, not __init__.py)."""
+    from ufvm.mesh import library
+
     h = hashlib.sha256()
-    d = meshes_dir()
-    for p in [d / f"{name}.py", *sorted(d.glob("_*.py"))]:
+    for p in library.source_files(name):
         try:
             h.update(p.read_bytes())
         except OSError:
@@ -340,7 +350,7 @@ def _scripts_hash(name: str) -> str:
 
 def cached_shipped_mesh(name: str, resolution: str | int | None,
                         cache_dir: Path | None = None) -> Path:
-    """The .msh of a shipped mesh, built once into ``meshes/cache/`` (or ``cache_dir``) and
+    """The .msh of a shipped mesh, built once into :func:`mesh_cache_dir` (or ``cache_dir``) and
     reused while the script is unchanged; built under a temporary name and renamed, so
     concurrent runs never read a half-written file."""
     import os
@@ -348,7 +358,7 @@ def cached_shipped_mesh(name: str, resolution: str | int | None,
 
     _load_script(name)  # a clear MeshError for an unknown name before touching the cache
     res = "default" if resolution is None else re.sub(r"[^A-Za-z0-9_.-]", "_", str(resolution))
-    d = Path(cache_dir) if cache_dir is not None else meshes_dir() / "cache"
+    d = Path(cache_dir) if cache_dir is not None else mesh_cache_dir()
     try:
         d.mkdir(parents=True, exist_ok=True)
         probe = tempfile.NamedTemporaryFile(dir=d, delete=True)
