@@ -144,6 +144,69 @@ def rhs_batch(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
     k(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces)
 
 
+# fused RK stage kernels of advance(): one pass over the bubbles per stage instead of a
+# dozen numpy temporaries (issue 18)
+@nb.njit(cache=True, inline="always")
+def _stage_state_rows(i, x, u, kx, ku, arow, dt, xs, us):
+    for m in range(3):
+        xs[i, m] = x[i, m]
+        us[i, m] = u[i, m]
+    for j in range(arow.size):
+        a = arow[j]
+        if a != 0.0:
+            c = dt * a
+            for m in range(3):
+                xs[i, m] += c * kx[j, i, m]
+                us[i, m] += c * ku[j, i, m]
+
+
+@nb.njit(cache=True)
+def _stage_state(x, u, kx, ku, arow, dt, xs, us):
+    """Stage state xs = x + dt sum_j a_ij kx_j, us likewise (j < i: arow = a[i, :i])."""
+    for i in range(x.shape[0]):
+        _stage_state_rows(i, x, u, kx, ku, arow, dt, xs, us)
+
+
+@nb.njit(cache=True, inline="always")
+def _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w):
+    bubble_rhs(us[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, ku_i[i], fst[i])
+    for m in range(3):
+        kx_i[i, m] = us[i, m]
+    for k in range(5):
+        for m in range(3):
+            fsum[i, k, m] += w * fst[i, k, m]
+
+
+@nb.njit(cache=True)
+def _stage_rhs_ser(us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w):
+    for i in range(us.shape[0]):
+        _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w)
+
+
+@nb.njit(cache=True, parallel=True)
+def _stage_rhs_par(us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w):
+    for i in nb.prange(us.shape[0]):
+        _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w)
+
+
+@nb.njit(cache=True)
+def _rk_combine(x, u, kx, ku, b, dt, xn, un):
+    """xn = x + dt sum_i b_i kx_i, un likewise."""
+    for i in range(x.shape[0]):
+        for m in range(3):
+            sx = 0.0
+            su = 0.0
+            for j in range(b.size):
+                sx += b[j] * kx[j, i, m]
+                su += b[j] * ku[j, i, m]
+            xn[i, m] = x[i, m] + dt * sx
+            un[i, m] = u[i, m] + dt * su
+
+
+def _c64(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def _n_substeps(t0, t1, dt_b):
     return max(1, int(math.ceil((t1 - t0) / dt_b * (1 - 1e-12))))
 
@@ -179,32 +242,35 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
             return fields_at(xq, tq, cells=cloud.cell[idx])
     else:
         sample = fields_at
+    stage_rhs = _stage_rhs_par if idx.size >= PARALLEL_MIN else _stage_rhs_ser
+    reuse0 = tab.c[0] == 0.0  # stage 0 samples (x, t): the adaptive step's own sample
     while idx.size and t < t1 - 1e-12 * span:
+        f0 = None
         if dt_b is not None:
             dt = span / n_fixed
         else:
-            f0 = [np.ascontiguousarray(a, dtype=np.float64) for a in sample(x, t)]
+            f0 = [_c64(a) for a in sample(x, t)]
             dt = min(dt_max, float(_dt_adaptive_batch(d, rb, u, f0[0], f0[1], f0[2], phys, cfl, cfl_flow)), t1 - t)
             if t1 - t - dt < 1e-9 * dt:
                 dt = t1 - t
         n = idx.size
-        kx = np.zeros((s, n, 3))
-        ku = np.zeros((s, n, 3))
-        fst = np.zeros((n, 5, 3))
+        kx = np.empty((s, n, 3))
+        ku = np.empty((s, n, 3))
+        fst = np.empty((n, 5, 3))
+        xs = np.empty((n, 3))
+        us = np.empty((n, 3))
         for i in range(s):
-            xs = x.copy()
-            us = u.copy()
-            for j in range(i):
-                if tab.a[i, j] != 0.0:
-                    xs += dt * tab.a[i, j] * kx[j]
-                    us += dt * tab.a[i, j] * ku[j]
-            ul, wl, dul, gp = (np.ascontiguousarray(a, dtype=np.float64) for a in sample(xs, t + tab.c[i] * dt))
-            rhs_batch(us, d, rb, ul, wl, dul, gp, phys, ku[i], fst)
-            kx[i] = us
-            fsum += (dt * tab.b[i]) * fst
+            _stage_state(x, u, kx, ku, tab.a[i, :i], dt, xs, us)
+            if i == 0 and reuse0 and f0 is not None:
+                ul, wl, dul, gp = f0
+            else:
+                ul, wl, dul, gp = (_c64(a) for a in sample(xs, t + tab.c[i] * dt))
+            stage_rhs(us, d, rb, ul, wl, dul, gp, phys, kx[i], ku[i], fst, fsum, dt * tab.b[i])
         x_old = x
-        x = x + dt * np.tensordot(tab.b, kx, axes=1)
-        u = u + dt * np.tensordot(tab.b, ku, axes=1)
+        x = np.empty_like(x_old)
+        u_new = np.empty_like(u)
+        _rk_combine(x_old, u, kx, ku, tab.b, dt, x, u_new)
+        u = u_new
         t = t1 if dt_b is not None and nsub + 1 == n_fixed else t + dt
         nsub += 1
         dts.append(dt)

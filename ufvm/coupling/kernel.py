@@ -176,40 +176,125 @@ def _raw_weights(qbub, qcell, qshift, x, shifts, sigma, centroid, volume, gcut, 
 
 
 @nb.njit(cache=True)
-def _assemble(qbub, qcell, w, nrows):
-    """Counting sort of the entries by row, then per row: sort by cell, merge duplicates."""
-    cnt = np.zeros(nrows + 1, np.int64)
-    for e in range(qbub.shape[0]):
-        cnt[qbub[e] + 1] += 1
+def _assemble(qbub, qcell, w, nrows, ncells):
+    """CSR by row with the cells of a row ascending and duplicates (a cell reached through two
+    periodic images) merged: two stable counting sorts (by cell, then by row; O(entries +
+    cells), no per-row sort), then one merging pass.  Duplicates are summed in entry order."""
+    ne = qbub.shape[0]
+    # pass 1: stable counting sort by cell
+    cnt = np.zeros(ncells + 1, np.int64)
+    for e in range(ne):
+        cnt[qcell[e] + 1] += 1
+    for c in range(ncells):
+        cnt[c + 1] += cnt[c]
+    o1 = np.empty(ne, np.int64)
+    for e in range(ne):
+        c = qcell[e]
+        o1[cnt[c]] = e
+        cnt[c] += 1
+    # pass 2: stable counting sort by row
+    rc = np.zeros(nrows + 1, np.int64)
+    for e in range(ne):
+        rc[qbub[e] + 1] += 1
     for i in range(nrows):
-        cnt[i + 1] += cnt[i]
-    pos = cnt[:-1].copy()
-    cs = np.empty(qbub.shape[0], np.int64)
-    ws = np.empty(qbub.shape[0], np.float64)
-    for e in range(qbub.shape[0]):
-        j = pos[qbub[e]]
-        cs[j] = qcell[e]
-        ws[j] = w[e]
-        pos[qbub[e]] = j + 1
+        rc[i + 1] += rc[i]
+    pos = rc[:-1].copy()
+    o2 = np.empty(ne, np.int64)
+    for t in range(ne):
+        e = o1[t]
+        b = qbub[e]
+        o2[pos[b]] = e
+        pos[b] += 1
+    # merge
     ptr = np.zeros(nrows + 1, np.int64)
-    out_c = np.empty(qbub.shape[0], np.int64)
-    out_w = np.empty(qbub.shape[0], np.float64)
+    out_c = np.empty(ne, np.int64)
+    out_w = np.empty(ne, np.float64)
     k = 0
     for i in range(nrows):
-        a, b = cnt[i], cnt[i + 1]
-        order = np.argsort(cs[a:b])
         last = -1
-        for t in range(b - a):
-            j = a + order[t]
-            if cs[j] == last:
-                out_w[k - 1] += ws[j]
+        for t in range(rc[i], rc[i + 1]):
+            e = o2[t]
+            if qcell[e] == last:
+                out_w[k - 1] += w[e]
             else:
-                out_c[k] = cs[j]
-                out_w[k] = ws[j]
-                last = cs[j]
+                out_c[k] = qcell[e]
+                out_w[k] = w[e]
+                last = qcell[e]
                 k += 1
         ptr[i + 1] = k
     return ptr, out_c[:k].copy(), out_w[:k].copy()
+
+
+@nb.njit(cache=True)
+def _bin_cells(centroid, lo, size, nbin):
+    """Cell list: the cells of every bin of a uniform grid over the centroids (CSR by bin,
+    ascending cell id within a bin)."""
+    n = centroid.shape[0]
+    key = np.empty(n, np.int64)
+    for c in range(n):
+        k = 0
+        for a in range(3):
+            j = int((centroid[c, a] - lo[a]) / size[a])
+            j = min(max(j, 0), nbin[a] - 1)
+            k = k * nbin[a] + j
+        key[c] = k
+    nb_tot = nbin[0] * nbin[1] * nbin[2]
+    ptr = np.zeros(nb_tot + 1, np.int64)
+    for c in range(n):
+        ptr[key[c] + 1] += 1
+    for k in range(nb_tot):
+        ptr[k + 1] += ptr[k]
+    pos = ptr[:-1].copy()
+    cells = np.empty(n, np.int64)
+    for c in range(n):
+        cells[pos[key[c]]] = c
+        pos[key[c]] += 1
+    return ptr, cells
+
+
+@nb.njit(cache=True)
+def _ball_query(x, R, shifts, blo, bhi, centroid, glo, size, nbin, bptr, bcells, fill, qbub, qcell, qshift):
+    """Every (bubble, cell, image) with |x_c - (x_b + s)| <= R_b: images s (shift 0 first) whose
+    ball reaches the box [blo, bhi]; cells from the bins the ball overlaps.  ``fill`` False:
+    count only (returns the total); True: write the entries (shift-major, then bubble, then
+    bin order, ascending cell id within a bin)."""
+    tot = 0
+    for si in range(shifts.shape[0]):
+        for b in range(x.shape[0]):
+            q0 = x[b, 0] + shifts[si, 0]
+            q1 = x[b, 1] + shifts[si, 1]
+            q2 = x[b, 2] + shifts[si, 2]
+            r = R[b]
+            if si > 0:
+                g2 = 0.0
+                for a, qa in ((0, q0), (1, q1), (2, q2)):
+                    gap = max(max(blo[a] - qa, qa - bhi[a]), 0.0)
+                    g2 += gap * gap
+                if g2 > r * r:
+                    continue
+            i0 = max(int(math.floor((q0 - r - glo[0]) / size[0])), 0)
+            i1 = min(int(math.floor((q0 + r - glo[0]) / size[0])), nbin[0] - 1)
+            j0 = max(int(math.floor((q1 - r - glo[1]) / size[1])), 0)
+            j1 = min(int(math.floor((q1 + r - glo[1]) / size[1])), nbin[1] - 1)
+            k0 = max(int(math.floor((q2 - r - glo[2]) / size[2])), 0)
+            k1 = min(int(math.floor((q2 + r - glo[2]) / size[2])), nbin[2] - 1)
+            r2 = r * r
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    for k in range(k0, k1 + 1):
+                        bn = (i * nbin[1] + j) * nbin[2] + k
+                        for t in range(bptr[bn], bptr[bn + 1]):
+                            c = bcells[t]
+                            d0 = centroid[c, 0] - q0
+                            d1 = centroid[c, 1] - q1
+                            d2 = centroid[c, 2] - q2
+                            if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                                if fill:
+                                    qbub[tot] = b
+                                    qcell[tot] = c
+                                    qshift[tot] = si
+                                tot += 1
+    return tot
 
 
 # ------------------------------------------------------------------------ the kernel
@@ -244,6 +329,15 @@ class GaussianKernel:
         self.uniform = bool(self.h.size and np.ptp(self.h) <= 1e-12 * self.h.max())
         self.tree = cKDTree(self.centroid)
         self.bbox = np.asarray(mesh.bbox, dtype=np.float64)
+        # cell list of the centroids (bins of ~2 mean cell sizes) for the ball queries
+        n = self.centroid.shape[0]
+        if n:
+            glo = self.centroid.min(axis=0)
+            ext = np.maximum(self.centroid.max(axis=0) - glo, 1e-300)
+            bs = 2.0 * float(np.mean(self.h)) if self.h.size else 1.0
+            nbin = np.minimum(np.maximum(np.ceil(ext / bs), 1), max(1, int(round(n ** (1 / 3))) * 2)).astype(np.int64)
+            self._grid = (glo, np.ascontiguousarray(ext / nbin * (1 + 1e-12)), nbin)
+            self._bins = _bin_cells(self.centroid, glo, self._grid[1], nbin)
         self.translations = np.array([np.asarray(v["translation"], dtype=np.float64)
                                       for v in (mesh.periodic or {}).values()]).reshape(-1, 3)
 
@@ -377,30 +471,18 @@ class GaussianKernel:
         R = self.cutoff * sigma
         shifts = self._shifts(float(R.max()))
         lo, hi = self.bbox
-        qb, qc, qs = [], [], []
-        for si, s in enumerate(shifts):
-            q = x + s
-            if si == 0:
-                sel = np.arange(nb_)
-            else:
-                gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-                sel = np.flatnonzero((gap * gap).sum(axis=1) <= R * R)
-                if sel.size == 0:
-                    continue
-            res = self.tree.query_ball_point(q[sel], R[sel], return_sorted=False)
-            lens = np.fromiter((len(a) for a in res), dtype=np.int64, count=len(res))
-            tot = int(lens.sum())
-            if tot == 0:
-                continue
-            qc.append(np.fromiter(itertools.chain.from_iterable(res), dtype=np.int64, count=tot))
-            qb.append(np.repeat(sel, lens))
-            qs.append(np.full(tot, si, np.int64))
-        if qb:
-            qbub = np.concatenate(qb)
-            qcell = np.concatenate(qc)
-            qshift = np.concatenate(qs)
-        else:
-            qbub = qcell = qshift = np.zeros(0, np.int64)
+        # ball queries over the cell list, in numba (the KD-tree's Python lists of cell ids cost
+        # ~30 us per bubble at ~200 cells per ball: issue 18)
+        xq = np.ascontiguousarray(x)
+        Rq = np.ascontiguousarray(R, dtype=np.float64)
+        glo, gsize, nbin = self._grid
+        bptr, bcells = self._bins
+        e0 = np.zeros(0, np.int64)
+        tot = _ball_query(xq, Rq, shifts, lo, hi, self.centroid, glo, gsize, nbin, bptr, bcells, False, e0, e0, e0)
+        qbub = np.empty(tot, np.int64)
+        qcell = np.empty(tot, np.int64)
+        qshift = np.empty(tot, np.int64)
+        _ball_query(xq, Rq, shifts, lo, hi, self.centroid, glo, gsize, nbin, bptr, bcells, True, qbub, qcell, qshift)
         g = np.empty(qbub.shape[0])
         r = np.empty((qbub.shape[0], 3))
         gcut = math.exp(-0.5 * self.cutoff**2) if self.taper == "shift" else 0.0
@@ -425,7 +507,7 @@ class GaussianKernel:
             qbub, qcell, wn, r = qbub[keep], qcell[keep], wn[keep], r[keep]
         m1 = np.stack([np.bincount(qbub, weights=wn * r[:, k], minlength=nb_) for k in range(3)], axis=1)
         # CSR by bubble, cells sorted, cells reached through two images merged
-        ptr, qcell, wn = _assemble(qbub, qcell, wn, nb_)
+        ptr, qcell, wn = _assemble(qbub, qcell, wn, nb_, self.mesh.n_cells)
         return KernelWeights(ptr, np.ascontiguousarray(qcell), np.ascontiguousarray(wn), rows, sigma,
                              h, home, mass, m1, x, self.mesh.n_cells)
 
