@@ -89,16 +89,21 @@ def _run(args, n=2):
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("args", [("hex", "periodic", "rcb", "amg"), ("tet", "walls", "rcb", "amg"),
+@pytest.mark.parametrize("args", [("hex", "periodic", "metis", "amg"), ("tet", "walls", "rcb", "amg"),
+                                  ("tet", "walls", "rcb", "amg", "hybrid_gs"),
                                   ("prism", "periodic", "rcb", "block_jacobi")])
 def test_two_ranks_solve_the_serial_poisson_problem(args):
     """mpiexec -n 2: the halo exchange delivers every neighbour's value; the distributed
-    solution equals the serial one to 1e-10 (both converged to 1e-12); with the AMG
-    preconditioner the iterations are the emulation's on two parts, exactly."""
+    solution equals the serial one to 1e-10 (both converged to 1e-12).  With the default AMG
+    cycle (the serial Chebyshev smoother on each rank's rows) the preconditioned vector is
+    bitwise the serial one and the CG iterations are the serial count; with the hybrid
+    Gauss-Seidel smoother they are the emulation's on two parts, exactly."""
     out = _run(args)
     assert out["ranks"] == 2 and out["halo_ok"] and out["converged"]
     assert out["residual"] <= 1e-11 and out["rel_diff"] <= 1e-10, out
-    if args[3] == "amg":
+    if args[3] == "amg" and len(args) == 4:
+        assert out["smoother"] == "chebyshev" and out["precond_bitwise"] and out["its"] == out["its_serial"], out
+    if args[3] == "amg" and len(args) == 5:
         from ufvm.flow.solver import FlowSolver
         from ufvm.parallel.dpoisson import emulate_iterations
 

@@ -16,6 +16,7 @@ from ufvm.parallel.halo import build_plan
 from ufvm.parallel.partition import partition_cells, partition_stats
 
 kind, bcs_kind, method, pre = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4]
+smoother = sys.argv[5] if len(sys.argv) > 5 else "auto"
 comm = MPI.COMM_WORLD
 rank, size = comm.rank, comm.size
 n = {"hex": 24, "prism": 16, "tet": 10}[kind]
@@ -45,8 +46,16 @@ halo_ok = comm.allreduce(halo_ok, op=MPI.LAND)
 rng = np.random.default_rng(3)
 b = rng.standard_normal(m.n_cells) * m.cell_volume
 x_ser, info_ser = PoissonSolver(A, singular, tol=1e-12, maxiter=500).solve(b)
-dp = DistributedPoisson(comm, part, A, singular, tol=1e-12, maxiter=500, preconditioner=pre)
+dp = DistributedPoisson(comm, part, A, singular, tol=1e-12, maxiter=500, preconditioner=pre, smoother=smoother)
 x_loc, info = dp.solve(b[plan.owned])
+# the preconditioner alone: the distributed cycle against the serial one on the same vector
+r_test = rng.standard_normal(m.n_cells)
+if singular:
+    r_test -= r_test.mean()
+z_dist = dp.M.precondition(r_test[plan.owned]) if pre == "amg" else None
+z_ser = dp.serial.precondition(r_test)[plan.owned] if pre == "amg" else None
+pre_bitwise = comm.allreduce(bool(pre == "amg" and np.array_equal(z_dist, z_ser)), op=MPI.LAND)
+pre_diff = comm.allreduce(float(np.abs(z_dist - z_ser).max() / np.abs(z_ser).max()) if pre == "amg" else 0.0, op=MPI.MAX)
 x_all = np.zeros(m.n_cells)
 x_all[plan.owned] = x_loc
 x_all = comm.allreduce(x_all)
@@ -56,5 +65,6 @@ if rank == 0:
     st = partition_stats(m, part, method)
     print(json.dumps({"ranks": size, "cells": m.n_cells, "halo_ok": halo_ok, "rel_diff": rel, "residual": res,
                       "its_serial": info_ser.iterations, "its": info.iterations, "converged": info.converged,
-                      "singular": bool(singular), "reductions": dp.reductions,
+                      "singular": bool(singular), "reductions": dp.reductions, "precond_bitwise": pre_bitwise, "precond_diff": pre_diff,
+                      "smoother": getattr(dp.M, "smoother", None),
                       "partition": st.line()}))

@@ -1,5 +1,7 @@
 """Distributed AMG: the serial smoothed-aggregation hierarchy, its levels split over the ranks,
-cycled with a hybrid symmetric Gauss-Seidel smoother.
+cycled with the serial Chebyshev smoother (default: the preconditioned vector is bitwise the
+serial one, so CG takes the serial number of iterations on any number of ranks) or with a
+hybrid symmetric Gauss-Seidel smoother.
 
 Each level's unknowns are split over the ranks: the fine level by the cell partition, a coarse
 unknown goes to the rank of the fine unknown that carries its largest prolongation weight
@@ -48,8 +50,10 @@ class DistCSR:
         lut[ghost] = self.own_cols.size + np.arange(ghost.size)
         self.n_own_cols = int(self.own_cols.size)
         self.n_ext = int(self.own_cols.size + ghost.size)
+        # the entries of each row keep the global matrix's order (the row sums of a product
+        # are then bitwise the serial ones); scipy is told not to sort them
         self.M = sp.csr_matrix((sub.data, lut[sub.indices], sub.indptr), shape=(self.rows.size, self.n_ext))
-        self.M.sort_indices()
+        self.M.has_sorted_indices = True  # (a flag only: the order is the global one, kept)
         owners = col_part[ghost]
         self.recv_from = {}
         for q in np.unique(owners):
@@ -125,10 +129,25 @@ def coarse_parts(levels, part0):
 
 
 class DistributedAMG:
-    """One V-cycle of the distributed hierarchy as a preconditioner: ``precondition(comm, r)``
-    with r the owned rows of level 0."""
+    """One V-cycle of the distributed hierarchy as a preconditioner: ``precondition(r)`` with r
+    the owned rows of level 0.
 
-    def __init__(self, comm, ml, part0):
+    ``serial``: the serial ``PoissonSolver`` of the whole matrix (replicated set-up).  With its
+    Chebyshev smoother (the serial default) the cycle runs the serial kernels
+    (``ufvm.linalg.kernels``) on each rank's rows with the serial coefficients, one halo
+    exchange before each matrix product: the preconditioned vector is bitwise the serial one.
+    With ``smoother="hybrid_gs"`` (or a Gauss-Seidel serial solver) it is the hybrid
+    Gauss-Seidel cycle above."""
+
+    def __init__(self, comm, serial, part0, smoother: str = "auto"):
+        ml = serial.ml
+        if smoother == "auto":
+            smoother = "chebyshev" if getattr(serial, "smoother", "gauss_seidel") == "chebyshev" else "hybrid_gs"
+        if smoother not in ("chebyshev", "hybrid_gs"):
+            raise ValueError(f"smoother must be 'chebyshev' or 'hybrid_gs', not {smoother!r}")
+        if getattr(serial, "cycle", "V") != "V":
+            raise ValueError("the distributed cycle is a V-cycle")
+        self.smoother = smoother
         self.comm = comm
         rank, size = comm.rank, comm.size
         levels = ml.levels
@@ -141,6 +160,12 @@ class DistributedAMG:
                 pc = self.parts[k + 1]
                 self.P.append(DistCSR(lvl.P, pk, pc, rank, size))
                 self.R.append(DistCSR(lvl.R, pc, pk, rank, size))
+        if smoother == "chebyshev":
+            from ufvm.linalg import kernels as K
+
+            self.K = K
+            self.cheb = [L.cheb for L in serial._lv[:-1]]  # (1/theta, c1, c2) of each level
+            self.dinv = [np.ascontiguousarray(L.dinv[self.A[k].rows]) for k, L in enumerate(serial._lv)]
         self.coarse_A = levels[-1].A
         self.coarse_solver = ml.coarse_solver
         self.coarse_rows = [np.flatnonzero(self.parts[-1] == q) for q in range(size)]
@@ -179,7 +204,58 @@ class DistributedAMG:
         self._smooth(k, ext, b, True)
         return ext[:A.n_own_cols].copy()
 
+    # ---- the Chebyshev cycle: the serial PoissonSolver._cycle over the owned rows
+    def _cheb_smooth(self, k, x_ext, b, zero):
+        A = self.A[k]
+        ip, ix, a = A.M.indptr, A.M.indices, A.M.data
+        o = self.K.ops(b.size)
+        no = A.n_own_cols
+        inv_theta, c1, c2 = self.cheb[k]
+        dinv = self.dinv[k]
+        r = np.empty(no)
+        d = np.zeros(A.n_ext)
+        dn = np.zeros(A.n_ext)
+        if zero:
+            o.cheb_zero(dinv, b, r, d, inv_theta)
+        else:
+            A.exchange(self.comm, x_ext)
+            o.cheb_init(ip, ix, a, dinv, b, x_ext, r, d, inv_theta)
+        for j in range(len(c1)):
+            A.exchange(self.comm, d)
+            o.cheb_step(ip, ix, a, dinv, d, r, x_ext[:no], dn, c1[j], c2[j])
+            d, dn = dn, d
+        o.axpy(x_ext[:no], d[:no], 1.0)
+        self.exchanges += len(c1) + (0 if zero else 1)
+
+    def _cheb_cycle(self, k, x_ext, b, zero):
+        A = self.A[k]
+        o = self.K.ops(b.size)
+        self._cheb_smooth(k, x_ext, b, zero)
+        A.exchange(self.comm, x_ext)
+        res = np.empty(b.size)
+        o.residual(A.M.indptr, A.M.indices, A.M.data, x_ext, b, res)
+        R = self.R[k]
+        res_ext = R.extend(self.comm, res)
+        cb = np.empty(R.rows.size)
+        self.K.ops(cb.size).spmv(R.M.indptr, R.M.indices, R.M.data, res_ext, cb)
+        if k + 1 == self.n_levels - 1:
+            cx = self._coarse(cb)
+        else:
+            C = self.A[k + 1]
+            cx_ext = np.zeros(C.n_ext)
+            self._cheb_cycle(k + 1, cx_ext, cb, True)
+            cx = cx_ext[:C.n_own_cols]
+        P = self.P[k]
+        cx_p = P.extend(self.comm, cx)
+        self.K.ops(b.size).spmv_add(P.M.indptr, P.M.indices, P.M.data, cx_p, x_ext[:A.n_own_cols])
+        self._cheb_smooth(k, x_ext, b, False)
+
     def precondition(self, r):
+        r = np.ascontiguousarray(r, dtype=float)
         if self.n_levels == 1:
             return self._coarse(r)
-        return self._cycle(0, np.zeros(r.size), np.asarray(r, float))
+        if self.smoother == "chebyshev":
+            x = np.zeros(self.A[0].n_ext)
+            self._cheb_cycle(0, x, r, True)
+            return x[:self.A[0].n_own_cols].copy()
+        return self._cycle(0, np.zeros(r.size), r)

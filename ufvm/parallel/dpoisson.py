@@ -35,13 +35,15 @@ class DistributedPoisson:
     ``solve(b_owned, x0_owned)`` -> (x_owned, PoissonInfo), the relative residual
     ||b - A x||_2 <= tol ||b||_2 over the whole partition.
 
-    preconditioner: "amg" (``ufvm.parallel.damg.DistributedAMG``: the serial hierarchy with a
-    hybrid Gauss-Seidel smoother; iterations nearly independent of the ranks) or
+    preconditioner: "amg" (``ufvm.parallel.damg.DistributedAMG``: the serial hierarchy split
+    over the ranks; ``smoother`` "auto" = the serial solver's Chebyshev smoother, whose cycle
+    is then bitwise the serial preconditioner, or "hybrid_gs": hybrid Gauss-Seidel, iterations
+    nearly independent of the ranks) or
     "block_jacobi" (one serial AMG cycle on each rank's diagonal block, no communication in
     the preconditioner; iterations grow fast with the ranks: kept as the measured baseline)."""
 
     def __init__(self, comm, part, A, singular: bool, tol: float = 1e-10, maxiter: int = 300,
-                 preconditioner: str = "amg", amg: str = "smoothed_aggregation"):
+                 preconditioner: str = "amg", amg: str = "smoothed_aggregation", smoother: str = "auto"):
         from ufvm.parallel.damg import DistCSR, DistributedAMG
 
         if preconditioner not in PRECONDITIONERS:
@@ -57,7 +59,8 @@ class DistributedPoisson:
         self.reductions = 0
         if preconditioner == "amg":
             serial = PoissonSolver(A, singular=self.singular, tol=tol, amg=amg, maxiter=maxiter)  # replicated set-up
-            self.M = DistributedAMG(comm, serial.ml, part)
+            self.M = DistributedAMG(comm, serial, part, smoother=smoother)
+            self.serial = serial
         else:
             no = self.A0.n_own_cols
             block = self.A0.M[:, :no].tocsr()
@@ -143,18 +146,24 @@ def _hybrid_sym_gs(indptr, indices, data, x, b, part):
 
 
 def emulate_iterations(A, part, b, singular: bool, tol: float = 1e-10, maxiter: int = 500,
-                       preconditioner: str = "amg", amg: str = "smoothed_aggregation"):
+                       preconditioner: str = "amg", amg: str = "smoothed_aggregation", smoother: str = "hybrid_gs"):
     """CG iterations of ``DistributedPoisson`` with the parts ``part``, run in one process (the
     same preconditioner arithmetic; the reductions in another order).  Returns (iterations,
-    final relative residual)."""
+    final relative residual).  ``smoother`` of "amg": "hybrid_gs" (depends on the parts) or
+    "chebyshev" (the serial cycle itself: the same on any partition)."""
     from ufvm.parallel.damg import coarse_parts
 
     A = sp.csr_matrix(A)
     A.sort_indices()
     part = np.asarray(part, np.int64)
     P = int(part.max()) + 1
-    if preconditioner == "amg":
-        ml = PoissonSolver(A, singular=singular, tol=tol, amg=amg, maxiter=maxiter).ml
+    if preconditioner == "amg" and smoother == "chebyshev":
+        ser = PoissonSolver(A, singular=singular, tol=tol, amg=amg, maxiter=maxiter)
+
+        def M0(res):
+            return ser.precondition(res)
+    elif preconditioner == "amg":
+        ml = PoissonSolver(A, singular=singular, tol=tol, amg=amg, maxiter=maxiter, smoother="gauss_seidel").ml
         levels = ml.levels
         parts = coarse_parts(levels, part)
         mats = [sp.csr_matrix(lvl.A) for lvl in levels]
