@@ -8,7 +8,12 @@ cores, so the tests that compare serial and 2-thread results can still ask for 2
 
 import os
 
-import numba
+# BLAS on one thread in the test session, as the ufvm program runs (importing ufvm sets
+# nothing process-wide; docs/decisions.md "BLAS threads")
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numba  # noqa: E402
 
 
 def pytest_configure(config):

@@ -1,6 +1,7 @@
 """The ufvm command: verbs, one-line errors with documented exit codes, summary.json."""
 
 import json
+import os
 import logging
 import re
 import signal
@@ -351,7 +352,8 @@ def test_e2e_sigterm_then_restart(tmp_path):
                     .replace("every_steps = 1", "every_steps = 1000000"))
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "UFVM_LOG_LEVEL": "DEBUG"})  # the per-step lines
     try:
         log = out / "ufvm.log"
         deadline = time.time() + 120

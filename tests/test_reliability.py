@@ -135,7 +135,8 @@ def test_F1_rerun_into_a_finished_run_is_refused_and_overwrite_replaces_it(tiny,
 
 def _start_slow(case: Path, out: Path):
     p = subprocess.Popen([sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "UFVM_LOG_LEVEL": "DEBUG"})  # the solver's per-step lines
     deadline = time.time() + 120
     while time.time() < deadline:
         log = out / "ufvm.log"

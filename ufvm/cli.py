@@ -322,7 +322,9 @@ def _cmd_run(args) -> int:
     restart, restart_meta = None, None
     if args.restart:
         restart = checkpoint.resolve(args.restart)
-        _, restart_meta = checkpoint.read(restart, case_hash=h)  # corrupt or other case: 6
+        from ufvm.case.loader import hashed_view
+
+        _, restart_meta = checkpoint.read(restart, case_hash=h, case_view=hashed_view(case))  # corrupt/other case: 6
         t_end = case["time"]["end"]
         if restart_meta["time"] > t_end * (1 + 1e-12):
             raise CaseError(f"time.end = {t_end:.6g} s is before the checkpoint's time "
@@ -351,7 +353,14 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
 
     if args.quiet:
         os.environ["UFVM_QUIET"] = "1"
-    setup_logging(out / "ufvm.log", console_level="INFO" if args.verbose else "WARNING")
+    # ufvm.log: INFO (the run's lines, a progress line every 100 steps, the summary line); the
+    # solver's per-step DEBUG lines only with --debug
+    # solver's per-step DEBUG lines only with --debug or UFVM_LOG_LEVEL=DEBUG
+    file_level = "DEBUG" if getattr(args, "debug", False) else \
+        (os.environ.get("UFVM_LOG_LEVEL", "").strip().upper() or "INFO")
+    if file_level not in ("DEBUG", "INFO", "WARNING", "ERROR"):
+        raise CaseError(f"UFVM_LOG_LEVEL={file_level!r}: give DEBUG, INFO, WARNING or ERROR", file="environment")
+    setup_logging(out / "ufvm.log", level=file_level, console_level="INFO" if args.verbose else "WARNING")
     if not args.quiet:
         from ufvm.warmup import cache_is_cold
 
@@ -412,7 +421,7 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
                 # traceback goes to ufvm.log
                 from ufvm.errors import DivergenceError
 
-                log.debug("arithmetic failure inside the run", exc_info=True)
+                log.info("arithmetic failure inside the run", exc_info=True, extra=FILE_ONLY)
                 raise DivergenceError(
                     f"the solution broke down inside a step ({type(e).__name__}: {e}); reduce "
                     "time.dt or set time.adaptive = true", quantity=type(e).__name__) from None
@@ -678,6 +687,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     teardown of numba, VTK and numpy takes about 0.5 s, which would make a SIGTERM wait
     for it (docs/reliability.md: a run stops within a second)."""
     as_program = argv is None
+    if as_program:  # the program's own threads: BLAS pinned to one unless the user chose
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
     rc = _main(argv)
     if as_program and _RAN.get("run"):
         try:

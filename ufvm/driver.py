@@ -56,6 +56,38 @@ def time_step(sim, case: dict) -> float:
     return tm["dt"]
 
 
+class run_threads:
+    """While a loop runs: numba uses ``threads`` threads (0: leave as is) and BLAS one thread
+    (threadpoolctl); both restored after, so that nothing is changed process-wide."""
+
+    def __init__(self, threads: int = 0):
+        self.threads = int(threads or 0)
+
+    def __enter__(self):
+        self._prev = None
+        if self.threads:
+            import numba
+
+            self._prev = numba.get_num_threads()
+            numba.set_num_threads(max(1, min(self.threads, numba.config.NUMBA_NUM_THREADS)))
+        try:
+            from threadpoolctl import threadpool_limits
+
+            self._blas = threadpool_limits(1, user_api="blas")
+        except ImportError:  # threadpoolctl is a dependency; without it BLAS keeps its threads
+            self._blas = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._blas is not None:
+            self._blas.restore_original_limits()
+        if self._prev is not None:
+            import numba
+
+            numba.set_num_threads(self._prev)
+        return False
+
+
 class Plugin:
     """Base class of the loop's plugins (any object with the hooks will do).  ``every``: the
     after_step hook of a subclass that calls :meth:`due` fires every N steps."""
@@ -142,6 +174,13 @@ class Driver:
     def run(self):
         """Run to the end (or a plugin's stop); returns ``self``."""
         sim = self.sim
+        threads = (self.case.get("solver") or {}).get("threads", 0)
+        with run_threads(threads):
+            self._loop()
+        return self
+
+    def _loop(self):
+        sim = self.sim
         try:
             self._call("start")
             while self._more():
@@ -158,7 +197,6 @@ class Driver:
             self._call("finish")
         finally:
             self._call("close")
-        return self
 
 
 def make_plugins(specs: Iterable[dict]) -> list:

@@ -78,6 +78,12 @@ class Injector:
         return x
 
 
+from ufvm.io.vtk import BUBBLE_FIELDS, CELL_FIELDS  # noqa: E402,F401  (names and units)
+
+#: [solver] keys passed to FlowSolver only when set (unset: the solver's own default)
+SOLVER_OPTIONS = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momentum_backend")
+
+
 # --------------------------------------------------------------------------- simulation
 class Simulation:
     """A flow solver and a bubble cloud side by side, coupled in :meth:`step`."""
@@ -101,18 +107,15 @@ class Simulation:
         log.info("%s", self.mesh.summary())
         from ufvm.flow.solver import FlowSolver
 
-        s = case["solver"]
-        if s["threads"]:
-            import numba
-
-            numba.set_num_threads(max(1, min(int(s["threads"]), numba.config.NUMBA_NUM_THREADS)))
+        s = case["solver"]  # solver.threads: set by the Driver while it runs (ufvm.driver.run_threads)
         bcs = {p: {k: v for k, v in tbl.items()} for p, tbl in case["boundary"].items()
                if tbl["type"] != "periodic"}
         self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
                                  amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"],
                                  face_interp=s["face_interp"], face_tau=s["face_tau"], face_lambda=s["face_lambda"],
                                  face_tau_strain=s["face_tau_strain"], poisson_guess=s["poisson_guess"],
-                                 pressure_gradient=s["pressure_gradient"])
+                                 pressure_gradient=s["pressure_gradient"],
+                                 **{k: s[k] for k in SOLVER_OPTIONS if s.get(k) is not None})
         init = case["initial"]
         self.solver.set_initial(init["type"], **dict(init["params"]))
         self.t = 0.0
@@ -354,19 +357,26 @@ class Simulation:
         return 0.5 * acc * (self.dt or 0.0) / m.cell_volume
 
     def cell_data(self):
+        """The cell fields of ``output.fields`` (names and units: :data:`CELL_FIELDS`)."""
         s = self.solver
         out = {}
         want = self.case["output"]["fields"]
-        if "velocity" in want:
-            out["velocity"] = s.u
-        if "pressure" in want:
-            out["pressure"] = s.p
-        if "vorticity" in want:
-            out["vorticity"] = vorticity(s)
-        if "theta_l" in want:
-            out["theta_l"] = s.theta
-        if "grad_p" in want:
-            out["grad_p"] = s.grad_p
+        w = vorticity(s) if ("vorticity" in want or "omega_z" in want) else None
+        for name in want:
+            if name == "velocity":
+                out[name] = s.u
+            elif name == "pressure":
+                out[name] = s.p
+            elif name == "vorticity":
+                out[name] = w
+            elif name == "omega_z":
+                out[name] = w[:, 2]
+            elif name == "theta_l":
+                out[name] = s.theta
+            elif name == "void_fraction":
+                out[name] = 1.0 - s.theta
+            elif name == "grad_p":
+                out[name] = s.grad_p
         return out
 
     def bubble_data(self):
@@ -503,7 +513,10 @@ def run_plugins(sim: Simulation, case: dict, out_dir: Path, restart=None, case_h
     from ufvm.plugins import Checkpoints, MonitorGuard, ProgressBar, SignalStop, StepLog, VTKOutput
 
     o, ck = case["output"], case["checkpoint"]
-    cks = Checkpoints(out_dir / "checkpoints", case_hash=case_hash, every_steps=ck["every_steps"], keep=ck["keep"])
+    from ufvm.case.loader import hashed_view
+
+    cks = Checkpoints(out_dir / "checkpoints", case_hash=case_hash, every_steps=ck["every_steps"], keep=ck["keep"],
+                      case_view=hashed_view(case))
     plugins = [MonitorGuard(cks), StepLog(case["output"].get("log_every", 100)),
                ProgressBar(case["case"]["name"] or "run")]
     if o["vtk"]:
@@ -525,7 +538,9 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
     sim = Simulation(case, out_dir)
     h = case_hash(case)
     if restart is not None:
-        st, meta = checkpoint.read(restart, case_hash=h)
+        from ufvm.case.loader import hashed_view
+
+        st, meta = checkpoint.read(restart, case_hash=h, case_view=hashed_view(case))
         checkpoint.restore_state(sim, st, restart)  # field by field: CheckpointError, never a traceback
         log.info("restarted from %s at step %d, t = %.6g s", restart, sim.step_no, sim.t)
     plugins = run_plugins(sim, case, out_dir, restart, h, extra=make_plugins(case.get("plugins", ())))

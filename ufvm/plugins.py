@@ -63,8 +63,8 @@ class MonitorGuard(Plugin):
 
 @PLUGINS.register("step_log")
 class StepLog(Plugin):
-    """One ufvm.log line (DEBUG) every ``every`` steps: step, t, dt, Poisson iterations and
-    residual, continuity residual; and one INFO summary line at the end."""
+    """One ufvm.log line (INFO) every ``every`` steps: step, t, dt, Poisson iterations and
+    residual, continuity residual; and one summary line at the end."""
 
     name = "step_log"
 
@@ -79,7 +79,7 @@ class StepLog(Plugin):
         sim = drv.sim
         if sim.step_no % self.every == 0:
             li = sim.last_info
-            log.debug("step %d t=%.6g dt=%.3g poisson %d it res %.2e cont %.2e", sim.step_no, sim.t, drv.dt,
+            log.info("step %d t=%.6g dt=%.3g poisson %d it res %.2e cont %.2e", sim.step_no, sim.t, drv.dt,
                       li.poisson_iterations, li.poisson_residual, li.continuity_residual)
 
     def finish(self, drv):
@@ -185,9 +185,10 @@ class Checkpoints(Plugin):
     name = "checkpoints"
 
     def __init__(self, folder, case_hash: str | None = None, every_steps: int | None = None,
-                 keep: int | None = None, final: bool = True):
+                 keep: int | None = None, final: bool = True, case_view: dict | None = None):
         self.folder = Path(folder)
         self.case_hash = case_hash
+        self.case_view = case_view  # kept in the metadata: a restart mismatch names the keys
         self.every = every_steps
         self.keep = keep
         self.final = final
@@ -196,8 +197,11 @@ class Checkpoints(Plugin):
     def write_state(self, st, step, t, keep="default", extra=None):
         from ufvm.io import checkpoint
 
+        meta = dict(extra or {})
+        if self.case_view is not None:
+            meta.setdefault("case_view", self.case_view)
         return checkpoint.write(self.folder, st, step=step, time=t, case_hash=self.case_hash,
-                                keep=self.keep if keep == "default" else keep, extra=extra)
+                                keep=self.keep if keep == "default" else keep, extra=meta)
 
     def write(self, drv):
         sim = drv.sim

@@ -158,8 +158,9 @@ def load_case_text(text: str | bytes, file: str = "<case>", base_dir: Path | Non
     except RecursionError:  # pragma: no cover - absurdly nested input
         raise CaseError("case nested too deeply", file=file) from None
     case["_source"] = {"file": file, "overrides": list(overrides)}
-    if not case["case"]["name"]:
-        name = Path(base_dir).name if base_dir else ""  # resolved: never "..", "." or ""
+    if not case["case"]["name"]:  # named after its file (cases/x/case.toml: after its folder, x)
+        stem = Path(file).stem if str(file).endswith(".toml") else ""
+        name = stem if stem and stem != "case" else (Path(base_dir).name if base_dir else "")
         case["case"]["name"] = name if schema._SAFE_NAME.match(name) and ".." not in name \
             else "case"
     return case
@@ -203,21 +204,47 @@ def model_kwargs(table: dict, drop: Sequence[str] = ("type",)) -> dict:
 
 _HASH_EXCLUDE = ("case", "output", "checkpoint", "monitors", "_source")
 _HASH_EXCLUDE_TIME = ("end", "max_steps")
+#: solver keys left out of the hash while unset (None: the solver's default), so that the cases
+#: hashed before these keys existed keep their hash (their checkpoints still restart)
+_HASH_OMIT_UNSET_SOLVER = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momentum_backend")
 
 
-def case_hash(case: dict) -> str:
-    """sha256 (hex, 16 chars) of the physics of a validated case.
-
-    Excludes what may change on restart: [case], [output], [checkpoint], [monitors],
-    time.end and time.max_steps."""
+def hashed_view(case: dict) -> dict:
+    """The part of a validated case that :func:`case_hash` hashes (JSON values): the physics;
+    not [case], [output], [checkpoint], [monitors], time.end, time.max_steps."""
     data = {k: v for k, v in case.items() if k not in _HASH_EXCLUDE}
     if "time" in data:
         data["time"] = {k: v for k, v in data["time"].items() if k not in _HASH_EXCLUDE_TIME}
+    if isinstance(data.get("solver"), dict):
+        data["solver"] = {k: v for k, v in data["solver"].items()
+                          if not (k in _HASH_OMIT_UNSET_SOLVER and v is None)}
     content = mesh_content_hash(case)
     if content:
         data["_mesh_content"] = content
-    blob = json.dumps(data, sort_keys=True, default=str).encode()
+    return json.loads(json.dumps(data, sort_keys=True, default=str))
+
+
+def case_hash(case: dict) -> str:
+    """sha256 (hex, 16 chars) of the physics of a validated case (:func:`hashed_view`).
+
+    Excludes what may change on restart: [case], [output], [checkpoint], [monitors],
+    time.end and time.max_steps."""
+    blob = json.dumps(hashed_view(case), sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def view_differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two hashed views, "key (A vs B)"."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        full = f"{prefix}.{k}" if prefix else k
+        va, vb = a.get(k, "<unset>"), b.get(k, "<unset>")
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += view_differences(va, vb, full)
+        elif va != vb:
+            out.append(f"{'mesh (its content)' if k == '_mesh_content' else full} "
+                       f"({json.dumps(va)[:40]} vs {json.dumps(vb)[:40]})")
+    return out
 
 
 _CONTENT_CACHE: dict[tuple, str] = {}
@@ -372,6 +399,9 @@ def cached_shipped_mesh(name: str, resolution: str | int | None,
     os.close(fd)
     try:
         built = build_shipped_mesh(name, resolution, Path(tmp))
+        from ufvm.io.checkpoint import _UMASK
+
+        os.chmod(built, 0o666 & ~_UMASK)  # mkstemp's 0600: the user's umask instead
         os.replace(built, final)
     finally:
         if os.path.exists(tmp):

@@ -192,17 +192,26 @@ validation and documentation.  Append yours if it registers keys."""
 _extensions_loaded = False
 
 
+def _import_if_present(name: str):
+    """``name`` imported, or None when that module (not one it imports) does not exist; a
+    module that exists but fails to import raises (a broken model must not silently drop
+    its names or its checks from validation)."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        if e.name and (name == e.name or name.startswith(e.name + ".")):
+            return None
+        raise
+
+
 def load_extensions() -> None:
-    """Import EXTENSION_MODULES once (missing or broken ones are skipped)."""
+    """Import EXTENSION_MODULES once (missing ones are skipped; a broken one raises)."""
     global _extensions_loaded
     if _extensions_loaded:
         return
     _extensions_loaded = True
     for name in EXTENSION_MODULES:
-        try:
-            importlib.import_module(name)
-        except Exception:
-            pass
+        _import_if_present(name)
 
 
 def register_check(fn: Callable[[dict, "Context"], None]) -> Callable:
@@ -219,14 +228,11 @@ def registry_names(modules: Sequence[str], words: Sequence[str],
     registry can be imported (or it is still empty)."""
 
     def names() -> list[str]:
-        try:
-            from ufvm.registry import Registry
-        except Exception:  # pragma: no cover - registry.py is part of the skeleton
-            return list(fallback)
+        from ufvm.registry import Registry
+
         for mod_name in modules:
-            try:
-                mod = importlib.import_module(mod_name)
-            except Exception:
+            mod = _import_if_present(mod_name)
+            if mod is None:
                 continue
             for obj in vars(mod).values():
                 if isinstance(obj, Registry) and any(w in obj.kind.lower() for w in words):
@@ -527,20 +533,14 @@ def _pairs(vs: list[str]) -> str | None:
 
 
 def _mesh_generators() -> list[str]:
-    """Shipped gmsh scripts (meshes/<name>.py) and structured generators."""
-    names: set[str] = set()
-    try:
-        from ufvm.case.loader import shipped_meshes
-        names.update(shipped_meshes())
-    except Exception:
-        pass
-    try:
-        gen = importlib.import_module("ufvm.mesh.generate")
-        names.update(n for n, f in vars(gen).items()
-                     if callable(f) and not n.startswith("_")
-                     and getattr(f, "__module__", "") == gen.__name__ and n[0].islower())
-    except Exception:
-        pass
+    """Shipped gmsh meshes (ufvm/mesh/library/<name>.py) and structured generators."""
+    from ufvm.mesh import library  # not ufvm.case.loader: no import cycle
+
+    names: set[str] = set(library.names())
+    gen = importlib.import_module("ufvm.mesh.generate")
+    names.update(n for n, f in vars(gen).items()
+                 if callable(f) and not n.startswith("_")
+                 and getattr(f, "__module__", "") == gen.__name__ and n[0].islower())
     return sorted(names)
 
 
@@ -682,6 +682,16 @@ def _build_default_schema() -> None:
           min=0.0, min_inclusive=False),
         K("face_lambda", "float", None, "Rhie-Chow time of the relaxed face velocity (default: "
           "face_tau; stable for face_lambda < 2 face_tau)", unit="s", min=0.0, min_inclusive=False),
+        K("nonorth", "str", None, "non-orthogonal correction of the face-normal gradients: corrected "
+          "(deferred correction, the solver's default), reconstruct, none", choices=["corrected", "reconstruct",
+                                                                                   "none"]),
+        K("nonorth_iters", "int", None, "passes of the deferred non-orthogonal correction (solver default 2)",
+          min=0, max=20),
+        K("transpose", "bool", None, "include the transpose (grad u)^T viscous term (solver default true)"),
+        K("a6_boundary", "str", None, "A.6 rows of wall faces: neumann (P' = 0, the solver's default), lsq, "
+          "lagged, drop", choices=["neumann", "lsq", "lagged", "drop"]),
+        K("momentum_backend", "str", None, "implicit momentum solve: numba (the solver's default) or scipy",
+          choices=["numba", "scipy"]),
     ])
     register_section("flow", "How the liquid velocity is obtained.", [
         K("mode", "str", "navier_stokes", "solve the Navier-Stokes equations, or prescribe "
@@ -737,7 +747,10 @@ def _build_default_schema() -> None:
         K("every_time", "float", None, "write every this much simulated time", unit="s",
           min=0.0, min_inclusive=False),
         K("fields", "list[str]", ["velocity", "pressure", "vorticity", "theta_l"],
-          "cell fields written to VTU"),
+          "cell fields written to VTU (units in the file's field data \"units\")",
+          choices=["velocity", "pressure", "vorticity", "omega_z", "theta_l", "void_fraction", "grad_p"],
+          choices_doc="velocity [m/s], pressure [Pa, dynamic], vorticity [1/s], omega_z [1/s], theta_l [1], "
+                      "void_fraction [1] = 1 - theta_l, grad_p [Pa/m]"),
         K("vtk", "bool", True, "write VTU (cells) / VTP (bubbles) / PVD (series)"),
         K("bubble_tracks", "bool", True, "write bubble positions at every output"),
     ])
@@ -819,34 +832,24 @@ def _check_model_params(case: dict, ctx: Context) -> None:
     misspelled parameter is a case error now rather than a traceback later."""
     flow = case["flow"]
     if flow["mode"] == "analytic" and flow["analytic"]["name"]:
+        make_flow = importlib.import_module("ufvm.analytic.flows").make_flow
         try:
-            make_flow = importlib.import_module("ufvm.analytic.flows").make_flow
-        except Exception:
-            make_flow = None
-        if make_flow is not None:
-            try:
-                make_flow(flow["analytic"]["name"], flow["analytic"]["params"],
-                          rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"])
-            except Exception as e:
-                raise ctx.error(_exc_text(e), "flow.analytic.params") from None
+            make_flow(flow["analytic"]["name"], flow["analytic"]["params"],
+                      rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"])
+        except Exception as e:  # the user's parameters: a case error naming them
+            raise ctx.error(_exc_text(e), "flow.analytic.params") from None
     if flow["mode"] == "navier_stokes":
-        try:
-            make_bc = importlib.import_module("ufvm.flow.bc").make_bc
-        except Exception:
-            make_bc = None
-        for patch, spec in case["boundary"].items() if make_bc is not None else ():
+        make_bc = importlib.import_module("ufvm.flow.bc").make_bc
+        for patch, spec in case["boundary"].items():
             kwargs = {k: v for k, v in spec.items() if v is not None and k != "type"}
             try:
                 make_bc({"type": spec["type"], **kwargs})
             except Exception as e:
                 raise ctx.error(f"boundary condition {spec['type']!r}: {_exc_text(e)}",
                                 f"boundary.{patch}") from None
-        try:
-            reg = importlib.import_module("ufvm.flow.initial").INITIAL_CONDITIONS
-        except Exception:
-            reg = None
+        reg = importlib.import_module("ufvm.flow.initial").INITIAL_CONDITIONS
         name = case["initial"]["type"]
-        if reg is not None and name in reg:
+        if name in reg:
             try:
                 f = reg.get(name)(**case["initial"]["params"])
                 if callable(f):  # evaluate once at two points: bad values fail now

@@ -228,7 +228,7 @@ def write(directory: str | Path, state: Mapping[str, Any], *, step: int, time: f
     return path
 
 
-def read(path: str | Path, *, case_hash: str | None = None) -> tuple[dict, dict]:
+def read(path: str | Path, *, case_hash: str | None = None, case_view: dict | None = None) -> tuple[dict, dict]:
     """(state, meta) of a checkpoint file.  With ``case_hash``, a checkpoint written for a
     different case (physics) is a CheckpointError."""
     p = Path(path)
@@ -246,8 +246,16 @@ def read(path: str | Path, *, case_hash: str | None = None) -> tuple[dict, dict]
             raise CheckpointError("has no case hash, so it cannot be matched to this case "
                                   f"(this case {case_hash})", path=p)
         if meta["case_hash"] != case_hash:
+            diff = ""
+            if isinstance(meta.get("case_view"), dict) and case_view is not None:
+                from ufvm.case.loader import view_differences
+
+                keys = view_differences(meta["case_view"], case_view)
+                if keys:
+                    diff = "; differs in " + ", ".join(keys[:6]) + (f" and {len(keys) - 6} more" if len(keys) > 6
+                                                                   else "") + " (checkpoint vs this case)"
             raise CheckpointError(f"written for a different case (case hash "
-                                  f"{meta['case_hash']}, this case {case_hash})", path=p)
+                                  f"{meta['case_hash']}, this case {case_hash}){diff}", path=p)
     return state, meta
 
 

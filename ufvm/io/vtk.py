@@ -108,6 +108,23 @@ def _save_atomic(obj: Any, path: Path) -> Path:
     return path
 
 
+#: the cell fields ``output.fields`` may name, with their units (written as the VTU field data
+#: ``units``, e.g. "velocity [m/s]")
+CELL_FIELDS = {"velocity": "m/s", "pressure": "Pa (dynamic, hydrostatic part removed)", "vorticity": "1/s",
+               "omega_z": "1/s", "theta_l": "1 (liquid volume fraction)",
+               "void_fraction": "1 (gas volume fraction, 1 - theta_l)", "grad_p": "Pa/m"}
+BUBBLE_FIELDS = {"velocity": "m/s", "diameter": "m", "id": "1", "cell": "1",
+                 "status": "0 active, 1 left through an outlet, 2 stuck to a wall, 3 lost (outside the mesh)"}
+
+
+def _units(obj, data: Mapping[str, Any] | None, kind: str) -> None:
+    """The units of the arrays as the field data ``units`` ("name [unit]", one per array)."""
+    table = CELL_FIELDS if kind == "cell" else BUBBLE_FIELDS
+    names = [f"{k} [{table[k]}]" for k in (data or {}) if k in table]
+    if names:
+        obj.field_data["units"] = np.array(names)
+
+
 def write_vtu(path: str | Path, mesh, cell_data: Mapping[str, Any],
               point_data: Mapping[str, Any] | None = None, time: float | None = None) -> Path:
     """Write cell (and optional node) fields on ``mesh`` to a .vtu file (``time``, if given,
@@ -115,6 +132,7 @@ def write_vtu(path: str | Path, mesh, cell_data: Mapping[str, Any],
     grid = mesh_grid(mesh)
     if time is not None:
         grid.field_data["TimeValue"] = np.array([series_time(time)])
+    _units(grid, cell_data, "cell")
     n = int(np.asarray(mesh.cell_type).shape[0])
     for name, a in cell_data.items():
         grid.cell_data[name] = _as_vtk_array(name, a, n, "cell field")
@@ -132,6 +150,7 @@ def write_vtp(path: str | Path, points: Any, point_data: Mapping[str, Any] | Non
     poly = pv.PolyData(pts)
     if time is not None:
         poly.field_data["TimeValue"] = np.array([series_time(time)])
+    _units(poly, point_data, "bubble")
     for name, a in (point_data or {}).items():
         poly.point_data[name] = _as_vtk_array(name, a, pts.shape[0], "bubble field")
     return _save_atomic(poly, Path(path))

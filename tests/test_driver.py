@@ -1,0 +1,214 @@
+"""The one driver loop (ufvm/driver.py) and its plugins (ufvm/plugins.py), issue #15; and the
+application-layer items that came with it (case names, output fields and units, restart
+mismatch naming the keys, solver options as case keys, no side effects at import)."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ufvm.case.loader import hashed_view, load_case, load_case_text, validate_dict
+from ufvm.cli import main
+from ufvm.driver import Driver, Plugin
+from ufvm.errors import CaseError
+from ufvm.loop import Simulation
+from ufvm.plugins import BubbleRecorder, Probe, StopWhen
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = textwrap.dedent(
+    """
+    [case]
+    name = "tiny"
+    [mesh]
+    generator = "box"
+    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
+    [initial]
+    type = "taylor_green"
+    params = {U = 0.01, L = 0.01}
+    [time]
+    dt = 1e-3
+    end = 0.005
+    [boundary.xmin]
+    type = "slip"
+    [boundary.xmax]
+    type = "slip"
+    [boundary.ymin]
+    type = "slip"
+    [boundary.ymax]
+    type = "slip"
+    [bubbles]
+    enabled = true
+    coupling = "one-way"
+    [[bubbles.inject]]
+    position = [0.005, 0.005, 0.00125]
+    diameter = 1e-4
+    """
+)
+
+
+def _case(*over):
+    return load_case_text(TINY, overrides=over)
+
+
+def test_hooks_run_in_order_and_a_plugin_stops_the_loop():
+    calls = []
+
+    class Rec(Plugin):
+        def start(self, drv):
+            calls.append(("start", drv.sim.step_no))
+
+        def before_step(self, drv):
+            calls.append(("before", drv.sim.step_no))
+
+        def after_step(self, drv):
+            calls.append(("after", drv.sim.step_no))
+
+        def finish(self, drv):
+            calls.append(("finish", drv.sim.step_no))
+
+        def close(self, drv):
+            calls.append(("close", drv.sim.step_no))
+
+    sim = Simulation(_case())
+    drv = Driver(sim, [Rec(), StopWhen(lambda d: d.sim.step_no >= 2, "two steps")]).run()
+    assert calls == [("start", 0), ("before", 0), ("after", 1), ("before", 1), ("after", 2), ("finish", 2),
+                     ("close", 2)]
+    assert drv.stop_reason == "two steps" and sim.step_no == 2
+
+
+def test_fixed_steps_take_exactly_dt_and_t_end_lands_on_end():
+    dt = 0.003 / 7  # a step that does not divide 1 ms: the t_end loop shortens its last step
+    sim = Simulation(_case())
+    seen = []
+    Driver(sim, [Probe(lambda d: d.dt)], n_steps=3, dt=dt).run()
+    assert sim.step_no == 3
+    sim2 = Simulation(_case("time.end=0.001"))
+    dts = Probe(lambda d: d.dt)
+    Driver(sim2, [dts], dt=dt).run()
+    seen = dts.values
+    assert seen[:-1] == [dt, dt] and seen[-1] < dt and sim2.t == pytest.approx(1e-3, rel=1e-14)
+
+
+def test_the_driver_equals_a_hand_written_loop_bitwise():
+    """The loop the case scripts had (sim.step(dt) n times) and the Driver give the same bits."""
+    a, b = Simulation(_case()), Simulation(_case())
+    for _ in range(4):
+        a.step(1e-3)
+    rec = BubbleRecorder(n_ids=1)
+    Driver(b, [rec], n_steps=4, dt=1e-3).run()
+    assert np.array_equal(a.solver.u, b.solver.u) and np.array_equal(a.cloud.x, b.cloud.x)
+    assert len(rec.t) == 5 and np.array_equal(rec.x[-1][0], b.cloud.x[0])
+
+
+def test_the_injection_schedule_is_an_extension_point():
+    """injector.place moves each release (the vortex-tube study's core-relative point)."""
+    case = _case("bubbles.inject.0.count=3", "bubbles.inject.0.interval=1e-3")
+    sim = Simulation(case)
+    sim.injector.place = lambda t, inj: [0.002 + t, 0.003, 0.00125]
+    Driver(sim, [], n_steps=3, dt=1e-3).run()
+    x0 = sim.cloud.x[np.argsort(sim.cloud.id)]
+    assert sim.cloud.n == 3 and x0[0, 1] != 0.005  # not the table's position
+
+
+def test_one_time_loop_in_the_code():
+    """grep: the flow is stepped only by the driver (and Simulation.step itself); the files
+    listed are other owners' (issue #15 report) or the warm-up's single steps."""
+    allowed = {"ufvm/driver.py", "ufvm/loop.py", "ufvm/warmup.py", "cases/rankine/run_study.py",
+               "cases/taylor_green/run_convergence.py"}
+    pat = re.compile(r"\b(sim|s|solver|self\.solver)\.step\(")
+    found = set()
+    for p in [*ROOT.glob("ufvm/**/*.py"), *ROOT.glob("cases/**/*.py")]:
+        rel = p.relative_to(ROOT).as_posix()
+        if rel.startswith(("ufvm/flow/", "ufvm/parallel/", "ufvm/fv/", "ufvm/bubbles/")):
+            continue
+        if pat.search(p.read_text()):
+            found.add(rel)
+    assert found <= allowed, sorted(found - allowed)
+
+
+def test_case_named_after_its_file(tmp_path):
+    body = TINY.replace('name = "tiny"\n', "")
+    (tmp_path / "vortex_a.toml").write_text(body)
+    assert load_case(tmp_path / "vortex_a.toml")["case"]["name"] == "vortex_a"
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "case.toml").write_text(body)
+    assert load_case(tmp_path / "folder" / "case.toml")["case"]["name"] == "folder"
+
+
+def test_output_fields_are_validated():
+    with pytest.raises(CaseError, match="did you mean 'velocity'"):
+        _case('output.fields=["velocty"]')
+
+
+def test_void_fraction_omega_z_and_units_in_the_vtu(tmp_path):
+    pv = pytest.importorskip("pyvista")
+    out = tmp_path / "run"
+    rc = main(["run", str(_write(tmp_path, TINY)), "--out", str(out), "-q",
+               "--set", 'output.fields=["velocity", "omega_z", "void_fraction"]', "--set", "bubbles.coupling=volumetric"])
+    assert rc == 0
+    g = pv.read(sorted((out / "vtk").glob("fields_*.vtu"))[-1])
+    assert {"velocity", "omega_z", "void_fraction"} <= set(g.cell_data)
+    assert list(g.field_data["units"]) == ["velocity [m/s]", "omega_z [1/s]",
+                                           "void_fraction [1 (gas volume fraction, 1 - theta_l)]"]
+    assert 0 < float(np.max(g.cell_data["void_fraction"])) < 1e-3  # one 100 um bubble
+
+
+def _write(tmp_path, text, name="tiny.toml"):
+    p = tmp_path / "case" / name
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text)
+    return p
+
+
+def test_restart_mismatch_names_the_keys(tmp_path, capsys):
+    f = _write(tmp_path, TINY)
+    out = tmp_path / "run"
+    assert main(["run", str(f), "--out", str(out), "-q"]) == 0
+    capsys.readouterr()
+    rc = main(["run", str(f), "--restart", str(out), "-q", "--set", "time.dt=2e-3", "--set", "fluid.mu=2e-3"])
+    err = capsys.readouterr().err
+    assert rc == 6 and "differs in fluid.mu (0.001 vs 0.002), time.dt (0.001 vs 0.002)" in err, err
+
+
+def test_verbose_and_debug_after_the_verb(tmp_path, capsys):
+    f = _write(tmp_path, TINY)
+    assert main(["check", str(f), "--no-mesh", "-v"]) == 0
+    assert main(["check", str(f), "--no-mesh", "--debug"]) == 0
+
+
+def test_solver_options_are_case_keys_passed_to_the_solver():
+    case = _case('solver.momentum_backend="scipy"', "solver.nonorth_iters=1", "solver.transpose=false")
+    sim = Simulation(case)
+    assert sim.solver.momentum_backend == "scipy"
+    # unset options are not part of the case hash: older cases keep their hash
+    assert "momentum_backend" not in hashed_view(_case())["solver"]
+    assert hashed_view(case)["solver"]["momentum_backend"] == "scipy"
+    with pytest.raises(CaseError, match="did you mean 'neumann'"):
+        _case('solver.a6_boundary="neuman"')
+
+
+def test_importing_ufvm_changes_no_environment():
+    code = ("import os; before = dict(os.environ); import ufvm, ufvm.loop, ufvm.study, ufvm.driver; "
+            "print(dict(os.environ) == before)")
+    env = {k: v for k, v in __import__("os").environ.items() if not k.endswith("_NUM_THREADS")}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert r.stdout.strip() == "True", r.stderr
+
+
+def test_log_has_a_summary_line_and_no_per_step_debug(tmp_path):
+    f = _write(tmp_path, TINY)
+    out = tmp_path / "run"
+    assert main(["run", str(f), "--out", str(out), "-q"]) == 0
+    log = (out / "ufvm.log").read_text()
+    assert "run finished: 5 steps (5 this call), t = 0.005 s" in log
+    assert " step 1 t=" not in log and " step 2 t=" not in log
+    s = json.loads((out / "summary.json").read_text())
+    assert s["steps"] == 5
