@@ -145,25 +145,26 @@ def test_local_mesh_gives_owned_cells_the_serial_gradient_bitwise(kind):
         assert np.array_equal(g_loc[:plan.n_owned], g_glob[plan.owned])
 
 
-def _run_flow(kind, steps=10, n=2):
+def _run_flow(kind, steps=10, n=2, walls=False):
     exe = _mpiexec()
     if exe is None:
         pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
     env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
-    p = subprocess.run([exe, "-n", str(n), sys.executable, str(HERE / "mpi" / "flow_check.py"), kind, str(steps)],
+    p = subprocess.run([exe, "-n", str(n), sys.executable, str(HERE / "mpi" / "flow_check.py"), kind, str(steps),
+                        *(["walls"] if walls else [])],
                        capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-3000:]
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("kind", ["hex", "prism"])
-def test_two_ranks_step_the_taylor_green_vortex_as_one(kind):
-    """mpiexec -n 2, 10 steps of Taylor-Green on a periodic box: the velocity equals the
-    serial run's to 1e-12 of its maximum (both linear solves converged to 1e-13/1e-14; the
-    difference is the order of the global sums).  Tets are not yet equal: their relaxed face
-    velocity and the a6_conservative gradient take cell maxima/sums over the local mesh
-    (docs/parallel.md)."""
-    out = _run_flow(kind)
+@pytest.mark.parametrize("kind,walls", [("hex", False), ("prism", False), ("tet", False), ("hex", True)])
+def test_two_ranks_step_the_taylor_green_vortex_as_one(kind, walls):
+    """mpiexec -n 2, 10 steps of Taylor-Green on a periodic box (and on hex with slip walls):
+    the velocity equals the serial run's to 1e-12 of its maximum (both linear solves converged
+    to 1e-13/1e-14; the difference is the order of the global sums).  Walls on prisms/tets are
+    not yet equal: the a6_conservative gradient's uniform correction is a cell sum over the
+    local mesh inside FlowSolver.step (docs/parallel.md)."""
+    out = _run_flow(kind, walls=walls)
     assert out["ranks"] == 2 and out["du"] <= 1e-12 and out["dp"] <= 1e-11, out
 
 

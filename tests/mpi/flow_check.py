@@ -16,14 +16,16 @@ from ufvm.parallel.partition import partition_stats
 
 logging.disable(logging.INFO)
 kind, steps = sys.argv[1], int(sys.argv[2])
+walls = len(sys.argv) > 3 and sys.argv[3] == "walls"  # slip walls on x and y (TG is slip-exact there)
 comm = MPI.COMM_WORLD
 n = {"hex": 24, "prism": 16, "tet": 10}[kind]
-m = box(n, n, 1, lo=(0, 0, 0), hi=(2 * np.pi, 2 * np.pi, 2 * np.pi / n), periodic="xyz", kind=kind)
+m = box(n, n, 1, lo=(0, 0, 0), hi=(2 * np.pi, 2 * np.pi, 2 * np.pi / n), periodic="z" if walls else "xyz", kind=kind)
+bcs = {p: {"type": "slip"} for p in ("xmin", "xmax", "ymin", "ymax")} if walls else {}
 nu, dt = 0.05, 0.02
 opts = {"poisson_tol": 1e-13, "momentum_tol": 1e-14}
-ser = FlowSolver(m, 1.0, nu, {}, **opts)
+ser = FlowSolver(m, 1.0, nu, bcs, **opts)
 ser.set_initial("taylor_green", U=1.0, nu=nu)
-par = PartitionedFlowSolver(comm, m, 1.0, nu, {}, method="rcb", **opts)
+par = PartitionedFlowSolver(comm, m, 1.0, nu, bcs, method="rcb", **opts)
 par.set_initial("taylor_green", U=1.0, nu=nu)
 for _ in range(steps):
     ser.step(dt)

@@ -179,6 +179,40 @@ class PartitionedFlowSolver(FlowSolver):
         super().set_initial(init, project=project, **params)
         self._refresh()
 
+    # ---- the solver's cell reductions, over the owned cells of every rank
+    def _allmax(self, v: float) -> float:
+        from mpi4py import MPI
+
+        return float(self.comm.allreduce(float(v), op=MPI.MAX))
+
+    def cfl(self, dt, uN=None):
+        uN = self.uN if uN is None else uN
+        no = self.plan.n_owned
+        s = self._abs_sum(np.abs(uN) * self.geom.area)[:no]
+        return self._allmax(dt * np.max(s / (2.0 * self.geom.volume[:no]), initial=0.0))
+
+    def kinetic_energy(self):
+        no = self.plan.n_owned
+        rho_n = 0.5 * (self.rho_old + self.rho)[:no]
+        return float(self.comm.allreduce(float(0.5 * np.sum(rho_n * self.geom.volume[:no] * np.einsum("ci,ci->c", self.u[:no], self.u[:no])))))
+
+    def liquid_momentum(self):
+        no = self.plan.n_owned
+        rho = 0.5 * (self.rho_old + self.rho)[:no]
+        return self.comm.allreduce(((self.geom.volume[:no] * rho)[:, None] * self.u[:no]).sum(0))
+
+    def _relax_weights(self, dt, Gu):
+        """The "relaxed" face velocity's strain rate max_c |grad u|_F over the whole mesh: the
+        owned cell with the largest one, found over all ranks, handed to the serial formula."""
+        if getattr(self, "face_tau", None) is not None:
+            return super()._relax_weights(dt, Gu)
+        no = self.plan.n_owned
+        nrm = np.einsum("cij,cij->c", Gu[:no], Gu[:no])
+        i = int(np.argmax(nrm)) if no else 0
+        cands = self.comm.allgather((float(nrm[i]) if no else -1.0, np.array(Gu[i]) if no else np.zeros((3, 3))))
+        best = max(cands, key=lambda c: c[0])[1]
+        return super()._relax_weights(dt, best[None])
+
     def _solve3(self, M, rhs, x0, dinv):
         no = self.plan.n_owned
         Mo = M[:no]
