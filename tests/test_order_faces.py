@@ -34,8 +34,9 @@ def test_faces_scheme_auto_choices():
 
 
 def test_faces_time_order_split_box_prisms():
-    """Measured: 3.50e-4, 9.99e-5, 2.58e-5 (orders 1.81, 1.95); the increment form of the same
-    cell velocity (the option before this scheme) 5.8e-3, 2.6e-3, 1.0e-3 (1.15, 1.33)."""
+    """Measured: 3.54e-4, 1.00e-4, 2.58e-5 (orders 1.82, 1.96); the increment form of the same
+    cell velocity (the option before this scheme) 5.8e-3, 2.6e-3, 1.0e-3 (1.15, 1.33); the A.8
+    default 1.55e-2, 1.10e-2, 6.36e-3 (0.49, 0.79)."""
     m = tg_mesh(24, "prism")
     e = _time_errors(m, **FACES)
     o = observed_orders([1, 0.5, 0.25], e)
@@ -45,18 +46,32 @@ def test_faces_time_order_split_box_prisms():
 
 
 def test_faces_time_order_delaunay_prisms(tmp_path):
-    """Measured: 2.71e-4, 7.23e-5, 2.02e-5 (orders 1.91, 1.84); increment form 1.26e-3, 7.42e-4,
-    3.85e-4 (0.76, 0.95)."""
+    """Measured: 2.59e-4, 6.57e-5, 1.58e-5 (orders 1.98, 2.05); increment form 1.26e-3, 7.42e-4,
+    3.85e-4 (0.76, 0.95); the A.8 default (relaxed) 2.41e-4, 6.47e-5, 1.77e-5 (1.90, 1.87)."""
     m = tg_delaunay_mesh(32, tmp_path)
     e = _time_errors(m, **FACES)
     o = observed_orders([1, 0.5, 0.25], e)
     print(f"faces time order, Delaunay prisms N = 32: {e} ({o})")
-    assert np.all(o >= 1.8)
+    assert np.all(o >= 1.9)
+
+
+def test_faces_time_order_graded_delaunay_prisms(tmp_path):
+    """Delaunay prisms graded by x + 0.25 sin x (cell size ratio 1.67), N = 32: measured 2.68e-4,
+    6.80e-5, 1.64e-5 (orders 1.98, 2.05); with the lagged non-orthogonal correction of A.5 and
+    the correction of the viscous flux at u* (the scheme before): 1.47, 1.38; the A.8 default
+    1.58, 1.45."""
+    m = tg_graded_delaunay_mesh(32, tmp_path)
+    v = m.cell_volume
+    assert v.max() / v.min() > 1.5 ** 2  # the issue's size ratio >= 1.5 (areas: its square)
+    e = _time_errors(m, **FACES)
+    o = observed_orders([1, 0.5, 0.25], e)
+    print(f"faces time order, graded Delaunay prisms N = 32: {e} ({o})")
+    assert np.all(o >= 1.9)
 
 
 def test_faces_moving_vortex_split_box_prisms():
-    """The TG vortex carried by U0 = (1, 0.5) to T = 3: measured 0.174, 4.82e-2 (1.85; N = 48:
-    1.34e-2, 1.84); the A.8 default (increment) 6.02e-2, 4.15e-2, 3.30e-2 (0.54, 0.33)."""
+    """The TG vortex carried by U0 = (1, 0.5) to T = 3: measured 0.176, 4.75e-2 (1.89; N = 48:
+    1.27e-2, 1.90); the A.8 default (increment) 6.02e-2, 4.15e-2, 3.30e-2 (0.54, 0.33)."""
     Ns = (12, 24)
     e = [run_tg_advected(tg_mesh(N, "prism"), 0.05, 3.0, h=2 * np.pi / N, **FACES) for N in Ns]
     o = observed_orders([1 / N for N in Ns], e)
@@ -65,7 +80,7 @@ def test_faces_moving_vortex_split_box_prisms():
 
 
 def test_faces_inviscid_split_box_prisms():
-    """Inviscid TG to T = 2 at CFL 0.5: measured 4.69e-2, 1.27e-2 (1.89; N = 48: 3.72e-3, 1.77);
+    """Inviscid TG to T = 2 at CFL 0.5: measured 3.69e-2, 9.53e-3 (1.95; N = 48: 2.40e-3, 1.99);
     the A.8 default 0.193, 8.1e-2, 3.65e-2 (1.25, 1.15)."""
     Ns = (12, 24)
     e = []
@@ -74,7 +89,7 @@ def test_faces_inviscid_split_box_prisms():
         e.append(run_tg(tg_mesh(N, "prism"), 0.0, 2.0 / n, 2.0, **FACES))
     o = observed_orders([1 / N for N in Ns], e)
     print(f"faces inviscid, split-box prisms: {e} ({o})")
-    assert np.all(o >= 1.8)
+    assert np.all(o >= 1.9)
 
 
 def test_faces_step_identical_on_one_and_two_threads_and_restart():

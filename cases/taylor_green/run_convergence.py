@@ -2,8 +2,9 @@
 
 The default solver (``face_interp = "auto"``, every other option at its default) on four
 periodic meshes of [0, 2 pi]^2, one cell thick: uniform hex, split-box prisms, Frontal-Delaunay
-prisms (meshes/taylor_green_box.py) and tetrahedra; four tests per mesh, each against an exact
-solution:
+prisms (meshes/taylor_green_box.py) and tetrahedra, and (``--kinds gdelaunay,gtet``) the
+Delaunay prisms and tetrahedra graded by x -> x + 0.25 sin x in x and y (cell size ratio 1.67,
+``ufvm.flow.verification.graded``); four tests per mesh, each against an exact solution:
 
   space     standing viscous TG, nu = 0.05, T = 0.25, dt = 0.1/N (the tests' set-up)
   time      one mesh, nu = 0.02, T = 1, dt = T/8, T/16, T/32 against the dt = T/128 run
@@ -11,7 +12,8 @@ solution:
   inviscid  nu = 0, T = 2, CFL 0.5 on 2 pi/N: velocity error and E(T)/E0 - 1
 
 Run:   python cases/taylor_green/run_convergence.py [--tests space,time,moving,inviscid]
-       [--kinds hex,prism,delaunay,tet] [--cell-velocity faces --out DIR]  (about 4 min on one core)
+       [--kinds hex,prism,delaunay,tet,gdelaunay,gtet] [--cell-velocity faces --out DIR]
+       (about 4 min on one core for the four default kinds)
 Writes results/taylor_green/{verification.csv, verification.json, verification.png, README.md}.
 """
 
@@ -29,13 +31,19 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 #: refinement levels per mesh kind (N columns per side; "time" uses the middle one)
-LEVELS = {"hex": (8, 16, 32), "prism": (12, 24, 48), "delaunay": (16, 32, 64), "tet": (12, 24, 48)}
-LABEL = {"hex": "hex", "prism": "split-box prisms", "delaunay": "Delaunay prisms", "tet": "tetrahedra"}
+LEVELS = {"hex": (8, 16, 32), "prism": (12, 24, 48), "delaunay": (16, 32, 64), "tet": (12, 24, 48),
+          "gdelaunay": (16, 32, 64), "gtet": (12, 24, 48)}
+LABEL = {"hex": "hex", "prism": "split-box prisms", "delaunay": "Delaunay prisms", "tet": "tetrahedra",
+         "gdelaunay": "graded Delaunay prisms", "gtet": "graded tetrahedra"}
 
 
 def make_mesh(kind, N, tmp):
-    from ufvm.flow.verification import tg_delaunay_mesh, tg_mesh
+    from ufvm.flow.verification import tg_delaunay_mesh, tg_graded_delaunay_mesh, tg_graded_tet_mesh, tg_mesh
 
+    if kind == "gdelaunay":
+        return tg_graded_delaunay_mesh(N, tmp)
+    if kind == "gtet":
+        return tg_graded_tet_mesh(N)
     return tg_delaunay_mesh(N, tmp) if kind == "delaunay" else tg_mesh(N, kind)
 
 

@@ -82,6 +82,7 @@ from ufvm.flow.poisson import PoissonSolver
 log = logging.getLogger("ufvm.flow")
 
 DIRICHLET, SLIP, PRESSURE = 0, 1, 2
+VTK_TETRA = 10  # VTK cell type of a tetrahedron (mesh.cell_type)
 _KIND = {"dirichlet": DIRICHLET, "slip": SLIP, "pressure": PRESSURE}
 
 
@@ -232,6 +233,10 @@ class FlowSolver:
             raise ValueError(f"face_fit must be one of {', '.join(map(repr, FACE_FIT))}, not {face_fit!r}")
         self.face_fit = face_fit
         self.fit_quadratic = face_fit == "quadratic"
+        # the A.5 non-orthogonal correction from grad p extrapolated to n+1 with the consistent
+        # face scheme, on meshes without tetrahedra (on tets it blows up, as with every face
+        # velocity before; docs/decisions.md "consistent face-velocity scheme")
+        self._nonorth_extrapolate = not bool(np.any(np.asarray(mesh.cell_type) == VTK_TETRA))
         pg_asked = pressure_gradient
         if pressure_gradient == "auto":
             # A.6 on orthogonal hex grids, where its cell sum telescopes (sum_c V_c G_c is a
@@ -414,6 +419,16 @@ class FlowSolver:
                 gi = np.zeros((g.n, 3))
             gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
         return gN
+
+    def _consistent_predictor(self, ustar, dt, rho_n1, ub_n, ub_n1):
+        """face_interp "consistent": u~* = fit(u_N^n + mean(u* - u^n + dt/rho G^n).N) - dt/rho G^n,
+        the predictor as the face velocities carry it."""
+        g = self.geom
+        Gr = (dt / rho_n1)[:, None] * self.grad_p
+        free_f = np.ones(g.F, bool)
+        free_f[g.ni:] = self.is_pres
+        uh = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, ub_n1 - ub_n), self._interp_uN(ustar, ub_n1))
+        return g.face_recon(uh, quadratic=self.fit_quadratic) - Gr
 
     def _fit_grad_p(self, gN):
         """Cell pressure gradient fitted to the face-normal gradients gN (linear least squares
@@ -702,7 +717,12 @@ class FlowSolver:
             mres = r_k
             if k + 1 < npass:
                 Tg2 = time.perf_counter()
-                Gs = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
+                us_c = ustar
+                if self.face_interp == "consistent":
+                    # the face-consistent predictor (the grid-scale part of u* that the face
+                    # velocities cannot carry makes the centred correction first order in dt)
+                    us_c = self._consistent_predictor(ustar, dt, rho_n1, ub_n, ub_n1)
+                Gs = g.grad(us_c, np.where(self.is_dir[:, None], ub_n1, us_c[g.owner[ni:]]))
                 tg += time.perf_counter() - Tg2
                 x0 = ustar
         tm = time.perf_counter() - Tm
@@ -744,8 +764,7 @@ class FlowSolver:
             Gr = (dt / rho_n1)[:, None] * self.grad_p
             du_b = ub_n1 - ub_n
             uh_fixed = self._interp_uN(ustar, ub_n1)
-            uhN1 = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, du_b), uh_fixed)
-            dlt = ustar - (g.face_recon(uhN1, quadratic=self.fit_quadratic) - Gr)
+            dlt = ustar - self._consistent_predictor(ustar, dt, rho_n1, ub_n, ub_n1)
             # rho V/dt u** + H u~* = rhs with M = rho V/dt + H, M u* = rhs:
             # u** = u* + dt/(rho V) (M - rho V/dt)(u* - u~*)
             ustar = ustar + (dt / (rho_n1 * V))[:, None] * (M @ dlt) - dlt
@@ -787,6 +806,11 @@ class FlowSolver:
         # non-orthogonal correction with the lagged gradient grad p^n (extrapolating it to
         # n+1 is unstable on skewed cells, docs/decisions.md "Non-orthogonal correction")
         Gp_ext = self.grad_p
+        if self.face_interp == "consistent" and self.nstep > 0 and self._nonorth_extrapolate:
+            # with the consistent face scheme, the correction from grad p extrapolated to the
+            # new pressure, 2 G^n - G^{n-1}: the lagged one is its first order in dt on graded
+            # Delaunay prisms (docs/decisions.md "consistent face-velocity scheme")
+            Gp_ext = 2.0 * self.grad_p - self.grad_p_old
         if self.nonorth == "corrected":
             c = g.corr(Gp_ext)
             c[ni:] = np.where(self.is_pres, c[ni:], 0.0)
