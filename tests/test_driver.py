@@ -212,3 +212,31 @@ def test_log_has_a_summary_line_and_no_per_step_debug(tmp_path):
     assert " step 1 t=" not in log and " step 2 t=" not in log
     s = json.loads((out / "summary.json").read_text())
     assert s["steps"] == 5
+
+
+PROBE = TINY + textwrap.dedent(
+    """
+    [[plugins]]
+    type = "probe_csv"
+    quantities = ["kinetic_energy", "liquid_momentum", "n_bubbles"]
+    """
+)
+
+
+def test_case_file_plugins_probe_csv_and_restart(tmp_path):
+    f = _write(tmp_path, PROBE)
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["run", str(f), "--out", str(a), "-q"]) == 0
+    rows = (a / "probes.csv").read_text().splitlines()
+    assert rows[0] == "step,t,kinetic_energy,Px,Py,Pz,n_bubbles" and len(rows) == 7  # steps 0..5
+    s = json.loads((a / "summary.json").read_text())
+    assert float(rows[-1].split(",")[2]) == pytest.approx(s["kinetic_energy"], rel=1e-9)
+    # stopped at 3 steps, restarted to 5: the same file as the uninterrupted run
+    assert main(["run", str(f), "--out", str(b), "-q", "--set", "time.end=0.003"]) == 0
+    assert main(["run", str(f), "--out", str(b), "-q", "--restart", str(b)]) == 0
+    assert (b / "probes.csv").read_text() == (a / "probes.csv").read_text()
+
+
+def test_unknown_plugin_is_a_case_error():
+    with pytest.raises(CaseError, match="did you mean 'probe_csv'"):
+        load_case_text(TINY + '[[plugins]]\ntype = "probe_cvs"\n')

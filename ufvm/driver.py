@@ -199,12 +199,18 @@ class Driver:
             self._call("close")
 
 
-def make_plugins(specs: Iterable[dict]) -> list:
-    """Plugins from ``[[plugins]]`` tables of a case: ``{"type": NAME, **params}``."""
+def make_plugins(specs: Iterable[dict], out_dir=None) -> list:
+    """Plugins from the ``[[plugins]]`` tables of a case: ``{"type": NAME, **params}``; a
+    plugin class that takes ``out_dir`` gets the run folder."""
+    import inspect
+
     import ufvm.plugins  # noqa: F401  (registers the built-in plugins)
 
     out = []
     for spec in specs:
-        spec = dict(spec)
-        out.append(PLUGINS.get(spec.pop("type"))(**spec))
+        spec = {k: v for k, v in dict(spec).items() if v is not None}
+        cls = PLUGINS.get(spec.pop("type"))
+        if "out_dir" in inspect.signature(cls).parameters:
+            spec["out_dir"] = out_dir
+        out.append(cls(**spec))
     return out

@@ -543,7 +543,7 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
         st, meta = checkpoint.read(restart, case_hash=h, case_view=hashed_view(case))
         checkpoint.restore_state(sim, st, restart)  # field by field: CheckpointError, never a traceback
         log.info("restarted from %s at step %d, t = %.6g s", restart, sim.step_no, sim.t)
-    plugins = run_plugins(sim, case, out_dir, restart, h, extra=make_plugins(case.get("plugins", ())))
+    plugins = run_plugins(sim, case, out_dir, restart, h, extra=make_plugins(case.get("plugins", ()), out_dir))
     T0 = time.perf_counter()
     Driver(sim, plugins, case=case).run()
     final = next(p for p in plugins if isinstance(p, Checkpoints)).last

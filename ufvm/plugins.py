@@ -330,6 +330,74 @@ class BubbleRecorder(Plugin):
         self._take(drv)
 
 
+@PLUGINS.register("probe_csv")
+class CSVProbe(Plugin):
+    """A case file's ``[[plugins]] type = "probe_csv"``: one CSV row (step, t, quantities)
+    every ``every`` steps into ``out_dir/file`` (appended on a restart, rows after the
+    restart step dropped first)."""
+
+    name = "probe_csv"
+
+    def __init__(self, out_dir, every: int = 1, file: str = "probes.csv",
+                 quantities=("kinetic_energy", "max_velocity"), vortex_radius: float = 0.0229,
+                 vortex_sense: int = -1):
+        self.path = Path(out_dir) / file
+        self.every = max(1, int(every))
+        self.q = list(quantities)
+        self.radius, self.sense = float(vortex_radius), int(vortex_sense)
+        self.seed = (0.0, 0.0)
+
+    def _header(self):
+        cols = ["step", "t"]
+        for q in self.q:
+            cols += {"liquid_momentum": ["Px", "Py", "Pz"], "vortex_centre": ["vortex_x", "vortex_y"]}.get(q, [q])
+        return cols
+
+    def _row(self, drv):
+        sim = drv.sim
+        s = sim.solver
+        out = [str(sim.step_no), f"{sim.t:.12g}"]
+        for q in self.q:
+            if q == "kinetic_energy":
+                v = [float(s.kinetic_energy())]
+            elif q == "max_velocity":
+                v = [float(np.sqrt((s.u ** 2).sum(1)).max())]
+            elif q == "cfl":
+                v = [float(s.cfl(drv.dt)) if drv.dt else 0.0]
+            elif q == "liquid_momentum":
+                v = [float(x) for x in s.liquid_momentum()]
+            elif q == "n_bubbles":
+                v = [float(sim.cloud.n if sim.cloud is not None else 0)]
+            else:  # vortex_centre
+                c = vortex_centre(sim, seed=self.seed, radius=self.radius, sign=self.sense)
+                self.seed = (float(c[0]), float(c[1]))
+                v = list(self.seed)
+            out += [f"{x:.10g}" for x in v]
+        return ",".join(out)
+
+    def start(self, drv):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        keep = []
+        if self.path.is_file():  # a restart: the rows up to the restart step
+            lines = self.path.read_text().splitlines()
+            keep = [ln for ln in lines[1:] if ln.split(",")[0].isdigit() and int(ln.split(",")[0]) <= drv.sim.step_no]
+        self.fh = open(self.path, "w")
+        self.fh.write(",".join(self._header()) + "\n" + "".join(ln + "\n" for ln in keep))
+        if not keep and drv.sim.step_no == 0:
+            self.fh.write(self._row(drv) + "\n")
+
+    def after_step(self, drv):
+        if drv.sim.step_no % self.every == 0:
+            self.fh.write(self._row(drv) + "\n")
+            self.fh.flush()
+
+    def close(self, drv):
+        fh = getattr(self, "fh", None)
+        if fh is not None:
+            fh.close()
+            self.fh = None
+
+
 def vortex_centre(sim, seed=(0.0, 0.0), radius: float = 0.0229, sign: int = -1):
     """Eq. 28 centroid of omega_z of one sign in a window about ``seed``."""
     from ufvm.diagnostics.vortex import vorticity, vorticity_centroid

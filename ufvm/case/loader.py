@@ -202,7 +202,7 @@ def model_kwargs(table: dict, drop: Sequence[str] = ("type",)) -> dict:
     return {k: v for k, v in table.items() if v is not None and k not in drop}
 
 
-_HASH_EXCLUDE = ("case", "output", "checkpoint", "monitors", "_source")
+_HASH_EXCLUDE = ("case", "output", "checkpoint", "monitors", "plugins", "_source")
 _HASH_EXCLUDE_TIME = ("end", "max_steps")
 #: solver keys left out of the hash while unset (None: the solver's default), so that the cases
 #: hashed before these keys existed keep their hash (their checkpoints still restart)

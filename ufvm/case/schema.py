@@ -771,6 +771,26 @@ def _build_default_schema() -> None:
         K("lost_bubbles", "bool", True, "stop when a bubble is in no cell (and did not "
           "leave through an outlet)"),
     ])
+    register_section("plugins", "Extra plugins of the time loop ([[plugins]], one table each; "
+                     "ufvm.plugins): samplers that write a CSV into the run folder, the step log.",
+                     [K("type", "str", REQUIRED, "plugin name", choices=["probe_csv", "step_log"])],
+                     kind="array", discriminator="type")
+    register_variant("plugins", "probe_csv", [
+        K("every", "int", 1, "steps between rows", min=1),
+        K("file", "str", "probes.csv", "CSV file in the run folder",
+          check=lambda v: None if _SAFE_NAME.match(v) and ".." not in v else
+          f"{v!r} is not a plain file name"),
+        K("quantities", "list[str]", ["kinetic_energy", "max_velocity"], "columns after step and t",
+          choices=["kinetic_energy", "max_velocity", "cfl", "liquid_momentum", "n_bubbles", "vortex_centre"],
+          choices_doc="kinetic_energy [J], max_velocity [m/s], cfl [1], liquid_momentum [kg m/s] (3 columns), "
+                      "n_bubbles, vortex_centre [m] (x, y: eq-28 centroid)"),
+        K("vortex_radius", "float", 0.0229, "vortex_centre: window radius about the previous centre", unit="m",
+          min=0.0, min_inclusive=False),
+        K("vortex_sense", "int", -1, "vortex_centre: sign of omega_z of the vortex", min=-1, max=1),
+    ], doc="a row of quantities every N steps (probes.csv)")
+    register_variant("plugins", "step_log", [
+        K("every", "int", 100, "steps between ufvm.log step lines", min=1),
+    ], doc="the ufvm.log step line every N steps (the run has one every 100 steps already)")
 
 
 _build_default_schema()
