@@ -248,14 +248,13 @@ DRIVER = textwrap.dedent(
     import numpy as np
     from ufvm.errors import Interrupted
     from ufvm.io import checkpoint
-    from ufvm.monitors import stop_requested
 
-    def run_case(case, out_dir, restart):
+    def run_case(case, out_dir, restart, stop=None):
         # the pattern ufvm.loop.run_case follows on SIGTERM
         print("running", flush=True)
         for step in range(1, 100000):
             time.sleep(0.01)
-            if stop_requested():
+            if stop:
                 checkpoint.write(out_dir / "checkpoints", {"u": np.zeros(3)}, step=step,
                                  time=step * 1e-3)
                 raise Interrupted(f"SIGTERM at step {step}; final checkpoint written")

@@ -139,16 +139,17 @@ def test_sigterm_sets_flag_and_restores_handler():
     assert signal.getsignal(signal.SIGTERM) == before
 
 
-def test_stop_requested_and_nesting():
-    from ufvm.monitors import stop_requested
+def test_nested_flags_are_separate_and_not_global():
+    """Each graceful_termination has its own flag (no module-level list): the inner handler
+    takes the signal, the outer flag sees nothing."""
+    import ufvm.monitors as M
 
-    assert not stop_requested()
-    with graceful_termination():
+    assert not hasattr(M, "_ACTIVE_FLAGS") and not hasattr(M, "stop_requested")
+    with graceful_termination() as outer:
         with graceful_termination() as inner:
             os.kill(os.getpid(), signal.SIGTERM)
-            assert inner and stop_requested()
-        assert not stop_requested()  # the outer flag saw nothing: the inner handler ran
-    assert not stop_requested()
+            assert inner
+        assert not outer
 
 
 def test_cadence():

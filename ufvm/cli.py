@@ -407,11 +407,15 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
             raise FeatureUnavailable("ufvm run needs ufvm.loop.run_case (not there yet)")
         from ufvm.monitors import graceful_termination
 
-        # the loop polls ufvm.monitors.stop_requested() after each step; a step that does not
-        # end within SIGTERM_GRACE_S is not waited for
-        with graceful_termination(), _sigterm_deadline(out, summary):
+        # the loop checks the flag after each step; a step that does not end within
+        # SIGTERM_GRACE_S is not waited for
+        with graceful_termination() as stop_flag, _sigterm_deadline(out, summary):
             try:
-                result = loop.run_case(case, out, restart) or {}
+                import inspect
+
+                takes_stop = "stop" in inspect.signature(loop.run_case).parameters
+                result = (loop.run_case(case, out, restart, stop=stop_flag) if takes_stop
+                          else loop.run_case(case, out, restart)) or {}
             except OSError as e:  # read-only, disk full: one line, exit 9
                 failing_output = True
                 raise OutputError.from_oserror(e) from None

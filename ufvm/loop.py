@@ -506,7 +506,7 @@ def _level_state(level) -> dict:
 
 # --------------------------------------------------------------------------- run
 def run_plugins(sim: Simulation, case: dict, out_dir: Path, restart=None, case_hash: str | None = None,
-                extra=()) -> list:
+                extra=(), stop=None) -> list:
     """The plugins of ``ufvm run``, in their order: monitors (the last good state written
     when one rejects a step), the step log, the progress bar, the VTK series, checkpoints,
     the signal stop; then ``extra`` (e.g. the case's ``[[plugins]]``)."""
@@ -521,12 +521,14 @@ def run_plugins(sim: Simulation, case: dict, out_dir: Path, restart=None, case_h
                ProgressBar(case["case"]["name"] or "run")]
     if o["vtk"]:
         plugins.append(VTKOutput(out_dir, o["every_steps"], o["every_time"], restart=restart is not None))
-    plugins += [cks, SignalStop(cks), *extra]
+    plugins += [cks, SignalStop(cks, stop), *extra]
     return plugins
 
 
-def run_case(case: dict, out_dir, restart=None) -> dict:
-    """Run a validated case; write VTU/PVD, checkpoints and return the summary dict."""
+def run_case(case: dict, out_dir, restart=None, stop=None) -> dict:
+    """Run a validated case; write VTU/PVD, checkpoints and return the summary dict.
+    ``stop``: a flag (``ufvm.monitors.graceful_termination``'s); when it is set the run
+    writes a checkpoint and raises Interrupted after the step."""
     out_dir = Path(out_dir)
     if case["flow"]["mode"] == "analytic":
         return _run_analytic(case, out_dir)
@@ -543,7 +545,8 @@ def run_case(case: dict, out_dir, restart=None) -> dict:
         st, meta = checkpoint.read(restart, case_hash=h, case_view=hashed_view(case))
         checkpoint.restore_state(sim, st, restart)  # field by field: CheckpointError, never a traceback
         log.info("restarted from %s at step %d, t = %.6g s", restart, sim.step_no, sim.t)
-    plugins = run_plugins(sim, case, out_dir, restart, h, extra=make_plugins(case.get("plugins", ()), out_dir))
+    plugins = run_plugins(sim, case, out_dir, restart, h, extra=make_plugins(case.get("plugins", ()), out_dir),
+                          stop=stop)
     T0 = time.perf_counter()
     Driver(sim, plugins, case=case).run()
     final = next(p for p in plugins if isinstance(p, Checkpoints)).last

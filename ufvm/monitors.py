@@ -24,10 +24,13 @@ name               shape         meaning
 "iterations": int, "residual": float, "tol": float}``.
 
     monitors = MonitorSet.from_case(case)
-    for step ...:
-        monitors(MonitorState(step, t, dt, mesh, {"u": u, "p": p, "phi": phi}))
-        if stop_requested():      # SIGTERM: write a final checkpoint, raise Interrupted
-            ...
+    with graceful_termination() as stop:
+        for step ...:
+            monitors(MonitorState(step, t, dt, mesh, {"u": u, "p": p, "phi": phi}))
+            if stop:              # SIGTERM: write a final checkpoint, raise Interrupted
+                ...
+
+(``ufvm run`` hands the flag to ``ufvm.loop.run_case(..., stop=flag)``: no module-level state.)
 
 :class:`Cadence` says when output/checkpoint plugins fire (every N steps or every dt_out).
 """
@@ -331,15 +334,6 @@ class Cadence:
         return False
 
 
-_ACTIVE_FLAGS: list["TerminationFlag"] = []
-
-
-def stop_requested() -> bool:
-    """True when a signal arrived inside any active :class:`graceful_termination` (the CLI
-    wraps ``run_case`` in one, so the loop can just poll this)."""
-    return any(f.requested for f in _ACTIVE_FLAGS)
-
-
 class TerminationFlag:
     """Set when SIGTERM (or another caught signal) arrives; the loop polls ``requested``."""
 
@@ -381,7 +375,6 @@ class graceful_termination:
         self.flag.set(signum)
 
     def __enter__(self) -> TerminationFlag:
-        _ACTIVE_FLAGS.append(self.flag)
         for s in self.signals:
             try:
                 self._old[s] = signal.signal(s, self._handler)
@@ -393,5 +386,3 @@ class graceful_termination:
         for s, old in self._old.items():
             signal.signal(s, old if old is not None else signal.SIG_DFL)
         self._old.clear()
-        if self.flag in _ACTIVE_FLAGS:
-            _ACTIVE_FLAGS.remove(self.flag)

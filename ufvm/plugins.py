@@ -219,18 +219,18 @@ class Checkpoints(Plugin):
 
 @PLUGINS.register("signal_stop")
 class SignalStop(Plugin):
-    """After a SIGTERM (``ufvm.monitors.graceful_termination``): a checkpoint, then
+    """When ``flag`` is set (the TerminationFlag of ``ufvm.monitors.graceful_termination``,
+    handed in by the caller: no module-level state): a checkpoint, then
     :class:`ufvm.errors.Interrupted` with the summary."""
 
     name = "signal_stop"
 
-    def __init__(self, checkpoints: Checkpoints):
+    def __init__(self, checkpoints: Checkpoints, flag=None):
         self.ck = checkpoints
+        self.flag = flag
 
     def after_step(self, drv):
-        from ufvm.monitors import stop_requested
-
-        if stop_requested():
+        if self.flag is not None and self.flag:
             sim = drv.sim
             p = self.ck.write(drv)
             err = Interrupted(f"stopped by a signal at step {sim.step_no}, t = {sim.t:.6g} s; checkpoint {p}")
