@@ -20,6 +20,10 @@ Sections (``--only``):
   scene      Gaussian-vortex settling: analytic flow (direct) vs 2D and 3D one-way meshes
   pareto_rankine   Rankine vortex L2 error vs wall time over mesh levels and CFL, with icoFoam
                    (benchmarks/pareto_rankine.py, also runnable alone)
+  best       issue 18: ufvm (1 and 2 threads) vs icoFoam GAMG and PCG per setting (2D TG hex /
+             prism / tet, 3D hex boxes 1e4-1e6), wall and CPU ratios, Poisson share, bandwidth
+             floor, peak memory per cell at 1e6, cold start, bubbles per bubble-step
+             (benchmarks/bench_issue18.py)
   pareto_settling  Gaussian-vortex settling-location error vs wall time: analytic flow over
                    integrator / dt_b / T, one-way NS on 2D meshes with fixed or adaptive dt_b
                    (benchmarks/pareto_settling.py, also runnable alone)
@@ -51,8 +55,79 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # doc
 import ufvm  # noqa: E402,F401  (before numpy: pins BLAS to one thread)
 import numpy as np  # noqa: E402
 
-SECTIONS = ("tg", "scaling", "poisson", "roofline", "stability", "threads", "scene", "pareto_rankine", "pareto_settling")
+SECTIONS = ("tg", "scaling", "poisson", "roofline", "stability", "threads", "scene", "pareto_rankine", "pareto_settling", "best")
 PERIODIC = ["xmin:xmax", "ymin:ymax", "zmin:zmax"]
+
+
+# ----------------------------------------------------------------------------- 10. issue 18
+def sec_best(ctx):
+    import bench_issue18 as B
+
+    T0 = time.perf_counter()
+    rows = B.icofoam_best(ctx.work, ctx.quick, reps=1 if ctx.quick else 2)
+    write_csv(ctx.out / "best_runs.csv", rows)
+    pr = B.pairs(rows)
+    bw = {th: max(triad_bandwidth(th) for _ in range(2)) for th in (1, 2)}
+    for r in pr:
+        if r.get("bytes_per_cell_step"):
+            r["floor_us_cs"] = 1e6 * r["bytes_per_cell_step"] / bw[1]
+            r["x_floor"] = r["ufvm_us_cs"] / r["floor_us_cs"]
+            r["x_floor_2th"] = (r["ufvm2_us_cs"] / (1e6 * r["bytes_per_cell_step"] / bw[2])) if r.get("ufvm2_us_cs") else None
+    write_csv(ctx.out / "best_pairs.csv", pr)
+    t_cmp = time.perf_counter() - T0
+    bub = B.bubble_cost(1000 if ctx.quick else 10000)
+    write_csv(ctx.out / "best_bubbles.csv", bub)
+    mem = B.peak_memory(20 if ctx.quick else 100)
+    big = [r for r in rows if r.get("code") == "mesh" and r.get("three_d") and r.get("msh22")]
+    of_mem = {}
+    try:
+        if big:
+            b = max(big, key=lambda r: r["cells"])
+            of_mem = B.icofoam_memory(Path(b["msh22"]), ctx.work / "best_of_mem", b["dt"])
+    except Exception as e:  # noqa: BLE001
+        of_mem = {"icofoam_memory_error": repr(e)[:200]}
+    mem.update(of_mem)
+    cold = B.cold_start(ctx.work)
+    (ctx.out / "best_meta.json").write_text(json.dumps({"memory": mem, "cold_start": cold, "triad_GBs": {k: v / 1e9 for k, v in bw.items()},
+                                                        "bubbles": bub, "load_end": load()}, indent=2, default=str))
+    ctx.summary["best"] = {"pairs": pr, "memory": mem, "cold": cold, "bubbles": bub, "bw": bw}
+    fm = lambda x, p=3: "-" if x is None else (f"{x:.{p}g}" if isinstance(x, float) else str(x))
+    tab = md_table(pr, ["setting", "cells", "steps", "ufvm_us_cs", "ufvm_us_cs_cpu", "ufvm2_us_cs", "speedup_2threads", "GAMG_us_cs",
+                        "GAMG_us_cs_cpu", "PCG_us_cs", "wall_ratio_GAMG", "cpu_ratio_GAMG", "wall_ratio_GAMG_2th", "wall_ratio_PCG",
+                        "cpu_ratio_PCG", "ufvm_err", "GAMG_err", "err_ratio_GAMG", "poisson_share", "poisson_its", "ufvm_matched_us_cs",
+                        "wall_ratio_GAMG_matched", "ufvm_matched_err", "matched_poisson_its"])
+    tab2 = md_table([r for r in pr if r.get("x_floor")], ["setting", "cells", "bytes_per_cell_step", "floor_us_cs", "ufvm_us_cs", "x_floor",
+                                                          "ufvm2_us_cs", "x_floor_2th"])
+    txt = [f"`python benchmarks/run_all.py --only best` ({t_cmp:.0f} s for the comparison; benchmarks/bench_issue18.py). "
+           + B.__doc__.split("\n\n", 2)[2].replace("\n", " ").strip(), "",
+           "Per setting the best of the repetitions of each code (every run in best_runs.csv with its load); ufvm2 = ufvm on 2 "
+           "numba threads; ratios ufvm (1 thread unless _2th) / icoFoam (1 core); CPU = process time of ufvm's loop / "
+           "icoFoam's loop ExecutionTime (10 ms resolution).", "", tab, "",
+           f"Bandwidth floor: the bytes-per-cell-step model of section 4 (`bytes_model`: every array each kernel reads and "
+           f"writes once per call, no cache misses, no temporaries; Poisson counted as ~5 SpMV x operator complexity per "
+           f"Chebyshev cycle) divided by the numba STREAM triad of this run, {bw[1] / 1e9:.1f} GB/s on 1 thread, "
+           f"{bw[2] / 1e9:.1f} GB/s on 2 (ratio {bw[2] / bw[1]:.2f}: the ceiling of any 2-thread speed-up of "
+           f"bandwidth-bound kernels here).", "", tab2, "",
+           f"Peak memory (fresh process, {mem.get('cells')} hex cells, FlowSolver + 3 steps, 1 thread; VmHWM): "
+           f"**{fm(mem.get('peak_kB_per_cell'))} kB/cell** including the interpreter and libraries "
+           f"({fm(mem.get('base_rss', 0) / 1e6)} MB), {fm(mem.get('peak_above_interpreter_kB_per_cell'))} kB/cell above them: "
+           f"the mesh (ufvm.mesh.generate.box) holds {fm(mem.get('mesh_held_kB_per_cell'))} kB/cell "
+           f"(peak {fm(mem.get('mesh_peak_kB_per_cell'))} while it builds), the solver set-up adds "
+           f"{fm(mem.get('solver_held_kB_per_cell'))} kB/cell of which the Poisson solver holds "
+           f"{fm(mem.get('poisson_kB_per_cell'))} (its fine matrix, the hierarchy and work vectors), the steps' temporaries "
+           f"bring it to {fm(mem.get('steps_rss_kB_per_cell'))}. icoFoam on the same box (GNU time maximum RSS, 2 steps, GAMG): "
+           f"{fm(mem.get('icofoam_peak_kB_per_cell'))} kB/cell.", "",
+           "Cold start (fresh processes, `ufvm run cases/gaussian_vortex/case.toml --set time.end=0.008` = 20 steps, numba "
+           f"cache in an empty NUMBA_CACHE_DIR): cold run {fm(cold.get('cold_run_s'))} s (the run said so on the cold cache: "
+           f"{cold.get('cold_notice')}), warm run {fm(min(cold.get('warm_run_s', 0), cold.get('warm_run2_s', 0)))} s: "
+           f"**compilation {fm(cold.get('compile_overhead_s'))} s** beyond a warm run. `ufvm warmup` (the documented one-time "
+           f"step, {cold.get('warmup_lines')} progress lines) took {fm(cold.get('warmup_s'))} s into another empty cache; "
+           f"the run after it {fm(cold.get('after_warmup_run_s'))} s ({fm(cold.get('after_warmup_overhead_s'))} s beyond warm).", "",
+           "Bubbles: the coupled loop of the default Gaussian vortex case (64 x 64 x 4) with 1e4 bubbles (500-1300 um on r = r_c), "
+           "adaptive RK3 sub-steps, local sampler levels, 1 thread; us per bubble-step = (bubble + coupling time) / (bubbles x "
+           "fluid steps):", "", md_table(bub, ["coupling", "bubbles", "active", "cells", "step_s", "flow_s", "bubble_s",
+                                                "us_per_bubble_step", "load"])]
+    return "\n".join(txt)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -551,6 +626,43 @@ def sec_poisson(ctx):
                              "conv_factor": float(res ** (1.0 / max(cnt[0], 1))), "load": load()})
         print(f"  poisson {name}: " + ", ".join(f"{r['method']} {r['iterations']} its {r['solve_s']:.3g}s" for r in rows[-4:]), flush=True)
     write_csv(ctx.out / "poisson.csv", rows)
+    # ufvm's own PoissonSolver (tol 1e-10 relative, as a step): the serial Gauss-Seidel cycle vs the parallel
+    # Chebyshev cycle (float64, float32 levels), 1 and 2 numba threads, interleaved
+    import numba
+
+    from ufvm.flow.poisson import PoissonSolver
+
+    own = []
+    VAR = (("gauss_seidel", dict(smoother="gauss_seidel"), 1), ("chebyshev", {}, 1), ("chebyshev_f32", dict(precision="float32"), 1),
+           ("chebyshev", {}, 2), ("gauss_seidel", dict(smoother="gauss_seidel"), 2))
+    for name, m in mats:
+        s = tg_solver(m, 0.01)
+        A = s.poisson.A
+        rng = np.random.default_rng(1)
+        b = rng.standard_normal(A.shape[0])
+        solvers = [(v, th, PoissonSolver(A.copy(), True, tol=1e-10, **kw)) for v, kw, th in VAR]
+        for v, th, ps in solvers:
+            ps.solve(b)
+        acc = {}
+        old_th = numba.get_num_threads()
+        try:
+            for rep in range(3):
+                for v, th, ps in solvers:
+                    numba.set_num_threads(min(th, numba.config.NUMBA_NUM_THREADS))
+                    t0 = time.perf_counter()
+                    x, inf = ps.solve(b)
+                    acc.setdefault((v, th), []).append((time.perf_counter() - t0, inf.iterations, ps.setup_seconds))
+        finally:
+            numba.set_num_threads(old_th)
+        base = min(t for t, _, _ in acc[("gauss_seidel", 1)])
+        for (v, th), lst in acc.items():
+            own.append({"matrix": name, "n": A.shape[0], "variant": v, "threads": th, "setup_s": lst[0][2],
+                        "solve_s": min(t for t, _, _ in lst), "iterations": lst[0][1],
+                        "vs_gauss_seidel_1th": min(t for t, _, _ in lst) / base, "load": load()})
+        print("  poisson own " + name + ": " + ", ".join(f"{r['variant']}/{r['threads']} {r['iterations']} its {r['solve_s']:.3g}s"
+                                                     for r in own[-len(acc):]), flush=True)
+    write_csv(ctx.out / "poisson_own.csv", own)
+    ctx.summary["poisson_own"] = own
     # mean of the reps, ratios to SA
     agg = []
     for name, m in mats:
@@ -594,7 +706,12 @@ def sec_poisson(ctx):
         "twice, mean shown.", "",
         "![poisson](poisson.png)", "",
         md_table(agg, ["matrix", "n", "sa_setup", "sa_solve", "sa_its", "sa_csr_solve", "sa_csr/sa solve", "rs_setup", "rs_solve", "rs_its", "jacobi_solve",
-                       "jacobi_its", "rs/sa solve", "jacobi/sa solve", "rs/sa setup+solve", "jacobi/sa setup+solve"])])
+                       "jacobi_its", "rs/sa solve", "jacobi/sa solve", "rs/sa setup+solve", "jacobi/sa setup+solve"]),
+        "", "ufvm's PoissonSolver on the same matrices (CG + one SA V-cycle to 1e-10 relative, as in a step; random rhs): "
+        "the serial symmetric Gauss-Seidel cycle (before issue 18) against the thread-parallel Chebyshev cycle "
+        "(ufvm.linalg.kernels; float64, and float32 levels), on 1 and 2 numba threads; best of 3 interleaved "
+        "repetitions; vs_gauss_seidel_1th = solve time / the Gauss-Seidel cycle's on 1 thread:", "",
+        md_table(own, ["matrix", "n", "variant", "threads", "iterations", "setup_s", "solve_s", "vs_gauss_seidel_1th", "load"])])
 
 
 # ----------------------------------------------------------------------------- 4. roofline
@@ -638,10 +755,12 @@ def bytes_model(s, info, pinfo_its):
     mom = mom_its * (2 * spmv(nnzM, n) + 2 * 3 * vec + 10 * 2.5 * vec)
     # matrix assembly + rhs: ~ 8 face arrays of F and 20 cell x3 arrays
     mom += 8 * 8 * F + 20 * 3 * vec
-    # Poisson: per CG iteration 1 SpMV + V-cycle + ~5 vector passes; V-cycle ~ (2 symmetric GS pre + post =
-    # 4 sweeps ~ 4 SpMV) + residual SpMV + restrict + prolong (~2 SpMV of P) on every level: ~7 SpMV x op. complexity
+    # Poisson: per CG iteration 1 SpMV + V-cycle + ~5 vector passes; Chebyshev(2) V-cycle per level: 3 products
+    # with A (pre from zero: 1, post: 2) + residual + restriction and prolongation (~1 product of A together) +
+    # ~4 vector passes: ~5 SpMV x operator complexity (the Gauss-Seidel cycle: ~7)
     oc = float(s.poisson.ml.operator_complexity())
-    pois = pinfo_its * (spmv(nnzA, n) + 7 * oc * spmv(nnzA, n) + 5 * 2.5 * vec)
+    ncyc = 7 if getattr(s.poisson, "smoother", "gauss_seidel") == "gauss_seidel" else 5
+    pois = pinfo_its * (spmv(nnzA, n) + ncyc * oc * spmv(nnzA, n) + 5 * 2.5 * vec)
     # gradients: LSQ gradient of u (reads u 3 vec, face index 2x8F, weights 3x8 per face-side, writes 9 vec) a few times
     grad_calls = 2 + (s.nonorth_iters - 1 if s.nonorth != "none" else 0)
     grad = grad_calls * (3 * vec + 16 * F + 2 * 24 * F + 9 * vec) + (3 * vec + 16 * F + 24 * F + 3 * vec)
@@ -1218,7 +1337,8 @@ TITLES = {"tg": "1. Taylor-Green: error vs wall time, ufvm and icoFoam", "scalin
           "stability": "5. Stability maps", "threads": "6. Serial vs 2-thread numba",
           "scene": "7. Model no more than a scene needs: Gaussian-vortex settling",
           "pareto_rankine": "8. Rankine vortex: error vs wall time, ufvm and icoFoam",
-          "pareto_settling": "9. Gaussian-vortex settling location: error vs wall time"}
+          "pareto_settling": "9. Gaussian-vortex settling location: error vs wall time",
+          "best": "10. Against icoFoam at its best, threads, memory, cold start, bubbles (issue 18)"}
 
 
 def goals(ctx):
@@ -1262,6 +1382,43 @@ def goals(ctx):
         xs = [r["x_above_bound"] for r in tot]
         out.append(f"* within 3x of the memory-bandwidth bound: the step takes {min(xs):.1f}-{max(xs):.1f}x the "
                    f"modelled bound ({'met' if max(xs) <= 3 else 'NOT met'}); per part in roofline.csv.")
+    if "best" in S:
+        B = S["best"]
+        pr = B["pairs"]
+        g = [p for p in pr if p.get("wall_ratio_GAMG")]
+        if g:
+            w = [p["wall_ratio_GAMG"] for p in g]
+            c = [p["cpu_ratio_GAMG"] for p in g if p.get("cpu_ratio_GAMG")]
+            w2 = [p["wall_ratio_GAMG_2th"] for p in g if p.get("wall_ratio_GAMG_2th")]
+            ok = sum(1 for p in g if p["wall_ratio_GAMG"] <= 0.5 and p["err_ratio_GAMG"] <= 1)
+            out.append(f"* wall per cell-step <= 0.5x icoFoam-GAMG at equal or lower error (issue 18): ufvm 1 thread / GAMG "
+                       f"wall {min(w):.2f}-{max(w):.2f}x, CPU {min(c):.2f}-{max(c):.2f}x" + (f", ufvm 2 threads / GAMG wall {min(w2):.2f}-{max(w2):.2f}x" if w2 else "")
+                       + f"; met on {ok}/{len(g)} settings (" + ", ".join(f"{p['setting']} {p['wall_ratio_GAMG']:.2f}" for p in g) + ").")
+        big = max(pr, key=lambda p: p["cells"]) if pr else None
+        if big and big.get("speedup_2threads"):
+            out.append(f"* 2-thread speed-up >= 1.7x on the largest box ({big['cells']} cells): {big['speedup_2threads']:.2f}x "
+                       f"({'met' if big['speedup_2threads'] >= 1.7 else 'NOT met'}; triad 2/1 threads {B['bw'][2] / B['bw'][1]:.2f}x).")
+        if pr:
+            sh = [p["poisson_share"] for p in pr]
+            out.append(f"* Poisson <= 35 % of a step: {min(sh) * 100:.0f}-{max(sh) * 100:.0f} % over the settings of section 10 "
+                       f"({'met' if max(sh) <= 0.35 else 'NOT met'}).")
+            xf = [p["x_floor"] for p in pr if p.get("x_floor")]
+            if xf:
+                out.append(f"* <= 1.5x the bandwidth floor: {min(xf):.2f}-{max(xf):.2f}x on the 3D boxes, 1 thread "
+                           f"({'met' if max(xf) <= 1.5 else 'NOT met'}; floor = bytes model / 1-thread triad).")
+        m = B["memory"]
+        if m.get("peak_kB_per_cell"):
+            out.append(f"* peak memory <= 1.5 kB/cell at {m['cells']:.0e} cells: {m['peak_kB_per_cell']:.2f} kB/cell "
+                       f"(above the interpreter {m['peak_above_interpreter_kB_per_cell']:.2f}; "
+                       f"{'met' if m['peak_kB_per_cell'] <= 1.5 else 'NOT met'}; icoFoam {m.get('icofoam_peak_kB_per_cell', float('nan')):.2f}).")
+        cs = B["cold"]
+        if "compile_overhead_s" in cs:
+            out.append(f"* cold first run: compilation {cs['compile_overhead_s']:.1f} s beyond a warm run; `ufvm warmup` "
+                       f"(documented one-time step with progress) {cs['warmup_s']:.1f} s, the run after it "
+                       f"{cs['after_warmup_overhead_s']:+.1f} s vs warm ({'met through the one-time step' if cs['after_warmup_overhead_s'] <= 3 else 'NOT met'}).")
+        for r in B["bubbles"]:
+            out.append(f"* bubbles <= 2 us per bubble-step at 1e4 ({r['coupling']}): {r['us_per_bubble_step']:.2f} us "
+                       f"({'met' if r['us_per_bubble_step'] <= 2 else 'NOT met'}).")
     if "threads" in S:
         t = S["threads"]
         out.append(f"* 2 threads vs 1: flow step {t['flow_speedup']:.2f}x, bubbles {t['bubble_speedup']:.2f}x; "

@@ -58,6 +58,26 @@ def _flow(kind, periodic, walls):
         s.step(1e-3)
 
 
+def _multilevel_flow():
+    """Flow steps on a mesh large enough for a multilevel Poisson hierarchy (the tiny meshes
+    have one level: no cycle), once with the serial and once with the thread-parallel kernels
+    of ufvm.linalg.kernels (they start at PAR_MIN rows, beyond a quick warm-up mesh)."""
+    from ufvm.flow.solver import FlowSolver
+    from ufvm.linalg import kernels as K
+
+    m = _box("hex", "xyz", n=12, nz=12)
+    old = K.PAR_MIN
+    try:
+        for par_min in (old, 1):
+            K.PAR_MIN = par_min
+            s = FlowSolver(m, 1000.0, 1e-3, {})
+            s.set_initial("taylor_green", U=0.01, L=1e-2)
+            for _ in range(3):
+                s.step(1e-3)
+    finally:
+        K.PAR_MIN = old
+
+
 def _bubbles(coupling):
     from ufvm.case.loader import validate_dict
     from ufvm.loop import Simulation
@@ -91,6 +111,7 @@ STEPS = (
     ("flow on hex, periodic", lambda: _flow("hex", "xyz", ())),
     ("flow on prisms, walls", lambda: _flow("prism", "xz", ("ymin", "ymax"))),
     ("flow on tets, periodic", lambda: _flow("tet", "xyz", ())),
+    ("multilevel Poisson, serial and parallel kernels", _multilevel_flow),
     ("bubbles, one-way", lambda: _bubbles("one-way")),
     ("bubbles, two-way", lambda: _bubbles("two-way")),
     ("bubbles, volumetric", lambda: _bubbles("volumetric")),
