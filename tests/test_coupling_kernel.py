@@ -264,20 +264,13 @@ def test_non_finite_position_names_bubble(meshes):
 
 
 def test_mixed_cell_types_volume_and_continuity(tmp_path):
-    """Mixed mesh (wedge | hex | pyramid | tet quarters, meshes/mixed_box.py): displaced
+    """Mixed mesh (wedge | hex | pyramid | tet quarters, ufvm/mesh/library/mixed_box.py): displaced
     volume exact along a path through all four cell types; with unit "cells" the bubble's
     own V^(1/3) makes sigma jump by ~80 % at the type interfaces (hex -> 12 tets), the
     smoothed size by < 6 % per step of 0.03 h (measured 4.5 %)."""
-    import sys
-    from pathlib import Path
-
     pytest.importorskip("gmsh")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "meshes"))
-    try:
-        import mixed_box
-    finally:
-        sys.path.pop(0)
     from ufvm.mesh import import_msh
+    from ufvm.mesh.library import mixed_box
 
     m = import_msh(mixed_box.build("16x4", tmp_path / "mixed.msh"), periodic=[("zmin", "zmax")])
     xs = np.array([0.1, 0.43, 0.05]) + np.linspace(0, 0.8, 401)[:, None] * np.array([1.0, 0.1, 0.3])

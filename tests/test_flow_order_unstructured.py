@@ -122,8 +122,7 @@ def test_cell_velocity_faces_restart_is_bitwise():
 
 
 def _cylinder_lamb_oseen(level, cell_velocity):
-    sys.path.insert(0, str(ROOT / "meshes"))
-    import rankine as R
+    from ufvm.mesh.library import rankine as R
 
     from ufvm.mesh import load
 

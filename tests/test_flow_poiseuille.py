@@ -91,14 +91,8 @@ def test_hagen_poiseuille_tet_pipe_second_order(tmp_path):
     h = (V/n)^(1/3); with increment 3.60e-2, 1.84e-2, 1.00e-2, orders 2.30, 2.63), steady after
     4 viscous times.  With nonorth = "reconstruct" every level
     blows up at dt = 0.01 (docs/decisions.md "non-orthogonal correction at walls")."""
-    import pathlib
-    import sys
-
-    root = pathlib.Path(__file__).resolve().parents[1]
-    sys.path.insert(0, str(root / "meshes"))
-    import tet_pipe as TP
-
     from ufvm.mesh import load
+    from ufvm.mesh.library import tet_pipe as TP
 
     mu, R = 1.0, TP.R
     G = 4 * mu / R**2
