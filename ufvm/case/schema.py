@@ -575,7 +575,7 @@ def _build_default_schema() -> None:
                      "Not needed when flow.mode = \"analytic\".", [
         K("file", "path", None, "gmsh .msh file or native .npz cache (relative to the case "
           "file)"),
-        K("generator", "str", None, "shipped mesh (meshes/<name>.py) or structured "
+        K("generator", "str", None, "shipped mesh (ufvm/mesh/library/<name>.py) or structured "
           "generator (ufvm.mesh.generate)", choices=_mesh_generators,
           choices_doc="a name listed by `ufvm mesh list`, or a function of "
           "ufvm.mesh.generate (e.g. `box`)", list_names_in_doc=False),
@@ -1030,7 +1030,7 @@ description = "one air bubble entrained by a Gaussian vortex (eq 16), fluid solv
 reproduces = "section III.A, Table I case 10"
 
 [mesh]
-generator = "gaussian_box"        # meshes/gaussian_box.py; `ufvm mesh list`
+generator = "gaussian_box"        # ufvm/mesh/library/gaussian_box.py; `ufvm mesh list`
 resolution = "32x2"
 periodic = ["zmin:zmax"]
 
