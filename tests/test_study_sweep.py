@@ -214,3 +214,41 @@ def test_a_failed_run_is_one_line_without_debug(tmp_path, monkeypatch, capsys):
 
 def test_observed_orders_known_answer():
     assert sweep._orders([1.0, 0.5, 0.25], [4.0, 1.0, 0.25]) == pytest.approx([2.0, 2.0])
+
+
+def test_a_killed_study_resumes_from_the_run_checkpoint_bitwise(tmp_path):
+    """SIGKILL in the middle of a run; the same command continues from that run's newest
+    checkpoint and ends with the metrics of an uninterrupted study, bitwise."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    body = STUDY.replace("[precursor]\nset = { time = { end = 0.002 } }\n", "").replace(
+        "values = [1e-3, 4e-3]", "values = [1e-3]").replace('labels = ["mu1", "mu4"]', 'labels = ["mu1"]').replace(
+        "time.end = 0.004", "time.end = 0.3").replace("checkpoint_every = 1", "checkpoint_every = 25")
+    f = _files(tmp_path, study=body)
+    cmd = [sys.executable, "-m", "ufvm", "study", str(f)]
+    env = {**os.environ, "UFVM_QUIET": "1"}
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    assert subprocess.run(cmd, cwd=ref, env=env, capture_output=True, timeout=300).returncode == 0
+    work = tmp_path / "work"
+    work.mkdir()
+    p = subprocess.Popen(cmd, cwd=work, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ck = work / "runs" / "tgsweep" / "mu1" / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (ck.is_dir() and len(list(ck.glob("ckpt_*"))) >= 1 and
+                                          max(int(c.stem.split("_")[1]) for c in ck.glob("ckpt_*")) >= 50):
+        time.sleep(0.05)
+    p.send_signal(signal.SIGKILL)
+    p.wait(timeout=30)
+    assert not (work / "runs" / "tgsweep" / "mu1" / "done.json").exists(), "the run ended before the kill"
+    # the killed run's running.pid names a dead process: taken over
+    r = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    a = json.loads((ref / "results" / "tgsweep" / "summary.json").read_text())["runs"][0]
+    b = json.loads((work / "results" / "tgsweep" / "summary.json").read_text())["runs"][0]
+    assert b["steps"] == a["steps"] == 300
+    assert b["metrics"]["ke"] == a["metrics"]["ke"] and b["metrics"]["rms"] == a["metrics"]["rms"]
