@@ -28,6 +28,7 @@ import datetime as _dt
 import hashlib
 import io
 import json
+import math
 import os
 import re
 import struct
@@ -164,12 +165,20 @@ def check_meta(meta: Any, path: Any = None) -> None:
     if not isinstance(step, int) or isinstance(step, bool) or step < 0:
         raise CheckpointError(f"corrupt checkpoint metadata: step {step!r} is not an integer "
                               ">= 0", path=path)
-    if not isinstance(t, (int, float)) or isinstance(t, bool) or not np.isfinite(t) or t < 0:
+    if not isinstance(t, (int, float)) or isinstance(t, bool) or not _finite(t) or t < 0:
         raise CheckpointError(f"corrupt checkpoint metadata: time {t!r} is not a finite "
                               "number >= 0", path=path)
     if not isinstance(meta.get("case_hash", ""), str):
         raise CheckpointError("corrupt checkpoint metadata: case_hash is not a string",
                               path=path)
+
+
+def _finite(x) -> bool:
+    """A finite number (a Python int too large for a float is not: it is no time value)."""
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
