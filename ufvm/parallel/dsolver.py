@@ -19,13 +19,17 @@ only where "a6" applies (orthogonal all-hex meshes); bubbles and coupling do not
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from ufvm.flow.solver import FlowSolver
 from ufvm.parallel.dpoisson import DistributedPoisson
 from ufvm.parallel.halo import build_plan
-from ufvm.parallel.partition import partition_cells
+from ufvm.parallel.partition import partition_cells, partition_stats
 from ufvm.parallel.submesh import HALO_PATCH, local_mesh
+
+log = logging.getLogger("ufvm.parallel")
 
 #: FlowSolver attributes of the cell state (first axis = cells) refreshed after each step
 CELL_STATE = ("u", "u_prev", "p", "p_prev", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "body_force")
@@ -149,6 +153,9 @@ class PartitionedFlowSolver(FlowSolver):
             part = partition_cells(mesh, comm.size, method) if comm.rank == 0 else None
             part = comm.bcast(part, root=0)
         self.part = np.asarray(part)
+        if comm.rank == 0:  # the partition's statistics, one ufvm.log line
+            self.partition_stats = partition_stats(mesh, self.part, method)
+            log.info("%s", self.partition_stats.line())
         if int(halo_layers) < 2:
             raise ValueError(f"halo_layers must be >= 2 (the step's two-hop stencils), not {halo_layers}")
         self.plan = build_plan(mesh, self.part, comm.rank, layers=int(halo_layers))
