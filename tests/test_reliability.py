@@ -696,12 +696,15 @@ def test_shipped_cases_validate_without_noise(capsys):
         assert rc == 0 and err == "", (c, err)
 
 
-@pytest.mark.parametrize("U,what", [(87955, "broke down inside a step"), (7, "last good state")])
+@pytest.mark.parametrize("U,what", [(87955, ("broke down inside a step", "Courant number")),
+                                    (7, ("last good state",))])
 def test_fuzz_found_a_flow_beyond_the_step_is_a_one_line_divergence(tiny, tmp_path, capsys, U,
                                                                      what):
     """Found by the case fuzz: a Courant number of 1e7 made the momentum solve divide by zero
-    (a traceback), and a monitor's stop printed a second line on stderr."""
+    (a traceback), and a monitor's stop printed a second line on stderr.  Either way it is one
+    line, exit 5: the arithmetic failure inside the step, or (with the solver since a4486af,
+    which gets through that step) the CFL monitor after it."""
     out = tmp_path / "run"
     rc, _, err = run(["run", tiny, "--out", out, "--set", f"initial.params.U={U}", "-q"], capsys)
-    assert rc == 5 and what in one_line(err)
+    assert rc == 5 and any(w in one_line(err) for w in what)
     assert summary(out)["status"] == "diverged"
