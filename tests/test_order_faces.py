@@ -116,3 +116,29 @@ def test_faces_step_identical_on_one_and_two_threads_and_restart():
         numba.set_num_threads(nt)
     for a, b in zip(*res):
         assert np.array_equal(a, b)
+
+
+def test_faces_plane_poiseuille_prisms_walls():
+    """Walls: body-force channel on box prisms (non-orthogonal at the wall faces), mu = 1, dt =
+    0.02 (viscous number up to ~10: the limited consistent pass), 200 steps.  Measured 1.47e-2,
+    2.96e-3, 6.78e-4 (orders 2.31, 2.13), wall-normal velocity 7.9e-3, 1.8e-3, 4.3e-4 (the A.8
+    default: 1.63e-2, 4.07e-3, 1.02e-3; 1.1e-3, 1.7e-4, 3.4e-5); unlimited, the pass blows up."""
+    from ufvm.mesh.generate import box
+
+    mu, G, H = 1.0, 8.0, 1.0
+    errs, uy = [], []
+    Ns = (6, 12, 24)
+    for N in Ns:
+        m = box(N, N, 1, (0, 0, 0), (1.0, H, 1.0 / N), periodic="xz", kind="prism")
+        s = FlowSolver(m, 1.0, mu, {"ymin": "wall", "ymax": "wall"}, **FACES)
+        s.set_initial("poiseuille", G=G, mu=mu, y0=0.0, y1=H)
+        for _ in range(200):
+            s.step(0.02, body_force=(G, 0.0, 0.0))
+        y = m.cell_centroid[:, 1]
+        ue = G / (2 * mu) * y * (H - y)
+        errs.append(float(np.sqrt(np.sum((s.u[:, 0] - ue) ** 2 * m.cell_volume) / m.volume)))
+        uy.append(float(np.abs(s.u[:, 1:]).max()))
+    o = observed_orders([1 / N for N in Ns], errs)
+    print(f"faces plane Poiseuille, box prisms: {errs} ({o}), max |u_y,z| {uy}")
+    assert np.all(o >= 1.9)
+    assert np.all(np.diff(uy) < 0) and uy[-1] < 1e-3

@@ -765,9 +765,16 @@ class FlowSolver:
             du_b = ub_n1 - ub_n
             uh_fixed = self._interp_uN(ustar, ub_n1)
             dlt = ustar - self._consistent_predictor(ustar, dt, rho_n1, ub_n, ub_n1)
-            # rho V/dt u** + H u~* = rhs with M = rho V/dt + H, M u* = rhs:
-            # u** = u* + dt/(rho V) (M - rho V/dt)(u* - u~*)
-            ustar = ustar + (dt / (rho_n1 * V))[:, None] * (M @ dlt) - dlt
+            # the implicit half H = M - rho V/dt re-taken at the face-consistent predictor,
+            # rho V/dt u** + H u~* = rhs = M u*:  u** = u* + w dt/(rho V) H (u* - u~*), limited
+            # by w = min(1, beta^-2), beta = dt diag(H)/(rho V) the cell's implicit (viscous)
+            # number: the full pass where beta <= 1, bounded where beta >> 1 (unlimited it
+            # blows up at viscous CFL > ~1; w = 1/(1 + beta) or 1/(1 + beta^2) cost the time
+            # order on split-box prisms, 1.41/1.78 and 1.39/1.76)
+            Dl = rho_n1 * V / dt
+            beta = np.maximum(1.0 / (dinv * Dl) - 1.0, 0.0)
+            w = np.minimum(1.0, 1.0 / np.maximum(beta * beta, 1e-300))
+            ustar = ustar + (w / Dl)[:, None] * (M @ dlt - Dl[:, None] * dlt)
             uhN = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, du_b), uh_fixed)
         elif self.face_interp == "relaxed":
             # the face memory delta = u_N - mean(u).N relaxes towards the Rhie-Chow offset
