@@ -25,8 +25,10 @@ over the simulated time (0.5 ms, 1/4 of a core revolution) the diffusion length 
 start-up layer a few cells thick.
 
 Schemes (``--cell-velocity``, comma-separated): "a8" the default (the paper's A.8 cell
-velocity, u^ - dt/rho grad p), "faces" (the cell velocity fitted to the face velocities,
-docs/decisions.md "cell velocity from the face velocities").
+velocity, u^ - dt/rho grad p), "faces" (the consistent face-velocity scheme: the cell velocity
+fitted to the face velocities, face_interp "consistent", pressure_gradient "fit",
+convection_face "centroid"; docs/decisions.md "cell velocity from the face velocities" and
+"consistent face-velocity scheme").
 
 Levels: tiny (59^2 x 2), small (118^2 x 3, Table III), medium (236^2 x 4, Table III); large
 (472^2 x 8, about 1.8 M prisms, Table III) is a documented level (``--levels
@@ -54,7 +56,19 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def _mesh(level, cache):
+def core_graded(x, radius, a):
+    """The ``-core`` variant's node map: radius r -> R f(r/R), f(s) = s + a s (s - 1), so cells are
+    (1 - a)/(1 + a) times the uniform size at the centre and grow to the wall (f(1) = 1: the
+    wall circle stays); z unchanged."""
+    x = np.array(x, float)
+    r = np.hypot(x[:, 0], x[:, 1])
+    s = r / radius
+    scale = np.where(s > 0, 1.0 + a * (s - 1.0), 1.0)
+    x[:, :2] *= scale[:, None]
+    return x
+
+
+def _mesh(level, cache, core=0.0):
     sys.path.insert(0, str(ROOT / "meshes"))
     import rankine as R  # meshes/rankine.py
 
@@ -68,7 +82,24 @@ def _mesh(level, cache):
             t0 = time.perf_counter()
             R.build(level, p)
             print(f"  built {p} in {time.perf_counter() - t0:.1f} s", flush=True)
-    return load(p, periodic=R.PERIODIC), R
+    if core:
+        import gmsh
+
+        q = pathlib.Path(cache) / f"rankine-{level}-core{core:g}.msh"
+        if not q.exists():
+            q.parent.mkdir(parents=True, exist_ok=True)
+            gmsh.initialize()
+            try:
+                gmsh.option.setNumber("General.Terminal", 0)
+                gmsh.open(str(p))
+                tags, xyz, _ = gmsh.model.mesh.getNodes()
+                for t, x in zip(tags, core_graded(xyz.reshape(-1, 3), R.R, core)):
+                    gmsh.model.mesh.setNode(int(t), list(x), [])
+                gmsh.write(str(q))
+            finally:
+                gmsh.finalize()
+        p = q
+    return load(p, periodic=R.PERIODIC, **({"cache": False} if core else {})), R
 
 
 def cell_average(mesh, f, nsub=4):
@@ -106,7 +137,7 @@ def run_level(level, flow_name, cell_velocity, a):
 
     u_max = C.RANKINE_GAMMA / (2 * np.pi * C.RANKINE_RC)
     T0 = time.perf_counter()
-    m, Rmod = _mesh(level, a.mesh_cache)
+    m, Rmod = _mesh(level, a.mesh_cache, a.core)
     nz = len(np.unique(np.round(m.cell_centroid[:, 2] / Rmod.LZ, 6)))
     h = float(np.sqrt(np.pi * Rmod.R ** 2 / (m.n_cells / nz)))
     kw = {} if cell_velocity == "default" else {"cell_velocity": cell_velocity}
@@ -173,6 +204,9 @@ def main(argv=None):
                     help="wall condition of the Lamb-Oseen control (the exact decay has no wall layer)")
     ap.add_argument("--t-end", type=float, default=5e-4, help="simulated time [s]")
     ap.add_argument("--cfl", type=float, default=0.5)
+    ap.add_argument("--core", type=float, default=0.0,
+                    help="the -core graded variant: nodes moved r -> R f(r/R), f(s) = s + a s (s - 1) "
+                         "(a = 0.4: centre cells 0.6x, wall cells 1.4x the uniform size)")
     ap.add_argument("--samples", type=int, default=10, help="error samples over time")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (1 on a loaded machine)")
     ap.add_argument("--out", default=str(ROOT / "results" / "rankine"))
