@@ -154,7 +154,8 @@ def _cylinder_lamb_oseen(level, cell_velocity):
 def test_lamb_oseen_cylinder_orders():
     """Smooth control of the Rankine study on the shipped tiny/small cylinder meshes (half its
     time): the default's A.8 cell velocity is first order (measured 0.99), its face velocities
-    and the fit to them second order (1.88, 1.96); cell_velocity = "faces" second order (1.98)."""
+    and the fit to them second order (1.88, 1.96); cell_velocity = "faces" (the consistent scheme)
+    1.69e-3, 4.46e-4: second order (1.94; the increment form it replaced 1.98)."""
     a8 = [_cylinder_lamb_oseen(lv, "a8") for lv in ("tiny", "small")]
     fc = [_cylinder_lamb_oseen(lv, "faces") for lv in ("tiny", "small")]
     h = [r[0] for r in a8]

@@ -287,7 +287,41 @@ def main(argv=None):
     fig.suptitle(f"Rankine study at {meta['git_commit'][:7]}: error vs h, error vs cost", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "rankine_orders.png", dpi=130)
+    write_readme(meta, out, a.core)
     return meta
+
+
+def write_readme(meta, out, core=0.0):
+    """results README from the study's JSON: the error and cost per level, the observed orders."""
+    cmd = meta["command"]
+    lines = ["# Rankine vortex grid-convergence study (paper section III.B, Fig. 5) and its Lamb-Oseen control", "",
+             f"Made by `{cmd}` at commit `{meta['git_commit'][:7]}` (working tree of ufvm/cases modified: "
+             f"{meta['working_tree_dirty']}), {meta['numba_threads']} numba thread on the shared 2-core machine, "
+             f"t_end = {meta['t_end']:g} s, CFL {meta['cfl']:g}."
+             + (f"  Meshes: the `-core` graded variant, r -> R f(r/R), f(s) = s + {core:g} s (s - 1)." if core else "")
+             + "  This README is written from `rankine_study.json`.", "",
+             f"Error: {meta['error_definition']}.", "",
+             "Schemes: `a8/...` is the default solver (the paper's A.8 cell velocity); `faces/consistent` is "
+             "`cell_velocity = \"faces\"` (the consistent face-velocity scheme: docs/decisions.md \"consistent "
+             "face-velocity scheme\").  The Rankine runs have the paper's no-slip wall; the Lamb-Oseen control a "
+             "slip wall (its exact decay has no wall layer).", "",
+             "![error vs h and vs cost](rankine_orders.png)", "", "![error vs time](rankine_fig5.png)", "",
+             "| flow | scheme | level | cells | steps | error (centroid) | error (cell average) | error r <= 3 r_c | "
+             "face velocities | run [s] | setup [s] | us per cell-step |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for gr in meta["groups"].values():
+        for r in gr["levels"]:
+            lines.append(f"| {gr['flow']} | {gr['scheme']} | {r['level']} | {r['cells']} | {r['steps']} | {r['error_centroid']:.3e} | "
+                         f"{r['error_average']:.3e} | {r['error_core']:.3e} | {r['error_face']:.3e} | {r['seconds_run']:.0f} | "
+                         f"{r['seconds_setup']:.0f} | {r['us_per_cell_step']:.1f} |")
+    lines += ["", "Observed orders (between successive levels):", "",
+              "| flow | scheme | centroid | cell average | r <= 3 r_c | face velocities |", "|---|---|---|---|---|---|"]
+    for gr in meta["groups"].values():
+        f = lambda k: ", ".join(f"{v:.2f}" for v in gr[k])  # noqa: E731
+        lines.append(f"| {gr['flow']} | {gr['scheme']} | {f('orders_centroid')} | {f('orders_average')} | {f('orders_core')} | "
+                     f"{f('orders_face')} |")
+    lines += ["", "The paper's large level (472^2 x 8, about 1.8 M prisms) is a documented level "
+              "(`--levels tiny,small,medium,large`); not run here (estimated about 2 h per scheme and flow on this machine)."]
+    (out / "README.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
