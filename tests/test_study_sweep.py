@@ -233,7 +233,7 @@ def test_a_killed_study_resumes_from_the_run_checkpoint_bitwise(tmp_path):
     env = {**os.environ, "UFVM_QUIET": "1"}
     ref = tmp_path / "ref"
     ref.mkdir()
-    assert subprocess.run(cmd, cwd=ref, env=env, capture_output=True, timeout=300).returncode == 0
+    assert sweep.run_study(f, out_dir=ref / "results" / "tgsweep", overrides=[f'study.runs="{ref / "runs"}"']) == 0
     work = tmp_path / "work"
     work.mkdir()
     p = subprocess.Popen(cmd, cwd=work, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
