@@ -207,10 +207,58 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     periodic: iterable of (patch_a, patch_b) pairs, merged into internal faces.
     """
     t0 = time.perf_counter()
+    points = _check_points(points, boundary_blocks, periodic, name)
+    P = points.shape[0]
+    cell_type, cell_node_ptr, cell_node_idx, lf_nodes, lf_cell, lf_k, nc = _cells(points, cell_blocks, name)
+    lS, lC, lA, vol, cen = _cell_geometry(points, cell_type, cell_node_ptr, cell_node_idx, lf_nodes, lf_cell,
+                                          lf_k, nc, name)
+    key, own_lf, nb_lf, bnd_lf = _unique_faces(lf_nodes, lf_cell, lC, P, name)
+    patch_names, face_pid = _boundary_patches(boundary_blocks, key, bnd_lf, lf_cell, lC, P, name)
+    per_pairs, used_patches = _periodic_pairs(periodic, patch_names, face_pid, bnd_lf, lC, lA, name)
+    (face_owner, face_neighbour, face_S, face_A, face_n, face_C, face_shift, face_patch, n_internal, remaining,
+     patch_slices, periodic_info) = _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patches,
+                                                    patch_names, face_pid)
+    cell_face_ptr, cell_face_idx, cell_face_sign, cell_cell_ptr, cell_cell_idx = _adjacency(
+        face_owner, face_neighbour, n_internal, nc)
+    dom_vol = _check_domain_volume(lS, lC, bnd_lf, vol, name)
+
+    meta = dict(meta or {})
+    meta.setdefault("build_seconds", time.perf_counter() - t0)
+    meta["domain_volume"] = float(dom_vol)
+    return Mesh(
+        name=name,
+        points=points,
+        cell_type=cell_type,
+        cell_node_ptr=cell_node_ptr,
+        cell_node_idx=cell_node_idx,
+        cell_centroid=cen,
+        cell_volume=vol,
+        face_owner=face_owner,
+        face_neighbour=face_neighbour,
+        face_area_vec=face_S,
+        face_area=face_A,
+        face_normal=face_n,
+        face_centroid=face_C,
+        face_shift=face_shift,
+        face_patch=face_patch,
+        n_internal=int(n_internal),
+        patch_names=tuple(remaining),
+        patch_slices=patch_slices,
+        periodic=periodic_info,
+        cell_face_ptr=cell_face_ptr,
+        cell_face_idx=cell_face_idx,
+        cell_face_sign=cell_face_sign,
+        cell_cell_ptr=cell_cell_ptr,
+        cell_cell_idx=cell_cell_idx,
+        meta=meta,
+    )
+
+
+def _check_points(points, boundary_blocks, periodic, name):
+    """Phase 0: the points as (P, 3) float64; every periodic group exists."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
         raise MeshError(f"{name}: points must be (n, 3), got {points.shape}")
-    P = points.shape[0]
     for pair in periodic:
         for p in pair:
             if p not in boundary_blocks:
@@ -218,7 +266,12 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
                     f"{name}: periodic pair {pair[0]}:{pair[1]} names a missing boundary group {p!r} "
                     f"(groups: {', '.join(boundary_blocks)})"
                 )
+    return points
 
+
+def _cells(points, cell_blocks, name):
+    """Phase 1: cell types and CSR nodes; every local face (its nodes, cell, node count)."""
+    P = points.shape[0]
     # ---- cells ------------------------------------------------------------
     ctype, cnodes_list, lf_nodes, lf_cell, lf_k = [], [], [], [], []
     offset = 0
@@ -254,7 +307,12 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     lf_nodes = np.concatenate(lf_nodes)
     lf_cell = np.concatenate(lf_cell)
     lf_k = np.concatenate(lf_k)
+    return cell_type, cell_node_ptr, cell_node_idx, lf_nodes, lf_cell, lf_k, nc
 
+
+def _cell_geometry(points, cell_type, cell_node_ptr, cell_node_idx, lf_nodes, lf_cell, lf_k, nc, name):
+    """Phase 2: local-face area vectors and centroids, cell volumes and centroids; closed,
+    positive, non-degenerate cells and faces of non-zero area (MeshError otherwise)."""
     # ---- local-face geometry and cell volumes --------------------------------
     lS, lC = _local_face_geometry(points, lf_nodes, lf_k)
     lA = np.sqrt(np.einsum("ij,ij->i", lS, lS))
@@ -289,7 +347,12 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
         raise MeshError(
             f"{name}: a face of cell {lf_cell[f]} at {np.round(lC[f], 9).tolist()} has zero area; {bad.size} such faces"
         )
+    return lS, lC, lA, vol, cen
 
+
+def _unique_faces(lf_nodes, lf_cell, lC, P, name):
+    """Phase 3: local faces paired into internal faces (owner the smaller cell, ordered by
+    owner then neighbour) and the boundary local faces; manifold and conforming."""
     # ---- unique faces ---------------------------------------------------------
     key, snodes = _face_keys(lf_nodes, P)
     order = np.argsort(key, kind="stable")
@@ -326,7 +389,11 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     io = np.lexsort((lf_cell[nb_lf], lf_cell[own_lf]))
     own_lf, nb_lf = own_lf[io], nb_lf[io]
     bnd_lf = first[~internal]
+    return key, own_lf, nb_lf, bnd_lf
 
+
+def _boundary_patches(boundary_blocks, key, bnd_lf, lf_cell, lC, P, name):
+    """Phase 4: the patch id of every boundary face from the named boundary groups."""
     # ---- boundary faces -> patches -----------------------------------------------
     patch_names = list(boundary_blocks.keys())
     bkeys, bpid = [], []
@@ -371,7 +438,11 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
         j = int(np.nonzero(~used)[0][0])
         pname = patch_names[pid_of_uk[j]]
         raise MeshError(f"{name}: group {pname!r} has {int((~used).sum())} faces that are not on the boundary of the mesh")
+    return patch_names, face_pid
 
+
+def _periodic_pairs(periodic, patch_names, face_pid, bnd_lf, lC, lA, name):
+    """Phase 5: each periodic pair's faces matched one-to-one by translation."""
     # ---- periodic pairing -----------------------------------------------------------
     per_pairs = []
     used_patches = set()
@@ -404,7 +475,12 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
         if np.unique(j).size != j.size:
             raise MeshError(f"{name}: periodic pairing {pa}:{pb} is not one-to-one")
         per_pairs.append((pa, pb, ia, ib[j], t))
+    return per_pairs, used_patches
 
+
+def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patches, patch_names, face_pid):
+    """Phase 6: the face arrays: internal faces, then periodic ones (as internal), then the
+    remaining patches, each a contiguous slice."""
     # ---- assemble faces: internal, then periodic (as internal), then patches ------------
     own_list = [lf_cell[own_lf]]
     nb_list = [lf_cell[nb_lf]]
@@ -451,7 +527,13 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     F = face_owner.size
     face_A = np.linalg.norm(face_S, axis=1)
     face_n = face_S / face_A[:, None]
+    return (face_owner, face_neighbour, face_S, face_A, face_n, face_C, face_shift, face_patch, n_internal,
+            remaining, patch_slices, periodic_info)
 
+
+def _adjacency(face_owner, face_neighbour, n_internal, nc):
+    """Phase 7: cell -> faces (with the owner sign) and cell -> neighbour cells, CSR."""
+    F = face_owner.size
     # ---- CSR adjacency ----------------------------------------------------------------------
     fi = np.arange(F)
     cells_cf = np.concatenate([face_owner, face_neighbour[:n_internal]])
@@ -468,44 +550,18 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     cell_cell_idx = cc_b[o]
     cell_cell_ptr = np.zeros(nc + 1, np.int64)
     np.cumsum(np.bincount(cc_a, minlength=nc), out=cell_cell_ptr[1:])
+    return cell_face_ptr, cell_face_idx, cell_face_sign, cell_cell_ptr, cell_cell_idx
 
+
+def _check_domain_volume(lS, lC, bnd_lf, vol, name):
+    """Phase 8: the cell volumes add up to the volume the boundary encloses."""
     # domain volume from the boundary (divergence theorem, periodic patches included)
     xb = lC[bnd_lf]
     dom_vol = np.einsum("ij,ij->i", lS[bnd_lf], xb - xb.mean(axis=0)).sum() / 3.0
     vol_sum = vol.sum()
     if abs(dom_vol - vol_sum) > 1e-9 * abs(vol_sum):
         raise MeshError(f"{name}: cell volumes sum to {vol_sum:.12e} but the boundary encloses {dom_vol:.12e}")
-
-    meta = dict(meta or {})
-    meta.setdefault("build_seconds", time.perf_counter() - t0)
-    meta["domain_volume"] = float(dom_vol)
-    return Mesh(
-        name=name,
-        points=points,
-        cell_type=cell_type,
-        cell_node_ptr=cell_node_ptr,
-        cell_node_idx=cell_node_idx,
-        cell_centroid=cen,
-        cell_volume=vol,
-        face_owner=face_owner,
-        face_neighbour=face_neighbour,
-        face_area_vec=face_S,
-        face_area=face_A,
-        face_normal=face_n,
-        face_centroid=face_C,
-        face_shift=face_shift,
-        face_patch=face_patch,
-        n_internal=int(n_internal),
-        patch_names=tuple(remaining),
-        patch_slices=patch_slices,
-        periodic=periodic_info,
-        cell_face_ptr=cell_face_ptr,
-        cell_face_idx=cell_face_idx,
-        cell_face_sign=cell_face_sign,
-        cell_cell_ptr=cell_cell_ptr,
-        cell_cell_idx=cell_cell_idx,
-        meta=meta,
-    )
+    return dom_vol
 
 
 def _tname(t) -> str:
