@@ -1154,13 +1154,19 @@ def _write_outputs(cfg, runs_dir: Path, out: Path, summary: dict):
 
 
 def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
+    """The study's figures, one function each (figures are best effort: _write_outputs)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    for fig in (_fig10, _fig11_12, _fig15, _fig16_17, _fig18, _fig21):
+        fig(plt, cfg, runs_dir, out, summary)
+
+
+def _fig10(plt, cfg, runs_dir: Path, out: Path, summary: dict):
+    """Fig 10: the core trajectories of the precursors (and fig10_trajectory.csv)."""
     lab = cfg["label"]
-    rows = summary["cases"]
     # Fig 10: trajectories
     fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     traj = []
@@ -1183,6 +1189,11 @@ def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
     fig.tight_layout()
     fig.savefig(out / "fig10_trajectory.png", dpi=110)
     plt.close(fig)
+
+
+def _fig11_12(plt, cfg, runs_dir: Path, out: Path, summary: dict):
+    """Figs 11-12: the core maps of the first precursor (formation, at injection)."""
+    lab = cfg["label"]
     # Figs 11-12: core maps of the first precursor
     p = _load_run(runs_dir, f"pre_{_ctag(cfg['strengths'][0])}")
     if p is not None:
@@ -1214,6 +1225,12 @@ def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
         fig.tight_layout()
         fig.savefig(out / "fig11_12_core.png", dpi=110)
         plt.close(fig)
+
+
+def _fig15(plt, cfg, runs_dir: Path, out: Path, summary: dict):
+    """Fig 15: r_s / r_c against g d^3 / 8 Gamma_0^2, ours and the paper's."""
+    lab = cfg["label"]
+    rows = summary["cases"]
     # Fig 15
     fig, ax = plt.subplots(figsize=(5.5, 4))
     x = np.array([r["param_gd3_8G2"] or np.nan for r in rows], float) * 1e6
@@ -1228,6 +1245,12 @@ def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
     fig.tight_layout()
     fig.savefig(out / "fig15.png", dpi=110)
     plt.close(fig)
+
+
+def _fig16_17(plt, cfg, runs_dir: Path, out: Path, summary: dict):
+    """Figs 16-17: the core of the weakest vortex at x_fig16, one-way and volumetric per diameter."""
+    lab = cfg["label"]
+    rows = summary["cases"]
     # Figs 16-17: core of the weakest vortex at x_fig16, one-way and volumetric per diameter
     C0 = cfg["strengths"][0]
     names = [("one-way (no feedback)", f"{_ctag(C0)}_one-way")] + \
@@ -1264,6 +1287,12 @@ def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
     fig.savefig(out / "fig16_17.png", dpi=100)
     plt.close(fig)
     _write_csv(out / "fig17_radial.csv", ["run", "r_over_rc", "minus_omega_z"], f17)
+
+
+def _fig18(plt, cfg, runs_dir: Path, out: Path, summary: dict):
+    """Fig 18: L_vx(t), one-way vs volumetric, largest bubbles, weakest vortex."""
+    lab = cfg["label"]
+    C0 = cfg["strengths"][0]
     # Fig 18: L_vx(t), one-way vs volumetric, largest bubbles, weakest vortex
     dmax = int(max(cfg["diameters_um"]))
     o1 = _load_run(runs_dir, f"{_ctag(C0)}_one-way")
@@ -1290,6 +1319,12 @@ def _plots(cfg, runs_dir: Path, out: Path, summary: dict):
     fig.savefig(out / "fig18.png", dpi=110)
     plt.close(fig)
     _write_csv(out / "fig18.csv", ["run", "t", "xc", "l_vx"], f18)
+
+
+def _fig21(plt, cfg, runs_dir: Path, out: Path, summary: dict):
+    """Fig 21: E against R_rel with the fits, ours and the paper's."""
+    lab = cfg["label"]
+    rows = summary["cases"]
     # Fig 21
     fig, ax = plt.subplots(figsize=(5.5, 4))
     xr = np.array([r.get("R_rel") if r.get("R_rel") is not None else np.nan for r in rows], float)
