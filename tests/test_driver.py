@@ -240,3 +240,15 @@ def test_case_file_plugins_probe_csv_and_restart(tmp_path):
 def test_unknown_plugin_is_a_case_error():
     with pytest.raises(CaseError, match="did you mean 'probe_csv'"):
         load_case_text(TINY + '[[plugins]]\ntype = "probe_cvs"\n')
+
+
+def test_progress_bar_shows_step_dt_and_cfl(monkeypatch, capsys):
+    import ufvm.progress as P
+    from ufvm.plugins import ProgressBar
+
+    monkeypatch.setattr(P, "interactive", lambda stream=None: True)
+    sim = Simulation(_case("time.end=0.003"))
+    Driver(sim, [ProgressBar("tiny")]).run()
+    err = capsys.readouterr().err.replace("\r", "\n")
+    last = [ln for ln in err.splitlines() if "step=" in ln][-1]
+    assert "step=3" in last and "dt=0.001" in last and "CFL=" in last and "0.003/0.003" in last
