@@ -72,7 +72,9 @@ def test_fig3_quick_writes_csv_columns(tmp_path):
         assert np.isfinite(float(r["rs_dem"])) and np.isfinite(float(r["rs_th12"]))
     meta = json.loads((tmp_path / "fig3_quick.json").read_text())
     assert meta["command"].startswith("python cases/gaussian_vortex/run_fig3.py") and meta["commit"]
-    assert (tmp_path / "fig3_quick.png").stat().st_size > 0
+    import matplotlib.image as mpimg
+
+    assert mpimg.imread(tmp_path / "fig3_quick.png").shape[:2] == (780, 1560)  # 12 x 6 in at 130 dpi
 
 
 def test_rankine_error_norm_known_answer():

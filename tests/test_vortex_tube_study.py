@@ -4,6 +4,7 @@ CSV/PNG) and resumability (an interrupted study picks up where it stopped)."""
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -79,10 +80,17 @@ def test_quick_study_end_to_end(tmp_path):
         d = json.loads((tmp_path / "runs" / name / "done.json").read_text())
         assert d["t_inject"] == pytest.approx(pre["t_inject"])
         assert d["t_end"] > d["t_inject"]
-        assert (tmp_path / "runs" / name / "bubbles.csv").stat().st_size > 100
-    for f in ("table_VI.csv", "table_VII.csv", "tables.md", "fig10_trajectory.csv", "fig15.csv", "fig21.csv",
-              "fig18.csv", "fig10_trajectory.png", "fig15.png", "fig18.png", "fig21.png", "fig16_17.png"):
-        assert (out / f).is_file(), f
+        b = _read(tmp_path / "runs" / name / "bubbles.csv")
+        # 8 bubbles of 1100 um released from t_inject on, inside the channel
+        assert set(b[:, 2]) == {1100} and set(b[:, 1].astype(int)) == set(range(8)) and b[:, 0].min() >= d["t_inject"]
+    t6 = list(csv.DictReader((out / "table_VI.csv").open()))
+    assert [int(r["d_um"]) for r in t6] == [1100] and float(t6[0]["paper_rs_oneway"]) > 0
+    assert "Table VI" in (out / "tables.md").read_text()
+    import matplotlib.image as mpimg
+
+    for f, size in (("fig10_trajectory.png", (550, 770)), ("fig15.png", (440, 605)), ("fig18.png", (440, 605)),
+                    ("fig21.png", (440, 605)), ("fig16_17.png", (600, 640))):
+        assert mpimg.imread(out / f).shape[:2] == size, f  # a real figure of its size (figsize x dpi)
     assert "plot_error" not in summ
     # case numbering against Table V
     assert [c["case"] for c in summ["cases"]] == [10]
