@@ -142,3 +142,14 @@ def test_faces_plane_poiseuille_prisms_walls():
     print(f"faces plane Poiseuille, box prisms: {errs} ({o}), max |u_y,z| {uy}")
     assert np.all(o >= 1.9)
     assert np.all(np.diff(uy) < 0) and uy[-1] < 1e-3
+
+
+def test_faces_graded_tets_bounded():
+    """Tets graded by x + 0.25 sin x (max d-N angle 46.7 deg): the faces scheme's standing TG
+    error falls (measured 2.90e-2, 1.00e-2; N = 48 5.22e-3: first order, not the issue's 1.9),
+    where the A.8 default blows up on this mesh (3.03e-2, 0.701; N = 48 NaN)."""
+    from ufvm.flow.verification import tg_graded_tet_mesh
+
+    e = [run_tg(tg_graded_tet_mesh(N), 0.05, 0.1 / N, 0.25, **FACES) for N in (12, 24)]
+    print(f"faces graded tets: {e}")
+    assert e[1] < 0.5 * e[0] and e[1] < 1.2e-2
