@@ -33,7 +33,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 import traceback
 from pathlib import Path
 from typing import Any, Sequence
@@ -224,17 +223,13 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         if "=" not in o:
             raise _study_error(f"override {o!r} must look like study.key=value or "
                                "case.section.key=value", "--set")
-        k, _, v = o.partition("=")
-        k = k.strip()
-        try:
-            val = tomllib.loads(f"v = {v}")["v"]
-        except tomllib.TOMLDecodeError:
-            val = v.strip()
-        if k.startswith("case."):
-            parse_override(f"{k[5:]}={v}")
-            case_over.append(f"{k[5:]}={v}")
+        if o.strip().startswith("case."):
+            case_over.append(o.strip()[5:])
+            parse_override(case_over[-1])  # a malformed case key: CaseError now
             continue
-        k = k[6:] if k.startswith("study.") else k
+        parts, val = parse_override(o if "." in o.partition("=")[0] else f"study.{o.strip()}")  # the loader's parser
+        keys = [str(p) for p in parts]
+        k = ".".join(keys[1:]) if keys[0] == "study" else ".".join(keys)
         ov_study[k] = _check_study_value(k, val, "--set", "--set")
     if quick is None:
         quick = bool(ov_study.get("quick", st.get("quick", False)))
