@@ -214,3 +214,17 @@ def test_two_ranks_write_a_pvtu_series_pyvista_opens(tmp_path):
     assert out["n_cells"] == out["mesh_cells"] and out["ids_ok"] and out["u_diff"] == 0.0, out
     assert out["times"] == [0.0, 0.05]
     assert sorted(f.name for f in tmp_path.glob("fields_0001*")) == ["fields_0001.pvtu", "fields_0001_p0.vtu", "fields_0001_p1.vtu"]
+
+
+def test_ufvm_run_under_mpirun_is_refused_before_anything_is_written(tmp_path):
+    """Two ranks of ``ufvm run`` would each run the whole case into one folder: both exit 7
+    with the reason, and the folder is not created."""
+    exe = _mpiexec()
+    if exe is None:
+        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
+    out = tmp_path / "run"
+    case = Path(__file__).resolve().parents[1] / "cases" / "gaussian_vortex" / "case.toml"
+    p = subprocess.run([exe, "-n", "2", sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 7, p.stderr[-2000:]
+    assert p.stderr.count("does not run over MPI yet") == 2 and not out.exists()

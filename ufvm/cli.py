@@ -304,6 +304,16 @@ def _cmd_run(args) -> int:
     from ufvm.case.loader import case_hash
     from ufvm.io import checkpoint
     from ufvm.io.rundir import RunFolder, discard_after
+    from ufvm.parallel import launched_ranks
+
+    n_ranks = launched_ranks()
+    if n_ranks > 1:
+        # each rank would run the whole case into the same folder: refuse before anything is
+        # written (the MPI solver exists as a library, docs/parallel.md; the case loop is not
+        # wired to it yet)
+        raise FeatureUnavailable(f"ufvm run was launched on {n_ranks} MPI ranks: the case loop does not run over MPI "
+                                 "yet (each rank would run the whole case); run it without mpirun, or drive "
+                                 "ufvm.parallel.PartitionedFlowSolver from a script (docs/parallel.md)")
 
     try:
         case = _load(args)

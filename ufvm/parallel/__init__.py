@@ -12,3 +12,20 @@
 mpi4py and pymetis are optional (``pip install -e .[mpi]``): everything here imports without
 them; what needs them raises ``FeatureUnavailable`` naming the package.
 """
+
+import os
+
+#: environment variables by which MPI launchers (MPICH/hydra, Open MPI, PMIx) tell a
+#: process how many ranks it runs with
+_SIZE_VARS = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS")
+
+
+def launched_ranks() -> int:
+    """How many MPI ranks this process was launched with (1 when not under mpirun/srun),
+    read from the launcher's environment: mpi4py is not imported."""
+    for k in _SIZE_VARS:
+        v = os.environ.get(k)
+        if v and v.isdigit() and int(v) > 1:
+            return int(v)
+    return 1
+
