@@ -157,13 +157,13 @@ def _run_flow(kind, steps=10, n=2, walls=False):
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("kind,walls", [("hex", False), ("prism", False), ("tet", False), ("hex", True)])
+@pytest.mark.parametrize("kind,walls", [("hex", False), ("prism", False), ("tet", False), ("hex", True),
+                                        ("prism", True), ("tet", True)])
 def test_two_ranks_step_the_taylor_green_vortex_as_one(kind, walls):
-    """mpiexec -n 2, 10 steps of Taylor-Green on a periodic box (and on hex with slip walls):
-    the velocity equals the serial run's to 1e-12 of its maximum (both linear solves converged
-    to 1e-13/1e-14; the difference is the order of the global sums).  Walls on prisms/tets are
-    not yet equal: the a6_conservative gradient's uniform correction is a cell sum over the
-    local mesh inside FlowSolver.step (docs/parallel.md)."""
+    """mpiexec -n 2, 10 steps of Taylor-Green on a periodic box and with slip walls: the
+    velocity equals the serial run's to 1e-12 of its maximum (both linear solves converged
+    to 1e-13/1e-14; the difference is the order of the global sums: the step's cell and
+    boundary sums and maxima are reduced over what each rank owns)."""
     out = _run_flow(kind, walls=walls)
     assert out["ranks"] == 2 and out["du"] <= 1e-12 and out["dp"] <= 1e-11, out
 

@@ -371,7 +371,7 @@ class FlowSolver:
                 continue
             f = self._faces(name)
             ubf = bc.velocity(t, self, f)
-            tot += float(np.sum(self.rho_n1[self.geom.owner[f]] * np.einsum("fi,fi->f", ubf, self.geom.normal[f]) * self.geom.area[f]))
+            tot += float(self._face_sum(self.rho_n1[self.geom.owner[f]] * np.einsum("fi,fi->f", ubf, self.geom.normal[f]) * self.geom.area[f], f))
         return tot
 
     def mass_source(self):
@@ -455,6 +455,21 @@ class FlowSolver:
         uN = self.uN if uN is None else uN
         s = self._abs_sum(np.abs(uN) * self.geom.area)
         return float(dt * np.max(s / (2.0 * self.geom.volume)))
+
+    # ---- sums over the mesh: every cell sum (axis 0) and boundary-face sum of a step goes
+    # through these, so that a partitioned solver (ufvm.parallel.dsolver) reduces them over the
+    # cells and faces each rank owns
+    def _cell_sum(self, a):
+        """Sum over the cells of an (n, ...) array."""
+        return np.sum(a, axis=0)
+
+    def _bnd_sum(self, a):
+        """Sum over the boundary faces of an (F - n_internal, ...) array."""
+        return np.sum(a, axis=0)
+
+    def _face_sum(self, a, faces):
+        """Sum of the values ``a`` of the faces ``faces`` (face ids)."""
+        return np.sum(a, axis=0)
 
     def _abs_sum(self, flux):
         g = self.geom
@@ -632,7 +647,7 @@ class FlowSolver:
         rho_n1 = 0.5 * (self.rho + rho_new)  # t^{n+1}
         self.rho_n1 = rho_n1
         self._drho = (rho_new - self.rho) / dt
-        self._mass_source = float(np.sum(V * self._drho))
+        self._mass_source = float(self._cell_sum(V * self._drho))
         rf_n = self._face_rho(rho_n)
         rf_n1 = self._face_rho(rho_n1)
         theta_f = self._face_rho(self.theta)  # Theta_l at n+1/2 on faces (arithmetic mean)
@@ -850,20 +865,21 @@ class FlowSolver:
         if self.pressure_gradient == "a6_conservative":
             # the uniform vector that makes sum_c V_c G_c the boundary force (A.8 then changes
             # the momentum by the boundary impulse alone)
-            Gp = Gp_a6 - ((V[:, None] * Gp_a6).sum(0) + pres_b.sum(0)) / V.sum()
+            Gp = Gp_a6 - (self._cell_sum(V[:, None] * Gp_a6) + self._bnd_sum(pres_b)) / self._cell_sum(V)
         elif self.pressure_gradient == "gauss":
             # the face pressures' skewness correction from A.6's gradient of p^{n+1} (current
             # time level; the lagged grad p^n made it first order in time on Delaunay prisms)
             Gp = self._gauss_grad_p(p_new, Gp_a6)
         elif self.pressure_gradient == "fit":
             Gp = self._fit_grad_p(gN)
-        pres_total = -(V[:, None] * Gp).sum(0)
+        pres_total = -self._cell_sum(V[:, None] * Gp)
+        pres_b_total = self._bnd_sum(pres_b)
         self.last_impulse = {
-            "body": dt * (V[:, None] * self.body_force).sum(0),
-            "boundary_convective": dt * conv_b.sum(0),
-            "boundary_viscous": dt * visc_bf.sum(0),
-            "boundary_pressure": dt * pres_b.sum(0),
-            "pressure_interior": dt * (pres_total - pres_b.sum(0)),
+            "body": dt * self._cell_sum(V[:, None] * self.body_force),
+            "boundary_convective": dt * self._bnd_sum(conv_b),
+            "boundary_viscous": dt * self._bnd_sum(visc_bf),
+            "boundary_pressure": dt * pres_b_total,
+            "pressure_interior": dt * (pres_total - pres_b_total),
         }
         free = np.ones(F, bool)
         free[ni:] = self.is_pres

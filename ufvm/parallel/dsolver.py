@@ -36,7 +36,9 @@ CELL_STATE = ("u", "u_prev", "p", "p_prev", "grad_p", "grad_p_old", "grad_u_old"
 #: ... and of the face state (first axis = faces)
 FACE_STATE = ("uN", "uN_old", "gN")
 #: options resolved from the mesh ("auto") that the local mesh must not re-decide
-RESOLVED = ("face_interp", "cell_velocity", "pressure_gradient", "nonorth")
+RESOLVED = ("face_interp", "cell_velocity", "pressure_gradient", "nonorth", "convection_face", "face_fit")
+#: ... and decided from the mesh as attributes (set on the local solver from the whole mesh's)
+RESOLVED_ATTRS = ("_nonorth_extrapolate", "skew")
 
 
 class _PoissonOverPartition:
@@ -162,10 +164,13 @@ class PartitionedFlowSolver(FlowSolver):
         lmesh, self.gface = local_mesh(mesh, self.plan)
         # the global operator and the "auto" choices: from the whole mesh (replicated set-up)
         ref = FlowSolver(mesh, rho_l, mu_l, bcs, **opts)
-        resolved = {k: getattr(ref, k) for k in RESOLVED}
+        resolved = {k: getattr(ref, k) for k in RESOLVED if hasattr(ref, k)}
+        resolved_attrs = {k: getattr(ref, k) for k in RESOLVED_ATTRS if hasattr(ref, k)}
         bcs_l = dict(bcs or {})
         bcs_l[HALO_PATCH] = {"type": "slip"}  # what it does reaches only the outer halo layer
         super().__init__(lmesh, rho_l, mu_l, bcs_l, **{**opts, **resolved})
+        for k, v in resolved_attrs.items():
+            setattr(self, k, v)
         if self.singular != ref.singular:
             self.singular = ref.singular
         dp = DistributedPoisson(comm, self.part, ref.lap, ref.singular, tol=ref.poisson.tol, maxiter=ref.poisson.maxiter)
@@ -185,6 +190,26 @@ class PartitionedFlowSolver(FlowSolver):
     def set_initial(self, init, project=True, **params):
         super().set_initial(init, project=project, **params)
         self._refresh()
+
+    # ---- the solver's sums and maxima, over the cells and faces each rank owns
+    def _owned_face_mask(self):
+        if not hasattr(self, "_ofm"):
+            a, b = self.mesh.patch_slices[HALO_PATCH]
+            m = self.mesh.face_owner < self.plan.n_owned
+            m[a:b] = False
+            self._ofm = m
+        return self._ofm
+
+    def _cell_sum(self, a):
+        return self.comm.allreduce(np.sum(np.asarray(a)[:self.plan.n_owned], axis=0))
+
+    def _bnd_sum(self, a):
+        m = self._owned_face_mask()[self.mesh.n_internal:]
+        return self.comm.allreduce(np.sum(np.asarray(a)[m], axis=0))
+
+    def _face_sum(self, a, faces):
+        m = self._owned_face_mask()[np.asarray(faces)]
+        return self.comm.allreduce(np.sum(np.asarray(a)[m], axis=0))
 
     # ---- the solver's cell reductions, over the owned cells of every rank
     def _allmax(self, v: float) -> float:
