@@ -81,7 +81,8 @@ class Injector:
 from ufvm.io.vtk import BUBBLE_FIELDS, CELL_FIELDS  # noqa: E402,F401  (names and units)
 
 #: [solver] keys passed to FlowSolver only when set (unset: the solver's own default)
-SOLVER_OPTIONS = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momentum_backend")
+SOLVER_OPTIONS = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momentum_backend",
+                  "cell_velocity", "convection_face", "face_fit")
 
 
 # --------------------------------------------------------------------------- simulation

@@ -664,14 +664,18 @@ def _build_default_schema() -> None:
           "increment on other orthogonal cells (split-box prisms, graded hex), relaxed on "
           "non-orthogonal cells (tets, Delaunay prisms); relaxed = the face memory relaxes to a "
           "Rhie-Chow offset over face_tau, or over face_tau_strain strain times 1/max|grad u| "
-          "(docs/decisions.md)", choices=["auto", "compact", "increment", "paper", "relaxed"]),
+          "(docs/decisions.md); consistent = the face increment of the pressure-free predictor "
+          "(cell_velocity = faces only; its auto choice there)",
+          choices=["auto", "compact", "increment", "paper", "relaxed", "consistent"]),
         K("pressure_gradient", "str", "auto", "cell pressure gradient of A.8: a6 = the paper's "
           "least-squares reconstruction from the face-normal gradients (momentum conserved on "
           "orthogonal hex grids only), a6_conservative = A.6 minus the uniform vector that makes "
           "its cell sum the boundary pressure force (momentum conserved exactly on any cell), "
           "gauss = Green-Gauss of one face pressure per face (conservative; unstable at steady "
           "state on tets); auto = a6 on orthogonal hex, a6_conservative elsewhere "
-          "(docs/decisions.md)", choices=["auto", "a6", "a6_conservative", "gauss"]),
+          "(docs/decisions.md); fit = the least-squares fit of a linear field to the face-normal "
+          "gradients (the auto choice with cell_velocity = faces)",
+          choices=["auto", "a6", "a6_conservative", "gauss", "fit"]),
         K("poisson_guess", "str", "extrapolate", "initial guess of the pressure solve: p "
           "extrapolated linearly in time, or the previous p (same converged answer to the "
           "tolerance; fewer iterations with extrapolate)", choices=["extrapolate", "previous"]),
@@ -692,6 +696,16 @@ def _build_default_schema() -> None:
           "lagged, drop", choices=["neumann", "lsq", "lagged", "drop"]),
         K("momentum_backend", "str", None, "implicit momentum solve: numba (the solver's default) or scipy",
           choices=["numba", "scipy"]),
+        K("cell_velocity", "str", None, "the cell velocity u^{n+1}: a8 = the paper's A.8 (the solver's "
+          "default, auto), faces = the least-squares fit of a linear field to the new face velocities "
+          "with the consistent face scheme (second order in space and time on prisms where A.8 is first "
+          "order; not on tets; docs/decisions.md \"consistent face-velocity scheme\")",
+          choices=["auto", "a8", "faces"]),
+        K("convection_face", "str", None, "face value of the convected velocity: mean (skew-symmetric; "
+          "the default with a8) or centroid (the mean moved to the face centroid; the default with faces)",
+          choices=["auto", "mean", "centroid"]),
+        K("face_fit", "str", None, "the fit of cell_velocity = faces: linear (default) or quadratic",
+          choices=["linear", "quadratic"]),
     ])
     register_section("flow", "How the liquid velocity is obtained.", [
         K("mode", "str", "navier_stokes", "solve the Navier-Stokes equations, or prescribe "
