@@ -209,7 +209,8 @@ def chart(meas, emu, mod, path):
             ax[2].semilogx([r["P"] for r in rr], [r["efficiency"] for r in rr], st, label=f"N = {N:.0e}, {net}")
     m2 = [r for r in meas if r["mode"] == "partitioned" and r["ranks"] == 2]
     ser = np.median([r["wall_per_step"] for r in meas if r["mode"] == "serial"])
-    ax[2].plot([2], [ser / (2 * np.median([r["wall_per_step"] for r in m2]))], "k*", ms=12, label="measured, 2 ranks")
+    ax[2].plot([2], [ser / (2 * np.median([r["wall_per_step"] for r in m2]))], "k*", ms=12,
+               label=f"measured, 2 ranks, {meas[0]['cells']:.2g} cells")
     ax[2].set_xlabel("ranks P")
     ax[2].set_ylabel("parallel efficiency")
     ax[2].set_ylim(0, 1.1)
@@ -223,9 +224,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=str(OUT))
+    ap.add_argument("--replot", action="store_true", help="redraw scaling.png from scaling.json")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.replot:
+        res = json.loads((out / "scaling.json").read_text())
+        chart(res["measured"], res["emulated"], res["model"], out / "scaling.png")
+        return 0
     n_meas, steps, reps = (24, 5, 1) if a.quick else (48, 10, 3)
     n_emu = 32 if a.quick else 64
     parts = (1, 2, 4, 16, 64) if a.quick else (1, 2, 4, 8, 16, 64, 256, 1024)
