@@ -82,7 +82,7 @@ from ufvm.io.vtk import BUBBLE_FIELDS, CELL_FIELDS  # noqa: E402,F401  (names an
 
 #: [solver] keys passed to FlowSolver only when set (unset: the solver's own default)
 SOLVER_OPTIONS = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momentum_backend",
-                  "cell_velocity", "convection_face", "face_fit")
+                  "cell_velocity", "convection_face", "face_fit", "poisson_smoother")
 
 
 # --------------------------------------------------------------------------- simulation

@@ -207,7 +207,7 @@ _HASH_EXCLUDE_TIME = ("end", "max_steps")
 #: solver keys left out of the hash while unset (None: the solver's default), so that the cases
 #: hashed before these keys existed keep their hash (their checkpoints still restart)
 _HASH_OMIT_UNSET_SOLVER = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momentum_backend",
-                           "cell_velocity", "convection_face", "face_fit")
+                           "cell_velocity", "convection_face", "face_fit", "poisson_smoother")
 
 
 def hashed_view(case: dict) -> dict:

@@ -652,6 +652,10 @@ def _build_default_schema() -> None:
         K("poisson_tol", "float", 1.0e-8, "relative residual tolerance of the pressure "
           "Poisson solve", min=0.0, min_inclusive=False, max=1.0),
         K("poisson_maxiter", "int", 200, "maximum AMG-preconditioned iterations", min=1),
+        K("poisson_smoother", "str", None, "smoother of the Poisson AMG cycle: chebyshev (the default: "
+          "thread-parallel, bitwise on any thread count; its eigenvalue set-up is slow on large meshes, "
+          "44 s at 1e6 cells) or gauss_seidel (serial sweeps; 7.4 s set-up at 1e6; results/benchmarks)",
+          choices=["chebyshev", "gauss_seidel"]),
         K("amg", "str", "smoothed_aggregation", "pyamg hierarchy",
           choices=["smoothed_aggregation", "ruge_stuben"]),
         K("momentum_solver", "str", "bicgstab", "solver of the implicit momentum system",

@@ -167,7 +167,8 @@ class FlowSolver:
     def __init__(self, mesh, rho_l, mu_l, bcs=None, poisson_tol=1e-10, amg="smoothed_aggregation", momentum_tol=1e-12,
                  nonorth="corrected", transpose=True, poisson_maxiter=300, skew=None, face_interp="auto", nonorth_iters=2, a6_boundary="neumann",
                  face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba",
-                 cell_velocity="auto", face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto", convection_face="auto", face_fit="linear"):
+                 cell_velocity="auto", face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto", convection_face="auto", face_fit="linear",
+                 poisson_smoother="chebyshev"):
         if pressure_gradient not in PRESSURE_GRADIENT:
             raise ValueError(f"pressure_gradient must be one of {', '.join(map(repr, PRESSURE_GRADIENT))}, "
                              f"not {pressure_gradient!r}")
@@ -310,7 +311,10 @@ class FlowSolver:
         self.coef = g.area / g.dn  # A_f / dn_f
         self.lap = neg_laplacian(self.pattern, g, self.coef[:ni], np.where(self.is_pres, self.coef[ni:], 0.0))
         self.singular = not self.is_pres.any()
-        self.poisson = PoissonSolver(self.lap, self.singular, tol=poisson_tol, amg=amg, maxiter=poisson_maxiter)
+        # poisson_smoother: "chebyshev" (thread-parallel; its Lanczos set-up is slow on large
+        # meshes: 44 s at 1e6 cells) or "gauss_seidel" (serial sweeps, 7.4 s set-up at 1e6)
+        self.poisson = PoissonSolver(self.lap, self.singular, tol=poisson_tol, amg=amg, maxiter=poisson_maxiter,
+                                     smoother=poisson_smoother)
         tau = ""
         if self.face_interp == "relaxed":
             tau = f", tau = {self.face_tau:g} s" if self.face_tau is not None else f", tau = {self.face_tau_strain:g} / max|grad u|"

@@ -43,7 +43,7 @@ class DistributedPoisson:
     the preconditioner; iterations grow fast with the ranks: kept as the measured baseline)."""
 
     def __init__(self, comm, part, A, singular: bool, tol: float = 1e-10, maxiter: int = 300,
-                 preconditioner: str = "amg", amg: str = "smoothed_aggregation", smoother: str = "auto"):
+                 preconditioner: str = "amg", amg: str = "smoothed_aggregation", smoother: str = "auto", serial=None):
         from ufvm.parallel.damg import DistCSR, DistributedAMG
 
         if preconditioner not in PRECONDITIONERS:
@@ -58,7 +58,8 @@ class DistributedPoisson:
         self.n_global = int(A.shape[0])
         self.reductions = 0
         if preconditioner == "amg":
-            serial = PoissonSolver(A, singular=self.singular, tol=tol, amg=amg, maxiter=maxiter)  # replicated set-up
+            if serial is None:  # replicated set-up (``serial``: a PoissonSolver of A already built)
+                serial = PoissonSolver(A, singular=self.singular, tol=tol, amg=amg, maxiter=maxiter)
             self.M = DistributedAMG(comm, serial, part, smoother=smoother)
             self.serial = serial
         else:

@@ -173,7 +173,8 @@ class PartitionedFlowSolver(FlowSolver):
             setattr(self, k, v)
         if self.singular != ref.singular:
             self.singular = ref.singular
-        dp = DistributedPoisson(comm, self.part, ref.lap, ref.singular, tol=ref.poisson.tol, maxiter=ref.poisson.maxiter)
+        dp = DistributedPoisson(comm, self.part, ref.lap, ref.singular, tol=ref.poisson.tol, maxiter=ref.poisson.maxiter,
+                                serial=ref.poisson)  # the whole mesh's hierarchy, smoother included
         self.poisson = _PoissonOverPartition(comm, self.plan, dp)
         self.faces_x = _FaceExchange(comm, mesh, self.part, self.plan, lmesh, self.gface)
         self.momentum_counts = {"reductions": 0}
