@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ufvm.mesh.build import _adjacency
 from ufvm.mesh.mesh import Mesh
 
 #: the boundary patch of the faces where the halo is cut off from the rest of the mesh
@@ -91,7 +92,6 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
     face_A = np.linalg.norm(face_S, axis=1)
     face_n = face_S / face_A[:, None]
     n_int = int(internal.size)
-    F = gface.size
     nc = gl.size
 
     # periodic pairs: their faces among the local internal ones
@@ -110,19 +110,9 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
     cell_node_ptr = np.zeros(nc + 1, np.int64)
     np.cumsum(counts, out=cell_node_ptr[1:])
 
-    # CSR adjacency (the rule of ufvm.mesh.build: faces of a cell in face order)
-    fi = np.arange(F)
-    cells_cf = np.concatenate([face_owner, face_neighbour[:n_int]])
-    faces_cf = np.concatenate([fi, fi[:n_int]])
-    sign_cf = np.concatenate([np.ones(F), -np.ones(n_int)])
-    o = np.argsort(cells_cf, kind="stable")
-    cell_face_ptr = np.zeros(nc + 1, np.int64)
-    np.cumsum(np.bincount(cells_cf, minlength=nc), out=cell_face_ptr[1:])
-    cc_a = np.concatenate([face_owner[:n_int], face_neighbour[:n_int]])
-    cc_b = np.concatenate([face_neighbour[:n_int], face_owner[:n_int]])
-    o2 = np.argsort(cc_a, kind="stable")
-    cell_cell_ptr = np.zeros(nc + 1, np.int64)
-    np.cumsum(np.bincount(cc_a, minlength=nc), out=cell_cell_ptr[1:])
+    # CSR adjacency: the builder's own rule (a cell's faces in face order)
+    cell_face_ptr, cell_face_idx, cell_face_sign, cell_cell_ptr, cell_cell_idx = _adjacency(
+        face_owner.astype(np.int64), face_neighbour.astype(np.int64), n_int, nc)
 
     meta = {"parent": mesh.name, "rank": int(plan.rank), "n_parts": int(plan.n_parts), "n_owned": int(plan.n_owned)}
     local = Mesh(
@@ -146,10 +136,10 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
         patch_slices=patch_slices,
         periodic=periodic,
         cell_face_ptr=cell_face_ptr,
-        cell_face_idx=faces_cf[o],
-        cell_face_sign=sign_cf[o],
+        cell_face_idx=cell_face_idx,
+        cell_face_sign=cell_face_sign,
         cell_cell_ptr=cell_cell_ptr,
-        cell_cell_idx=cc_b[o2],
+        cell_cell_idx=cell_cell_idx,
         meta=meta,
     )
     return local, gface
