@@ -30,6 +30,7 @@ class HaloPlan:
     halo_layer: np.ndarray  # (n_halo,) 1 or 2
     recv_from: dict  # rank q -> (start, stop) slice of the halo (local index - n_owned)
     send_to: dict  # rank q -> local indices (into owned) of the values q receives, in q's order
+    n_global: int  # cells of the whole mesh
     g2l: dict = field(default_factory=dict, repr=False)
     counts: dict = field(default_factory=lambda: {"exchanges": 0, "bytes_sent": 0}, repr=False)
 
@@ -54,13 +55,10 @@ class HaloPlan:
 
     def _lut(self):
         if "lut" not in self.g2l:
-            n = int(max(self.owned.max(initial=-1), self.halo.max(initial=-1))) + 1
-            lut = np.full(max(n, self._n_global), -1, np.int64)
+            lut = np.full(self.n_global, -1, np.int64)
             lut[self.local_ids] = np.arange(self.n_local)
             self.g2l["lut"] = lut
         return self.g2l["lut"]
-
-    _n_global: int = 0
 
     # ---- exchange ---------------------------------------------------------------------
     def start(self, comm, values: np.ndarray):
@@ -120,6 +118,4 @@ def build_plan(mesh, part: np.ndarray, rank: int, layers: int = 2) -> HaloPlan:
         mine = np.sort(qh[part[qh] == rank])
         if mine.size:
             send_to[q] = lut[mine]
-    plan = HaloPlan(int(rank), P, owned, halo, layer, recv_from, send_to)
-    plan._n_global = int(part.size)
-    return plan
+    return HaloPlan(int(rank), P, owned, halo, layer, recv_from, send_to, int(part.size))
