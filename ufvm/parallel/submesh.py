@@ -52,19 +52,23 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
     patch_slices = {}
     names = []
     pos = internal.size
+    def add_patch(name, gids, own, Sv, Cv):
+        nonlocal pos
+        faces.append(gids)
+        owner.append(own)
+        neigh.append(np.full(gids.size, -1, np.int64))
+        Sl.append(Sv)
+        Cl.append(Cv)
+        sh.append(np.zeros((gids.size, 3)))
+        patch_ids.append(np.full(gids.size, len(names), np.int32))
+        patch_slices[name] = (pos, pos + gids.size)
+        names.append(name)
+        pos += gids.size
+
     for name in mesh.patch_names:
         a, b = mesh.patch_slices[name]
         sel = bnd[(bnd >= a) & (bnd < b)]
-        faces.append(sel)
-        owner.append(own_l[sel])
-        neigh.append(np.full(sel.size, -1, np.int64))
-        Sl.append(S[sel])
-        Cl.append(C[sel])
-        sh.append(np.zeros((sel.size, 3)))
-        patch_ids.append(np.full(sel.size, len(names), np.int32))
-        patch_slices[name] = (pos, pos + sel.size)
-        names.append(name)
-        pos += sel.size
+        add_patch(name, sel, own_l[sel], S[sel], C[sel])
     # cut faces, in the order of their local cell (then global face id)
     cut = np.concatenate([cut_o, cut_n])
     cut_cell = np.concatenate([own_l[cut_o], nb_l[cut_n]])
@@ -72,15 +76,7 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
     # seen from a neighbour, the face lies at its image: centroid - shift
     cut_C = np.concatenate([C[cut_o], C[cut_n] - shift[cut_n]])
     o = np.lexsort((cut, cut_cell))
-    faces.append(cut[o])
-    owner.append(cut_cell[o])
-    neigh.append(np.full(cut.size, -1, np.int64))
-    Sl.append(cut_S[o])
-    Cl.append(cut_C[o])
-    sh.append(np.zeros((cut.size, 3)))
-    patch_ids.append(np.full(cut.size, len(names), np.int32))
-    patch_slices[HALO_PATCH] = (pos, pos + cut.size)
-    names.append(HALO_PATCH)
+    add_patch(HALO_PATCH, cut[o], cut_cell[o], cut_S[o], cut_C[o])
 
     gface = np.concatenate(faces)
     face_owner = np.concatenate(owner)
