@@ -10,7 +10,7 @@ B = (rho_l - rho_b) V_b |g| (F_G + hydrostatic part of F_P, upward):
 
 Dividing by rho_l V_b gives eqs 22-23 with the bracket [1 - rho_b/rho_l]; the paper prints
 [rho_b/rho_l - 1], which would make cos(theta_s) < 0 for every bubble lighter than the liquid
-(a sign slip; docs/decisions.md "Settling theory", tests/test_settling.py).
+(a sign slip; docs/decisions.md "Settling theory", tests/verification/test_settling.py).
 
 We solve the force balance directly over the full angle range.  The two balances give
 cos(theta_s) = D/B and sin(theta_s) = (cent - L)/B, so theta_s = atan2(cent - L, D) lies in

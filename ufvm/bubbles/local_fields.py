@@ -13,7 +13,7 @@ same arithmetic lazily, cell by cell, the first time a cell is asked for:
 
 The kernels repeat ``ufvm.fv.kernels.lsq_grad`` operation for operation (same face order, same
 association), so a row is bitwise equal to the row ``interp_fields()`` + ``set_level`` give
-(tests/test_local_fields.py).  The one reduction numpy does its own way, the einsum of
+(tests/unit/test_local_fields.py).  The one reduction numpy does its own way, the einsum of
 (grad u) u, is matched by probing numpy's association once (:func:`einsum_order`).
 
 A level keeps *references* to the solver's arrays at its time (u, u^{n-1}, grad p, boundary

@@ -3,7 +3,7 @@
 Race-free on any number of threads: every ``prange`` loop runs over cells and *gathers*
 through the cell->face CSR (``cell_face_ptr/idx/sign``), or runs over faces writing only that
 face's own entry.  Scatters from faces into cells (matrix assembly) run serially.  Results are
-therefore bitwise identical for 1 or N threads (tests/test_fv_operators.py checks it).
+therefore bitwise identical for 1 or N threads (tests/unit/test_fv_operators.py checks it).
 
 Notation: c cell, f face, s = cell_face_sign (+1 owner, -1 neighbour), S_f area vector out of
 the owner, A_f = |S_f|, n_f unit normal, d_f owner->neighbour-image vector (face_shift applied).

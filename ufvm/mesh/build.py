@@ -30,7 +30,7 @@ NODES_PER_CELL = {"tetra": 4, "pyramid": 5, "wedge": 6, "hexahedron": 8}
 #: node reorderings from gmsh (as meshio passes it) to VTK.  None are needed for linear cells:
 #: VTK's wedge has its first triangle (0, 1, 2) turning counter-clockwise seen from the second
 #: (3, 4, 5), as gmsh's prism does (checked against VTK's own cell volume in
-#: tests/test_mesh_build.py, whatever vtkWedge's documentation says).
+#: tests/unit/test_mesh_build.py, whatever vtkWedge's documentation says).
 GMSH_TO_VTK: dict = {}
 
 #: closedness tolerance: |sum_f S_f| <= CLOSED_RTOL * sum_f |S_f| per cell (round-off)

@@ -13,7 +13,7 @@ order, reading its neighbours' values as they were before the sweep; one halo ex
 the forward and before the backward sweep.  On one rank it is the serial symmetric sweep.  The
 coarsest level (<= 500 unknowns) is gathered and solved on every rank.
 
-Measured with the single-process emulation (``tests/test_mpi.py``, docs/parallel.md): CG
+Measured with the single-process emulation (``tests/unit/test_mpi.py``, docs/parallel.md): CG
 iterations 10 -> 11 from 1 to 256 parts on a 96^2 periodic hex Laplacian, 14 -> 17 on a
 196,608-cell tet box, where block Jacobi (one AMG cycle per part) went 10 -> 66 at 2 parts.
 

@@ -146,7 +146,7 @@ class PartitionedFlowSolver(FlowSolver):
     halo_layers=2, **FlowSolver options)``: the rank's share of the flow; ``gather(name)``
     returns a cell field of the whole mesh (on every rank).  ``halo_layers``: 2 for the flow;
     3 where bubbles are tracked (a sub-cell move near an edge of a tet mesh can cross three
-    face layers: tests/mpi/bubbles_check.py)."""
+    face layers: tests/unit/mpi/bubbles_check.py)."""
 
     def __init__(self, comm, mesh, rho_l, mu_l, bcs=None, part=None, method="metis", halo_layers=2, **opts):
         self.comm = comm

@@ -1,6 +1,6 @@
 """meshio-level inspection of the generated .msh files (independent of ufvm.mesh).
 
-Used by tests/test_meshes.py and to measure the cell counts in meshes/README.md:
+Used by tests/unit/test_meshes.py and to measure the cell counts in meshes/README.md:
 
     python meshes/_inspect.py FILE.msh [FILE.msh ...]
 

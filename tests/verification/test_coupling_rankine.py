@@ -78,7 +78,7 @@ def test_rankine_reaction_on_the_rankine_disc_mesh():
 
     from ufvm.mesh import import_msh
 
-    path = Path(__file__).resolve().parents[1] / "meshes" / "rankine-tiny.msh"
+    path = Path(__file__).resolve().parents[2] / "meshes" / "rankine-tiny.msh"
     if not path.exists():
         pytest.skip("meshes/rankine-tiny.msh not present")
     m = import_msh(path, periodic=[("zmin", "zmax")])

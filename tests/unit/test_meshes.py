@@ -19,7 +19,7 @@ import pytest
 import ufvm.mesh.library._inspect as I
 from ufvm.mesh import library
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MESHES = ROOT / "meshes"  # the shipped .msh files and the compatibility shims
 
 

@@ -1,6 +1,6 @@
-"""Run under ``mpiexec -n N python tests/mpi/poisson_check.py KIND BCS METHOD``: partitions a box
+"""Run under ``mpiexec -n N python tests/unit/mpi/poisson_check.py KIND BCS METHOD``: partitions a box
 mesh, checks the halo exchange, solves the A.5 Poisson equation serially (every rank, the full
-matrix) and over the partition, and prints one JSON line from rank 0 (tests/test_mpi.py)."""
+matrix) and over the partition, and prints one JSON line from rank 0 (tests/unit/test_mpi.py)."""
 
 import json
 import sys

@@ -1,6 +1,6 @@
-"""``mpiexec -n N python tests/mpi/flow_check.py KIND STEPS``: the Taylor-Green vortex on a
+"""``mpiexec -n N python tests/unit/mpi/flow_check.py KIND STEPS``: the Taylor-Green vortex on a
 periodic box, serial (every rank) and over N ranks; one JSON line from rank 0
-(tests/test_mpi.py)."""
+(tests/unit/test_mpi.py)."""
 
 import json
 import logging

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from ufvm.case.schema import SCHEMA, Key, Section, to_markdown
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "case-reference.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "case-reference.md"
 
 
 def test_reference_is_current():

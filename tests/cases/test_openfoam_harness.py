@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-HERE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "openfoam"
+HERE = pathlib.Path(__file__).resolve().parents[2] / "benchmarks" / "openfoam"
 
 
 def _load(name):

@@ -13,7 +13,7 @@ import pytest
 
 from ufvm import study
 
-STUDY = Path(__file__).resolve().parents[1] / "cases" / "vortex_tube" / "study.toml"
+STUDY = Path(__file__).resolve().parents[2] / "cases" / "vortex_tube" / "study.toml"
 
 
 def _over(tmp: Path, *extra):

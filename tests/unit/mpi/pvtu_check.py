@@ -1,6 +1,6 @@
-"""``mpiexec -n N python tests/mpi/pvtu_check.py OUTDIR``: each rank writes its piece of a
+"""``mpiexec -n N python tests/unit/mpi/pvtu_check.py OUTDIR``: each rank writes its piece of a
 Taylor-Green field, rank 0 the .pvtu and a PVD series; rank 0 reads them back with pyvista and
-prints one JSON line (tests/test_mpi.py)."""
+prints one JSON line (tests/unit/test_mpi.py)."""
 
 import json
 import logging

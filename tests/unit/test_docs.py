@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-DOCS = sorted((Path(__file__).resolve().parents[1] / "docs").glob("equations*.md"))
+DOCS = sorted((Path(__file__).resolve().parents[2] / "docs").glob("equations*.md"))
 
 
 def _resolve(name):
@@ -37,7 +37,7 @@ def test_equation_map_names_exist(doc):
 def test_architecture_names_the_tree():
     """docs/architecture.md: every ufvm/ path its tree names exists, and every package
     folder of ufvm/ is in the tree."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     text = (root / "docs" / "architecture.md").read_text()
     block = text.split("```", 2)[1]
     folder = "ufvm"

@@ -129,7 +129,7 @@ def test_gaussian_direct_case_file():
     from ufvm.bubbles.direct import run_case
     from ufvm.case.loader import load_case
 
-    case = load_case(Path(__file__).parents[1] / "cases" / "gaussian_direct" / "case.toml")
+    case = load_case(Path(__file__).parents[2] / "cases" / "gaussian_direct" / "case.toml")
     tr = run_case(case, record_dt=0.05)
     d, gamma0, _ = C.TABLE_I[10]
     flow = GaussianVortex(gamma0=gamma0)

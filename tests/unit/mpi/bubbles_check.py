@@ -1,6 +1,6 @@
-"""``mpiexec -n N python tests/mpi/bubbles_check.py``: 400 bubbles in a periodic tet box,
+"""``mpiexec -n N python tests/unit/mpi/bubbles_check.py``: 400 bubbles in a periodic tet box,
 tracked serially and over N ranks through 6 moves of up to 0.4 hex-cell widths per axis (periodic faces
-crossed), migrating between ranks; one JSON line from rank 0 (tests/test_mpi.py)."""
+crossed), migrating between ranks; one JSON line from rank 0 (tests/unit/test_mpi.py)."""
 
 import json
 import sys

@@ -185,7 +185,7 @@ def rankine_mesh():
 
     import ufvm.mesh
 
-    path = Path(__file__).parents[1] / "meshes" / "rankine-tiny.msh"
+    path = Path(__file__).parents[2] / "meshes" / "rankine-tiny.msh"
     if not path.exists():
         pytest.skip("meshes/rankine-tiny.msh not present")
     return ufvm.mesh.load(path, periodic=[("zmin", "zmax")], cache=False)

@@ -1,7 +1,7 @@
 """Domain decomposition (issue 19): partitions, halos, the distributed Poisson solve.
 
 The partition and the emulated solver run in this process; the two-rank checks run
-``tests/mpi/poisson_check.py`` under ``mpiexec -n 2`` and skip, saying why, where mpi4py or
+``tests/unit/mpi/poisson_check.py`` under ``mpiexec -n 2`` and skip, saying why, where mpi4py or
 an ``mpiexec`` is not installed (``pip install -e .[mpi]`` brings both)."""
 
 import importlib.util
@@ -223,7 +223,7 @@ def test_ufvm_run_under_mpirun_is_refused_before_anything_is_written(tmp_path):
     if exe is None:
         pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
     out = tmp_path / "run"
-    case = Path(__file__).resolve().parents[1] / "cases" / "gaussian_vortex" / "case.toml"
+    case = Path(__file__).resolve().parents[2] / "cases" / "gaussian_vortex" / "case.toml"
     p = subprocess.run([exe, "-n", "2", sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 7, p.stderr[-2000:]

@@ -14,7 +14,7 @@ from ufvm.cli import main
 from ufvm.errors import CaseError
 from ufvm.study import sweep
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 CASE = textwrap.dedent(
     """

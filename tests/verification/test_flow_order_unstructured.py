@@ -22,7 +22,7 @@ from ufvm.flow.verification import l2, observed_orders, tg_mesh
 from ufvm.fv.fvc import Geometry
 from ufvm.mesh.generate import box
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def _normal_comp(m, g, field):

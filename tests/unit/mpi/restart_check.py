@@ -1,6 +1,6 @@
-"""``mpiexec -n N python tests/mpi/restart_check.py KIND``: Taylor-Green on a periodic box;
+"""``mpiexec -n N python tests/unit/mpi/restart_check.py KIND``: Taylor-Green on a periodic box;
 the N-rank run's whole-mesh state after 5 steps continues serially, and a serial state after
-5 steps continues on N ranks; both compared with 10 serial steps (tests/test_mpi.py)."""
+5 steps continues on N ranks; both compared with 10 serial steps (tests/unit/test_mpi.py)."""
 
 import json
 import logging

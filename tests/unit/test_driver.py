@@ -21,7 +21,7 @@ from ufvm.errors import CaseError
 from ufvm.loop import Simulation
 from ufvm.plugins import BubbleRecorder, Probe, StopWhen
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 TINY = textwrap.dedent(
     """
