@@ -18,7 +18,7 @@ final state seeds every swept run, metrics measured on each run, and charts::
 
     [[metric]]                      # measured at the end of each run
     name = "error"
-    type = "error_norm"             # | settling | summary | spacing | cost
+    type = "error_norm"             # a kind of ufvm.study.metrics.METRICS
     flow = "rankine"
 
     [[chart]]
@@ -87,33 +87,14 @@ def _schema() -> Section:
               Key("precursor", "bool", True, "false: these runs do not start from the precursor")):
         sw.add(k)
     root.add(sw)
-    me = Section("metric", "A quantity measured on each run.", kind="array", discriminator="type")
-    me.add(Key("type", "str", REQ, "metric kind",
-               choices=("error_norm", "settling", "summary", "spacing", "cost")))
+    from ufvm.study.metrics import load_kinds
+
+    kinds = load_kinds()
+    me = Section("metric", "A quantity measured on each run (ufvm.study.metrics).", kind="array",
+                 discriminator="type")
+    me.add(Key("type", "str", REQ, "metric kind", choices=tuple(kinds.names())))
     me.add(Key("name", "str", REQ, "its name (in summary.json, charts)"))
-    me.variants = {
-        "error_norm": [Key("flow", "str", REQ, "analytic flow (ufvm.analytic.flows)"),
-                       Key("params", "table", {}, "its parameters"),
-                       Key("components", "list[int]", [0, 1, 2], "velocity components compared", min=0, max=2),
-                       Key("scale", "float", 1.0, "the norm is divided by it (e.g. u_max)", unit="m/s",
-                           min=0.0, min_inclusive=False),
-                       Key("radius", "float", None, "only cells with sqrt(x^2 + y^2) <= radius", unit="m",
-                           min=0.0, min_inclusive=False)],
-        "settling": [Key("window", "list[float]", REQ, "averaging window [t0, t1]", unit="s"),
-                     Key("every", "int", 5, "steps between samples in the window", min=1),
-                     Key("r_c", "float", REQ, "core radius: r_s is given in r_c and the vortex centroid "
-                         "window is 2 r_c", unit="m", min=0.0, min_inclusive=False),
-                     Key("sense", "int", -1, "sign of the vortex's omega_z", min=-1, max=1),
-                     Key("theory_gamma_factor", "float", None, "also the eqs 19-23 settling point of "
-                         "this fraction of initial.params.gamma (e.g. 0.88)", min=0.0, min_inclusive=False)],
-        "summary": [Key("key", "str", REQ, "a key of the run's summary (docs/summary-keys.md); dotted "
-                        "for nested keys")],
-        "spacing": [Key("dims", "int", 2, "2: in-plane spacing sqrt(A / n) of layered meshes; 3: "
-                        "(V / n)^(1/3)", min=2, max=3),
-                    Key("area", "float", None, "dims = 2: the cross-section A (default: the mesh's, "
-                        "V / L_z)", unit="m^2", min=0.0, min_inclusive=False)],
-        "cost": [],
-    }
+    me.variants = {name: list(kinds.get(name).keys) for name in kinds.names()}
     root.add(me)
     ch = Section("chart", "A chart of the results.", kind="array")
     for k in (Key("x", "str", REQ, "a metric, a sweep axis, or \"cost\""),
@@ -220,10 +201,12 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     merged["study"].update(set_study)
     cfg = validate_section(schema(), merged, file=str(path), base_dir=base_dir,
                            overrides=[f"study.{k}" for k in set_study])
+    from ufvm.study.metrics import METRICS
+
     for m in cfg["metric"]:
-        if m["type"] == "settling" and (len(m["window"]) != 2 or m["window"][0] > m["window"][1]):
-            raise CaseError(f"expected [t0, t1] with t0 <= t1, got {m['window']!r}", file=str(path),
-                            key=f"metric {m['name']}.window")
+        check = getattr(METRICS.get(m["type"]), "check", None)
+        if check is not None:
+            check(m, str(path))
     cfg["has_precursor"] = "precursor" in raw and cfg["precursor"]["enabled"]
     st = cfg["study"]
     if not cfg["study"]["case"]:
@@ -333,119 +316,10 @@ def make_case(cfg: dict, run: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------ metrics
-class _Settling:
-    """Sampler of the settling metric: bubble positions about the eq-28 vortex centroid,
-    every ``every`` steps inside the window."""
-
-    def __init__(self, spec):
-        self.spec = spec
-        self.rows: list[list[float]] = []  # t, xc, yc, then x, y per bubble id
-        self.seed = (0.0, 0.0)
-
-    def after_step(self, drv):
-        t0, t1 = self.spec["window"]
-        sim = drv.sim
-        if not (t0 - 1e-9 <= sim.t <= t1 + 1e-9) or sim.step_no % self.spec["every"]:
-            return
-        import numpy as np
-
-        from ufvm.plugins import vortex_centre
-
-        c = vortex_centre(sim, seed=self.seed, radius=2 * self.spec["r_c"], sign=self.spec["sense"])
-        self.seed = (float(c[0]), float(c[1]))
-        order = np.argsort(sim.cloud.id)
-        xb = sim.cloud.x[order, :2]
-        self.rows.append([sim.t, *self.seed, *xb.ravel().tolist()])
-
-    def state(self):
-        import numpy as np
-
-        rows = np.array(self.rows, float) if self.rows else np.zeros((0, 0))
-        return {"rows": rows, "seed": np.array(self.seed)}
-
-    def set_state(self, st):
-        self.rows = [list(r) for r in st["rows"]]
-        self.seed = tuple(float(x) for x in st["seed"])
-
-    def value(self, sim, case):
-        import numpy as np
-
-        if not self.rows:
-            return {"error": "no samples in the window"}
-        a = np.array(self.rows)
-        dx = a[:, 3::2] - a[:, 1:2]
-        dy = a[:, 4::2] - a[:, 2:3]
-        rc = self.spec["r_c"]
-        r = np.hypot(dx, dy).mean(0) / rc
-        th = np.arctan2(dy, dx).mean(0)
-        out = {"r_s_over_rc": r.tolist(), "theta_s": th.tolist(), "n_samples": int(a.shape[0])}
-        f = self.spec["theory_gamma_factor"]
-        if f is not None:
-            from ufvm.analytic.flows import GaussianVortex
-            from ufvm.analytic.settling import NoSettlingPoint, settling_location
-
-            g = f * float(case["initial"]["params"]["gamma"])
-            # ids are in release order: all released at the same time here, table order
-            d = [inj["diameter"] for inj in case["bubbles"]["inject"] for _ in range(inj["count"])]
-            rt, tt, dist = [], [], []
-            for j, db in enumerate(d):
-                try:
-                    s = settling_location(GaussianVortex(gamma0=g, rc=rc), db)
-                    rt.append(s.r_s / rc)
-                    tt.append(s.theta_s)
-                    dist.append(float(np.hypot(r[j] * np.cos(th[j]) - rt[-1] * np.cos(tt[-1]),
-                                               r[j] * np.sin(th[j]) - rt[-1] * np.sin(tt[-1]))))
-                except NoSettlingPoint:
-                    rt.append(float("nan"))
-                    tt.append(float("nan"))
-                    dist.append(float("nan"))
-            out.update({"theory_r_s_over_rc": rt, "theory_theta_s": tt, "distance_to_theory_over_rc": dist,
-                        "mean_distance_to_theory_over_rc": float(np.nanmean(dist)) if dist else None})
-        return out
-
-
 def _metric_value(spec: dict, sim, case: dict, summary: dict, sampler=None):
-    import numpy as np
+    from ufvm.study.metrics import METRICS
 
-    t = spec["type"]
-    if t == "error_norm":
-        from ufvm.analytic.flows import make_flow
-
-        fl = make_flow(spec["flow"], dict(spec["params"]))
-        m = sim.mesh
-        V = m.cell_volume
-        ue = fl.velocity(m.cell_centroid, sim.t)
-        comp = list(spec["components"])
-        d2 = ((sim.solver.u - ue)[:, comp] ** 2).sum(1) * V
-        if spec["radius"] is not None:
-            mask = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) <= spec["radius"]
-            return float(np.sqrt(np.sum(d2[mask]) / V[mask].sum()) / spec["scale"])
-        return float(np.sqrt(np.sum(d2) / V.sum()) / spec["scale"])
-    if t == "spacing":
-        m = sim.mesh
-        if spec["dims"] == 3:
-            return float((m.cell_volume.sum() / m.n_cells) ** (1 / 3))
-        z = m.cell_centroid[:, 2]
-        lz = float(m.bbox[1, 2] - m.bbox[0, 2])
-        nz = len(np.unique(np.round(z / lz, 6)))
-        area = spec["area"] if spec["area"] is not None else m.cell_volume.sum() / lz
-        return float(np.sqrt(area / (m.n_cells / nz)))
-    if t == "summary":
-        v: Any = summary
-        parts = spec["key"].split(".")
-        for i, part in enumerate(parts):
-            if not isinstance(v, dict) or part not in v:
-                if i > 0 and parts[0] == "metrics":  # an earlier metric without that value (no samples)
-                    return None
-                raise CaseError(f"summary key {spec['key']!r} not in the run's summary (docs/summary-keys.md)",
-                                key=f"metric {spec['name']}")
-            v = v[part]
-        return v
-    if t == "settling":
-        return sampler.value(sim, case)
-    if t == "cost":
-        return summary.get("wall_loop_s")
-    raise ValueError(t)  # pragma: no cover - the schema allows no other
+    return METRICS.get(spec["type"]).value(spec, sim, case, summary, sampler)
 
 
 # ------------------------------------------------------------------------------ one run
@@ -473,7 +347,10 @@ def run_one(cfg: dict, run: dict) -> dict:
         case = make_case(cfg, run)
         h = _fingerprint(case)
         sim = Simulation(case, d)
-        samplers = {m["name"]: _Settling(m) for m in cfg["metric"] if m["type"] == "settling"}
+        from ufvm.study.metrics import METRICS
+
+        samplers = {m["name"]: METRICS.get(m["type"]).sampler(m) for m in cfg["metric"]
+                    if getattr(METRICS.get(m["type"]), "sampler", None) is not None}
 
         def extra():
             return {f"{k}__{a}": v for k, s in samplers.items() for a, v in s.state().items()}
@@ -489,10 +366,11 @@ def run_one(cfg: dict, run: dict) -> dict:
         if last is not None:
             st, _ = checkpoint.read(last)
             sim.set_state(st)
+            sv = st.get("study", {})
             for k, s in samplers.items():
-                sv = st.get("study", {})
-                if f"{k}__rows" in sv:
-                    s.set_state({"rows": sv[f"{k}__rows"], "seed": sv[f"{k}__seed"]})
+                mine = {a[len(k) + 2:]: v for a, v in sv.items() if a.startswith(f"{k}__")}
+                if mine:
+                    s.set_state(mine)
         elif run["deps"]:
             pre = checkpoint.latest(Path(cfg["runs"]) / run["deps"][0] / "final")
             st, _ = checkpoint.read(pre)

@@ -1,0 +1,222 @@
+"""Study metrics: what ``[[metric]]`` of a study file measures on each run (``ufvm study``).
+
+Every metric kind is a name in :data:`METRICS` (the ``type`` of a ``[[metric]]`` table), a class
+with
+
+- ``keys``: the schema keys of its table (beside ``type`` and ``name``), validated up front with
+  the case schema engine;
+- ``check(spec, file)`` (optional): cross-key checks at load time (CaseError);
+- ``sampler(spec)`` (optional): a driver plugin (:mod:`ufvm.plugins` protocol) that samples the
+  run while it goes, with ``state()`` / ``set_state(st)`` of numpy arrays so a killed study
+  resumes it from the run's checkpoint;
+- ``value(spec, sim, case, summary, sampler)``: the metric at the end of the run (a number, a
+  list or a table; ``summary`` holds the run's summary and the metrics measured before it, under
+  ``metrics``).
+
+A case-specific study adds its kinds by registering them here (``@METRICS.register("name")``)
+in a module that :func:`load_kinds` imports.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ufvm.case.schema import REQUIRED as REQ
+from ufvm.case.schema import Key
+from ufvm.errors import CaseError
+from ufvm.registry import Registry
+
+METRICS: Registry = Registry("study metric")
+
+#: modules that register more metric kinds (imported by :func:`load_kinds`)
+KIND_MODULES: tuple[str, ...] = ()
+
+
+def load_kinds() -> Registry:
+    """The registry with every metric kind registered (the modules of KIND_MODULES imported)."""
+    import importlib
+
+    for mod in KIND_MODULES:
+        importlib.import_module(mod)
+    return METRICS
+
+
+@METRICS.register("error_norm")
+class ErrorNorm:
+    """Volume-weighted L2 norm of u - u_exact over the cells (optionally within a radius),
+    divided by ``scale``, at the end of the run."""
+
+    keys = [Key("flow", "str", REQ, "analytic flow (ufvm.analytic.flows)"),
+            Key("params", "table", {}, "its parameters"),
+            Key("components", "list[int]", [0, 1, 2], "velocity components compared", min=0, max=2),
+            Key("scale", "float", 1.0, "the norm is divided by it (e.g. u_max)", unit="m/s",
+                min=0.0, min_inclusive=False),
+            Key("radius", "float", None, "only cells with sqrt(x^2 + y^2) <= radius", unit="m",
+                min=0.0, min_inclusive=False)]
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        import numpy as np
+
+        from ufvm.analytic.flows import make_flow
+
+        fl = make_flow(spec["flow"], dict(spec["params"]))
+        m = sim.mesh
+        V = m.cell_volume
+        ue = fl.velocity(m.cell_centroid, sim.t)
+        comp = list(spec["components"])
+        d2 = ((sim.solver.u - ue)[:, comp] ** 2).sum(1) * V
+        if spec["radius"] is not None:
+            mask = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) <= spec["radius"]
+            return float(np.sqrt(np.sum(d2[mask]) / V[mask].sum()) / spec["scale"])
+        return float(np.sqrt(np.sum(d2) / V.sum()) / spec["scale"])
+
+
+@METRICS.register("spacing")
+class Spacing:
+    """The mesh spacing h: sqrt(A / cells per layer) of a layered mesh, or (V / n)^(1/3)."""
+
+    keys = [Key("dims", "int", 2, "2: in-plane spacing sqrt(A / n) of layered meshes; 3: "
+                "(V / n)^(1/3)", min=2, max=3),
+            Key("area", "float", None, "dims = 2: the cross-section A (default: the mesh's, "
+                "V / L_z)", unit="m^2", min=0.0, min_inclusive=False)]
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        import numpy as np
+
+        m = sim.mesh
+        if spec["dims"] == 3:
+            return float((m.cell_volume.sum() / m.n_cells) ** (1 / 3))
+        z = m.cell_centroid[:, 2]
+        lz = float(m.bbox[1, 2] - m.bbox[0, 2])
+        nz = len(np.unique(np.round(z / lz, 6)))
+        area = spec["area"] if spec["area"] is not None else m.cell_volume.sum() / lz
+        return float(np.sqrt(area / (m.n_cells / nz)))
+
+
+@METRICS.register("summary")
+class SummaryValue:
+    """A value of the run's summary (docs/summary-keys.md), or of an earlier metric
+    (``metrics.NAME.KEY``)."""
+
+    keys = [Key("key", "str", REQ, "a key of the run's summary (docs/summary-keys.md); dotted "
+                "for nested keys")]
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        v: Any = summary
+        parts = spec["key"].split(".")
+        for i, part in enumerate(parts):
+            if not isinstance(v, dict) or part not in v:
+                if i > 0 and parts[0] == "metrics":  # an earlier metric without that value (no samples)
+                    return None
+                raise CaseError(f"summary key {spec['key']!r} not in the run's summary (docs/summary-keys.md)",
+                                key=f"metric {spec['name']}")
+            v = v[part]
+        return v
+
+
+@METRICS.register("cost")
+class Cost:
+    """Wall time of the run's time loop [s]."""
+
+    keys: list = []
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        return summary.get("wall_loop_s")
+
+
+class _SettlingSampler:
+    """Bubble positions about the eq-28 vortex centroid, every ``every`` steps inside the
+    window."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.rows: list[list[float]] = []  # t, xc, yc, then x, y per bubble id
+        self.seed = (0.0, 0.0)
+
+    def after_step(self, drv):
+        t0, t1 = self.spec["window"]
+        sim = drv.sim
+        if not (t0 - 1e-9 <= sim.t <= t1 + 1e-9) or sim.step_no % self.spec["every"]:
+            return
+        import numpy as np
+
+        from ufvm.plugins import vortex_centre
+
+        c = vortex_centre(sim, seed=self.seed, radius=2 * self.spec["r_c"], sign=self.spec["sense"])
+        self.seed = (float(c[0]), float(c[1]))
+        order = np.argsort(sim.cloud.id)
+        xb = sim.cloud.x[order, :2]
+        self.rows.append([sim.t, *self.seed, *xb.ravel().tolist()])
+
+    def state(self):
+        import numpy as np
+
+        rows = np.array(self.rows, float) if self.rows else np.zeros((0, 0))
+        return {"rows": rows, "seed": np.array(self.seed)}
+
+    def set_state(self, st):
+        self.rows = [list(r) for r in st["rows"]]
+        self.seed = tuple(float(x) for x in st["seed"])
+
+
+@METRICS.register("settling")
+class Settling:
+    """Settling point (r_s / r_c, theta_s) of each bubble: its position about the eq-28
+    vorticity centroid averaged over a window; optionally the eqs 19-23 point beside it."""
+
+    keys = [Key("window", "list[float]", REQ, "averaging window [t0, t1]", unit="s"),
+            Key("every", "int", 5, "steps between samples in the window", min=1),
+            Key("r_c", "float", REQ, "core radius: r_s is given in r_c and the vortex centroid "
+                "window is 2 r_c", unit="m", min=0.0, min_inclusive=False),
+            Key("sense", "int", -1, "sign of the vortex's omega_z", min=-1, max=1),
+            Key("theory_gamma_factor", "float", None, "also the eqs 19-23 settling point of "
+                "this fraction of initial.params.gamma (e.g. 0.88)", min=0.0, min_inclusive=False)]
+
+    sampler = _SettlingSampler
+
+    @staticmethod
+    def check(spec, file):
+        if len(spec["window"]) != 2 or spec["window"][0] > spec["window"][1]:
+            raise CaseError(f"expected [t0, t1] with t0 <= t1, got {spec['window']!r}", file=file,
+                            key=f"metric {spec['name']}.window")
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        import numpy as np
+
+        if not sampler.rows:
+            return {"error": "no samples in the window"}
+        a = np.array(sampler.rows)
+        dx = a[:, 3::2] - a[:, 1:2]
+        dy = a[:, 4::2] - a[:, 2:3]
+        rc = spec["r_c"]
+        r = np.hypot(dx, dy).mean(0) / rc
+        th = np.arctan2(dy, dx).mean(0)
+        out = {"r_s_over_rc": r.tolist(), "theta_s": th.tolist(), "n_samples": int(a.shape[0])}
+        f = spec["theory_gamma_factor"]
+        if f is not None:
+            from ufvm.analytic.flows import GaussianVortex
+            from ufvm.analytic.settling import NoSettlingPoint, settling_location
+
+            g = f * float(case["initial"]["params"]["gamma"])
+            # ids are in release order: all released at the same time here, table order
+            d = [inj["diameter"] for inj in case["bubbles"]["inject"] for _ in range(inj["count"])]
+            rt, tt, dist = [], [], []
+            for j, db in enumerate(d):
+                try:
+                    s = settling_location(GaussianVortex(gamma0=g, rc=rc), db)
+                    rt.append(s.r_s / rc)
+                    tt.append(s.theta_s)
+                    dist.append(float(np.hypot(r[j] * np.cos(th[j]) - rt[-1] * np.cos(tt[-1]),
+                                               r[j] * np.sin(th[j]) - rt[-1] * np.sin(tt[-1]))))
+                except NoSettlingPoint:
+                    rt.append(float("nan"))
+                    tt.append(float("nan"))
+                    dist.append(float("nan"))
+            out.update({"theory_r_s_over_rc": rt, "theory_theta_s": tt, "distance_to_theory_over_rc": dist,
+                        "mean_distance_to_theory_over_rc": float(np.nanmean(dist)) if dist else None})
+        return out
