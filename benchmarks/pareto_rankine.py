@@ -3,17 +3,17 @@
     python benchmarks/pareto_rankine.py [--quick] [--no-openfoam] [--out DIR]
     python benchmarks/run_all.py --only pareto_rankine [--quick]     (same, plus its REPORT.md section)
 
-Case: paper section III B, Table III, Fig. 5; the set-up of cases/rankine/run_study.py (its mesh
+Case: paper section III B, Table III, Fig. 5; the set-up of cases/rankine/study.toml (its mesh
 loader is imported): clockwise Rankine vortex (eq. 24, Gamma = 1.91511 m^2/s, r_c = 9.486 mm,
 water) in a disc of radius 5 r_c with a no-slip wall, periodic in z, Delaunay prisms
 (meshes/rankine.py levels tiny 59^2 x 2, small 118^2 x 3, medium 236^2 x 4), started from eq. 24
 (velocity) and eq. 25 (pressure).  Error: sqrt(sum_c V_c |u_h - u_model|^2 / sum V) / u_max of the
-horizontal velocity at t_end against the Rankine model (the run_study.py definition), u_max =
+horizontal velocity at t_end against the Rankine model (the definition of cases/rankine/study.toml's "error"), u_max =
 Gamma / (2 pi r_c) = 32.1 m/s.
 
 Sweep: every level (plus 168^2 x 3 between small and medium) x every Courant number (dt = CFL h / u_max, h = sqrt(disc area / triangles),
 rounded so that t_end is a whole number of steps), CFL 2, 1, 0.5.  t_end = 2.5e-4 s (1/8 of a
-core revolution, half of run_study.py's 5e-4 s) so that the full sweep with icoFoam fits ~15
+core revolution, half of cases/rankine/study.toml's 5e-4 s) so that the full sweep with icoFoam fits ~15
 minutes on the shared 2-core machine (medium: 1.5 s per ufvm step, ~4 s per icoFoam step there);
 CFL 0.25 is left out for the same reason (CFL 1 -> 0.5 changes the error by < 1 %).
 
@@ -44,7 +44,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "benchmarks", ROOT / "benchmarks" / "openfoam", ROOT / "cases" / "rankine", ROOT / "meshes"):
+for _p in (ROOT / "benchmarks", ROOT / "benchmarks" / "openfoam", ROOT / "meshes"):
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -79,7 +79,7 @@ def u_max() -> float:
 
 
 def l2_error(u, xyz, vol) -> float:
-    """The run_study.py error: volume-weighted L2 of the horizontal velocity vs eq. 24, / u_max."""
+    """The cases/rankine/study.toml "error": volume-weighted L2 of the horizontal velocity vs eq. 24, / u_max."""
     from ufvm.analytic.flows import RankineVortex
 
     ue = RankineVortex(sense=-1.0).velocity(np.asarray(xyz), 0.0)
@@ -88,14 +88,19 @@ def l2_error(u, xyz, vol) -> float:
 
 
 def mesh_and_h(level: str):
-    """(Mesh, h, path of the .msh) of a Rankine level; cases/rankine/run_study.py builds/caches it."""
+    """(Mesh, h, path of the .msh) of a Rankine level: the shipped .msh, or the one built into
+    MESH_CACHE (meshes/rankine.py)."""
     import rankine as R  # meshes/rankine.py
-    import run_study  # cases/rankine/run_study.py
 
-    m, _ = run_study._mesh(level, MESH_CACHE)
+    from ufvm.mesh import load
+
     p = ROOT / "meshes" / f"rankine-{level}.msh"
     if not p.exists():
         p = Path(MESH_CACHE) / f"rankine-{level}.msh"
+        if not p.exists():
+            p.parent.mkdir(parents=True, exist_ok=True)
+            R.build(level, p)
+    m = load(p, periodic=R.PERIODIC)
     nz = R.parse_res(level)[1]
     h = float(np.sqrt(np.pi * R.R**2 / (m.n_cells / nz)))
     return m, h, p
@@ -455,7 +460,7 @@ def report_md(rows, cheap, pr, meta, cfg, have_of) -> str:
            f"Paper section III B (Table III, Fig. 5): the clockwise Rankine vortex in the 5 r_c disc (no-slip wall, periodic "
            f"z) on the Delaunay-prism levels {', '.join(cfg['levels'])} (meshes/rankine.py), started from eqs 24-25 and run "
            f"to t_end = {cfg['t_end']:g} s at CFL {', '.join(f'{c:g}' for c in cfg['cfls'])} (dt = CFL h / u_max). Error: "
-           f"volume-weighted L2 of the horizontal velocity against eq. 24 / u_max (the cases/rankine/run_study.py "
+           f"volume-weighted L2 of the horizontal velocity against eq. 24 / u_max (the cases/rankine/study.toml "
            f"definition). icoFoam on the same gmsh meshes and dt: gmshToFoam, cyclic z, noSlip wall, the initial U and "
            f"p written as nonuniform fields; Euler, PISO 2, linear schemes, p tol 1e-8 and U tol 1e-10 as in section 1, "
            f"but p by {P_SOLVER} (PCG+DIC: 430 iterations per step on tiny, growing with the mesh) and U by PBiCGStab+DILU "

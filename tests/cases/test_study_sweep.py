@@ -8,6 +8,7 @@ import math
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ufvm.cli import main
@@ -111,13 +112,20 @@ def _run(argv, capsys):
 def test_rankine_and_gaussian_study_files_plan_the_shipped_levels():
     cfg = sweep.load_study(ROOT / "cases" / "rankine" / "study.toml")
     runs = sweep.plan(cfg)
-    assert [r["name"] for r in runs] == ["tiny", "small", "medium"]
-    assert [r["values"]["mesh.resolution"] for r in runs] == ["tiny", "small", "medium"]
-    # the steps of cases/rankine/run_study.py: 0.5 ms / 23, 46, 91
-    assert [round(5e-4 / r["values"]["time.dt"]) for r in runs] == [23, 46, 91]
-    assert [sweep.make_case(cfg, r)["mesh"]["resolution"] for r in runs] == ["tiny", "small", "medium"]
+    assert [r["name"] for r in runs][:3] == ["rankine_a8_tiny", "rankine_a8_small", "rankine_a8_medium"]
+    assert len(runs) == 12 and runs[-1]["name"] == "lamb_oseen_faces_medium"
+    assert [r["values"]["mesh.resolution"] for r in runs[:3]] == ["tiny", "small", "medium"]
+    # the steps of the former cases/rankine/run_study.py: 0.5 ms / 23, 46, 91
+    assert [round(5e-4 / r["values"]["time.dt"]) for r in runs[:3]] == [23, 46, 91]
+    cases = [sweep.make_case(cfg, r) for r in runs]
+    assert [c["mesh"]["resolution"] for c in cases[:3]] == ["tiny", "small", "medium"]
+    # the Lamb-Oseen control has a slip wall, the Rankine runs the paper's no-slip wall
+    assert {(c["initial"]["type"], c["boundary"]["wall"]["type"]) for c in cases} == {("rankine", "wall"),
+                                                                                     ("lamb_oseen", "slip")}
+    assert {c["solver"]["cell_velocity"] for c in cases} == {"a8", "faces"}
     q = sweep.load_study(ROOT / "cases" / "rankine" / "study.toml", quick=True)
-    assert [r["name"] for r in sweep.plan(q)] == ["tiny", "small"]
+    assert [r["name"] for r in sweep.plan(q)][:2] == ["rankine_a8_tiny", "rankine_a8_small"]
+    assert len(sweep.plan(q)) == 8
     g = sweep.load_study(ROOT / "cases" / "gaussian_vortex" / "study.toml", quick=True)
     cases = [sweep.make_case(g, r) for r in sweep.plan(g)]
     assert [c["initial"]["params"]["gamma"] for c in cases] == [0.03, 0.05]
@@ -252,3 +260,117 @@ def test_a_killed_study_resumes_from_the_run_checkpoint_bitwise(tmp_path):
     b = json.loads((work / "results" / "tgsweep" / "summary.json").read_text())["runs"][0]
     assert b["steps"] == a["steps"] == 300
     assert b["metrics"]["ke"] == a["metrics"]["ke"] and b["metrics"]["rms"] == a["metrics"]["rms"]
+
+
+HISTORY = textwrap.dedent(
+    """
+    [study]
+    name = "tghist"
+    case = "case.toml"
+    exact_steps = true
+
+    [base]
+    time.end = 0.005
+    # the vortex cells aligned with the slip walls (u.n = 0 there), decaying with nu = mu / rho
+    initial.params = { U = 0.01, L = 0.01, origin = [0.0025, 0.0025], nu = 1e-6 }
+
+    [[sweep]]
+    name = "nx"
+    keys = ["mesh.params.nx", "mesh.params.ny"]
+    values = [[8, 8], [16, 16]]
+    labels = ["n8", "n16"]
+
+    [[sweep]]
+    name = "wall"
+    key = "boundary.xmin.type"
+    values = ["slip", "wall"]
+
+    [[metric]]
+    name = "err"
+    type = "error_norm"
+
+    [[metric]]
+    name = "err_faces"
+    type = "error_norm"
+    on = "faces"
+
+    [[metric]]
+    name = "rms"
+    type = "error_norm"
+    flow = "quiescent"
+
+    [[metric]]
+    name = "hist"
+    type = "error_history"
+    every = 2
+
+    [[metric]]
+    name = "h"
+    type = "spacing"
+
+    [[chart]]
+    x = "h"
+    y = ["err"]
+    by = ["wall"]
+    log = true
+    orders = true
+
+    [[chart]]
+    x = "t"
+    y = ["hist"]
+    history = true
+    """
+)
+
+
+def test_error_against_the_initial_flow_history_and_grouped_charts(tmp_path, monkeypatch, capsys):
+    """flow = "initial": the exact Taylor-Green decay of the case's own initial condition at
+    the run's time; the error history samples the same norm (its last sample is the final
+    metric); a chart with ``by`` has one line (and its orders) per wall type."""
+    f = _files(tmp_path, study=HISTORY)
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(["study", f], capsys)
+    assert rc == 0, (out, err)
+    s = json.loads((tmp_path / "results" / "tghist" / "summary.json").read_text())
+    runs = {r["name"]: r for r in s["runs"]}
+    for name, r in runs.items():
+        m = r["metrics"]
+        # the error against the decaying vortex is far below its size (the rms velocity)
+        assert 0 < m["err"] < 0.01 * m["rms"], name
+        assert 0 < m["err_faces"] < 0.2 * m["rms"], name
+        h = m["hist"]
+        assert h["t"] == pytest.approx([0.0, 0.002, 0.004, 0.005])  # the start, every 2 steps, the last step
+        assert h["values"][-1] == m["err"]
+    # refining the mesh lowers the error
+    assert runs["n16_slip"]["metrics"]["err"] < runs["n8_slip"]["metrics"]["err"]
+    ch = s["charts"][0]
+    assert [g["by"] for g in ch["groups"]] == [{"wall": "slip"}, {"wall": "wall"}]
+    for g in ch["groups"]:
+        e = g["series"]["err"]["values"]
+        w = g["by"]["wall"]
+        assert e == [runs[f"n16_{w}"]["metrics"]["err"], runs[f"n8_{w}"]["metrics"]["err"]]  # sorted by h
+        assert g["series"]["err"]["orders"][0] == pytest.approx(math.log(e[0] / e[1]) / math.log(
+            g["x_values"][0] / g["x_values"][1]))
+    hist = s["charts"][1]
+    assert hist["history"] and set(hist["runs"]) == set(runs)
+    for ch in s["charts"]:
+        assert (tmp_path / "results" / "tghist" / ch["file"]).stat().st_size > 1000
+
+
+def test_cell_average_of_a_linear_field_is_its_centroid_value():
+    """On wedges a linear field's cell average is its value at the cell centroid (exact for
+    any subdivision); a quadratic field's is not."""
+    from ufvm.mesh.generate import box
+    from ufvm.study.metrics import cell_average
+
+    m = box(4, 4, 2, (0, 0, 0), (1.0, 1.0, 0.5), periodic="z", kind="prism")
+
+    def lin(x):
+        return np.stack([1 + 2 * x[:, 0] - x[:, 1], 3 * x[:, 1], x[:, 2]], axis=1)
+
+    for n in (0, 2):
+        assert np.allclose(cell_average(m, lin, n), lin(m.cell_centroid), rtol=0, atol=1e-13)
+    quad = lambda x: np.stack([x[:, 0] ** 2, 0 * x[:, 0], 0 * x[:, 0]], axis=1)  # noqa: E731
+    assert np.max(np.abs(cell_average(m, quad, 4) - quad(m.cell_centroid))) > 1e-4
+    with pytest.raises(CaseError, match="wedges"):
+        cell_average(box(2, 2, 1, (0, 0, 0), (1, 1, 1), kind="hex"), lin)

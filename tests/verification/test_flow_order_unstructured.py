@@ -132,7 +132,7 @@ def _cylinder_lamb_oseen(level, cell_velocity):
     u_max = C.RANKINE_GAMMA / (2 * np.pi * C.RANKINE_RC)
     par = dict(gamma0=C.RANKINE_GAMMA, rc=C.RANKINE_RC, sense=-1.0, rho_l=C.RANKINE_RHO_L, mu_l=C.MU_WATER)
     fl = LambOseenVortex(**par)
-    # slip wall: the exact decay has no wall layer (cases/rankine/run_study.py --control-wall)
+    # slip wall: the exact decay has no wall layer (the Lamb-Oseen control of cases/rankine/study.toml)
     s = FlowSolver(m, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "slip"}, cell_velocity=cell_velocity)
     s.set_initial("lamb_oseen", **par)
     T = 2.5e-4  # half the study's time: 12 / 23 steps at CFL 0.5

@@ -41,35 +41,172 @@ def load_kinds() -> Registry:
     return METRICS
 
 
+def reference_velocity(spec, case):
+    """The exact velocity ``f(x (n,3), t) -> (n,3)`` an error norm compares with: the analytic
+    flow ``spec["flow"]`` (ufvm.analytic.flows) with ``spec["params"]``, or with ``flow =
+    "initial"`` the flow the case starts from (``initial.type``, ``initial.params``): the
+    analytic flow of that name where there is one (rankine, lamb_oseen, gaussian), else the
+    initial condition's factory taken at time t where it has a ``t`` parameter (taylor_green:
+    its exact decay)."""
+    import inspect
+
+    from ufvm.analytic.flows import ANALYTIC_FLOWS, make_flow
+
+    if spec["flow"] != "initial":
+        return make_flow(spec["flow"], dict(spec["params"])).velocity
+    from ufvm.flow.initial import INITIAL_CONDITIONS
+
+    init = case["initial"]
+    params = {**dict(init["params"]), **dict(spec["params"])}
+    if init["type"] in ANALYTIC_FLOWS.names():  # the vortices: the analytic flow of that name
+        return make_flow(init["type"], params).velocity
+    make = INITIAL_CONDITIONS.get(init["type"])
+    if "t" in inspect.signature(make).parameters:
+        return lambda x, t: make(**params, t=t)(x)[0]
+    f = make(**params)
+    return lambda x, t: f(x)[0]
+
+
+def cell_average(mesh, f, nsub: int = 4):
+    """Volume average of a planar field ``f(x (k,3)) -> (k,3)`` over each wedge of an extruded
+    triangle mesh: the bottom triangle split into 4^nsub similar triangles, each sampled at its
+    centroid (at the cell centroid's z)."""
+    import numpy as np
+
+    ct = np.asarray(mesh.cell_type)
+    if not np.all(ct == 13):
+        raise CaseError("average = true needs a mesh of wedges (extruded triangles)", key="metric.average")
+    nodes = np.asarray(mesh.cell_node_idx).reshape(-1, 6)[:, :3]
+    P = mesh.points[nodes]  # (n, 3 vertices, 3)
+    z = mesh.cell_centroid[:, 2]
+    tri = [np.eye(3)]
+    for _ in range(nsub):
+        nxt = []
+        for t in tri:
+            m01, m12, m20 = (t[0] + t[1]) / 2, (t[1] + t[2]) / 2, (t[2] + t[0]) / 2
+            nxt += [np.array([t[0], m01, m20]), np.array([m01, t[1], m12]), np.array([m20, m12, t[2]]),
+                    np.array([m01, m12, m20])]
+        tri = nxt
+    out = np.zeros((mesh.n_cells, 3))
+    for b in (t.mean(0) for t in tri):
+        x = np.einsum("j,cjd->cd", b, P)
+        x[:, 2] = z
+        out += f(x)
+    return out / len(tri)
+
+
+def error_norm(spec, sim, case, t=None) -> float:
+    """The error norm of ``spec`` (an error_norm or error_history table) on the state of
+    ``sim`` now (at ``t``, default ``sim.t``)."""
+    import numpy as np
+
+    t = sim.t if t is None else t
+    ref = reference_velocity(spec, case)
+    m = sim.mesh
+    s = sim.solver
+    if spec["on"] == "faces":  # u_N against u_ref(x_f) . N over the internal faces, area-weighted
+        g = s.geom
+        ni = g.ni
+        uNe = np.einsum("fi,fi->f", ref(m.face_centroid[:ni], t), g.normal[:ni])
+        return float(np.sqrt(np.sum((s.uN[:ni] - uNe) ** 2 * g.area[:ni]) / g.area[:ni].sum()) / spec["scale"])
+    V = m.cell_volume
+    if spec["average"]:
+        ue = cell_average(m, lambda x: ref(x, t), spec["subdivisions"])
+    else:
+        ue = ref(m.cell_centroid, t)
+    comp = list(spec["components"])
+    d2 = ((s.u - ue)[:, comp] ** 2).sum(1) * V
+    if spec["radius"] is not None:
+        mask = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) <= spec["radius"]
+        return float(np.sqrt(np.sum(d2[mask]) / V[mask].sum()) / spec["scale"])
+    return float(np.sqrt(np.sum(d2) / V.sum()) / spec["scale"])
+
+
+_ERROR_KEYS = [
+    Key("flow", "str", "initial", "the exact flow: an analytic flow (ufvm.analytic.flows), or \"initial\": the "
+        "case's initial condition at the run's time (its exact decay: taylor_green, lamb_oseen)"),
+    Key("params", "table", {}, "parameters of the analytic flow (with flow = \"initial\": over initial.params)"),
+    Key("components", "list[int]", [0, 1, 2], "velocity components compared", min=0, max=2),
+    Key("scale", "float", 1.0, "the norm is divided by it (e.g. u_max)", unit="m/s",
+        min=0.0, min_inclusive=False),
+    Key("radius", "float", None, "only cells with sqrt(x^2 + y^2) <= radius", unit="m",
+        min=0.0, min_inclusive=False),
+    Key("average", "bool", False, "compare with the exact velocity averaged over each cell (wedge meshes) "
+        "instead of its value at the centroid"),
+    Key("subdivisions", "int", 4, "average = true: each triangle split into 4^subdivisions", min=0, max=8),
+    Key("on", "str", "cells", "cells: volume-weighted over the cell velocities; faces: area-weighted over "
+        "the internal face velocities u_N", choices=("cells", "faces")),
+]
+
+
 @METRICS.register("error_norm")
 class ErrorNorm:
-    """Volume-weighted L2 norm of u - u_exact over the cells (optionally within a radius),
-    divided by ``scale``, at the end of the run."""
+    """Volume-weighted L2 norm of u - u_exact over the cells (optionally within a radius, or
+    against cell averages), or area-weighted over the face velocities, divided by ``scale``, at
+    the end of the run."""
 
-    keys = [Key("flow", "str", REQ, "analytic flow (ufvm.analytic.flows)"),
-            Key("params", "table", {}, "its parameters"),
-            Key("components", "list[int]", [0, 1, 2], "velocity components compared", min=0, max=2),
-            Key("scale", "float", 1.0, "the norm is divided by it (e.g. u_max)", unit="m/s",
-                min=0.0, min_inclusive=False),
-            Key("radius", "float", None, "only cells with sqrt(x^2 + y^2) <= radius", unit="m",
-                min=0.0, min_inclusive=False)]
+    keys = _ERROR_KEYS
 
     @staticmethod
     def value(spec, sim, case, summary, sampler=None):
+        return error_norm(spec, sim, case)
+
+
+class _ErrorHistorySampler:
+    """The error norm at the start and every ``every`` steps (or at ``samples`` evenly spaced
+    steps of a fixed-step run, and at its last step)."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.t: list[float] = []
+        self.e: list[float] = []
+        self.every = spec["every"]
+        self.last = None
+
+    def start(self, drv):
+        sim = drv.sim
+        tm = drv.case["time"]
+        if not tm["adaptive"] and tm["dt"]:
+            self.last = int(round(tm["end"] / tm["dt"]))
+            if self.every is None:
+                self.every = max(1, self.last // self.spec["samples"])
+        self.every = self.every or 1
+        if sim.step_no == 0 and not self.t:
+            self._take(drv)
+
+    def _take(self, drv):
+        self.t.append(float(drv.sim.t))
+        self.e.append(error_norm(self.spec, drv.sim, drv.case))
+
+    def after_step(self, drv):
+        k = drv.sim.step_no
+        if k % self.every == 0 or k == self.last:
+            self._take(drv)
+
+    def state(self):
         import numpy as np
 
-        from ufvm.analytic.flows import make_flow
+        return {"t": np.array(self.t, float), "e": np.array(self.e, float)}
 
-        fl = make_flow(spec["flow"], dict(spec["params"]))
-        m = sim.mesh
-        V = m.cell_volume
-        ue = fl.velocity(m.cell_centroid, sim.t)
-        comp = list(spec["components"])
-        d2 = ((sim.solver.u - ue)[:, comp] ** 2).sum(1) * V
-        if spec["radius"] is not None:
-            mask = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) <= spec["radius"]
-            return float(np.sqrt(np.sum(d2[mask]) / V[mask].sum()) / spec["scale"])
-        return float(np.sqrt(np.sum(d2) / V.sum()) / spec["scale"])
+    def set_state(self, st):
+        self.t = [float(x) for x in st["t"]]
+        self.e = [float(x) for x in st["e"]]
+
+
+@METRICS.register("error_history")
+class ErrorHistory:
+    """The error norm of error_norm over the run: ``{"t": [...], "values": [...]}`` (at the
+    start, every ``every`` steps or at ``samples`` evenly spaced steps, and the last step);
+    a chart with ``history = true`` draws it against time (paper Fig. 5)."""
+
+    keys = [*_ERROR_KEYS,
+            Key("samples", "int", 10, "fixed-step runs: samples over the run (every = steps // samples)", min=1),
+            Key("every", "int", None, "steps between samples (default from samples)", min=1)]
+    sampler = _ErrorHistorySampler
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        return {"t": list(sampler.t), "values": list(sampler.e)}
 
 
 @METRICS.register("spacing")

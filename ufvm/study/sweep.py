@@ -71,12 +71,18 @@ def _schema() -> Section:
                   "(no shortened last step)"),
               Key("checkpoint_every", "int", 200, "steps between a run's checkpoints (resume)", min=1)):
         st.add(k)
+    st.add(Key("analysis", "path", None, "a script run after the runs, relative to the study file: "
+               "python SCRIPT RESULTS_DIR (figures and tables from summary.json)"))
     root.add(st)
     root.add(Key("base", "table", {}, "case keys set in every run (a partial case)"))
     pre = Section("precursor", "A run whose final state seeds every swept run.")
     pre.add(Key("set", "table", {}, "case keys of the precursor over [base] (a partial case)"))
     pre.add(Key("name", "str", "precursor", "its run name"))
     pre.add(Key("enabled", "bool", True, "false: no precursor"))
+    pre.add(Key("per", "list[str]", [], "sweep axes with one precursor per value (run <name>_<labels> with "
+                "those axes' keys; each swept run starts from the precursor of its point)"))
+    pre.add(Key("relative_time", "bool", False, "the swept runs' time.end and bubbles.inject times count "
+                "from their precursor's final time"))
     root.add(pre)
     sw = Section("sweep", "One sweep axis.", kind="array")
     for k in (Key("name", "str", None, "axis name (default: its first key)"),
@@ -94,6 +100,7 @@ def _schema() -> Section:
                  discriminator="type")
     me.add(Key("type", "str", REQ, "metric kind", choices=tuple(kinds.names())))
     me.add(Key("name", "str", REQ, "its name (in summary.json, charts)"))
+    me.add(Key("measured_on", "str", "all", "the runs it is measured on", choices=("all", "precursor", "swept")))
     me.variants = {name: list(kinds.get(name).keys) for name in kinds.names()}
     root.add(me)
     ch = Section("chart", "A chart of the results.", kind="array")
@@ -101,7 +108,11 @@ def _schema() -> Section:
               Key("y", "list[str]", REQ, "metrics"),
               Key("log", "bool", False, "log-log axes"),
               Key("orders", "bool", False, "observed orders log(e_i/e_j)/log(x_i/x_j) between neighbours"),
-              Key("file", "str", None, "PNG name (default <y>_vs_<x>.png)")):
+              Key("file", "str", None, "PNG name (default <y>_vs_<x>.png)"),
+              Key("by", "list[str]", [], "sweep axes (or swept case keys): one line per combination of "
+                  "their values, the observed orders within each"),
+              Key("history", "bool", False, "the y metrics are time series (error_history): one line per "
+                  "run against x = \"t\" [s]")):
         ch.add(k)
     root.add(ch)
     q = Section("quick", "--quick: values that replace the file's (never the command line's).")
@@ -246,15 +257,26 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         raise CaseError(f"unknown sweep {k!r}" + (f"; did you mean {close[0]!r}?" if close else
                                                    f" (sweeps: {', '.join(names) or 'none'})"),
                         file="--set", key=f"sweep.{k}")
+    for a in cfg["precursor"]["per"]:  # one precursor per value of these axes
+        if a not in names:
+            raise CaseError(f"unknown sweep {a!r} (sweeps: {', '.join(names) or 'none'})", file=str(path),
+                            key="precursor.per")
     metrics = {m["name"] for m in cfg["metric"]}
     for i, ch in enumerate(cfg["chart"]):
         for y in ch["y"]:
             if y not in metrics:
                 raise CaseError(f"unknown metric {y!r} (metrics: {', '.join(sorted(metrics)) or 'none'})",
                                 file=str(path), key=f"chart[{i}].y")
-        if ch["x"] not in metrics | set(names) | {"cost"}:
+        if ch["history"] and ch["x"] != "t":
+            raise CaseError(f"a history chart has x = \"t\", got {ch['x']!r}", file=str(path), key=f"chart[{i}].x")
+        if not ch["history"] and ch["x"] not in metrics | set(names) | {"cost"}:
             raise CaseError(f"unknown x {ch['x']!r} (a metric, a sweep or \"cost\")", file=str(path),
                             key=f"chart[{i}].x")
+        swept = {k for ax in cfg["sweep"] for k in ax["keys"]}
+        for b in ch["by"]:
+            if b not in set(names) | swept:
+                raise CaseError(f"unknown by {b!r} (a sweep axis or a swept case key)", file=str(path),
+                                key=f"chart[{i}].by")
     root = Path.cwd()
     tag = "_quick" if quick else ""
     cfg["out"] = str(Path(st["out"]) if st["out"] else root / "results" / (cfg["name"] + tag))
@@ -276,10 +298,18 @@ def plan(cfg: dict) -> list[dict]:
     runs = []
     pre = cfg["precursor"]
     has_pre = cfg["has_precursor"]
-    if has_pre:
-        runs.append({"name": pre["name"], "kind": "precursor", "values": _flatten(pre["set"]), "deps": [],
-                     "point": {}})
     axes = cfg["sweep"]
+    per = [ax for ax in axes if ax["name"] in pre["per"]]
+    pre_of: dict[tuple, str] = {}  # the value indices of the per axes -> that precursor's name
+    if has_pre:  # one precursor, or one per value of the [precursor] per axes
+        for combo in itertools.product(*[list(enumerate(ax["values"])) for ax in per]):
+            values, point, tags = _flatten(pre["set"]), {}, [pre["name"]]
+            for ax, (i, v) in zip(per, combo):
+                values.update(dict(zip(ax["keys"], v if len(ax["keys"]) > 1 else [v])))
+                point[ax["name"]] = v
+                tags.append(ax["labels"][i] if ax["labels"] else _label(v))
+            pre_of[tuple(i for i, _ in combo)] = "_".join(tags)
+            runs.append({"name": "_".join(tags), "kind": "precursor", "values": values, "deps": [], "point": point})
     combos = itertools.product(*[list(enumerate(ax["values"])) for ax in axes]) if axes else [()]
     for combo in combos:
         values, point, tags, use_pre = {}, {}, [], True
@@ -290,8 +320,9 @@ def plan(cfg: dict) -> list[dict]:
             tags.append(ax["labels"][i] if ax["labels"] else _label(v))
             use_pre = use_pre and ax["precursor"]
         name = "_".join(tags) or "run"
+        mine = pre_of.get(tuple(i for ax, (i, _) in zip(axes, combo) if ax["name"] in pre["per"]))
         runs.append({"name": name, "kind": "run", "values": values, "point": point,
-                     "deps": [pre["name"]] if has_pre and use_pre else []})
+                     "deps": [mine] if has_pre and use_pre else []})
     return runs
 
 
@@ -308,11 +339,40 @@ def make_case(cfg: dict, run: dict) -> dict:
                         key="study.case") from None
     raw, _ = apply_values(raw, _flatten(cfg["base"]))
     raw, keys = apply_values(raw, run["values"])
+    if cfg["precursor"]["relative_time"] and run["deps"]:
+        _shift_times(raw, _precursor_time(cfg, run))
     raw.setdefault("case", {})["name"] = f"{cfg['name']}_{run['name']}"
     where = f"{cfg['study_file']} [run {run['name']}]"
     case = validate_dict(raw, cfg["case_overrides"], name=where, base_dir=p.parent)
     case["_source"]["base_case"] = str(p)
     return case
+
+
+def _precursor_time(cfg: dict, run: dict) -> float:
+    """The final time of the run's precursor (its done.json), 0 before it has run (the case is
+    validated with the times counted from 0)."""
+    f = Path(cfg["runs"]) / run["deps"][0] / "done.json"
+    try:
+        return float(json.loads(f.read_text())["time"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
+
+
+def _shift_times(raw: dict, t0: float) -> None:
+    """[precursor] relative_time: time.end and the bubbles.inject times of a raw case counted
+    from t0 (the precursor's final time)."""
+    tm = raw.setdefault("time", {})
+    if not isinstance(tm.get("end"), (int, float)):
+        raise CaseError("relative_time needs time.end (the run's duration after its precursor)", key="time.end")
+    tm["end"] = t0 + tm["end"]
+    for inj in (raw.get("bubbles") or {}).get("inject") or []:
+        if isinstance(inj, dict):
+            inj["time"] = t0 + inj.get("time", 0.0)
+
+
+def _measured(spec: dict, run: dict) -> bool:
+    """Whether the metric ``spec`` is measured on ``run`` (its measured_on: all / precursor / swept)."""
+    return spec.get("measured_on", "all") in ("all", "precursor" if run["kind"] == "precursor" else "swept")
 
 
 # ------------------------------------------------------------------------------ metrics
@@ -350,7 +410,7 @@ def run_one(cfg: dict, run: dict) -> dict:
         from ufvm.study.metrics import METRICS
 
         samplers = {m["name"]: METRICS.get(m["type"]).sampler(m) for m in cfg["metric"]
-                    if getattr(METRICS.get(m["type"]), "sampler", None) is not None}
+                    if getattr(METRICS.get(m["type"]), "sampler", None) is not None and _measured(m, run)}
 
         def extra():
             return {f"{k}__{a}": v for k, s in samplers.items() for a, v in s.state().items()}
@@ -383,6 +443,12 @@ def run_one(cfg: dict, run: dict) -> dict:
             if sim.cloud is not None:
                 sim.t_b = sim.t
                 sim.reset_levels(both=sim.staggered)
+            pre_done = None  # a sampler may continue from the precursor's record (its metrics)
+            for s in samplers.values():
+                if callable(getattr(s, "from_precursor", None)):
+                    if pre_done is None:
+                        pre_done = json.loads((Path(cfg["runs"]) / run["deps"][0] / "done.json").read_text())
+                    s.from_precursor(pre_done)
         tm = case["time"]
         kw: dict[str, Any] = {}
         if cfg["study"]["exact_steps"] and not tm["adaptive"]:
@@ -397,9 +463,11 @@ def run_one(cfg: dict, run: dict) -> dict:
         summ["wall_loop_s"] = wall
         final = checkpoint.write(d / "final", sim.state(), step=sim.step_no, time=sim.t, case_hash=h, keep=1)
         metrics: dict[str, Any] = {}
-        for m in cfg["metric"]:  # in file order: a summary metric may name an earlier one (metrics.NAME)
+        for m in (m for m in cfg["metric"] if _measured(m, run)):  # in file order (a summary metric may
+            # name an earlier one: metrics.NAME)
             metrics[m["name"]] = _metric_value(m, sim, case, {**summ, "metrics": metrics}, samplers.get(m["name"]))
-        res = {"name": run["name"], "point": run["point"], "values": run["values"], "metrics": metrics,
+        res = {"name": run["name"], "kind": run["kind"], "point": run["point"], "values": run["values"],
+               "metrics": metrics,
                "cells": sim.mesh.n_cells, "steps": sim.step_no, "time": sim.t, "wall_loop_s": wall,
                "wall_s": time.perf_counter() - T, "cost_cell_steps": sim.mesh.n_cells * sim.step_no,
                "case_hash": h, "final_checkpoint": str(final)}
@@ -462,22 +530,56 @@ def _xval(res: dict, x: str):
     return res["point"].get(x)
 
 
+def _group_label(cfg: dict, res: dict, by: str) -> str:
+    """The label of a run's value of sweep axis (or swept case key) ``by``."""
+    for ax in cfg["sweep"]:
+        if ax["name"] == by and by in res["point"]:
+            v = res["point"][by]
+            for val, lab in zip(ax["values"], ax["labels"]):
+                if val == v:
+                    return lab
+            return _label(v)
+    return _label(res["values"].get(by))
+
+
+def _series(ch: dict, runs: list[dict]) -> dict:
+    """x_values and, per y metric, the values (and observed orders) of runs sorted by x."""
+    pts = sorted(((_xval(r, ch["x"]), r) for r in runs), key=lambda p: (isinstance(p[0], str), p[0]))
+    out: dict[str, Any] = {"x_values": [p[0] for p in pts], "series": {}}
+    for y in ch["y"]:
+        ys = [p[1]["metrics"].get(y) for p in pts]
+        ser = {"values": ys}
+        if ch["orders"] and all(isinstance(v, (int, float)) for v in ys) and \
+                all(isinstance(v, (int, float)) for v in out["x_values"]):
+            ser["orders"] = _orders(out["x_values"], ys)
+        out["series"][y] = ser
+    return out
+
+
 def analyse(cfg: dict, results: list[dict], out: Path) -> dict:
     """summary.json's charts part: per chart the series (x, y per metric) and the observed
     orders; writes runs.csv and the PNGs."""
-    rows = [r for r in results if not (cfg["has_precursor"] and r.get("name") == cfg["precursor"]["name"])]
+    rows = [r for r in results if not (cfg["has_precursor"] and r.get("name") == cfg["precursor"]["name"])
+            and r.get("kind") != "precursor"]
     charts = []
     for ch in cfg["chart"]:
-        pts = sorted(((_xval(r, ch["x"]), r) for r in rows if _xval(r, ch["x"]) is not None),
-                     key=lambda p: (isinstance(p[0], str), p[0]))
-        entry = {"x": ch["x"], "y": list(ch["y"]), "x_values": [p[0] for p in pts], "series": {}}
-        for y in ch["y"]:
-            ys = [p[1]["metrics"].get(y) for p in pts]
-            ser = {"values": ys}
-            if ch["orders"] and all(isinstance(v, (int, float)) for v in ys) and \
-                    all(isinstance(v, (int, float)) for v in entry["x_values"]):
-                ser["orders"] = _orders(entry["x_values"], ys)
-            entry["series"][y] = ser
+        if ch["history"]:
+            entry = {"x": "t", "y": list(ch["y"]), "history": True,
+                     "runs": {r["name"]: {y: r["metrics"].get(y) for y in ch["y"]} for r in rows}}
+            pts = rows
+        else:
+            groups: dict[tuple, list] = {}
+            for r in rows:
+                if _xval(r, ch["x"]) is not None:
+                    groups.setdefault(tuple(_group_label(cfg, r, b) for b in ch["by"]), []).append(r)
+            entry = {"x": ch["x"], "y": list(ch["y"])}
+            if ch["by"]:
+                entry["by"] = list(ch["by"])
+                entry["groups"] = [{"by": dict(zip(ch["by"], g)), **_series(ch, rs)} for g, rs in groups.items()]
+                pts = rows
+            else:
+                entry.update(_series(ch, groups.get((), [])))
+                pts = groups.get((), [])
         entry["file"] = ch["file"] or f"{'_'.join(ch['y'])}_vs_{ch['x']}.png".replace("/", "_")
         charts.append(entry)
         if not pts:
@@ -508,16 +610,26 @@ def _plot(cfg, ch, entry, path: Path):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
-    xs = entry["x_values"]
-    for y, ser in entry["series"].items():
-        lab = y
-        if ser.get("orders"):
-            lab += " (orders " + ", ".join("-" if o is None else f"{o:.2f}" for o in ser["orders"]) + ")"
-        ax.plot(xs, ser["values"], "o-", label=lab)
+    if entry.get("history"):
+        for run, ys in entry["runs"].items():
+            for y, h in ys.items():
+                if isinstance(h, dict) and h.get("t"):
+                    ax.plot(h["t"], h["values"], "o-", ms=2, lw=1, label=f"{run}" + (f" {y}" if len(ys) > 1 else ""))
+    for g in entry.get("groups") or [{"by": {}, **{k: entry[k] for k in ("x_values", "series") if k in entry}}]:
+        xs = g.get("x_values", [])
+        tag = " ".join(str(v) for v in g["by"].values())
+        for y, ser in g.get("series", {}).items():
+            lab = f"{tag} {y}".strip() if len(g["series"]) > 1 or not tag else tag
+            if ser.get("orders"):
+                lab += " (orders " + ", ".join("-" if o is None else f"{o:.2f}" for o in ser["orders"]) + ")"
+            ax.plot(xs, ser["values"], "o-", label=lab)
     if ch["log"]:
         ax.set_xscale("log")
         ax.set_yscale("log")
-    ax.set_xlabel(ch["x"] + (" [s]" if ch["x"] == "cost" else ""))
+    elif entry.get("history") and any(isinstance(h, dict) and h.get("values") and min(h["values"]) > 0
+                                      for ys in entry["runs"].values() for h in ys.values()):
+        ax.set_yscale("log")
+    ax.set_xlabel(ch["x"] + (" [s]" if ch["x"] in ("cost", "t") else ""))
     ax.set_ylabel(", ".join(ch["y"]))
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
@@ -573,12 +685,38 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
                             + (["--quick"] if cfg["quick_mode"] else []),
                             "runs_total": len(todo), "runs_done": sorted(done), "runs_failed": failed,
                             "complete": complete, "wall_s_this_call": time.perf_counter() - T0,
-                            "runs": results}
+                            "runs": results,
+                            "config": {k: cfg[k] for k in ("study", "base", "precursor", "sweep", "metric", "runs")}}
     if results:
         summ.update(analyse(cfg, results, out))
     _write_json(out / "summary.json", summ)
+    bad_analysis = bool(results and cfg["study"]["analysis"] and _run_analysis(cfg, out, debug))
     print(f"ufvm study: {len(done)}/{len(todo)} runs done, {len(failed)} failed; results in {out}", flush=True)
     if not complete and not failed:
         print(f"ufvm study: {len(todo) - len(done)} runs left; run the same command again to resume", flush=True)
     hard = [v for v in failed.values() if v != "dependency failed"]
+    if bad_analysis and not hard:
+        return 1
     return 0 if complete and not failed else (1 if hard else INCOMPLETE)
+
+
+def _run_analysis(cfg: dict, out: Path, debug: bool = False) -> int:
+    """[study] analysis: ``python SCRIPT OUT`` in a child process (this ufvm importable there);
+    its exit status (a failure is one line, its stderr with --debug)."""
+    import subprocess
+    import sys
+
+    import ufvm
+
+    script = str(cfg["study"]["analysis"])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(ufvm.__file__).resolve().parents[1]),
+                                         *([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])])
+    r = subprocess.run([sys.executable, script, str(out)], env=env, capture_output=True, text=True)
+    if r.stdout:
+        print(r.stdout, end="", flush=True)
+    if r.returncode:
+        last = (r.stderr.strip().splitlines() or ["(no message)"])[-1]
+        print(f"ufvm study: the analysis {script} failed (exit {r.returncode}): {last}"
+              + (f"\n{r.stderr}" if debug else ""), flush=True)
+    return r.returncode
