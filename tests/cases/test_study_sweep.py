@@ -374,3 +374,59 @@ def test_cell_average_of_a_linear_field_is_its_centroid_value():
     assert np.max(np.abs(cell_average(m, quad, 4) - quad(m.cell_centroid))) > 1e-4
     with pytest.raises(CaseError, match="wedges"):
         cell_average(box(2, 2, 1, (0, 0, 0), (1, 1, 1), kind="hex"), lin)
+
+
+def test_taylor_green_studies_plan_the_former_matrix():
+    """The study files of cases/taylor_green plan the runs of the former run_convergence.py:
+    the same levels per mesh kind, dt = 0.1/N to T = 0.25 (space), CFL 0.5 to T = 2 (inviscid),
+    dt = T/8..T/32 and T/128 on the middle level (time)."""
+    tg = ROOT / "cases" / "taylor_green"
+    cfg = sweep.load_study(tg / "study.toml")
+    runs = sweep.plan(cfg)
+    assert [r["name"] for r in runs] == ["hex_8", "hex_16", "hex_32", "prism_12", "prism_24", "prism_48",
+                                         "delaunay_16", "delaunay_32", "delaunay_64", "tet_12", "tet_24", "tet_48"]
+    for r in runs:
+        n = int(r["name"].split("_")[1])
+        c = sweep.make_case(cfg, r)
+        assert r["values"]["param.refinement"] == 1 / n and c["time"]["dt"] == 0.1 / n and c["time"]["end"] == 0.25
+        assert "param.mesh" not in str(c)  # run parameters are not case keys
+        if r["name"].startswith("delaunay"):
+            assert c["mesh"]["generator"] == "taylor_green_box" and c["mesh"]["resolution"] == f"{n}x1-prism"
+        else:
+            assert c["mesh"]["params"]["nx"] == n and c["mesh"]["params"]["hi"][2] == pytest.approx(2 * math.pi / n)
+    inv = sweep.load_study(tg / "study_inviscid.toml")
+    for r in sweep.plan(inv):
+        n = int(r["name"].split("_")[1])
+        c = sweep.make_case(inv, r)
+        assert c["fluid"]["mu"] == 0.0 and c["time"]["end"] == 2.0
+        assert c["time"]["dt"] == 2.0 / math.ceil(2.0 / (0.5 * 2 * math.pi / n))
+    t = sweep.load_study(tg / "study_time.toml")
+    assert [r["name"] for r in sweep.plan(t)][:4] == ["hex_16_T8", "hex_16_T16", "hex_16_T32", "hex_16_T128"]
+
+
+def test_taylor_green_quick_studies_and_their_analysis(tmp_path, monkeypatch, capsys):
+    """--quick (hex only): second order in space, the inviscid error falls faster than second
+    order with the energy drift E(T)/E0 - 1 < 0 shrinking; the analysis tabulates both."""
+    monkeypatch.chdir(tmp_path)
+    tg = ROOT / "cases" / "taylor_green"
+    for s in ("study", "study_inviscid"):
+        rc, out, err = _run(["study", tg / f"{s}.toml", "--quick"], capsys)
+        assert rc == 0, (out, err)
+    sp = json.loads((tmp_path / "results" / "taylor_green_space_quick" / "summary.json").read_text())
+    o = sp["charts"][0]["groups"][0]["series"]["error"]["orders"]
+    assert sp["charts"][0]["groups"][0]["by"] == {"param.mesh": "hex"} and min(o) > 1.9 and max(o) < 2.1
+    inv = json.loads((tmp_path / "results" / "taylor_green_inviscid_quick" / "summary.json").read_text())
+    g = inv["charts"][0]["groups"][0]
+    assert min(g["series"]["error"]["orders"]) > 3.5
+    dE = [r["metrics"]["energy_change"] for r in sorted(inv["runs"], key=lambda r: r["cells"])]
+    assert all(v < 0 for v in dE) and abs(dE[0]) > abs(dE[1]) > abs(dE[2])
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("tg_analysis", tg / "analysis.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main(["--space", "results/taylor_green_space_quick", "--inviscid", "results/taylor_green_inviscid_quick",
+              "--time-runs", str(tmp_path / "no_runs"), "--out", "tg"])
+    rows = (tmp_path / "tg" / "verification.csv").read_text().splitlines()
+    assert rows[0] == "mesh,test,level,refinement,error,order_to_next,energy_change" and len(rows) == 7
+    assert rows[1].startswith("hex,space,0,0.125,") and rows[4].startswith("hex,inviscid,0,0.125,")

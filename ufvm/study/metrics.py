@@ -29,7 +29,7 @@ from ufvm.registry import Registry
 METRICS: Registry = Registry("study metric")
 
 #: modules that register more metric kinds (imported by :func:`load_kinds`)
-KIND_MODULES: tuple[str, ...] = ()
+KIND_MODULES: tuple[str, ...] = ("ufvm.study.metrics_vortex_tube",)
 
 
 def load_kinds() -> Registry:
@@ -207,6 +207,43 @@ class ErrorHistory:
     @staticmethod
     def value(spec, sim, case, summary, sampler=None):
         return {"t": list(sampler.t), "values": list(sampler.e)}
+
+
+class _StartEnergy:
+    """The liquid kinetic energy of the run's initial state (step 0)."""
+
+    def __init__(self, spec):
+        self.e0 = None
+
+    def start(self, drv):
+        if drv.sim.step_no == 0:
+            self.e0 = float(drv.sim.solver.kinetic_energy())
+
+    def state(self):
+        import numpy as np
+
+        return {"e0": np.array([np.nan if self.e0 is None else self.e0])}
+
+    def set_state(self, st):
+        import math
+
+        v = float(st["e0"][0])
+        self.e0 = None if math.isnan(v) else v
+
+
+@METRICS.register("energy_change")
+class EnergyChange:
+    """E(T) / E(0) - 1 of the liquid kinetic energy (E(0): the initial state after its
+    projection; e.g. the energy drift of an inviscid run)."""
+
+    keys: list = []
+    sampler = _StartEnergy
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        if sampler is None or sampler.e0 is None:
+            return None
+        return float(sim.solver.kinetic_energy()) / sampler.e0 - 1.0
 
 
 @METRICS.register("spacing")

@@ -55,6 +55,10 @@ from ufvm.errors import CaseError
 
 INCOMPLETE = 10  # exit code: runs left for a later call (the same as the vortex-tube study)
 
+#: sweep keys under this prefix are not case keys: run parameters for the charts (x, by), e.g.
+#: ``param.refinement`` = 1 / N beside the mesh of a multi-key axis
+PARAM = "param."
+
 
 # ------------------------------------------------------------------------------ the schema
 def _schema() -> Section:
@@ -87,7 +91,8 @@ def _schema() -> Section:
     sw = Section("sweep", "One sweep axis.", kind="array")
     for k in (Key("name", "str", None, "axis name (default: its first key)"),
               Key("key", "str", None, "the swept case key (one key)"),
-              Key("keys", "list[str]", None, "the swept case keys (varying together)"),
+              Key("keys", "list[str]", None, "the swept case keys (varying together); keys param.NAME are "
+                  "not case keys but run parameters for the charts (x, by)"),
               Key("values", "list", REQ, "the values (with keys: one array per value)"),
               Key("labels", "list[str]", None, "run-name labels of the values"),
               Key("precursor", "bool", True, "false: these runs do not start from the precursor")):
@@ -104,7 +109,7 @@ def _schema() -> Section:
     me.variants = {name: list(kinds.get(name).keys) for name in kinds.names()}
     root.add(me)
     ch = Section("chart", "A chart of the results.", kind="array")
-    for k in (Key("x", "str", REQ, "a metric, a sweep axis, or \"cost\""),
+    for k in (Key("x", "str", REQ, "a metric, a sweep axis, a swept key (e.g. param.NAME), or \"cost\""),
               Key("y", "list[str]", REQ, "metrics"),
               Key("log", "bool", False, "log-log axes"),
               Key("orders", "bool", False, "observed orders log(e_i/e_j)/log(x_i/x_j) between neighbours"),
@@ -269,10 +274,10 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
                                 file=str(path), key=f"chart[{i}].y")
         if ch["history"] and ch["x"] != "t":
             raise CaseError(f"a history chart has x = \"t\", got {ch['x']!r}", file=str(path), key=f"chart[{i}].x")
-        if not ch["history"] and ch["x"] not in metrics | set(names) | {"cost"}:
-            raise CaseError(f"unknown x {ch['x']!r} (a metric, a sweep or \"cost\")", file=str(path),
-                            key=f"chart[{i}].x")
         swept = {k for ax in cfg["sweep"] for k in ax["keys"]}
+        if not ch["history"] and ch["x"] not in metrics | set(names) | swept | {"cost"}:
+            raise CaseError(f"unknown x {ch['x']!r} (a metric, a sweep, a swept key or \"cost\")", file=str(path),
+                            key=f"chart[{i}].x")
         for b in ch["by"]:
             if b not in set(names) | swept:
                 raise CaseError(f"unknown by {b!r} (a sweep axis or a swept case key)", file=str(path),
@@ -338,7 +343,7 @@ def make_case(cfg: dict, run: dict) -> dict:
         raise CaseError(f"cannot read the base case: {e.strerror or e}", file=cfg["study_file"],
                         key="study.case") from None
     raw, _ = apply_values(raw, _flatten(cfg["base"]))
-    raw, keys = apply_values(raw, run["values"])
+    raw, keys = apply_values(raw, {k: v for k, v in run["values"].items() if not k.startswith(PARAM)})
     if cfg["precursor"]["relative_time"] and run["deps"]:
         _shift_times(raw, _precursor_time(cfg, run))
     raw.setdefault("case", {})["name"] = f"{cfg['name']}_{run['name']}"
@@ -527,7 +532,9 @@ def _xval(res: dict, x: str):
         return res["wall_loop_s"]
     if x in res["metrics"]:
         return res["metrics"][x]
-    return res["point"].get(x)
+    if x in res["point"]:
+        return res["point"][x]
+    return res["values"].get(x)  # a swept key (a case key or a param.)
 
 
 def _group_label(cfg: dict, res: dict, by: str) -> str:
