@@ -5,7 +5,8 @@ Every kernel is compiled with ``cache=True``: the first process that calls it co
 cache (``__pycache__`` beside the modules, or ``NUMBA_CACHE_DIR``); later runs load it in well
 under a second.  :func:`warmup` runs tiny cases through every code path a run can take (flow on
 hex, prisms and tets, walls and periodic faces, the three couplings, the analytic bubble
-integrator) so that this happens once, up front, with a progress bar, instead of silently inside
+integrator), each through the driver loop (:class:`ufvm.driver.Driver`, the one time loop of
+the code), so that this happens once, up front, with a progress bar, instead of silently inside
 a user's first run.  :func:`cache_is_cold` tells ``ufvm run`` whether to say so.
 """
 
@@ -42,57 +43,59 @@ def cache_is_cold() -> bool | None:
         return None
 
 
-def _box(kind, periodic, n=4, nz=1):
-    from ufvm.mesh.generate import box
+def _case(kind, periodic, walls=(), n=4, nz=1, bubbles=None, dt=1e-3):
+    """The validated case of a tiny warm-up run: a box of n x n x nz cells of ``kind`` with
+    the Taylor-Green vortex (or, with ``bubbles``, at rest with those bubbles) and no-slip
+    ``walls``."""
+    from ufvm.case.loader import validate_dict
 
-    return box(n, n, nz, (0, 0, 0), (1e-2, 1e-2, 1e-2 * nz / n), periodic=periodic, kind=kind)
+    raw = {"case": {"name": "warmup"},
+           "mesh": {"generator": "box", "params": {"nx": n, "ny": n, "nz": nz, "lo": [0, 0, 0],
+                                                     "hi": [1e-2, 1e-2, 1e-2 * nz / n], "periodic": periodic,
+                                                     "kind": kind}},
+           "fluid": {"rho": 1000.0, "mu": 1e-3},
+           "boundary": {w: {"type": "wall"} for w in walls},
+           "time": {"dt": dt, "end": 1.0},
+           "output": {"vtk": False}}
+    if bubbles is None:
+        raw["initial"] = {"type": "taylor_green", "params": {"U": 0.01, "L": 1e-2}}
+    else:
+        raw["bubbles"] = bubbles
+    return validate_dict(raw)
+
+
+def _run(case, steps=3):
+    """``steps`` steps of ``case`` through the driver loop (ufvm.driver: the one time loop)."""
+    from ufvm.driver import Driver
+    from ufvm.loop import Simulation
+
+    Driver(Simulation(case), n_steps=steps, dt=case["time"]["dt"]).run()
 
 
 def _flow(kind, periodic, walls):
-    from ufvm.flow.solver import FlowSolver
-
-    m = _box(kind, periodic, nz=1 if kind != "tet" else 2)
-    s = FlowSolver(m, 1000.0, 1e-3, {w: "wall" for w in walls})
-    s.set_initial("taylor_green", U=0.01, L=1e-2)
-    for _ in range(3):
-        s.step(1e-3)
+    _run(_case(kind, periodic, walls, nz=1 if kind != "tet" else 2))
 
 
 def _multilevel_flow():
     """Flow steps on a mesh large enough for a multilevel Poisson hierarchy (the tiny meshes
     have one level: no cycle), once with the serial and once with the thread-parallel kernels
     of ufvm.linalg.kernels (they start at PAR_MIN rows, beyond a quick warm-up mesh)."""
-    from ufvm.flow.solver import FlowSolver
     from ufvm.linalg import kernels as K
 
-    m = _box("hex", "xyz", n=12, nz=12)
+    case = _case("hex", "xyz", n=12, nz=12)
     old = K.PAR_MIN
     try:
         for par_min in (old, 1):
             K.PAR_MIN = par_min
-            s = FlowSolver(m, 1000.0, 1e-3, {})
-            s.set_initial("taylor_green", U=0.01, L=1e-2)
-            for _ in range(3):
-                s.step(1e-3)
+            _run(case)
     finally:
         K.PAR_MIN = old
 
 
 def _bubbles(coupling):
-    from ufvm.case.loader import validate_dict
-    from ufvm.loop import Simulation
-
-    raw = {"case": {"name": "warmup"},
-           "mesh": {"generator": "box", "params": {"nx": 6, "ny": 6, "nz": 1, "lo": [0, 0, 0],
-                                                     "hi": [0.01, 0.01, 0.01 / 6], "periodic": "xz"}},
-           "boundary": {"ymin": {"type": "wall"}, "ymax": {"type": "wall"}},
-           "time": {"dt": 2e-4, "end": 1.0},
-           "bubbles": {"enabled": True, "coupling": coupling, "kernel_width": 1.0,
-                       "inject": [{"position": [0.005, 0.005, 0.0008], "diameter": 5e-4}]},
-           "output": {"vtk": False}}
-    sim = Simulation(validate_dict(raw))
-    for _ in range(3):
-        sim.step(2e-4)
+    _run(_case("hex", "xz", ("ymin", "ymax"), n=6, dt=2e-4,
+               bubbles={"enabled": True, "coupling": coupling, "kernel_width": 1.0,
+                        "inject": [{"position": [0.005, 0.005, 0.0008], "diameter": 5e-4}]}))
 
 
 def _analytic():

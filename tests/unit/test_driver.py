@@ -121,7 +121,7 @@ def test_the_injection_schedule_is_an_extension_point():
 def test_one_time_loop_in_the_code():
     """grep: the flow is stepped only by the driver (and Simulation.step itself); the files
     listed are other owners' (issue #15 report) or the warm-up's single steps."""
-    allowed = {"ufvm/driver.py", "ufvm/loop.py", "ufvm/warmup.py"}
+    allowed = {"ufvm/driver.py", "ufvm/loop.py"}
     pat = re.compile(r"\b(sim|s|solver|self\.solver)\.step\(")
     found = set()
     for p in [*ROOT.glob("ufvm/**/*.py"), *ROOT.glob("cases/**/*.py")]:

@@ -36,3 +36,22 @@ def test_run_says_when_it_will_compile(tmp_path, monkeypatch, capsys):
     assert cli.main(["run", str(case), "--out", str(tmp_path / "r")]) == 0
     err = capsys.readouterr().err
     assert "first run on this install" in err and "ufvm warmup" in err
+
+
+def test_warmup_steps_go_through_the_driver_loop(monkeypatch):
+    """The warm-up's flow and bubble steps are runs of the one driver loop (ufvm.driver.Driver):
+    3 flow meshes + the multilevel mesh twice (serial and parallel kernels) + 3 couplings,
+    3 steps each."""
+    from ufvm import driver
+
+    runs = []
+    real = driver.Driver.run
+
+    def counted(self):
+        out = real(self)
+        runs.append(self.n)
+        return out
+
+    monkeypatch.setattr(driver.Driver, "run", counted)
+    W.warmup(progress=False)
+    assert runs == [3] * 8
