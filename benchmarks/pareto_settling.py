@@ -18,10 +18,10 @@ Two families of settings, one chart:
   settled bubble is at rest at a fixed point of the equations of motion, which every RK scheme
   keeps exactly, so dt_b and the scheme only decide how fast the transient decays (and whether
   the step is stable); T decides how much of it is left.
-* NS one-way: cases/gaussian_vortex/run_fig3.py's fluid_run (imported, not copied) on
+* NS one-way: the Gamma_0 = 0.04 run of cases/gaussian_vortex/study_fig3.toml (the study engine) on
   one-cell-thick gaussian_box meshes (N x N x 1 hexahedra), flow dt = 4e-4 s, 1.9 s, averaged over
   [1.8, 1.9] s as in the paper, bubble sub-step adaptive or fixed; theory: eqs 19-23 in the
-  Gaussian vortex fitted to the solver's own vorticity over the same window (run_fig3's
+  Gaussian vortex fitted to the solver's own vorticity over the same window (cases/gaussian_vortex/analysis.py's
   assemble_rows, "measured" columns): the NS vortex spreads viscously (r_c -> 1.035 r_c by 1.85 s).
   Wall time: the whole fluid_run (Simulation set-up, the flow and bubble steps, and its
   vorticity-centroid / fit samples).
@@ -39,7 +39,7 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "benchmarks", ROOT / "cases" / "gaussian_vortex"):
+for _p in (ROOT / "benchmarks",):
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -68,9 +68,34 @@ TARGETS_TH = (3e-2, 1e-2, 3e-3, 1e-3, 1e-4, 1e-6)
 
 
 def fig3():
-    import run_fig3  # cases/gaussian_vortex/run_fig3.py
+    """cases/gaussian_vortex/analysis.py (the Fig. 3 measurement and theory)."""
+    import importlib.util
 
-    return run_fig3
+    if "fig3_analysis" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("fig3_analysis", ROOT / "cases" / "gaussian_vortex" / "analysis.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["fig3_analysis"] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules["fig3_analysis"]
+
+
+def fluid_run(mesh: str, t_end: float, t_avg, dt_b=None) -> dict:
+    """The Gamma_0 = GAMMA run of the Fig. 3 study (cases/gaussian_vortex/study_fig3.toml) on
+    ``mesh`` to ``t_end`` with the averaging window ``t_avg``, through the study engine (the
+    driver loop), in a temporary run folder; its record (analysis.py ``run_record``)."""
+    import tempfile
+
+    from ufvm.study import sweep
+
+    F = fig3()
+    sets = [f'case.mesh.resolution="{mesh}"', f"case.time.end={t_end!r}",
+            f"metric.track.window=[{float(t_avg[0])!r}, {float(t_avg[1])!r}]"]
+    if dt_b is not None:
+        sets += ["case.bubbles.adaptive=false", f"case.bubbles.dt={float(dt_b)!r}"]
+    with tempfile.TemporaryDirectory(prefix="ufvm-pareto-") as tmp:
+        cfg = sweep.load_study(F.STUDY, sets + [f'study.runs="{tmp}"'])
+        run = next(r for r in sweep.plan(cfg) if r["name"] == f"G{GAMMA:.2f}")
+        return F.run_record(cfg, run, sweep.run_one(cfg, run))
 
 
 def bubbles():
@@ -145,8 +170,7 @@ def _errs(dr, dth, dist) -> dict:
 # ----------------------------------------------------------------------------- NS one-way
 def run_ns(mesh: str, dt_b, t_end: float, t_avg, log=print) -> dict:
     F = fig3()
-    quiet = (lambda *a, **k: None) if log is None else log
-    run = F.fluid_run(GAMMA, mesh, t_end, tuple(t_avg), sample_every=5, dt_b=dt_b, log=quiet)
+    run = fluid_run(mesh, t_end, tuple(t_avg), dt_b=dt_b)
     rows = F.assemble_rows(run)
     dr = [r["drs_thmeas"] for r in rows]
     dth = [r["dtheta_thmeas"] for r in rows]
@@ -341,9 +365,9 @@ def report_md(rows, cheap, meta, cfg) -> str:
         f"the five of |r_s - r_theory| / r_c and |theta_s - theta_theory|. **analytic**: the prescribed steady Gaussian "
         f"vortex (flow.mode = \"analytic\", ufvm.bubbles.direct.run_case) over integrator, bubble step dt_b and simulated "
         f"time T; theory = eqs 19-23 in that vortex; wall time the best of 3 when under 0.5 s. **NS one-way**: "
-        f"cases/gaussian_vortex/run_fig3.py's fluid_run on N x N x 1 gaussian_box hexahedra, flow dt = 4e-4 s, "
+        f"the Gamma_0 = 0.04 run of cases/gaussian_vortex/study_fig3.toml on N x N x 1 gaussian_box hexahedra, flow dt = 4e-4 s, "
         f"T = {cfg['ns_t_end']:g} s, averaged over [{t0:g}, {t1:g}] s; theory = eqs 19-23 in the Gaussian vortex fitted "
-        f"to the solver's vorticity over the window (run_fig3's \"measured\" theory); wall time = the whole fluid_run.",
+        f"to the solver's vorticity over the window (cases/gaussian_vortex/analysis.py's \"measured\" theory); wall time = the whole fluid_run.",
         "", "![pareto_settling](pareto_settling.png)", "",
         "Cheapest setting reaching each error level (pareto_settling.csv has every point):", "",
         PR.md_table(cheap, ["metric", "error_below", "analytic", "NS one-way"]), "",

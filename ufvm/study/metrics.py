@@ -394,3 +394,205 @@ class Settling:
             out.update({"theory_r_s_over_rc": rt, "theory_theta_s": tt, "distance_to_theory_over_rc": dist,
                         "mean_distance_to_theory_over_rc": float(np.nanmean(dist)) if dist else None})
         return out
+
+
+def vortex_state(sim, seed, r_c: float, eta_1: float = 1.27, sense: int = -1, fit_radius: float = 2.5,
+                 n_r: int = 40):
+    """(centre (2,), fitted Gamma_0, fitted r_c, circulation within 2 r_c) of the vortex of
+    omega_z sign ``sense``: the eq-28 centroid in a 2 r_c window about ``seed``, eq. 18 fitted
+    to the azimuthally averaged vorticity about it (r < fit_radius r_c)."""
+    import numpy as np
+
+    from ufvm.diagnostics.vortex import (circulation, fit_gaussian_profile, radial_profile, vorticity,
+                                         vorticity_centroid)
+
+    mesh = sim.mesh
+    om = vorticity(sim.solver)[:, 2]
+    X = mesh.cell_centroid
+    V = mesh.cell_volume
+    c = np.array(vorticity_centroid(X, om, V, seed=seed, radius=2 * r_c, sign=sense))
+    r, w = radial_profile(X, om, c, fit_radius * r_c, n_r=n_r, volume=V)
+    g_fit, rc_fit, _ = fit_gaussian_profile(r, w, eta_1, rc_guess=r_c)
+    lz = float(mesh.bbox[1, 2] - mesh.bbox[0, 2])
+    circ = sense * circulation(X, om, V, c, 2 * r_c, lz)
+    return c, g_fit, rc_fit, circ
+
+
+class _VortexRecordSampler:
+    """The vortex (eq-28 centroid, eq-18 fit, circulation within 2 r_c) and the bubbles (x, y
+    and status by id) at the start, every ``every`` steps inside the window, every
+    ``record_every`` s outside it, and at the last step of a fixed-step run."""
+
+    FIELDS = ("t", "xb", "status", "centre", "gamma_fit", "rc_fit", "circ2rc")
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.rec: dict[str, list] = {k: [] for k in self.FIELDS}
+        self.last = None
+        self.rec_every = None
+
+    def start(self, drv):
+        tm = drv.case["time"]
+        if not tm["adaptive"] and tm["dt"]:
+            self.last = int(round(tm["end"] / tm["dt"]))
+            self.rec_every = max(1, int(round(self.spec["record_every"] / tm["dt"])))
+        if drv.sim.step_no == 0 and not self.rec["t"]:
+            self._take(drv)
+
+    def _take(self, drv):
+        import numpy as np
+
+        sp = self.spec
+        sim = drv.sim
+        seed = self.rec["centre"][-1] if self.rec["centre"] else np.zeros(2)
+        c, g, rc, circ = vortex_state(sim, seed, sp["r_c"], sp["eta_1"], sp["sense"])
+        order = np.argsort(sim.cloud.id)
+        for k, v in (("t", sim.t), ("xb", sim.cloud.x[order, :2].copy()), ("status", sim.cloud.status[order].copy()),
+                     ("centre", c), ("gamma_fit", g), ("rc_fit", rc), ("circ2rc", circ)):
+            self.rec[k].append(v)
+
+    def after_step(self, drv):
+        k = drv.sim.step_no
+        t0, t1 = self.spec["window"]
+        in_window = t0 - 1e-9 <= drv.sim.t <= t1 + 1e-9
+        if (in_window and k % self.spec["every"] == 0) or (self.rec_every and k % self.rec_every == 0) \
+                or k == self.last:
+            self._take(drv)
+
+    def state(self):
+        import numpy as np
+
+        return {k: np.array(v, dtype=np.int64 if k == "status" else float) for k, v in self.rec.items()}
+
+    def set_state(self, st):
+        self.rec = {k: [x for x in st[k]] for k in self.FIELDS}
+
+
+@METRICS.register("vortex_record")
+class VortexRecord:
+    """The record of :class:`_VortexRecordSampler`: ``{"t", "xb" (samples x bubbles x 2),
+    "status", "centre", "gamma_fit", "rc_fit", "circ2rc", "window"}`` (Fig. 3: the settling
+    point relative to the vortex and the vortex's own decay; cases/gaussian_vortex/analysis.py)."""
+
+    keys = [Key("window", "list[float]", REQ, "the averaging window [t0, t1]: samples every `every` steps", unit="s"),
+            Key("every", "int", 5, "steps between samples in the window", min=1),
+            Key("record_every", "float", 0.05, "time between samples outside the window", unit="s",
+                min=0.0, min_inclusive=False),
+            Key("r_c", "float", REQ, "core radius: the centroid window is 2 r_c, the fit r < 2.5 r_c", unit="m",
+                min=0.0, min_inclusive=False),
+            Key("eta_1", "float", 1.27, "eta_1 of the fitted eq. 18 profile", min=0.0, min_inclusive=False),
+            Key("sense", "int", -1, "sign of the vortex's omega_z", min=-1, max=1)]
+    sampler = _VortexRecordSampler
+
+    @staticmethod
+    def check(spec, file):
+        Settling.check(spec, file)
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        import numpy as np
+
+        out = {k: np.asarray(v).tolist() for k, v in sampler.rec.items()}
+        out["window"] = list(spec["window"])
+        return out
+
+
+class _BubbleTrackSampler:
+    """Every bubble (by id, release order) after every step (and at the start): x, u, status,
+    the flow time t and the bubbles' time level t_b; the eq-28 vortex centroid at the start,
+    every ``centroid_every`` steps and at the last step of a fixed-step run; the solver's
+    Courant number of the first step."""
+
+    FIELDS = ("t", "t_b", "x", "u", "status", "t_centroid", "centroid")
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.rec: dict[str, list] = {k: [] for k in self.FIELDS}
+        self.cfl0 = None
+        self.last = None
+
+    def _n_ids(self, drv):
+        return sum(inj["count"] for inj in (drv.case.get("bubbles") or {}).get("inject") or [])
+
+    def _bubbles(self, drv):
+        import numpy as np
+
+        n = self._n_ids(drv)
+        x, u = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        st = np.full(n, -1, dtype=np.int64)
+        c = drv.sim.cloud
+        if c is not None and c.n:
+            ids = np.asarray(c.id, int)
+            x[ids], u[ids], st[ids] = c.x, c.u, c.status
+        return x, u, st
+
+    def _centroid(self, drv):
+        from ufvm.plugins import vortex_centre
+
+        seed = tuple(self.rec["centroid"][-1]) if self.rec["centroid"] else (0.0, 0.0)
+        c = vortex_centre(drv.sim, seed=seed, radius=2 * self.spec["r_c"], sign=self.spec["sense"])
+        self.rec["t_centroid"].append(float(drv.sim.t))
+        self.rec["centroid"].append([float(c[0]), float(c[1])])
+
+    def start(self, drv):
+        sim = drv.sim
+        tm = drv.case["time"]
+        if not tm["adaptive"] and tm["dt"]:
+            self.last = int(round(tm["end"] / tm["dt"]))
+            if self.cfl0 is None:
+                self.cfl0 = float(sim.solver.cfl(tm["dt"]))
+        if sim.step_no == 0 and not self.rec["t"]:
+            x, u, st = self._bubbles(drv)
+            self.rec["t"].append(float(sim.t))
+            self.rec["x"].append(x)
+            self.rec["u"].append(u)
+            self.rec["status"].append(st)
+            self._centroid(drv)
+
+    def after_step(self, drv):
+        sim = drv.sim
+        x, u, st = self._bubbles(drv)
+        self.rec["t"].append(float(sim.t))
+        self.rec["t_b"].append(float(getattr(sim, "t_b", sim.t)))
+        self.rec["x"].append(x)
+        self.rec["u"].append(u)
+        self.rec["status"].append(st)
+        k = sim.step_no
+        if k % self.spec["centroid_every"] == 0 or k == self.last:
+            self._centroid(drv)
+
+    def state(self):
+        import numpy as np
+
+        st = {k: np.array(v, dtype=np.int64 if k == "status" else float) for k, v in self.rec.items()}
+        st["cfl0"] = np.array([np.nan if self.cfl0 is None else self.cfl0])
+        return st
+
+    def set_state(self, st):
+        import math
+
+        self.rec = {k: [x for x in st[k]] for k in self.FIELDS}
+        v = float(st["cfl0"][0])
+        self.cfl0 = None if math.isnan(v) else v
+
+
+@METRICS.register("bubble_track")
+class BubbleTrack:
+    """The record of :class:`_BubbleTrackSampler`: ``{"t", "t_b", "x" (records x bubbles x 3),
+    "u", "status", "t_centroid", "centroid", "cfl0", "u_max_end"}`` (Figs 6-7: the trajectory
+    against direct integration, cases/rankine_bubble/analysis.py)."""
+
+    keys = [Key("centroid_every", "int", 5, "steps between vortex-centroid samples", min=1),
+            Key("r_c", "float", REQ, "core radius: the centroid window is 2 r_c", unit="m", min=0.0,
+                min_inclusive=False),
+            Key("sense", "int", -1, "sign of the vortex's omega_z", min=-1, max=1)]
+    sampler = _BubbleTrackSampler
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        import numpy as np
+
+        out = {k: np.asarray(v).tolist() for k, v in sampler.rec.items()}
+        out["cfl0"] = sampler.cfl0
+        out["u_max_end"] = float(np.sqrt((sim.solver.u ** 2).sum(1)).max())
+        return out

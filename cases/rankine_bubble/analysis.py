@@ -1,27 +1,21 @@
-"""Figs 6-7: one bubble in the Navier-Stokes Rankine vortex against direct integration.
+"""Figs 6-7: one bubble in the Navier-Stokes Rankine vortex against direct integration -- the
+figures and tables from the results of the study file (the flow runs are the study's; this
+script integrates only the reference bubble in the analytic vortex).
 
-The section III.B bubble (d_b = 100 um, rho_b = 1 kg/m^3, released at r_0/r_c = 0.95,
-theta = 0 with the local liquid velocity) is tracked in the Navier-Stokes Rankine flow
-(cases/rankine_bubble/case.toml: Gamma = 1.91511 m^2/s, r_c = 9.486 mm, R = 5 r_c, no-slip
-wall, periodic z, volumetric coupling) on the meshes tiny / small / medium (59^2 x 2,
-118^2 x 3, 236^2 x 4 prisms: the in-plane spacing halves at each level; the paper's large
-472^2 x 8 = 1.8M cells does not fit in this study's budget), and by direct integration of
-the same bubble equations in the analytic vortex (eqs 24-25, ``run_direct``, RK3 with
-dt_b = dt/m ~ 2e-6 s, recorded at the flow steps).
+    ufvm study cases/rankine_bubble/study.toml            # tiny, small, medium to 4 ms
+    python cases/rankine_bubble/analysis.py               # results/rankine_bubble/
+    ufvm study cases/rankine_bubble/study.toml --quick    # tiny only, 0.5 ms: pipeline check
+    python cases/rankine_bubble/analysis.py --quick       # results/rankine_bubble/quick_*
 
-The flow step is chosen per mesh from the solver's Courant number at t = 0 (``--cfl``,
-default 0.5; u_max = 32 m/s), rounded so that the run ends exactly at ``--t-end`` (default
-5 ms: the bubble reaches r ~ 0.05 r_c).  Error (Fig. 7): r_err(t) = |r_comp - r_dirint| / r_c
-with r the distance to the vortex axis; its L2 norm over time,
-E = sqrt((1/T) int_0^T r_err^2 dt), and the observed order log2(E_h / E_{h/2}).
+The reference is direct integration of the same bubble equations in the analytic vortex
+(eqs 24-25, ``run_direct``, RK3 with dt_b = dt/m ~ 2e-6 s, recorded at the flow steps),
+compared at the NS bubble's own time level (t^{n+1/2} for the staggered couplings).  Error
+(Fig. 7): r_err(t) = |r_comp - r_dirint| / r_c with r the distance to the vortex axis; its L2
+norm over time E = sqrt((1/T) int_0^T r_err^2 dt), and the observed order log(E_h / E_{h/2}) /
+log(N_xy ratio).  A level still running is compared over the common time window.
 
-    python cases/rankine_bubble/run.py              # tiny, small, medium (separate processes)
-    python cases/rankine_bubble/run.py --quick      # tiny only, 0.5 ms: pipeline check
-    python cases/rankine_bubble/run.py --levels tiny small --t-end 3e-3
-    python cases/rankine_bubble/run.py --assemble-only
-
-Writes results/rankine_bubble/: trajectories.csv, errors.json (L2 norms, orders, command,
-commit), fig6_trajectory.png, fig7_error.png, runs/<level>.npz (+ .log).
+Writes <out>/{<stem>trajectories.csv, <stem>errors.json (L2 norms, orders, study command,
+commit), <stem>fig6_trajectory.png, <stem>fig7_error.png}.
 """
 
 from __future__ import annotations
@@ -29,95 +23,14 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import subprocess
 import sys
-import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-CASE = Path(__file__).resolve().parent / "case.toml"
 LEVELS = ("tiny", "small", "medium")
 N_XY = {"tiny": 59, "small": 118, "medium": 236, "large": 472}
-
-
-def build_case(level: str, t_end: float, dt: float = 1e-5, coupling: str | None = None) -> dict:
-    from ufvm.case.loader import validate_dict
-
-    raw = tomllib.loads(CASE.read_text())
-    raw["mesh"]["resolution"] = level
-    raw["time"]["end"] = t_end
-    raw["time"]["dt"] = dt
-    if coupling:
-        raw["bubbles"]["coupling"] = coupling
-    raw.pop("output", None)
-    raw.pop("checkpoint", None)
-    return validate_dict(raw, name=f"rankine_bubble_{level}")
-
-
-def choose_dt(dt_cfl: float, t_end: float) -> tuple[float, int]:
-    """Largest dt <= dt_cfl that divides t_end (n steps)."""
-    n = int(np.ceil(t_end / dt_cfl - 1e-9))
-    return t_end / n, n
-
-
-def ns_run(level: str, t_end: float, cfl: float = 0.5, coupling: str | None = None, log=print, save=None,
-           save_every: int = 10, centroid_every: int = 5) -> dict:
-    """Navier-Stokes run on one mesh; the bubble recorded at every flow step.  ``save(d)`` is
-    called with the partial record every ``save_every`` steps (d["complete"] = False)."""
-    from ufvm.driver import Driver
-    from ufvm.loop import Simulation
-    from ufvm.plugins import Probe, vortex_centre
-
-    T0 = time.perf_counter()
-    case = build_case(level, t_end, coupling=coupling)
-    # the flow step from the solver's Courant number of the initial field
-    sim = Simulation(case)
-    dt, n = choose_dt(sim.solver.dt_for_cfl(cfl), t_end)
-    cfl0 = sim.solver.cfl(dt)
-    t_setup = time.perf_counter() - T0
-    T, X, U, S = [sim.t], [sim.cloud.x[0].copy()], [sim.cloud.u[0].copy()], [int(sim.cloud.status[0])]
-    tb = []
-    TC, CEN = [], []  # vorticity centroid (eq. 28, clockwise vorticity, 2 r_c window)
-
-    def record(drv):
-        T.append(sim.t)
-        X.append(sim.cloud.x[0].copy())
-        U.append(sim.cloud.u[0].copy())
-        S.append(int(sim.cloud.status[0]))
-        tb.append(sim.t_b)
-
-    def centroid(drv=None):
-        c = vortex_centre(sim, seed=CEN[-1] if CEN else (0.0, 0.0), radius=2 * 9.486e-3, sign=-1)
-        TC.append(sim.t)
-        CEN.append(c)
-
-    def partial(drv):
-        save(dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
-                  coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
-                  status=np.array(S), t_b=np.array(tb), u_max_end=np.nan, wall_s=time.perf_counter() - T0,
-                  setup_s=t_setup, t_end=t_end, complete=False, t_centroid=np.array(TC),
-                  centroid=np.array(CEN)))
-
-    def report(drv):
-        r = np.hypot(*X[-1][:2]) / 9.486e-3
-        log(f"{level}: step {drv.n}/{n} t={sim.t * 1e3:.3f} ms r/r_c={r:.4f} wall={time.perf_counter() - T0:.0f}s",
-            flush=True)
-
-    plugins = [Probe(record), Probe(centroid, when=lambda d: d.n % centroid_every == 0 or d.n == n, at_start=True),
-               Probe(report, when=lambda d: d.n % max(1, n // 10) == 0 or d.n == n)]
-    if save is not None:
-        plugins.insert(2, Probe(partial, when=lambda d: d.n % save_every == 0 and d.n < n))
-    Driver(sim, plugins, n_steps=n, dt=dt).run()
-    s = sim.solver
-    umax = float(np.sqrt((s.u ** 2).sum(1)).max())
-    return dict(level=level, n_xy=N_XY.get(level, 0), cells=sim.mesh.n_cells, dt=dt, steps=n, cfl=cfl0,
-                coupling=case["bubbles"]["coupling"], t=np.array(T), x=np.array(X), u=np.array(U),
-                status=np.array(S), t_b=np.array(tb), u_max_end=umax, wall_s=time.perf_counter() - T0,
-                setup_s=t_setup, t_end=t_end, complete=True, t_centroid=np.array(TC), centroid=np.array(CEN))
 
 
 def direct(times: np.ndarray, dt_b_target: float = 2e-6, bubble_lag: float = 0.0):
@@ -151,31 +64,14 @@ def errors(run: dict, ref_t: np.ndarray, ref_x: np.ndarray, rc: float = 9.486e-3
                 max=float(rerr.max()), r_end_comp=float(r_c[-1] / rc), r_end_dir=float(r_d[-1] / rc))
 
 
-def load_run(path: Path) -> dict:
-    z = np.load(path, allow_pickle=False)
-    return {k: (z[k].item() if z[k].ndim == 0 else z[k]) for k in z.files}
-
-
-def git_commit() -> str:
-    from ufvm.provenance import git_commit as _gc
-
-    return _gc(root=ROOT)
-
-
-def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
+def assemble(out: Path, runs: dict, meta: dict, stem: str = ""):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rc = 9.486e-3
-    runs = {}
-    for lv in levels:
-        p = out / "runs" / f"{lv}.npz"
-        if p.exists():
-            runs[lv] = load_run(p)
-    if not runs:
-        raise SystemExit(f"no runs under {out / 'runs'}")
+    out.mkdir(parents=True, exist_ok=True)
     # a level still running (or stopped) is compared over the common time window
     t_reached = {lv: float(run["t"][-1]) for lv, run in runs.items()}
     complete = {lv: bool(run.get("complete", True)) for lv, run in runs.items()}
@@ -221,7 +117,7 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
                             f"{e['r_err'][i]:.4e}", f"{e['pos_err'][i]:.4e}"])
     meta = dict(meta, t_common=t_common, t_reached=t_reached, complete=complete,
                 max_vortex_centroid_offset_over_rc=drift or "not recorded (runs made before centroid tracking)")
-    summary = dict(meta, commit=git_commit(), order=order, levels={
+    summary = dict(meta, commit=git_commit(root=ROOT), order=order, levels={
         lv: dict(cells=int(run["cells"]), n_xy=int(run["n_xy"]), dt=float(run["dt"]), steps=int(run["steps"]),
                  cfl=float(run["cfl"]), coupling=str(run["coupling"]), wall_s=round(float(run["wall_s"]), 1),
                  L2_r_err=res[lv]["L2"], L2_pos_err=res[lv]["L2_pos"], max_r_err=res[lv]["max"],
@@ -289,71 +185,58 @@ def assemble(out: Path, levels: list[str], meta: dict, stem: str = ""):
     return summary
 
 
+def git_commit(root=None) -> str:
+    from ufvm.provenance import git_commit as _gc
+
+    return _gc(root=root)
+
+
+def runs_from_summary(summary: dict) -> dict:
+    """The study's runs by level, in the form :func:`assemble` takes (bubble 0's record)."""
+    from ufvm.study import sweep
+
+    sets = [c[len("--set="):] for c in summary.get("command", []) if c.startswith("--set=")]
+    cfg = sweep.load_study(summary["study_file"], sets, quick=summary.get("quick", False))
+    plans = {r["name"]: r for r in sweep.plan(cfg)}
+    runs = {}
+    for r in summary["runs"]:
+        tr = r["metrics"]["track"]
+        case = sweep.make_case(cfg, plans[r["name"]])
+        lv = str(case["mesh"]["resolution"])
+        x, u = np.array(tr["x"])[:, 0, :], np.array(tr["u"])[:, 0, :]
+        runs[lv] = dict(level=lv, n_xy=N_XY.get(lv, 0), cells=r["cells"], dt=case["time"]["dt"], steps=r["steps"],
+                        cfl=tr["cfl0"], coupling=case["bubbles"]["coupling"], t=np.array(tr["t"]), x=x, u=u,
+                        status=np.array(tr["status"])[:, 0], t_b=np.array(tr["t_b"]), u_max_end=tr["u_max_end"],
+                        wall_s=r["wall_s"], t_end=case["time"]["end"], complete=True,
+                        t_centroid=np.array(tr["t_centroid"]), centroid=np.array(tr["centroid"]))
+    order = [lv for lv in LEVELS + ("large",) if lv in runs]
+    return {lv: runs[lv] for lv in order}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="tiny mesh only, 0.5 ms")
-    ap.add_argument("--levels", nargs="+", default=None, help="meshes (default tiny small medium)")
-    ap.add_argument("--t-end", type=float, default=None, help="simulated time [s] (default 5e-3)")
-    ap.add_argument("--cfl", type=float, default=0.5, help="Courant number of the flow step at t = 0")
-    ap.add_argument("--coupling", default=None, help="override the case's coupling (default volumetric)")
-    ap.add_argument("--jobs", type=int, default=3, help="levels at a time (separate processes)")
-    ap.add_argument("--serial", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="the study's --quick results")
+    ap.add_argument("--results", default=None,
+                    help="the study's results folder (default results/rankine_bubble[_quick])")
     ap.add_argument("--out", default=None, help="default results/rankine_bubble")
-    ap.add_argument("--assemble-only", action="store_true")
-    ap.add_argument("--run-command", action="append", default=None,
-                    help="with --assemble-only: the command(s) that ran the levels, recorded in errors.json")
     ap.add_argument("--stem", default=None, help="prefix of the output names (default '', quick: 'quick_')")
-    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    levels = a.levels or (["tiny"] if a.quick else list(LEVELS))
-    t_end = a.t_end or (5e-4 if a.quick else 5e-3)
+    res = Path(a.results) if a.results else Path("results") / ("rankine_bubble_quick" if a.quick else "rankine_bubble")
+    f = res / "summary.json"
+    if not f.is_file():
+        raise SystemExit(f"no study results at {f}: run `ufvm study cases/rankine_bubble/study.toml"
+                         f"{' --quick' if a.quick else ''}` first")
+    summary = json.loads(f.read_text())
+    runs = runs_from_summary(summary)
+    if not runs:
+        raise SystemExit(f"{f}: no finished runs")
     out = Path(a.out) if a.out else ROOT / "results" / "rankine_bubble"
     stem = a.stem if a.stem is not None else ("quick_" if a.quick else "")
-    rundir = out / "runs"
-    rundir.mkdir(parents=True, exist_ok=True)
-
-    def save(res):
-        p = rundir / f"{res['level']}.npz"
-        tmp = rundir / f".{res['level']}.tmp.npz"
-        np.savez(tmp, **res)
-        os.replace(tmp, p)
-
-    def one(lv):
-        res = ns_run(lv, t_end, a.cfl, a.coupling, save=save)
-        save(res)
-        print(f"{lv}: {res['steps']} steps of {res['dt']:.3e} s on {res['cells']} cells in {res['wall_s']:.0f} s", flush=True)
-
-    if a.worker:
-        one(a.worker)
-        return
-    T0 = time.time()
-    if not a.assemble_only:
-        if a.serial or len(levels) == 1:
-            for lv in levels:
-                one(lv)
-        else:
-            env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-            base = [sys.executable, str(Path(__file__).resolve()), "--t-end", str(t_end), "--cfl", str(a.cfl),
-                    "--out", str(out)] + (["--coupling", a.coupling] if a.coupling else [])
-            todo, procs = list(levels), []
-            while todo or procs:
-                while todo and len(procs) < max(1, a.jobs):
-                    lv = todo.pop(0)
-                    logf = (rundir / f"{lv}.log").open("w")
-                    procs.append((lv, subprocess.Popen(base + ["--worker", lv], env=env, stdout=logf,
-                                                       stderr=subprocess.STDOUT, cwd=ROOT)))
-                time.sleep(1.0)
-                for lv, p in list(procs):
-                    if p.poll() is not None:
-                        procs.remove((lv, p))
-                        if p.returncode:
-                            raise SystemExit(f"level {lv} failed (rc {p.returncode}); see {rundir / (lv + '.log')}")
-                        print(f"{lv} done ({time.time() - T0:.0f} s)", flush=True)
-    cmd = "python cases/rankine_bubble/run.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    meta = dict(command=cmd.strip(), t_end=t_end, cfl_target=a.cfl, levels_requested=levels,
-                wall_s_total=round(time.time() - T0, 1), run_commands=a.run_command or [cmd.strip()],
+    meta = dict(command=("python cases/rankine_bubble/analysis.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip(),
+                study_command=" ".join(summary.get("command", [])), study_commit=summary.get("commit"),
+                study_summary=str(f), t_end=max(r["t_end"] for r in runs.values()), levels_run=list(runs),
                 note="large (472^2 x 8, 1.8M cells) not run: does not fit the time budget on 2 shared cores")
-    assemble(out, levels, meta, stem)
+    assemble(out, runs, meta, stem)
 
 
 if __name__ == "__main__":
