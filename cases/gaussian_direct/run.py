@@ -24,6 +24,7 @@ from ufvm import constants as C
 from ufvm.analytic.flows import GaussianVortex
 from ufvm.analytic.settling import settling_location
 from ufvm.bubbles.cloud import BubbleCloud
+from ufvm.bubbles.direct import run_direct
 from ufvm.bubbles.integrate import advance_analytic
 
 
@@ -34,12 +35,11 @@ def run_case(case: int, dt_b=None, t_end=3.0, gamma_factor=1.0):
     x0 = flow.point(flow.rc, 0.0)[None]
     c = BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR)
     advance_analytic(c, flow, 0.0, t_end - 0.1, dt_b=dt_b)
-    rs, ths = [], []
-    for k in range(10):
-        advance_analytic(c, flow, t_end - 0.1 + 0.01 * k, t_end - 0.09 + 0.01 * k, dt_b=dt_b)
-        r, th = flow.polar(c.x)
-        rs.append(r[0])
-        ths.append(th[0])
+    # the averaging window: ufvm's direct-integration run, recorded every 0.01 s
+    rec = {"record_dt": 0.01} if dt_b is None else {"record_every": max(1, int(round(0.01 / dt_b)))}
+    tr = run_direct(flow, c, t_end, dt_b=dt_b, t0=t_end - 0.1, **rec)
+    r, th = flow.polar(tr.x[1:, 0, :])
+    rs, ths = list(r), list(th)
     return dict(case=case, d_b_um=d * 1e6, gamma0=gamma0, St_b=st,
                 r_s_theory=s.r_s / flow.rc, theta_s_theory=s.theta_s,
                 r_s_sim=np.mean(rs) / flow.rc, theta_s_sim=np.mean(ths),

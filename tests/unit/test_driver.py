@@ -118,19 +118,66 @@ def test_the_injection_schedule_is_an_extension_point():
     assert sim.cloud.n == 3 and x0[0, 1] != 0.005  # not the table's position
 
 
+#: calls that advance a state in time: the flow or a simulation (``X.step(dt)``), or bubbles
+#: by one interval (ufvm.bubbles.integrate's ``advance`` / ``advance_analytic``)
+_STEPPERS = {"step", "advance", "advance_analytic"}
+_LOOPS = ("For", "AsyncFor", "While", "ListComp", "SetComp", "DictComp", "GeneratorExp")
+
+
+def _time_loops(tree) -> list[str]:
+    """``X.step(...)`` calls anywhere, and stepper calls (``_STEPPERS``) inside a loop or a
+    comprehension: what a time loop of its own looks like."""
+    import ast
+
+    def name(call):
+        f = call.func
+        return f.attr if isinstance(f, ast.Attribute) else (f.id if isinstance(f, ast.Name) else None)
+
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "step":
+            found.append(f"line {node.lineno}: .step(")
+        if type(node).__name__ in _LOOPS:
+            for sub in ast.walk(node):
+                if isinstance(sub, ast.Call) and name(sub) in _STEPPERS - {"step"}:
+                    found.append(f"line {sub.lineno}: {name(sub)}( in a loop")
+    return found
+
+
 def test_one_time_loop_in_the_code():
-    """grep: the flow is stepped only by the driver (and Simulation.step itself); the files
-    listed are other owners' (issue #15 report) or the warm-up's single steps."""
+    """The flow is stepped only by the driver (and Simulation.step itself, ufvm/loop.py, which
+    also advances its bubbles): no other file of the package or the cases calls ``X.step(`` or
+    advances bubbles interval by interval in a loop.  The numerical core (ufvm/flow, fv,
+    bubbles, parallel: the step itself, the bubble integrators and their whole-run drivers such
+    as ufvm.bubbles.direct.run_direct) is not searched."""
+    import ast
+
     allowed = {"ufvm/driver.py", "ufvm/loop.py"}
-    pat = re.compile(r"\b(sim|s|solver|self\.solver)\.step\(")
-    found = set()
+    found = {}
     for p in [*ROOT.glob("ufvm/**/*.py"), *ROOT.glob("cases/**/*.py")]:
         rel = p.relative_to(ROOT).as_posix()
         if rel.startswith(("ufvm/flow/", "ufvm/parallel/", "ufvm/fv/", "ufvm/bubbles/")):
             continue
-        if pat.search(p.read_text()):
-            found.add(rel)
-    assert found <= allowed, sorted(found - allowed)
+        hits = _time_loops(ast.parse(p.read_text(), filename=rel))
+        if hits:
+            found[rel] = hits
+    assert set(found) <= allowed, {k: v for k, v in found.items() if k not in allowed}
+    assert set(found) == allowed  # the search sees the loop that is there
+
+
+def test_the_loop_search_sees_the_patterns():
+    import ast
+
+    def hits(src):
+        return _time_loops(ast.parse(textwrap.dedent(src)))
+
+    assert hits("for k in range(n):\n    sim.step(dt)\n")
+    assert hits("infos = [s.step(dt) for _ in range(nst)]\n")
+    assert hits("self.solver.step(dt)\n")
+    assert hits("while t < t_end:\n    advance_analytic(c, flow, t, t + dt)\n    t += dt\n")
+    assert hits("for k in range(10):\n    integrate.advance(c, f, t0 + k, t0 + k + 1)\n")
+    assert not hits("advance_analytic(c, flow, 0.0, 2.9)\nfor c in cases:\n    run_direct(flow, c, 3.0)\n")
+    assert not hits("for name in names:\n    plot(name)\n")
 
 
 def test_case_named_after_its_file(tmp_path):
