@@ -1,0 +1,481 @@
+"""Metric kinds of the travelling vortex-tube study (Finn, Shams & Apte 2010, section IV;
+``cases/vortex_tube/study.toml``), registered in :data:`ufvm.study.metrics.METRICS`.
+
+* ``vortex_track``: the moving core, sampled every step by the eq-28 vorticity centroid
+  (:func:`ufvm.diagnostics.vortex.measure_vortex`: centre, peak vorticity, L_vx of eq. 30,
+  circulation, core radius); it ends the run when X_c reaches ``stop_x``, takes the core
+  snapshots of Figs 11 and 16, and, on a run that continues its precursor, is the injection
+  schedule (``release_offset``: each bubble released at a point fixed relative to the moving
+  core).  Value: the travel (U_c, Y_c, the late core velocity), the state at the end, the
+  decay rate of L_vx over a window (eq. 31); the series in the run folder (``track.csv``).
+* ``tracked_settling``: every bubble about the tracked core, every step (``bubbles.csv``);
+  value: the settling point (r_s / r_c, theta_s) of each diameter, averaged over the bubbles
+  still free and the samples with X_c in a window (Table VI).
+
+The cross-run numbers (W of eq. 29 and E of eq. 32 between a coupled run and the one-way run
+of its strength, R_rel, the paper's tables beside ours) and the figures are
+``cases/vortex_tube/analysis.py``'s, read from these files.
+
+X positions are in h_jet (``h_jet``, 0.1 m), radii in r_c (``r_c``, the paper's 1.145 cm).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ufvm.case.schema import REQUIRED as REQ
+from ufvm.case.schema import Key
+from ufvm.errors import CaseError
+from ufvm.study.metrics import METRICS
+
+H_JET = 0.1         # m, jet height (Table IV)
+RC_PAPER = 0.01145  # m, the paper's core radius
+T_JET = 0.27        # s, the jet pulse (Table IV)
+
+#: the columns of track.csv
+TRACK_KEYS = ("t", "xc", "yc", "omega_peak", "l_vx", "gamma", "r_core")
+
+
+# ------------------------------------------------------------------------------ helpers
+def gamma_eq26(scale: float, coeffs: Sequence[float], t_end: float = T_JET) -> float:
+    """Eq. 26: Gamma_0 = int_0^T U_0^2 / 2 dt for U_0 = scale x the Table IV polynomial."""
+    t = np.linspace(0.0, t_end, 20001)
+    U = scale * np.polyval(coeffs, t)
+    return float(np.trapezoid(0.5 * U * U, t))
+
+
+def write_csv(path: Path, header: Sequence[str], rows) -> None:
+    """A CSV of numbers (%.9g; NaN as empty), written atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w") as fh:
+        fh.write(",".join(header) + "\n")
+        for r in rows:
+            fh.write(",".join("" if (isinstance(v, float) and not np.isfinite(v)) else
+                              (f"{v:.9g}" if isinstance(v, (float, np.floating)) else str(v)) for v in r) + "\n")
+    os.replace(tmp, path)
+
+
+def core_snapshot(sim, om, centre, r_max):
+    """Cells near the core: dx, dy, omega_z (Figs 11, 16) and the radial profile (Fig 11d)."""
+    from ufvm.diagnostics.vortex import radial_profile
+
+    x = sim.mesh.cell_centroid
+    d = x[:, :2] - np.asarray(centre)[None, :]
+    near = np.hypot(d[:, 0], d[:, 1]) < r_max
+    cells = np.column_stack([d[near, 0], d[near, 1], om[near]])
+    rp = radial_profile(x, om, centre, r_max, n_r=12, volume=sim.mesh.cell_volume)
+    return cells, np.column_stack([np.asarray(rp[0]), np.asarray(rp[1])])
+
+
+def _out_dir(sim) -> Path:
+    if sim.out_dir is None:
+        raise CaseError("the vortex-tube metrics write into the run folder (Simulation(case, out_dir))")
+    return Path(sim.out_dir)
+
+
+def _check_window(spec, key, file):
+    w = spec.get(key)
+    if w is not None and (len(w) != 2 or w[0] > w[1]):
+        raise CaseError(f"expected [x0, x1] with x0 <= x1, got {w!r}", file=file, key=f"metric {spec['name']}.{key}")
+
+
+# ------------------------------------------------------------------------------ vortex_track
+class TrackSampler:
+    """The eq-28 centre of the moving core and what is measured on it, one row per sample
+    (TRACK_KEYS); a driver plugin (after_step, finish) with state() / set_state()."""
+
+    def __init__(self, spec: dict):
+        self.spec = spec
+        self.hj = float(spec["h_jet"])
+        self.rc = float(spec["r_c"])
+        self.rows: list[list[float]] = []
+        self.seed: tuple[float, float] | None = None
+        self.vel = (0.0, 0.0)  # the precursor's late core velocity (release schedule)
+        self.snap_t: float | None = None
+        self.snap_cells = np.zeros((0, 3))
+        self.last_omega = None
+        self._next_report = time.perf_counter() + 30
+        self._t0 = time.perf_counter()
+
+    # ---- continuation and state -----------------------------------------------------------
+    def from_precursor(self, done: dict) -> None:
+        """This run continues its precursor: the precursor's last sample is this run's first
+        (and the tracking window's seed), its late core velocity moves the release point."""
+        name = self.spec["precursor_metric"]
+        if name is None:
+            return
+        m = (done.get("metrics") or {}).get(name)
+        if not isinstance(m, dict) or "last_row" not in m:
+            raise CaseError(f"the precursor has no vortex_track metric {name!r}", key=f"metric {self.spec['name']}")
+        row = [float(v) for v in m["last_row"]]
+        self.rows = [row]
+        self.seed = (row[1], row[2])
+        self.vel = (float(m.get("U_c_late") or 0.0), float(m.get("V_c_late") or 0.0))
+
+    def state(self) -> dict:
+        return {"rows": np.array(self.rows, float).reshape(-1, len(TRACK_KEYS)),
+                "seed": np.array(self.seed if self.seed is not None else [np.nan, np.nan]),
+                "vel": np.array(self.vel, float),
+                "snap_t": np.array([np.nan if self.snap_t is None else self.snap_t]),
+                "snap_cells": np.asarray(self.snap_cells, float).reshape(-1, 3)}
+
+    def set_state(self, st: dict) -> None:
+        self.rows = [list(r) for r in np.asarray(st["rows"], float).reshape(-1, len(TRACK_KEYS))]
+        sd = np.asarray(st["seed"], float)
+        self.seed = None if np.isnan(sd).any() else (float(sd[0]), float(sd[1]))
+        if "vel" in st:
+            v = np.asarray(st["vel"], float)
+            self.vel = (float(v[0]), float(v[1]))
+        if "snap_t" in st:
+            t = float(np.asarray(st["snap_t"], float).ravel()[0])
+            self.snap_t = None if np.isnan(t) else t
+            self.snap_cells = np.asarray(st["snap_cells"], float).reshape(-1, 3)
+
+    # ---- positions ------------------------------------------------------------------------
+    def shift(self) -> float:
+        """[h_jet] added to stop_x, snapshot_x, decay_window with relative_to: X_c at the
+        run's first sample - relative_to."""
+        rel = self.spec["relative_to"]
+        if rel is None or not self.rows:
+            return 0.0
+        return float(self.rows[0][1] / self.hj) - float(rel)
+
+    def _x(self, v) -> float | None:
+        return None if v is None else (v + self.shift()) * self.hj
+
+    def place(self, t: float, inj: dict):
+        """The injection schedule: the latest tracked centre, advanced with the precursor's
+        late core velocity to the release time, plus release_offset r_c (kept half a cell
+        inside the domain)."""
+        r = self.rows[-1]
+        x = r[1] + self.vel[0] * (t - r[0]) + self._off[0]
+        y = r[2] + self.vel[1] * (t - r[0]) + self._off[1]
+        bb = self._bb
+        x = float(np.clip(x, bb[0, 0] + self._h, bb[1, 0] - self._h))
+        y = float(np.clip(y, bb[0, 1] + self._h, bb[1, 1] - self._h))
+        return [x, y, 0.5 * (bb[0, 2] + bb[1, 2])]
+
+    # ---- measuring ------------------------------------------------------------------------
+    def measure(self, sim):
+        from ufvm.diagnostics.vortex import measure_vortex, vorticity
+
+        m = sim.mesh
+        t = sim.t
+        om = vorticity(sim.solver)[:, 2]
+        je = float(self.spec["jet_end"])
+        # the eq-28 sum over the domain while the jet is on (the shear layer is the vortex),
+        # then a window following the core
+        glob = (je > 0 and t <= je + 1e-9) or self.seed is None
+        R = 1e9 if glob else self.spec["window"] * self.rc
+        s = measure_vortex(t, m.cell_centroid, m.cell_volume, om, sim.solver.u, None if glob else self.seed,
+                           R, self.rc, self._lz, rho=sim.rho_l, sense=-1, walls=self._walls,
+                           wall_margin=self.spec["wall_margin"])
+        self.seed = (s.xc, s.yc)
+        self.rows.append([s.t, s.xc, s.yc, s.omega_peak, s.l_vx, s.gamma, s.r_core])
+        self.last_omega = om
+        return s
+
+    def _geometry(self, sim):
+        bb = sim.mesh.bbox
+        self._bb = bb
+        self._walls = ((0, float(bb[0, 0])), (1, float(bb[0, 1])))
+        self._lz = float(bb[1, 2] - bb[0, 2])
+        self._h = 0.5 * float(np.median(sim.mesh.cell_volume / (bb[1, 2] - bb[0, 2])) ** 0.5)
+        self._off = np.asarray(self.spec["release_offset"] or [0.0, 0.0], float) * self.rc
+
+    def _arrived(self, sim) -> bool:
+        stop = self._x(self.spec["stop_x"])
+        return stop is not None and sim.t > self.spec["jet_end"] and bool(self.rows) and self.rows[-1][1] >= stop
+
+    def start(self, drv):
+        sim = drv.sim
+        self._geometry(sim)
+        if self.spec["release_offset"] is not None:
+            if sim.cloud is None:
+                raise CaseError("release_offset needs bubbles (bubbles.enabled)", key=f"metric {self.spec['name']}")
+            if not self.rows:
+                raise CaseError("release_offset needs a tracked core at the start (precursor_metric)",
+                                key=f"metric {self.spec['name']}")
+            sim.injector.place = self.place
+        if self._arrived(sim):
+            drv.stop("X_c reached stop_x")
+
+    def after_step(self, drv):
+        sim = drv.sim
+        je = self.spec["jet_end"]
+        if sim.step_no % int(self.spec["every"]) == 0 or sim.t > je:
+            s = self.measure(sim)
+            sx = self._x(self.spec["snapshot_x"])
+            if self.snap_t is None and sx is not None and sim.t > je and s.xc >= sx:
+                self.snap_cells, _ = core_snapshot(sim, self.last_omega, (s.xc, s.yc), 2.5 * self.rc)
+                self.snap_t = float(sim.t)
+        every = self.spec["progress"]
+        if every and time.perf_counter() > self._next_report and self.rows:
+            self._next_report = time.perf_counter() + every
+            xc = self.rows[-1][1]
+            stop = self._x(self.spec["stop_x"])
+            x0 = self.rows[0][1] if self.rows else 0.0
+            frac = (xc - x0) / max(stop - x0, 1e-9) if stop is not None else sim.t / drv.t_end
+            print(f"[{time.strftime('%H:%M:%S')}] {Path(sim.out_dir or '.').name}: {100 * min(frac, 1):5.1f}%  "
+                  f"t = {sim.t:.4f} s  X_c/h_jet = {xc / self.hj:.3f}  ({time.perf_counter() - self._t0:.0f} s)",
+                  flush=True)
+        if self._arrived(sim):
+            drv.stop("X_c reached stop_x")
+
+    def finish(self, drv):
+        if not self.rows or self.rows[-1][0] != drv.sim.t:  # the final state is measured
+            self.measure(drv.sim)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        a = np.array(self.rows, float).reshape(-1, len(TRACK_KEYS))
+        return {k: a[:, i] for i, k in enumerate(TRACK_KEYS)}
+
+
+def travel_summary(a: dict, jet_end: float, h_jet: float = H_JET) -> dict:
+    """The travel of the core from a track: U_c, V_c (the late half), Y_c over the travel
+    phase (after the jet, X_c > 2 h_jet or the last half if shorter), and the end state."""
+    from ufvm.diagnostics.series import fit_line
+
+    res: dict[str, Any] = {}
+    t, X, Y = a["t"], a["xc"], a["yc"]
+    if jet_end <= 0:  # no jet (a placed tube): skip the first 10 % (its adjustment)
+        m = t > t[0] + 0.1 * (t[-1] - t[0])
+    else:
+        m = (t > jet_end) & (X > min(2.0 * h_jet, 0.5 * X.max()))
+    if m.sum() >= 3:
+        Uc, _, r2 = fit_line(t[m], X[m])
+        Vc = fit_line(t[m], Y[m])[0]
+        k = m & (t >= t[m][0] + 0.5 * (t[m][-1] - t[m][0]))
+        if k.sum() >= 3:
+            Uc_late = fit_line(t[k], X[k])[0]
+            Vc_late = fit_line(t[k], Y[k])[0]
+        else:
+            Uc_late, Vc_late = Uc, Vc
+        res.update({"U_c": Uc, "U_c_late": Uc_late, "V_c_late": Vc_late,
+                    "Y_c_mean_over_hjet": float(Y[m].mean() / h_jet), "Y_c_std_over_hjet": float(Y[m].std() / h_jet),
+                    "gamma_measured_mean": float(np.nanmean(a["gamma"][m])),
+                    "r_core_mean": float(np.nanmean(a["r_core"][m]))})
+    res.update({"gamma_end": float(a["gamma"][-1]), "r_core_end": float(a["r_core"][-1]),
+                "X_c_end_over_hjet": float(X[-1] / h_jet), "Y_c_end_over_hjet": float(Y[-1] / h_jet),
+                "omega_peak_end": float(a["omega_peak"][-1]), "l_vx_end": float(a["l_vx"][-1]),
+                "t_end": float(t[-1]) if t.size else 0.0})
+    if t.size and t[-1] > jet_end:
+        res["gamma_measured_max_after_jet"] = float(np.nanmax(a["gamma"][t > jet_end]))
+    return res
+
+
+@METRICS.register("vortex_track")
+class VortexTrack:
+    """The moving vortex core (eq-28 centroid in a window that follows it), every step; stops
+    the run at X_c = stop_x, core snapshots, the release schedule of a continuing run; writes
+    the series (file) into the run folder.  Value: the travel and end state of the core, the
+    inlet's eq-26 Gamma_0, the L_vx decay rate over decay_window."""
+
+    keys = [Key("h_jet", "float", H_JET, "the unit of the X positions of this table", unit="m", min=0.0,
+                min_inclusive=False),
+            Key("r_c", "float", RC_PAPER, "core radius: L_vx radius (eq 30), unit of window and release_offset",
+                unit="m", min=0.0, min_inclusive=False),
+            Key("window", "float", 4.0, "radius of the tracking window after jet_end [r_c]", min=0.0,
+                min_inclusive=False),
+            Key("wall_margin", "float", 0.01, "wall layers left out of the eq-28 sum", unit="m", min=0.0),
+            Key("jet_end", "float", T_JET, "until this time the eq-28 sum over the whole domain (the jet's "
+                "shear layer is the vortex); 0: a window from the start", unit="s", min=0.0),
+            Key("every", "int", 1, "steps between samples until jet_end (every step after it)", min=1),
+            Key("stop_x", "float", None, "[h_jet] the run ends when X_c reaches it (after jet_end)"),
+            Key("relative_to", "float", None, "[h_jet] stop_x, snapshot_x and decay_window are shifted by "
+                "X_c at the run's start - relative_to"),
+            Key("precursor_metric", "str", None, "the precursor's vortex_track metric this run continues (its "
+                "last sample is this run's first; its late core velocity moves the release point)"),
+            Key("release_offset", "list[float]", None, "[r_c] bubbles released at the tracked core + this "
+                "(x, y) offset (the injection schedule; needs precursor_metric)"),
+            Key("snapshot_x", "float", None, "[h_jet] the cells within 2.5 r_c of the core at the first sample "
+                "with X_c >= it (after jet_end) go to snapshot_file"),
+            Key("snapshot_file", "str", "core_snapshot.csv", "file of that snapshot (dx, dy, omega_z)"),
+            Key("end_snapshot_file", "str", None, "the same snapshot at the end of the run"),
+            Key("end_radial_file", "str", None, "the radial omega_z profile at the end (r, omega_z)"),
+            Key("decay_window", "list[float]", None, "[h_jet] eps: the L_vx decay rate over X_c in this "
+                "window (eq 31)"),
+            Key("file", "str", "track.csv", "the series (t, xc, yc, omega_peak, l_vx, gamma, r_core)"),
+            Key("progress", "float", 60.0, "seconds between progress lines (0: none)", unit="s", min=0.0)]
+
+    sampler = TrackSampler
+
+    @staticmethod
+    def check(spec, file):
+        for k in ("release_offset",):
+            if spec[k] is not None and len(spec[k]) != 2:
+                raise CaseError(f"expected [dx, dy], got {spec[k]!r}", file=file, key=f"metric {spec['name']}.{k}")
+        if spec["release_offset"] is not None and spec["precursor_metric"] is None:
+            raise CaseError("release_offset needs precursor_metric (the core it is relative to)", file=file,
+                            key=f"metric {spec['name']}.precursor_metric")
+        _check_window(spec, "decay_window", file)
+        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file"):
+            v = spec[k]
+            if v is not None and (not v or "/" in v or "\\" in v or v.startswith(".")):
+                raise CaseError(f"{v!r} is not a plain file name (it is written into the run folder)", file=file,
+                                key=f"metric {spec['name']}.{k}")
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        from ufvm.diagnostics.vortex import vorticity
+
+        d = _out_dir(sim)
+        a = sampler.arrays()
+        write_csv(d / spec["file"], TRACK_KEYS, np.column_stack([a[k] for k in TRACK_KEYS]))
+        res = travel_summary(a, float(spec["jet_end"]), float(spec["h_jet"]))
+        res["last_row"] = [float(v) for v in sampler.rows[-1]]
+        inlet = (case.get("boundary") or {}).get("inlet") or {}
+        if inlet.get("profile") == "polynomial":
+            scale = float(inlet["C"])
+            co = list(inlet["coefficients"])
+            umax = scale * float(np.polyval(co, np.linspace(0, inlet["t_end"], 2001)).max())
+            res.update({"inlet_scale": scale, "U_max_inlet": umax,
+                        "gamma0_eq26": gamma_eq26(scale, co, inlet["t_end"])})
+            if "U_c" in res:
+                res["U_c_over_Umax"] = res["U_c"] / umax
+        if sampler.snap_t is not None:
+            write_csv(d / spec["snapshot_file"], ["dx", "dy", "omega_z"], sampler.snap_cells)
+            res["snapshot_t"] = sampler.snap_t
+        if spec["end_snapshot_file"] or spec["end_radial_file"]:
+            cells, radial = core_snapshot(sim, vorticity(sim.solver)[:, 2], (a["xc"][-1], a["yc"][-1]),
+                                          2.5 * float(spec["r_c"]))
+            if spec["end_snapshot_file"]:
+                write_csv(d / spec["end_snapshot_file"], ["dx", "dy", "omega_z"], cells)
+            if spec["end_radial_file"]:
+                write_csv(d / spec["end_radial_file"], ["r", "omega_z"], radial)
+        if spec["decay_window"] is not None:
+            from ufvm.diagnostics.series import decay_rate
+
+            xw = tuple(sampler._x(v) for v in spec["decay_window"])
+            try:
+                res["eps"] = decay_rate(a["t"], a["l_vx"], a["xc"], xw)
+            except (ValueError, ZeroDivisionError) as e:
+                res["eps"], res["eps_error"] = None, str(e)
+        return res
+
+
+# ------------------------------------------------------------------------------ tracked_settling
+def settling(x_settle_m, a: dict, B: np.ndarray, diameters, d_of_id, r_c: float = RC_PAPER) -> dict:
+    """Table VI: (r_s / r_c, theta_s) per diameter, averaged over the bubbles still free and
+    the samples with X_c in x_settle_m = (lo, hi) [m].  a: the core (xc, yc) of each sample;
+    B (samples, bubbles, 3): x, y, status (NaN before release).  theta from the horizontal,
+    positive upward, on the front side (where the liquid of the clockwise tube moves down):
+    theta = atan2(y_b - y_c, x_b - x_c)."""
+    out = {}
+    xc, yc = a["xc"], a["yc"]
+    lo, hi = x_settle_m
+    m = (xc >= lo) & (xc <= hi)
+    d_of_id = np.asarray(d_of_id)
+    for d in diameters:
+        blk = B[:, d_of_id == d, :]
+        dx = blk[..., 0] - xc[:, None]
+        dy = blk[..., 1] - yc[:, None]
+        free = np.isfinite(dx) & (blk[..., 2] == 0) & m[:, None]
+        if free.sum() == 0:
+            out[str(int(d))] = {"r_s_over_rc": None, "theta_s": None, "n_samples": 0,
+                                "n_free_end": int(np.sum(blk[-1, :, 2] == 0)) if blk.size else 0}
+            continue
+        r = np.hypot(dx, dy)[free]
+        th = np.arctan2(dy, dx)[free]
+        out[str(int(d))] = {"r_s_over_rc": float(r.mean() / r_c), "r_s": float(r.mean()),
+                            "r_s_std_over_rc": float(r.std() / r_c),
+                            "theta_s": float(np.arctan2(np.sin(th).mean(), np.cos(th).mean())),
+                            "n_samples": int(free.sum()), "n_free_end": int(np.sum(blk[-1, :, 2] == 0))}
+    return out
+
+
+class BubbleSampler:
+    """Every bubble (x, y, status by id) and the tracked core after each step."""
+
+    def __init__(self, spec: dict):
+        self.spec = spec
+        self.b: list[np.ndarray] = []
+        self.core: list[list[float]] = []  # t, xc, yc of the track at each sample
+        self.x0: float | None = None       # [m] X_c at the run's first track sample
+
+    def start(self, drv):
+        sim = drv.sim
+        self.track = next((p for p in drv.plugins if isinstance(p, TrackSampler)), None)
+        if self.track is None or sim.cloud is None:
+            raise CaseError("tracked_settling needs bubbles and a vortex_track metric on the same runs",
+                            key=f"metric {self.spec['name']}")
+        ev = sim.injector.events
+        self.n = len(ev)
+        self.d_of_id = [int(round(sim.injector.tables[k]["diameter"] * 1e6)) for _, k in ev]
+        self.x0 = self.track.rows[0][1] if self.track.rows else None
+
+    def after_step(self, drv):
+        out = np.full((self.n, 3), np.nan)
+        c = drv.sim.cloud
+        if c is not None and c.n:
+            ids = np.asarray(c.id, int)
+            ok = ids < self.n
+            out[ids[ok], 0] = c.x[ok, 0]
+            out[ids[ok], 1] = c.x[ok, 1]
+            out[ids[ok], 2] = c.status[ok]
+        self.b.append(out)
+        r = self.track.rows[-1]
+        self.core.append([r[0], r[1], r[2]])
+
+    def state(self):
+        n = getattr(self, "n", 0)
+        return {"b": np.array(self.b, float).reshape(len(self.b), -1) if self.b else np.zeros((0, 3 * n)),
+                "core": np.array(self.core, float).reshape(-1, 3)}
+
+    def set_state(self, st):
+        core = np.asarray(st["core"], float).reshape(-1, 3)
+        b = np.asarray(st["b"], float)
+        self.core = [list(r) for r in core]
+        self.b = [row.reshape(-1, 3) for row in b.reshape(core.shape[0], -1)] if core.shape[0] else []
+
+
+@METRICS.register("tracked_settling")
+class TrackedSettling:
+    """Settling point of each bubble diameter about the moving core of the run's
+    vortex_track metric, averaged over the samples with X_c in x_window (Table VI); writes
+    every bubble's positions (file) into the run folder."""
+
+    keys = [Key("x_window", "list[float]", REQ, "[h_jet] the samples with X_c in this window"),
+            Key("relative_to", "float", None, "[h_jet] x_window shifted by X_c at the run's start - relative_to"),
+            Key("h_jet", "float", H_JET, "the unit of the X positions", unit="m", min=0.0, min_inclusive=False),
+            Key("r_c", "float", RC_PAPER, "r_s is given in r_c", unit="m", min=0.0, min_inclusive=False),
+            Key("file", "str", "bubbles.csv", "the positions (t, bubble, d_um, x, y, status, xc, yc)")]
+
+    sampler = BubbleSampler
+
+    @staticmethod
+    def check(spec, file):
+        _check_window(spec, "x_window", file)
+
+    @staticmethod
+    def window_m(spec, x0_m: float | None):
+        """The X_c window [m] of spec (shifted with relative_to by X_c at the start x0_m)."""
+        sh = 0.0
+        if spec["relative_to"] is not None and x0_m is not None:
+            sh = float(x0_m / spec["h_jet"]) - float(spec["relative_to"])
+        return tuple((v + sh) * spec["h_jet"] for v in spec["x_window"])
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        s = sampler
+        core = np.array(s.core, float).reshape(-1, 3)
+        B = np.array(s.b, float).reshape(core.shape[0], s.n, 3)
+        rows = []
+        for k in range(B.shape[0]):
+            for j in range(s.n):
+                if np.isfinite(B[k, j, 0]):
+                    rows.append([core[k, 0], j, s.d_of_id[j], B[k, j, 0], B[k, j, 1], int(B[k, j, 2]),
+                                 core[k, 1], core[k, 2]])
+        write_csv(_out_dir(sim) / spec["file"], ["t", "bubble", "d_um", "x", "y", "status", "xc", "yc"], rows)
+        diam = sorted(set(s.d_of_id))
+        win = TrackedSettling.window_m(spec, s.x0)
+        return {"diameters_um": diam, "x_window_m": list(win),
+                "counts": dict(sim.cloud.counts) if sim.cloud is not None else {},
+                "settling": settling(win, {"xc": core[:, 1], "yc": core[:, 2]}, B, diam, s.d_of_id, spec["r_c"])}
