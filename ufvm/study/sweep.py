@@ -162,6 +162,35 @@ def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+_PLAIN = __import__("re").compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}$")
+
+
+def _confine(cfg: dict, set_study: dict, path) -> None:
+    """The names that become folders (study.name, the precursor's name, the run labels) are
+    plain names, and study.out / study.runs from the study file stay inside the folder the
+    study runs in (the command line, --out or --set, may name any place).  CaseError."""
+    def plain(v, key):
+        if not _PLAIN.match(str(v)) or ".." in str(v):
+            raise CaseError(f"{v!r} is not a plain name (letters, digits, '_', '-', '.'; no '/' or '..'): it "
+                            "names folders", file=str(path), key=key)
+
+    plain(cfg["name"], "study.name")
+    if cfg["has_precursor"]:
+        plain(cfg["precursor"]["name"], "precursor.name")
+    for i, ax in enumerate(cfg["sweep"]):
+        for lab in ax["labels"]:
+            plain(lab, f"sweep[{i}].labels")
+    for k in ("out", "runs"):
+        v = cfg["study"][k]
+        if v is None or k in set_study:
+            continue
+        pv = Path(v)
+        if not v or pv.is_absolute() or ".." in pv.parts or v.startswith("~"):
+            raise CaseError(f"{v!r}: a path in a study file must be relative and stay inside the folder the study "
+                            "runs in (no absolute path, no '..'); give another place with --out or --set on the "
+                            "command line", file=str(path), key=f"study.{k}")
+
+
 def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -> dict:
     """The validated study: file < [quick] (with quick) < --set (``study.KEY=V``,
     ``sweep.NAME=[...]``, ``case.SECTION.KEY=V`` / ``base.SECTION.KEY=V``: the case keys of every
@@ -176,6 +205,7 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     base_dir = path.resolve().parent
     cfg0 = validate_section(schema(), raw, file=str(path), base_dir=base_dir)  # the file as written
     set_study, set_sweep, set_case, set_metric = {}, {}, [], {}
+    set_pre: list = []  # precursor.SECTION.KEY=V: case keys of the precursor (over [precursor].set)
     for o in overrides or ():
         parts, value = parse_override(o)
         head = parts[0]
@@ -188,6 +218,8 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
             set_metric.setdefault(str(parts[1]), {})[str(parts[2])] = value
         elif head in ("case", "base") and len(parts) >= 3:
             set_case.append(o.split(".", 1)[1])
+        elif head == "precursor" and len(parts) >= 3:
+            set_pre.append(([str(q) for q in parts[1:]], value))
         else:
             raise CaseError(f"override {o!r}: give study.KEY=V, sweep.NAME=[...], metric.NAME.KEY=V or "
                             "case.SECTION.KEY=V", file="--set")
@@ -208,6 +240,11 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
                 raise CaseError(f"[quick.metric.{name}]: no metric named {name!r} (a table of its keys)",
                                 file=str(path), key=f"quick.metric.{name}")
             ms[name].update(kv)
+    for keys_, v in set_pre:  # the command line's precursor keys over [quick]'s
+        d = merged.setdefault("precursor", {}).setdefault("set", {})
+        for k_ in keys_[:-1]:
+            d = d.setdefault(k_, {})
+        d[keys_[-1]] = v
     ms = {m.get("name"): m for m in merged.get("metric", []) if isinstance(m, dict)}
     for name, kv in set_metric.items():  # the command line last
         if name not in ms:
@@ -243,6 +280,15 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         named = dict(zip(map(json.dumps, ax["values"]), ax["labels"] or ()))
         if ax["name"] in set_sweep:
             ax["values"] = set_sweep.pop(ax["name"])
+            if isinstance(ax["values"], dict) and set(ax["values"]) <= {"values", "labels"}:
+                # {values = [...], labels = [...]}: new values with their run-name labels
+                vl = ax["values"]
+                ax["values"], labs = vl.get("values"), vl.get("labels") or []
+                if not isinstance(ax["values"], list) or not isinstance(labs, list) or \
+                        not all(isinstance(x, str) for x in labs) or len(labs) not in (0, len(ax["values"])):
+                    raise CaseError("expected {values = [...], labels = [one string per value]}",
+                                    file=str(path), key=f"sweep.{ax['name']}")
+                named.update(zip(map(json.dumps, ax["values"]), labs))
             if not isinstance(ax["values"], list):
                 raise CaseError(f"expected an array, got {ax['values']!r}", file="--set", key=f"sweep.{ax['name']}")
         if len(keys) > 1:
@@ -266,6 +312,7 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         if a not in names:
             raise CaseError(f"unknown sweep {a!r} (sweeps: {', '.join(names) or 'none'})", file=str(path),
                             key="precursor.per")
+    _confine(cfg, set_study, path)
     metrics = {m["name"] for m in cfg["metric"]}
     for i, ch in enumerate(cfg["chart"]):
         for y in ch["y"]:
@@ -344,12 +391,12 @@ def make_case(cfg: dict, run: dict) -> dict:
                         key="study.case") from None
     raw, _ = apply_values(raw, _flatten(cfg["base"]))
     raw, keys = apply_values(raw, {k: v for k, v in run["values"].items() if not k.startswith(PARAM)})
-    if cfg["precursor"]["relative_time"] and run["deps"]:
-        _shift_times(raw, _precursor_time(cfg, run))
     raw.setdefault("case", {})["name"] = f"{cfg['name']}_{run['name']}"
     where = f"{cfg['study_file']} [run {run['name']}]"
     case = validate_dict(raw, cfg["case_overrides"], name=where, base_dir=p.parent)
     case["_source"]["base_case"] = str(p)
+    if cfg["precursor"]["relative_time"] and run["deps"]:
+        _shift_times(case, _precursor_time(cfg, run))
     return case
 
 
@@ -363,16 +410,12 @@ def _precursor_time(cfg: dict, run: dict) -> float:
         return 0.0
 
 
-def _shift_times(raw: dict, t0: float) -> None:
-    """[precursor] relative_time: time.end and the bubbles.inject times of a raw case counted
-    from t0 (the precursor's final time)."""
-    tm = raw.setdefault("time", {})
-    if not isinstance(tm.get("end"), (int, float)):
-        raise CaseError("relative_time needs time.end (the run's duration after its precursor)", key="time.end")
-    tm["end"] = t0 + tm["end"]
-    for inj in (raw.get("bubbles") or {}).get("inject") or []:
-        if isinstance(inj, dict):
-            inj["time"] = t0 + inj.get("time", 0.0)
+def _shift_times(case: dict, t0: float) -> None:
+    """[precursor] relative_time: the validated case's time.end and bubbles.inject times (as
+    given, --set included) counted from t0, the precursor's final time."""
+    case["time"]["end"] = t0 + case["time"]["end"]
+    for inj in (case.get("bubbles") or {}).get("inject") or []:
+        inj["time"] = t0 + inj["time"]
 
 
 def _measured(spec: dict, run: dict) -> bool:
@@ -382,9 +425,9 @@ def _measured(spec: dict, run: dict) -> bool:
 
 # ------------------------------------------------------------------------------ metrics
 def _metric_value(spec: dict, sim, case: dict, summary: dict, sampler=None):
-    from ufvm.study.metrics import METRICS
+    from ufvm.study.metrics import load_kinds
 
-    return METRICS.get(spec["type"]).value(spec, sim, case, summary, sampler)
+    return load_kinds().get(spec["type"]).value(spec, sim, case, summary, sampler)
 
 
 # ------------------------------------------------------------------------------ one run
@@ -412,8 +455,9 @@ def run_one(cfg: dict, run: dict) -> dict:
         case = make_case(cfg, run)
         h = _fingerprint(case)
         sim = Simulation(case, d)
-        from ufvm.study.metrics import METRICS
+        from ufvm.study.metrics import load_kinds
 
+        METRICS = load_kinds()  # with the kinds of KIND_MODULES (a worker process imports them here)
         samplers = {m["name"]: METRICS.get(m["type"]).sampler(m) for m in cfg["metric"]
                     if getattr(METRICS.get(m["type"]), "sampler", None) is not None and _measured(m, run)}
 
@@ -471,8 +515,10 @@ def run_one(cfg: dict, run: dict) -> dict:
         for m in (m for m in cfg["metric"] if _measured(m, run)):  # in file order (a summary metric may
             # name an earlier one: metrics.NAME)
             metrics[m["name"]] = _metric_value(m, sim, case, {**summ, "metrics": metrics}, samplers.get(m["name"]))
+        from ufvm.flow.solver import SCHEME_VERSION
+
         res = {"name": run["name"], "kind": run["kind"], "point": run["point"], "values": run["values"],
-               "metrics": metrics,
+               "metrics": metrics, "scheme": SCHEME_VERSION,
                "cells": sim.mesh.n_cells, "steps": sim.step_no, "time": sim.t, "wall_loop_s": wall,
                "wall_s": time.perf_counter() - T, "cost_cell_steps": sim.mesh.n_cells * sim.step_no,
                "case_hash": h, "final_checkpoint": str(final)}
@@ -513,6 +559,11 @@ def check_done(cfg: dict, run: dict) -> bool:
     if d.get("case_hash") != want:
         raise RunFolderError(f"{f}: a finished run of another case (hash {d.get('case_hash')} != {want}); "
                              "use another study.runs folder")
+    from ufvm.flow.solver import SCHEME_VERSION
+
+    if "scheme" in d and d["scheme"] != SCHEME_VERSION:  # made with another version of the default scheme
+        raise RunFolderError(f"{f}: a finished run of solver scheme {d['scheme']} (now {SCHEME_VERSION}); use "
+                             "another study.runs folder")
     return True
 
 
