@@ -301,19 +301,64 @@ def _sigterm_deadline(out: Path, summary: dict):
 
 
 def _cmd_run(args) -> int:
-    from ufvm.case.loader import case_hash
-    from ufvm.io import checkpoint
-    from ufvm.io.rundir import RunFolder, discard_after
     from ufvm.parallel import launched_ranks
 
     n_ranks = launched_ranks()
     if n_ranks > 1:
-        # each rank would run the whole case into the same folder: refuse before anything is
-        # written (the MPI solver exists as a library, docs/parallel.md; the case loop is not
-        # wired to it yet)
-        raise FeatureUnavailable(f"ufvm run was launched on {n_ranks} MPI ranks: the case loop does not run over MPI "
-                                 "yet (each rank would run the whole case); run it without mpirun, or drive "
-                                 "ufvm.parallel.PartitionedFlowSolver from a script (docs/parallel.md)")
+        return _cmd_run_mpi(args, n_ranks)
+    return _cmd_run_one(args)
+
+
+def _cmd_run_mpi(args, n_ranks: int) -> int:
+    """``mpirun -n N ufvm run CASE``: rank 0 does what the serial command does (the run folder,
+    ufvm.log, summary.json, the exit code) with the loop over the ranks
+    (``ufvm.parallel.run.run_case``); the other ranks load the same case and run their share
+    once rank 0 has admitted the folder (docs/parallel.md)."""
+    try:
+        from mpi4py import MPI
+    except ImportError:
+        raise FeatureUnavailable(f"ufvm run was launched on {n_ranks} MPI ranks, but mpi4py is not installed: "
+                                 "pip install -e '.[mpi]' (docs/parallel.md)") from None
+    comm = MPI.COMM_WORLD
+    if comm.size != n_ranks:
+        raise FeatureUnavailable(f"the launcher started {n_ranks} ranks, but mpi4py's MPI sees {comm.size}: this "
+                                 "mpirun is not the MPI that mpi4py uses (use the mpiexec installed with it, "
+                                 "docs/parallel.md)")
+    from ufvm.parallel import run as prun
+
+    if comm.rank == 0:
+        sent = []
+
+        def runner(case, out, restart, stop=None):
+            comm.bcast(("go", str(out), None if restart is None else str(restart)), root=0)
+            sent.append(True)
+            return prun.run_case(case, out, restart, stop=stop, comm=comm)
+        try:
+            return _cmd_run_one(args, runner=runner)
+        finally:
+            if not sent:  # rank 0 stopped before the run (it says why): the others end too
+                comm.bcast(("stop", None, None), root=0)
+    what, out, restart = comm.bcast(None, root=0)
+    if what != "go":
+        return 0
+    lg = logging.getLogger("ufvm")  # ufvm.log and the console are rank 0's
+    lg.addHandler(logging.NullHandler())
+    lg.propagate = False
+    case = _load(args)
+    from ufvm.monitors import graceful_termination
+
+    with graceful_termination() as flag:
+        try:
+            prun.run_case(case, Path(out), None if restart is None else Path(restart), stop=flag, comm=comm)
+        except UfvmError as e:  # every rank met it; rank 0 reports it
+            return e.exit_code
+    return 0
+
+
+def _cmd_run_one(args, runner=None) -> int:
+    from ufvm.case.loader import case_hash
+    from ufvm.io import checkpoint
+    from ufvm.io.rundir import RunFolder, discard_after
 
     try:
         case = _load(args)
@@ -351,14 +396,14 @@ def _cmd_run(args) -> int:
         folder.clean_tmp()
         if how == "resume" and restart is not None and _inside(restart, out):
             discard_after(out, restart_meta["step"])
-        return _run_locked(args, case, out, h, restart, how, folder)
+        return _run_locked(args, case, out, h, restart, how, folder, runner)
     except OSError as e:
         raise OutputError.from_oserror(e) from None
     finally:
         folder.release()
 
 
-def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int:
+def _run_locked(args, case, out: Path, h: str, restart, how: str, folder, runner=None) -> int:
     from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
 
     if args.quiet:
@@ -423,9 +468,10 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder) -> int
             try:
                 import inspect
 
-                takes_stop = "stop" in inspect.signature(loop.run_case).parameters
-                result = (loop.run_case(case, out, restart, stop=stop_flag) if takes_stop
-                          else loop.run_case(case, out, restart)) or {}
+                run_case = runner or loop.run_case
+                takes_stop = "stop" in inspect.signature(run_case).parameters
+                result = (run_case(case, out, restart, stop=stop_flag) if takes_stop
+                          else run_case(case, out, restart)) or {}
             except OSError as e:  # read-only, disk full: one line, exit 9
                 failing_output = True
                 raise OutputError.from_oserror(e) from None

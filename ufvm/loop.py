@@ -89,11 +89,14 @@ SOLVER_OPTIONS = ("nonorth", "nonorth_iters", "transpose", "a6_boundary", "momen
 class Simulation:
     """A flow solver and a bubble cloud side by side, coupled in :meth:`step`."""
 
+    #: the adaptive bubble sub-step's reduction over MPI ranks (``ufvm.bubbles.integrate.advance``)
+    bubble_reduce = None
+
     def __init__(self, case: dict, out_dir: Path | None = None, bubble_levels: str = "local"):
         """``bubble_levels``: "local" (default) computes the fields the bubbles interpolate only
         in the cells they sample (ufvm.bubbles.local_fields); "dense" computes them over every
         cell with ``FlowSolver.interp_fields()`` (the reference: same numbers, bitwise)."""
-        from ufvm.case.loader import check_case_mesh, load_case_mesh
+        from ufvm.case.loader import check_case_mesh
 
         if bubble_levels not in ("local", "dense"):
             raise ValueError(f"bubble_levels must be 'local' or 'dense', not {bubble_levels!r}")
@@ -103,20 +106,19 @@ class Simulation:
         self.rho_l = case["fluid"]["rho"]
         self.mu_l = case["fluid"]["mu"]
         self.g = np.asarray(case["physics"]["gravity"], float)
-        self.mesh = load_case_mesh(case, self.out_dir)
+        self.mesh = self._load_mesh(case)
         check_case_mesh(case, self.mesh)
         log.info("%s", self.mesh.summary())
-        from ufvm.flow.solver import FlowSolver
-
         s = case["solver"]  # solver.threads: set by the Driver while it runs (ufvm.driver.run_threads)
         bcs = {p: {k: v for k, v in tbl.items()} for p, tbl in case["boundary"].items()
                if tbl["type"] != "periodic"}
-        self.solver = FlowSolver(self.mesh, self.rho_l, self.mu_l, bcs=bcs, poisson_tol=s["poisson_tol"],
+        self.solver = self._make_solver(bcs=bcs, poisson_tol=s["poisson_tol"],
                                  amg=s["amg"], momentum_tol=s["momentum_tol"], poisson_maxiter=s["poisson_maxiter"],
                                  face_interp=s["face_interp"], face_tau=s["face_tau"], face_lambda=s["face_lambda"],
                                  face_tau_strain=s["face_tau_strain"], poisson_guess=s["poisson_guess"],
                                  pressure_gradient=s["pressure_gradient"],
                                  **{k: s[k] for k in SOLVER_OPTIONS if s.get(k) is not None})
+        self.mesh = self.solver.mesh  # the mesh the solver steps (a rank's local mesh over MPI)
         init = case["initial"]
         self.solver.set_initial(init["type"], **dict(init["params"]))
         self.t = 0.0
@@ -133,9 +135,32 @@ class Simulation:
         self.stats = {"poisson_iterations": [], "momentum_iterations": [], "continuity_residual": 0.0,
                       "timings": {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "flow_total": 0.0, "bubbles": 0.0,
                                   "coupling": 0.0, "output": 0.0}}
+        self.budget = self._make_budget()
+
+    # ---- extension points (ufvm.parallel.simulation overrides them over MPI) ----------------
+    def _load_mesh(self, case: dict):
+        from ufvm.case.loader import load_case_mesh
+
+        return load_case_mesh(case, self.out_dir)
+
+    def _make_solver(self, **kw):
+        from ufvm.flow.solver import FlowSolver
+
+        return FlowSolver(self.mesh, self.rho_l, self.mu_l, **kw)
+
+    def _make_budget(self):
         from ufvm.diagnostics.momentum import MomentumBudget
 
-        self.budget = MomentumBudget(self)
+        return MomentumBudget(self)
+
+    def _make_coupling(self, name: str, **kw):
+        from ufvm.coupling.modes import make_coupling
+
+        return make_coupling(name, self.mesh, **kw)
+
+    def _owns_release(self, x: np.ndarray, t_rel: float) -> bool:
+        """True when this process releases the bubble at ``x`` (always, serially)."""
+        return True
 
     # ---- bubbles ---------------------------------------------------------------------
     def _setup_bubbles(self):
@@ -143,8 +168,6 @@ class Simulation:
         from ufvm.bubbles.direct import physics_from_case
         from ufvm.bubbles.interp import MeshFieldSampler
         from ufvm.bubbles.search import CellTracker
-        from ufvm.coupling.modes import make_coupling
-
         b = self.bub
         actions = {}
         for p, tbl in self.case["boundary"].items():
@@ -155,7 +178,7 @@ class Simulation:
         self.physics = physics_from_case(self.case)
         self.cloud = BubbleCloud.create(np.zeros((0, 3)))
         self.injector = Injector(self.case)
-        self.coupling = make_coupling(b["coupling"], self.mesh, width=b["kernel_width"], unit=b["kernel_width_unit"],
+        self.coupling = self._make_coupling(b["coupling"], width=b["kernel_width"], unit=b["kernel_width_unit"],
                                       theta_min=self.case["monitors"]["theta_l_min"] or 0.0,
                                       theta_clip=b["theta_min"])
         self.staggered = b["coupling"] != "one-way"
@@ -206,12 +229,15 @@ class Simulation:
             return
         for t_rel, inj in new:
             x = self.injector.position(inj)[None, :]
+            bid = self.injector.next_id
+            self.injector.next_id += 1
+            if not self._owns_release(x, t_rel):
+                continue
             if inj["velocity"] == "fluid":
                 u = self.sampler(x, t_rel)[0]
             else:
                 u = np.asarray(inj["velocity"], float)[None, :]
-            c = BubbleCloud.create(x, u, d=inj["diameter"], rho=inj["density"], ids=[self.injector.next_id])
-            self.injector.next_id += 1
+            c = BubbleCloud.create(x, u, d=inj["diameter"], rho=inj["density"], ids=[bid])
             ok = self.tracker.seed(c)
             if not ok:
                 raise CaseError(
@@ -246,9 +272,9 @@ class Simulation:
 
         T = time.perf_counter()
         self.budget.before_bubbles()
-        if self.cloud.n:
+        if self.cloud.n or self.bubble_reduce is not None:  # over MPI every rank keeps the sub-steps' pace
             advance(self.cloud, self.sampler, t0, t1, dt_b=self.dt_b, scheme=self.bub["integrator"],
-                    physics=self.physics, tracker=self.tracker)
+                    physics=self.physics, tracker=self.tracker, reduce=self.bubble_reduce)
         self.t_b = t1
         self._inject(t1, t0)
         self.budget.after_bubbles(t1 - t0)
@@ -440,9 +466,7 @@ class Simulation:
                     self._level_prev = (tprev, self.sampler.levels["b"][1])
                 else:
                     self._level_prev = (tprev, self._level_from_state(pr))
-        from ufvm.diagnostics.momentum import MomentumBudget
-
-        self.budget = MomentumBudget(self)  # the budget of a restarted run starts at the restart
+        self.budget = self._make_budget()  # the budget of a restarted run starts at the restart
 
     def _level_from_state(self, d: dict):
         """A sampler level from its checkpoint arrays: a LocalLevel (u, u_prev, grad_p, ub,

@@ -62,6 +62,15 @@ class MonitorState:
     mesh: Any = None
     fields: Mapping[str, Any] = field(default_factory=dict)
     info: Mapping[str, Any] = field(default_factory=dict)
+    #: optional names of the entries in messages: ``{"cell": ids, "bubble": ids}`` (a rank's
+    #: cells by their global ids, bubbles by their ids, over MPI); default their index
+    ids: Mapping[str, Any] = field(default_factory=dict)
+
+
+def _named(state, kind: str, i: int) -> int:
+    """How the messages name entry ``i`` of a cell or bubble field."""
+    ids = state.ids.get(kind) if state.ids else None
+    return int(ids[i]) if ids is not None and 0 <= i < len(ids) else i
 
 
 def _cell_location(state, i: int):
@@ -141,10 +150,13 @@ class NaNMonitor(Monitor):
                     if a.ndim else 0
                 val = a[flat] if a.ndim else a
                 what = "bubble" if name.startswith("bubble") else "entry"
+                n_cells = getattr(state.mesh, "n_cells", None)
+                kind = "bubble" if what == "bubble" else ("cell" if a.ndim and a.shape[0] == n_cells else "")
+                named = _named(state, kind, flat)
                 raise NonFiniteError(
                     f"non-finite value in field {name!r} ({int(bad.sum())} entries, "
-                    f"first at {what} {flat})",
-                    step=state.step, time=state.time, index=flat,
+                    f"first at {what} {named})",
+                    step=state.step, time=state.time, index=named,
                     location=_location(state, name, flat) if a.ndim else None,
                     quantity=name, value=np.asarray(val).ravel()[0])
 
@@ -189,9 +201,9 @@ class CFLMonitor(Monitor):
         i = int(np.nanargmax(c)) if np.isfinite(c).any() else 0
         if not np.isfinite(c[i]) or c[i] > self.cfl_max:
             raise CFLError(f"Courant number {c[i]:.4g} exceeds monitors.cfl_max = "
-                           f"{self.cfl_max:g} in cell {i} (reduce time.dt or set "
+                           f"{self.cfl_max:g} in cell {_named(state, 'cell', i)} (reduce time.dt or set "
                            "time.adaptive = true)",
-                           step=state.step, time=state.time, index=i,
+                           step=state.step, time=state.time, index=_named(state, "cell", i),
                            location=_cell_location(state, i), quantity="cfl",
                            value=float(c[i]))
 
@@ -237,9 +249,9 @@ class ThetaMonitor(Monitor):
         if th[i] < self.theta_min:
             raise VolumeFractionError(
                 f"liquid volume fraction Theta_l = {th[i]:.4g} below monitors.theta_l_min "
-                f"= {self.theta_min:g} in cell {i} (too many bubbles in one cell: widen "
+                f"= {self.theta_min:g} in cell {_named(state, 'cell', i)} (too many bubbles in one cell: widen "
                 "bubbles.kernel_width or refine less)",
-                step=state.step, time=state.time, index=i,
+                step=state.step, time=state.time, index=_named(state, "cell", i),
                 location=_cell_location(state, i), quantity="theta_l", value=float(th[i]))
 
 
@@ -260,9 +272,9 @@ class LostBubbleMonitor(Monitor):
         if lost.any():
             i = int(np.flatnonzero(lost)[0])
             raise LostBubbleError(
-                f"bubble {i} is in no cell ({int(lost.sum())} lost): it left the domain "
+                f"bubble {_named(state, 'bubble', i)} is in no cell ({int(lost.sum())} lost): it left the domain "
                 "through a boundary that is not an outlet, or the cell search failed",
-                step=state.step, time=state.time, index=i,
+                step=state.step, time=state.time, index=_named(state, "bubble", i),
                 location=_bubble_location(state, i), quantity="bubble_cell")
 
 

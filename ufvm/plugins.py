@@ -146,12 +146,17 @@ class VTKOutput(Plugin):
         self.series = None
         self.written = None
 
-    def start(self, drv):
+    def _series(self, sim):
+        """The series written to (``ufvm.parallel.run.ParallelVTK``: one piece per rank)."""
         from ufvm.io.vtk import VTKSeries
+
+        return VTKSeries(self.out_dir, sim.mesh, resume=self.restart)
+
+    def start(self, drv):
         from ufvm.monitors import Cadence
 
         sim = drv.sim
-        self.series = VTKSeries(self.out_dir, sim.mesh, resume=self.restart)
+        self.series = self._series(sim)
         self.cad = Cadence(self.every_steps, self.every_time)
         if self.restart:
             self.series.truncate_after(sim.t)

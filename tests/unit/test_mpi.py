@@ -24,10 +24,9 @@ HAS_METIS = importlib.util.find_spec("pymetis") is not None
 
 
 def _mpiexec():
-    if importlib.util.find_spec("mpi4py") is None:
-        return None
-    exe = Path(sys.executable).with_name("mpiexec")
-    return str(exe) if exe.exists() else shutil.which("mpiexec")
+    from ufvm.parallel import mpiexec
+
+    return mpiexec()
 
 
 @pytest.fixture(scope="module")
@@ -214,17 +213,3 @@ def test_two_ranks_write_a_pvtu_series_pyvista_opens(tmp_path):
     assert out["n_cells"] == out["mesh_cells"] and out["ids_ok"] and out["u_diff"] == 0.0, out
     assert out["times"] == [0.0, 0.05]
     assert sorted(f.name for f in tmp_path.glob("fields_0001*")) == ["fields_0001.pvtu", "fields_0001_p0.vtu", "fields_0001_p1.vtu"]
-
-
-def test_ufvm_run_under_mpirun_is_refused_before_anything_is_written(tmp_path):
-    """Two ranks of ``ufvm run`` would each run the whole case into one folder: both exit 7
-    with the reason, and the folder is not created."""
-    exe = _mpiexec()
-    if exe is None:
-        pytest.skip("MPI not installed (pip install -e .[mpi]: mpi4py and the mpich wheel)")
-    out = tmp_path / "run"
-    case = Path(__file__).resolve().parents[2] / "cases" / "gaussian_vortex" / "case.toml"
-    p = subprocess.run([exe, "-n", "2", sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out)],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 7, p.stderr[-2000:]
-    assert p.stderr.count("does not run over MPI yet") == 2 and not out.exists()

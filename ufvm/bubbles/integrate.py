@@ -213,15 +213,21 @@ def _n_substeps(t0, t1, dt_b):
 
 def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | None = None,
             scheme: str = "rk3", physics: BubblePhysics | None = None, cfl: float = DEFAULT_CFL,
-            dt_max: float = math.inf, tracker=None, cfl_flow: float = DEFAULT_CFL_FLOW) -> dict:
+            dt_max: float = math.inf, tracker=None, cfl_flow: float = DEFAULT_CFL_FLOW, reduce=None) -> dict:
     """Advance the active bubbles of ``cloud`` from t0 to t1 (sub-cycled), in place.
 
     ``fields_at(x, t)`` returns (u_l, curl u_l, Du_l/Dt, grad p) at x (n, 3), each (n, 3).
     ``dt_b`` fixed sub-step (None: adaptive, min(cfl tau_eff, cfl_flow/Omega, dt_max)).
     ``tracker`` (optional) has ``move(cloud, idx, x_old, x_new, u_new) -> (x, u, alive)``
     and is called after every sub-step (cell search, periodic wrap, outlets, walls).
+    ``reduce`` (adaptive sub-steps over MPI ranks, ``ufvm.parallel.simulation``): an object
+    with ``min(dt) -> dt`` and ``any(flag) -> flag`` over the ranks, so that every rank takes
+    the sub-steps one process holding all the bubbles would take (the smallest of all), a rank
+    without bubbles included.
     Fills ``cloud.force_avg`` and returns a small report (sub-steps, dt range).
     """
+    if dt_b is not None:
+        reduce = None  # fixed sub-steps: the same everywhere already
     phys = (physics or BubblePhysics()).array()
     tab = INTEGRATORS.get(scheme)
     s = tab.stages
@@ -244,13 +250,18 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
         sample = fields_at
     stage_rhs = _stage_rhs_par if idx.size >= PARALLEL_MIN else _stage_rhs_ser
     reuse0 = tab.c[0] == 0.0  # stage 0 samples (x, t): the adaptive step's own sample
-    while idx.size and t < t1 - 1e-12 * span:
+    def more() -> bool:
+        go = bool(idx.size) and t < t1 - 1e-12 * span
+        return go if reduce is None else bool(reduce.any(t < t1 - 1e-12 * span and bool(idx.size)))
+    while more():
         f0 = None
         if dt_b is not None:
             dt = span / n_fixed
         else:
-            f0 = [_c64(a) for a in sample(x, t)]
-            dt = min(dt_max, float(_dt_adaptive_batch(d, rb, u, f0[0], f0[1], f0[2], phys, cfl, cfl_flow)), t1 - t)
+            f0 = [_c64(a) for a in sample(x, t)] if idx.size else None
+            dt_own = float(_dt_adaptive_batch(d, rb, u, f0[0], f0[1], f0[2], phys, cfl, cfl_flow)) if idx.size \
+                else math.inf
+            dt = min(dt_max, dt_own if reduce is None else float(reduce.min(dt_own)), t1 - t)
             if t1 - t - dt < 1e-9 * dt:
                 dt = t1 - t
         n = idx.size
@@ -263,6 +274,8 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
             _stage_state(x, u, kx, ku, tab.a[i, :i], dt, xs, us)
             if i == 0 and reuse0 and f0 is not None:
                 ul, wl, dul, gp = f0
+            elif n == 0:  # a rank without bubbles keeps the others' pace (reduce)
+                ul = wl = dul = gp = np.empty((0, 3))
             else:
                 ul, wl, dul, gp = (_c64(a) for a in sample(xs, t + tab.c[i] * dt))
             stage_rhs(us, d, rb, ul, wl, dul, gp, phys, kx[i], ku[i], fst, fsum, dt * tab.b[i])
@@ -274,7 +287,7 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
         t = t1 if dt_b is not None and nsub + 1 == n_fixed else t + dt
         nsub += 1
         dts.append(dt)
-        if tracker is not None:
+        if tracker is not None and n:
             x, u, alive = tracker.move(cloud, idx, x_old, x, u)
             if not alive.all():
                 gone = idx[~alive]

@@ -29,3 +29,17 @@ def launched_ranks() -> int:
             return int(v)
     return 1
 
+
+
+def mpiexec() -> str | None:
+    """The ``mpiexec`` to launch ranks of this Python with: the one installed beside it (the
+    mpich wheel's, in a venv), else the one on PATH; None when mpi4py is not installed."""
+    import importlib.util
+    import shutil
+    import sys
+    from pathlib import Path
+
+    if importlib.util.find_spec("mpi4py") is None:
+        return None
+    exe = Path(sys.executable).with_name("mpiexec")
+    return str(exe) if exe.exists() else shutil.which("mpiexec")

@@ -190,6 +190,17 @@ class PartitionedFlowSolver(FlowSolver):
 
     def set_initial(self, init, project=True, **params):
         super().set_initial(init, project=project, **params)
+        if self.singular:  # the serial solver removes the mean over every cell, here over the local ones
+            from ufvm.flow.initial import INITIAL_CONDITIONS
+
+            f = init if callable(init) else INITIAL_CONDITIONS.get(init)(**params)
+            p0 = f(self.mesh.cell_centroid)[1]
+            if p0 is not None:
+                p0 = np.array(p0, float).reshape(self.mesh.n_cells)
+                no = self.plan.n_owned
+                mean = self.comm.allreduce(float(np.sum(p0[:no]))) / self.global_mesh.n_cells
+                self.p = p0 - mean
+                self.p_prev = self.p.copy()
         self._refresh()
 
     # ---- the solver's sums and maxima, over the cells and faces each rank owns
@@ -211,6 +222,9 @@ class PartitionedFlowSolver(FlowSolver):
     def _face_sum(self, a, faces):
         m = self._owned_face_mask()[np.asarray(faces)]
         return self.comm.allreduce(np.sum(np.asarray(a)[m], axis=0))
+
+    def _cell_max(self, a):
+        return self._allmax(np.max(np.asarray(a)[:self.plan.n_owned], initial=-np.inf))
 
     # ---- the solver's cell reductions, over the owned cells of every rank
     def _allmax(self, v: float) -> float:
@@ -304,78 +318,100 @@ class PartitionedFlowSolver(FlowSolver):
             self._fmaps = (np.flatnonzero(mine), gface[mine], is_cut, flipped)
         return self._fmaps
 
-    def global_state(self) -> dict:
-        """The state of the whole mesh in ``FlowSolver.state()``'s layout (on every rank): a
-        checkpoint of it restarts a serial run or a run on any number of ranks."""
-        d = self.state()
+    def globalize(self, d: dict) -> dict:
+        """Arrays of the local layout (cells, faces or boundary faces of the local mesh, by their
+        first axis) in the whole mesh's layout, on every rank; 0-d arrays and scalars as they
+        are (they are the same on every rank)."""
         gm = self.global_mesh
         gni = gm.n_internal
         mine_l, mine_g, _, _ = self._face_maps()
         no = self.plan.n_owned
         out = {}
         for k, v in d.items():
-            if k in ("t", "nstep", "last_dt"):
+            if not isinstance(v, np.ndarray) or v.ndim == 0:
                 out[k] = v
                 continue
-            v = np.asarray(v)
-            if k.startswith("bc:"):
-                continue  # per-patch BC states: below
             if v.shape[:1] == (self.plan.n_local,):
                 pieces = self.comm.allgather((self.plan.owned, v[:no]))
-                full = np.zeros((gm.n_cells,) + v.shape[1:])
+                full = np.zeros((gm.n_cells,) + v.shape[1:], v.dtype)
             elif v.shape[:1] == (self.mesh.n_faces,):
                 pieces = self.comm.allgather((mine_g, v[mine_l]))
-                full = np.zeros((gm.n_faces,) + v.shape[1:])
+                full = np.zeros((gm.n_faces,) + v.shape[1:], v.dtype)
             elif v.shape[:1] == (self.mesh.n_faces - self.mesh.n_internal,):
                 sel = mine_l[mine_l >= self.mesh.n_internal]
                 pieces = self.comm.allgather((self.gface[sel] - gni, v[sel - self.mesh.n_internal]))
-                full = np.zeros((gm.n_faces - gni,) + v.shape[1:])
+                full = np.zeros((gm.n_faces - gni,) + v.shape[1:], v.dtype)
             else:
                 raise ValueError(f"state key {k!r} of shape {v.shape} has no global layout")
             for ids, vals in pieces:
                 full[ids] = vals
             out[k] = full
-        for name, bc in self.bcs.items():
-            if name == HALO_PATCH or getattr(bc, "ub", None) is None:
-                continue
-            a, b = self.mesh.patch_slices[name]
-            ga, gb = gm.patch_slices[name]
-            loc = np.arange(a, b)
-            keep = np.isin(loc, mine_l)
-            pieces = self.comm.allgather((self.gface[loc[keep]] - ga, np.asarray(bc.ub)[keep]))
-            full = np.zeros((gb - ga,) + np.asarray(bc.ub).shape[1:])
-            for ids, vals in pieces:
-                full[ids] = vals
-            out[f"bc:{name}:ub"] = full
         return out
 
-    def set_global_state(self, d: dict):
-        """Take this rank's part of a whole-mesh state (``global_state`` or a serial
-        ``FlowSolver.state()``)."""
+    def localize(self, d: dict) -> dict:
+        """This rank's part of whole-mesh arrays (``globalize``'s inverse; a face-normal array
+        of a cut face seen from the other side changes sign only through ``set_global_state``,
+        which knows which arrays are face-normal)."""
+        return self._localize(d, flip=False)
+
+    def _localize(self, d: dict, flip: bool) -> dict:
         gm, lm = self.global_mesh, self.mesh
         gni, lni = gm.n_internal, lm.n_internal
         _, _, is_cut, flipped = self._face_maps()
         gl = self.plan.local_ids
         loc = {}
         for k, v in d.items():
-            if k in ("t", "nstep", "last_dt") or k.startswith("bc:"):
+            if not isinstance(v, np.ndarray) or v.ndim == 0 or k.startswith("bc:"):
                 loc[k] = v
                 continue
-            v = np.asarray(v)
             if v.shape[:1] == (gm.n_cells,):
                 loc[k] = v[gl]
             elif v.shape[:1] == (gm.n_faces,):
                 lv = v[self.gface].copy()
-                lv[flipped] = -lv[flipped]  # a face-normal quantity seen from the other side
+                if flip:
+                    lv[flipped] = -lv[flipped]  # a face-normal quantity seen from the other side
                 loc[k] = lv
             elif v.shape[:1] == (gm.n_faces - gni,):
-                lb = np.zeros((lm.n_faces - lni,) + v.shape[1:])
+                lb = np.zeros((lm.n_faces - lni,) + v.shape[1:], v.dtype)
                 gb = self.gface[lni:]
                 isg = ~is_cut[lni:]
                 lb[isg] = v[gb[isg] - gni]
                 loc[k] = lb
             else:
                 raise ValueError(f"state key {k!r} of shape {v.shape} does not fit mesh {gm.name!r}")
+        return loc
+
+    def global_state(self, d: dict | None = None) -> dict:
+        """The state of the whole mesh in ``FlowSolver.state()``'s layout (on every rank): a
+        checkpoint of it restarts a serial run or a run on any number of ranks.  ``d``: a
+        local state kept from before (``self.state()``), default the current one."""
+        gm = self.global_mesh
+        mine_l = self._face_maps()[0]
+        d = self.state() if d is None else d
+        out = self.globalize({k: (np.asarray(v) if k not in ("t", "nstep", "last_dt") else v)
+                              for k, v in d.items() if not k.startswith("bc:")})
+        for name, bc in self.bcs.items():
+            key = f"bc:{name}:ub"
+            if name == HALO_PATCH or key not in d:
+                continue
+            ub = np.asarray(d[key])
+            a, b = self.mesh.patch_slices[name]
+            ga, gb = gm.patch_slices[name]
+            loc = np.arange(a, b)
+            keep = np.isin(loc, mine_l)
+            pieces = self.comm.allgather((self.gface[loc[keep]] - ga, ub[keep]))
+            full = np.zeros((gb - ga,) + ub.shape[1:])
+            for ids, vals in pieces:
+                full[ids] = vals
+            out[key] = full
+        return out
+
+    def set_global_state(self, d: dict):
+        """Take this rank's part of a whole-mesh state (``global_state`` or a serial
+        ``FlowSolver.state()``)."""
+        lm, gm = self.mesh, self.global_mesh
+        loc = self._localize({k: (np.asarray(v) if k not in ("t", "nstep", "last_dt") and not k.startswith("bc:")
+                                  else v) for k, v in d.items()}, flip=True)
         for name in list(loc):
             if name.startswith("bc:"):
                 pname = name.split(":")[1]
