@@ -403,6 +403,9 @@ class ParallelSimulation(Simulation):
         cells_steps = max(1, self.global_mesh.n_cells * max(1, self.step_no))
         out["time_per_cell_step_s"] = self.stats["timings"]["flow_total"] / cells_steps
         out["ranks"] = int(self.comm.size)
+        import resource
+
+        out["peak_memory_mb"] = self.comm.allgather(round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
         out["partition"] = {"method": self.method, "halo_layers": self.halo_layers,
                             "owned_cells": self.comm.allgather(int(no)),
                             "bubbles_migrated": int(self.comm.allreduce(int(getattr(self, "migrated", 0)))),
