@@ -71,6 +71,8 @@ def _schema() -> Section:
               Key("runs", "str", None, "run folders (default runs/<name>[_quick])"),
               Key("label", "str", "", "a line on every chart"),
               Key("workers", "int", 1, "runs at a time (processes)", min=1, max=64),
+              Key("ranks", "int", 1, "MPI ranks of each run (mpiexec -n RANKS; docs/parallel.md): the metrics "
+                  "measured at the end of a run (ufvm.study.mpi.MPI_KINDS)", min=1, max=65536),
               Key("exact_steps", "bool", False, "fixed time.dt: round(time.end / dt) steps of exactly dt "
                   "(no shortened last step)"),
               Key("checkpoint_every", "int", 200, "steps between a run's checkpoints (resume)", min=1)):
@@ -260,6 +262,9 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         check = getattr(METRICS.get(m["type"]), "check", None)
         if check is not None:
             check(m, str(path))
+    from ufvm.study.mpi import check as check_mpi
+
+    check_mpi(cfg, str(path))
     cfg["has_precursor"] = "precursor" in raw and cfg["precursor"]["enabled"]
     st = cfg["study"]
     if not cfg["study"]["case"]:
@@ -437,10 +442,15 @@ def _fingerprint(case: dict) -> str:
     return case_hash(case)
 
 
-def run_one(cfg: dict, run: dict) -> dict:
+def run_one(cfg: dict, run: dict, comm=None) -> dict:
     """One run of the study in its folder: restart from its newest checkpoint (resume) or
     from the precursor's final state, the driver loop with checkpoints and the metrics'
-    samplers, then the metrics; writes done.json and returns it."""
+    samplers, then the metrics; writes done.json and returns it.  With ``study.ranks`` > 1 the
+    run is launched over MPI ranks (``ufvm.study.mpi``), which call this with their ``comm``."""
+    if comm is None and cfg["study"].get("ranks", 1) > 1:
+        from ufvm.study.mpi import launch
+
+        return launch(cfg, run)
     from ufvm.driver import Driver
     from ufvm.io import checkpoint
     from ufvm.loop import Simulation
@@ -449,12 +459,18 @@ def run_one(cfg: dict, run: dict) -> dict:
 
     d = Path(cfg["runs"]) / run["name"]
     d.mkdir(parents=True, exist_ok=True)
-    lock = claim(d, run["name"])
+    lock = claim(d, run["name"]) if comm is None else None  # over MPI: the launcher holds it
+    root = comm is None or comm.rank == 0
     T = time.perf_counter()
     try:
         case = make_case(cfg, run)
         h = _fingerprint(case)
-        sim = Simulation(case, d)
+        if comm is None:
+            sim = Simulation(case, d)
+        else:
+            from ufvm.parallel.simulation import ParallelSimulation
+
+            sim = ParallelSimulation(case, d, comm)
         from ufvm.study.metrics import load_kinds
 
         METRICS = load_kinds()  # with the kinds of KIND_MODULES (a worker process imports them here)
@@ -464,7 +480,13 @@ def run_one(cfg: dict, run: dict) -> dict:
         def extra():
             return {f"{k}__{a}": v for k, s in samplers.items() for a, v in s.state().items()}
 
-        class StudyCheckpoints(Checkpoints):
+        base, ck_args = Checkpoints, ()
+        if comm is not None:  # the gathered state, written by rank 0
+            from ufvm.parallel.run import ParallelCheckpoints as base
+
+            ck_args = (comm,)
+
+        class StudyCheckpoints(base):
             def write(self, drv):
                 st = drv.sim.state()
                 st["study"] = extra()
@@ -483,9 +505,10 @@ def run_one(cfg: dict, run: dict) -> dict:
         elif run["deps"]:
             pre = checkpoint.latest(Path(cfg["runs"]) / run["deps"][0] / "final")
             st, _ = checkpoint.read(pre)
-            n_pre = len(st["flow"]["u"]) if "u" in st["flow"] else sim.mesh.n_cells
-            if n_pre != sim.mesh.n_cells:
-                raise CaseError(f"the precursor's state has {n_pre} cells, this run's mesh {sim.mesh.n_cells}: a "
+            n_mesh = getattr(sim, "global_mesh", sim.mesh).n_cells
+            n_pre = len(st["flow"]["u"]) if "u" in st["flow"] else n_mesh
+            if n_pre != n_mesh:
+                raise CaseError(f"the precursor's state has {n_pre} cells, this run's mesh {n_mesh}: a "
                                 "precursor seeds runs on its own mesh (precursor = false on a mesh sweep)",
                                 file=cfg["study_file"], key=f"sweep {run['name']}")
             sim.set_state({k: v for k, v in st.items() if k in ("flow", "t", "step")})
@@ -503,14 +526,22 @@ def run_one(cfg: dict, run: dict) -> dict:
         if cfg["study"]["exact_steps"] and not tm["adaptive"]:
             n_total = int(round(tm["end"] / tm["dt"]))
             kw = {"n_steps": max(0, n_total - sim.step_no), "dt": tm["dt"]}
-        cks = StudyCheckpoints(d / "checkpoints", case_hash=h, every_steps=cfg["study"]["checkpoint_every"],
+        cks = StudyCheckpoints(*ck_args, d / "checkpoints", case_hash=h, every_steps=cfg["study"]["checkpoint_every"],
                                keep=2, final=False)
         T0 = time.perf_counter()
         Driver(sim, [*samplers.values(), cks], case=case, **kw).run()
         wall = time.perf_counter() - T0
         summ = sim.summary()
         summ["wall_loop_s"] = wall
-        final = checkpoint.write(d / "final", sim.state(), step=sim.step_no, time=sim.t, case_hash=h, keep=1)
+        st_final = sim.state()
+        final = checkpoint.write(d / "final", st_final, step=sim.step_no, time=sim.t, case_hash=h, keep=1) \
+            if root else None
+        n_cells = getattr(sim, "global_mesh", sim.mesh).n_cells
+        if comm is not None:
+            from ufvm.study.mpi import global_view
+
+            final = comm.bcast(final, root=0)
+            sim = global_view(sim)  # the end-of-run metrics read the whole mesh
         metrics: dict[str, Any] = {}
         for m in (m for m in cfg["metric"] if _measured(m, run)):  # in file order (a summary metric may
             # name an earlier one: metrics.NAME)
@@ -519,13 +550,17 @@ def run_one(cfg: dict, run: dict) -> dict:
 
         res = {"name": run["name"], "kind": run["kind"], "point": run["point"], "values": run["values"],
                "metrics": metrics, "scheme": SCHEME_VERSION,
-               "cells": sim.mesh.n_cells, "steps": sim.step_no, "time": sim.t, "wall_loop_s": wall,
-               "wall_s": time.perf_counter() - T, "cost_cell_steps": sim.mesh.n_cells * sim.step_no,
+               "cells": n_cells, "steps": sim.step_no, "time": sim.t, "wall_loop_s": wall,
+               "wall_s": time.perf_counter() - T, "cost_cell_steps": n_cells * sim.step_no,
                "case_hash": h, "final_checkpoint": str(final)}
-        _write_json(d / "done.json", res)
+        if comm is not None:
+            res["ranks"] = int(comm.size)
+        if root:
+            _write_json(d / "done.json", res)
         return res
     finally:
-        lock.unlink(missing_ok=True)
+        if lock is not None:
+            lock.unlink(missing_ok=True)
 
 
 class _RunOne:
