@@ -1,10 +1,10 @@
 """Fig. 3: the 14 Table I cases, one-way bubbles in the Navier-Stokes Gaussian vortex -- the
 figure and the tables from the results of the study file (this script runs no flow).
 
-    ufvm study cases/gaussian_vortex/study_fig3.toml          # the four Gamma_0 runs (64x64x1)
-    python cases/gaussian_vortex/analysis.py                  # results/gaussian_vortex/fig3.*
-    ufvm study cases/gaussian_vortex/study_fig3.toml --quick  # 16x16x2, 0.02 s: pipeline check
-    python cases/gaussian_vortex/analysis.py --quick          # results/gaussian_vortex/fig3_quick.*
+    ufvm study cases/gaussian_vortex/study_fig3.toml          # the four Gamma_0 runs (64x64x1), then
+                                                              # this script: results/fig3/fig3.*
+    ufvm study cases/gaussian_vortex/study_fig3.toml --quick  # 16x16x2, 0.02 s: results/fig3_quick/fig3_quick.*
+    python cases/gaussian_vortex/analysis.py [RESULTS] [--quick] [--out DIR]   # again, from summary.json
 
 Each run's ``track`` metric (ufvm.study.metrics "vortex_record") holds the bubble positions and
 the vortex (eq-28 centroid, eq. 18 fit, circulation within 2 r_c) every 5 flow steps in the
@@ -16,7 +16,7 @@ the azimuthally averaged vorticity about the centroid, averaged over the same wi
 binning bias removed by the t = 0 sample, the exact eq. 16 field); (c) the initial vortex.
 
 Writes <out>/<stem>.csv (per case), <stem>.png (Fig. 3), <stem>.json (command, commit, runs,
-summary); defaults results/gaussian_vortex and fig3 (fig3_quick with --quick).
+summary); default out: the results folder, stem fig3 (fig3_quick for a --quick study).
 """
 
 from __future__ import annotations
@@ -240,10 +240,12 @@ def assemble(out: Path, runs: list[dict], meta: dict):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("results", nargs="?", default=None,
+                    help="the study's results folder (default results/fig3, with --quick results/fig3_quick); "
+                         "ufvm study runs `analysis.py RESULTS` after the runs ([study] analysis)")
     ap.add_argument("--quick", action="store_true", help="the study's --quick results (results/fig3_quick)")
-    ap.add_argument("--results", default=None, help="the study's results folder (default results/fig3[_quick])")
-    ap.add_argument("--out", default=None, help="output folder (default results/gaussian_vortex)")
-    ap.add_argument("--stem", default=None, help="output name stem (default fig3, quick: fig3_quick)")
+    ap.add_argument("--out", default=None, help="output folder (default: the results folder)")
+    ap.add_argument("--stem", default=None, help="output name stem (default fig3, of a --quick study fig3_quick)")
     a = ap.parse_args(argv)
     res = Path(a.results) if a.results else Path("results") / ("fig3_quick" if a.quick else "fig3")
     f = res / "summary.json"
@@ -254,14 +256,15 @@ def main(argv=None):
     runs = runs_from_summary(summary)
     if not runs:
         raise SystemExit(f"{f}: no finished runs")
-    out = Path(a.out) if a.out else ROOT / "results" / "gaussian_vortex"
+    out = Path(a.out) if a.out else res
+    quick = bool(summary.get("quick"))
     t_avg = [float(x) for x in runs[0]["t_avg"]]
     dt_b = runs[0]["dt_b"]
     meta = dict(command="python cases/gaussian_vortex/analysis.py " + " ".join(sys.argv[1:] if argv is None else argv),
                 study_command=" ".join(summary.get("command", [])), study_commit=summary.get("commit"),
                 study_summary=str(f), mesh=runs[0]["mesh"], t_avg=t_avg, dt=runs[0]["dt"],
                 dt_b="adaptive (0.5 tau_eff)" if dt_b < 0 else dt_b, gamma_reduction=REDUCTION,
-                stem=a.stem or ("fig3_quick" if a.quick else "fig3"))
+                stem=a.stem or ("fig3_quick" if quick else "fig3"))
     meta["command"] = meta["command"].strip()
     assemble(out, runs, meta)
 

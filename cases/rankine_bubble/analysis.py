@@ -2,10 +2,10 @@
 figures and tables from the results of the study file (the flow runs are the study's; this
 script integrates only the reference bubble in the analytic vortex).
 
-    ufvm study cases/rankine_bubble/study.toml            # tiny, small, medium to 4 ms
-    python cases/rankine_bubble/analysis.py               # results/rankine_bubble/
-    ufvm study cases/rankine_bubble/study.toml --quick    # tiny only, 0.5 ms: pipeline check
-    python cases/rankine_bubble/analysis.py --quick       # results/rankine_bubble/quick_*
+    ufvm study cases/rankine_bubble/study.toml            # tiny, small, medium to 4 ms, then this
+                                                          # script: results/rankine_bubble/
+    ufvm study cases/rankine_bubble/study.toml --quick    # tiny only, 0.5 ms: results/rankine_bubble_quick/quick_*
+    python cases/rankine_bubble/analysis.py [RESULTS] [--quick] [--out DIR]   # again, from summary.json
 
 The reference is direct integration of the same bubble equations in the analytic vortex
 (eqs 24-25, ``run_direct``, RK3 with dt_b = dt/m ~ 2e-6 s, recorded at the flow steps),
@@ -15,7 +15,7 @@ norm over time E = sqrt((1/T) int_0^T r_err^2 dt), and the observed order log(E_
 log(N_xy ratio).  A level still running is compared over the common time window.
 
 Writes <out>/{<stem>trajectories.csv, <stem>errors.json (L2 norms, orders, study command,
-commit), <stem>fig6_trajectory.png, <stem>fig7_error.png}.
+commit), <stem>fig6_trajectory.png, <stem>fig7_error.png}; default out: the results folder.
 """
 
 from __future__ import annotations
@@ -215,11 +215,12 @@ def runs_from_summary(summary: dict) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("results", nargs="?", default=None,
+                    help="the study's results folder (default results/rankine_bubble, with --quick "
+                         "results/rankine_bubble_quick); ufvm study runs `analysis.py RESULTS` after the runs")
     ap.add_argument("--quick", action="store_true", help="the study's --quick results")
-    ap.add_argument("--results", default=None,
-                    help="the study's results folder (default results/rankine_bubble[_quick])")
-    ap.add_argument("--out", default=None, help="default results/rankine_bubble")
-    ap.add_argument("--stem", default=None, help="prefix of the output names (default '', quick: 'quick_')")
+    ap.add_argument("--out", default=None, help="output folder (default: the results folder)")
+    ap.add_argument("--stem", default=None, help="prefix of the output names (default '', of a --quick study 'quick_')")
     a = ap.parse_args(argv)
     res = Path(a.results) if a.results else Path("results") / ("rankine_bubble_quick" if a.quick else "rankine_bubble")
     f = res / "summary.json"
@@ -230,8 +231,8 @@ def main(argv=None):
     runs = runs_from_summary(summary)
     if not runs:
         raise SystemExit(f"{f}: no finished runs")
-    out = Path(a.out) if a.out else ROOT / "results" / "rankine_bubble"
-    stem = a.stem if a.stem is not None else ("quick_" if a.quick else "")
+    out = Path(a.out) if a.out else res
+    stem = a.stem if a.stem is not None else ("quick_" if summary.get("quick") else "")
     meta = dict(command=("python cases/rankine_bubble/analysis.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip(),
                 study_command=" ".join(summary.get("command", [])), study_commit=summary.get("commit"),
                 study_summary=str(f), t_end=max(r["t_end"] for r in runs.values()), levels_run=list(runs),

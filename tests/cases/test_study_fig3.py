@@ -91,7 +91,10 @@ def test_fig3_quick_study_and_analysis(tmp_path, monkeypatch, capsys):
         t = r["metrics"]["track"]["t"]
         assert t[0] == 0.0 and t[-1] == pytest.approx(0.02) and len(t) == 7
         assert np.allclose(np.diff(t[1:]), 0.002)  # 5 steps of 4e-4 s
-    fig3.main(["--quick", "--results", "results/fig3_quick", "--out", str(tmp_path / "out")])
+    # [study] analysis: the study ran analysis.py on its results folder; by hand it makes the same table
+    made = (tmp_path / "results" / "fig3_quick" / "fig3_quick.csv").read_text()
+    fig3.main(["results/fig3_quick", "--out", str(tmp_path / "out")])
+    assert (tmp_path / "out" / "fig3_quick.csv").read_text() == made
     with (tmp_path / "out" / "fig3_quick.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["case"]) for r in rows] == list(range(1, 15))
@@ -139,6 +142,7 @@ def test_rankine_bubble_quick_study_and_analysis(tmp_path, monkeypatch):
     # volumetric coupling is staggered: the bubbles live half a step ahead of the flow
     assert tr["t_b"][-1] - tr["t"][-1] == pytest.approx(0.5 * 5e-4 / 17)
     assert 0.9 < tr["cfl0"] < 1.0  # the rounded step is just under CFL 1
+    assert (tmp_path / "results" / "rankine_bubble_quick" / "quick_errors.json").is_file()  # [study] analysis
     rkb.main(["--quick", "--out", str(tmp_path / "out")])
     e = json.loads((tmp_path / "out" / "quick_errors.json").read_text())
     lv = e["levels"]["tiny"]
