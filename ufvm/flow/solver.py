@@ -385,6 +385,17 @@ class FlowSolver:
     def _grad_u(self, u, ub):
         return self.geom.grad(u, ub)
 
+    def _grad_u_convective(self, u):
+        """grad u for the convective face value's skewness correction (convection_face
+        "centroid"): least squares over the neighbour cells only.  The wall value is left out:
+        at a no-slip wall the cells do not resolve the wall layer (its thickness sqrt(nu t) is
+        far below h), and the boundary row turns the jump u_c - u_wall into a gradient
+        ~ u_c / (h/3) that the correction then carries into the momentum flux of the wall
+        cells' internal faces, an O(u) face value error (docs/decisions.md, issue #14: the
+        no-slip wall error of the Lamb-Oseen control 5.5e-4, 1.0e-3 on tiny, small, also
+        with mu = 0).  Exact for linear fields like the full gradient."""
+        return self.geom.grad_int(u)
+
     def _recon_input(self, gN, p):
         """Face-normal gradients fed to the A.6 reconstruction.  nonorth="reconstruct": the
         two-point gradients of the flux plus k . mean(grad_int p^{n+1}) (current cell LSQ
@@ -693,7 +704,9 @@ class FlowSolver:
         if self.convection_face == "centroid" and g.skewed:
             # convective face value moved to the face centroid, r_f . grad u^{n+1/2} (grad u
             # extrapolated from t^n and t^{n-1}): second-order face fluxes on skewed faces
-            Gh = 1.5 * Gu - 0.5 * self.grad_u_old if self.nstep > 0 else Gu
+            Tg2 = time.perf_counter()
+            Gh = self._grad_u_convective(1.5 * self.u - 0.5 * self.u_prev if self.nstep > 0 else self.u)
+            tg += time.perf_counter() - Tg2
             Fx -= (rf_n1 * m)[:, None] * g.skew_corr(Gh)
         corr_mask = np.ones(F, bool)
         corr_mask[ni:] = self.is_dir
