@@ -30,10 +30,11 @@ def load_track(d: Path):
         a = np.genfromtxt(f, delimiter=",", names=True)
         return np.column_stack([a[k] for k in ("t", "xc", "yc", "omega_peak", "l_vx", "gamma", "r_core")]), True
     from ufvm.io import checkpoint
-    from ufvm.study import _unflat
 
     st, _ = checkpoint.read(checkpoint.resolve(d / "checkpoints"))
-    return np.asarray(_unflat(st["study"])["track"]["rows"], float), False
+    # the vortex_track sampler's rows ("<metric>__rows"; "track__rows" in the former engine's runs)
+    rows = next(v for k, v in st["study"].items() if k.endswith("__rows"))
+    return np.asarray(rows, float), False
 
 
 def stats(a, t0):

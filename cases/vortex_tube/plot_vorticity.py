@@ -2,8 +2,9 @@
 
     python cases/vortex_tube/plot_vorticity.py RUN_DIR_OR_CKPT OUT.png [--mesh quarter] [--title T]
 
-RUN_DIR_OR_CKPT: a checkpoint file, a checkpoints/ folder or a run folder (its newest
-checkpoint, or its inject/ state).  The mesh resolution must be the one the run used.
+RUN_DIR_OR_CKPT: a checkpoint file, a checkpoints/ folder or a run folder of the study (its
+final/ state; inject/ in the former engine's precursors).  The mesh resolution must be the
+one the run used.
 """
 import argparse
 import sys
@@ -27,14 +28,16 @@ def main(argv=None):
     from ufvm.io import checkpoint
     from ufvm.diagnostics.vortex import vorticity as _vorticity
     from ufvm.loop import Simulation
-    from ufvm.study import load_study, make_case
+    from ufvm.study import sweep
 
     p = Path(a.ckpt)
-    if p.is_dir() and (p / "inject").is_dir():
-        p = p / "inject"
+    for sub in ("final", "inject"):
+        if p.is_dir() and (p / sub).is_dir():
+            p = p / sub
+            break
     st, _ = checkpoint.read(checkpoint.resolve(p))
-    cfg = load_study(Path(__file__).with_name("study.toml"), [f'study.mesh="{a.mesh}"'])
-    sim = Simulation(make_case(cfg, 1.0))
+    cfg = sweep.load_study(Path(__file__).with_name("study.toml"), [f'case.mesh.resolution="{a.mesh}"'])
+    sim = Simulation(sweep.make_case(cfg, sweep.plan(cfg)[0]))  # the first precursor's case: the flow
     sim.set_state({k: st[k] for k in ("flow", "t", "step")})
     om = _vorticity(sim.solver)[:, 2]
     x = sim.mesh.cell_centroid

@@ -1,151 +1,213 @@
-"""The vortex-tube study driver (ufvm/study.py, issue #6): a reduced study end to end
-(precursor -> checkpoint -> restarted bubble runs under the three couplings -> diagnostics ->
-CSV/PNG) and resumability (an interrupted study picks up where it stopped)."""
+"""The vortex-tube study (cases/vortex_tube/study.toml, a sweep study of ufvm/study/sweep.py
+with the metric kinds of ufvm/study/metrics_vortex_tube.py, issue #15): the plan of Table V,
+a reduced study end to end (precursor per strength -> its final state -> bubble runs released
+relative to the moving core under the three couplings -> the series -> analysis.py's tables
+and figures), resumability (an interrupted run picks up where it stopped, its samplers too)."""
 
 from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ufvm import study
+from ufvm.errors import CaseError, RunFolderError
+from ufvm.study import metrics_vortex_tube as mvt
+from ufvm.study import sweep
 
-STUDY = Path(__file__).resolve().parents[2] / "cases" / "vortex_tube" / "study.toml"
+ROOT = Path(__file__).resolve().parents[2]
+STUDY = ROOT / "cases" / "vortex_tube" / "study.toml"
 
-
-def _over(tmp: Path, *extra):
-    return [f'study.runs="{tmp / "runs"}"', "study.strengths=[1.0]", "study.diameters_um=[1100]",
-            "study.t_max_precursor=0.45", "study.t_max_bubbles=0.12", "study.x_inject=0.3",
-            "study.x_stop=5.0", "study.checkpoint_every=4", *extra]
-
-
-def test_eq26_gamma_and_sqrt_scaling():
-    g = [study.gamma_eq26(study.inlet_scale(C, "sqrt")) for C in (1.0, 1.3, 1.6)]
-    assert g[0] == pytest.approx(0.01585, rel=1e-3)
-    assert g[1] / g[0] == pytest.approx(1.3, rel=1e-9) and g[2] / g[0] == pytest.approx(1.6, rel=1e-9)
-    # paper 159, 207, 254 cm^2/s
-    assert np.allclose(np.array(g) * 1e4, [159, 207, 254], atol=1.5)
-    gC = [study.gamma_eq26(study.inlet_scale(C, "C")) for C in (1.0, 1.3, 1.6)]
-    assert gC[2] / gC[0] == pytest.approx(2.56, rel=1e-9)
+D1100 = "0.0010999999999999998"
 
 
-def test_gaussian_tube_initial_satisfies_symmetry_plane():
-    f = study.gaussian_tube_initial(0.0159, 0.01145, 0.4, -0.027)
-    x = np.column_stack([np.linspace(0.3, 0.5, 11), np.zeros(11), np.zeros(11)])
-    u, _ = f(x)
-    assert np.abs(u[:, 1]).max() < 1e-12  # no flow through Y = 0
-    # clockwise at the core: u_x > 0 above the centre
-    u2, _ = f(np.array([[0.4, -0.027 + 0.005, 0.0]]))
-    assert u2[0, 0] > 0
+def _inj(d: str) -> str:
+    return f"{{position = [0.5, -0.03, 0.0025], diameter = {d}, density = 1.2, count = 8, interval = 0.01}}"
 
 
-def test_plan_counts_table_v():
-    cfg = study.load_study(STUDY)
-    runs = study.plan(cfg)
-    assert len(runs) == 30  # 3 precursors + 3 x (1 one-way + 4 two-way + 4 volumetric)
-    assert sum(r["kind"] == "precursor" for r in runs) == 3
-    one = [r for r in runs if r.get("coupling") == "one-way"]
-    assert len(one) == 3 and all(r["diameters"] == [500, 700, 900, 1100] for r in one)
+def _bubbles(couplings=("one-way", "two-way", "volumetric"), d=D1100, label="d1100") -> str:
+    """--set sweep.bubbles={values, labels}: one size, the given couplings (kernel: 1 cell)."""
+    vals = ", ".join(f'[true, "{cp}", 1.0, "cells", [{_inj(d)}]]' for cp in couplings)
+    labs = ", ".join(f'"{cp}"' if cp == "one-way" else f'"{label}_{cp}"' for cp in couplings)
+    return f"sweep.bubbles={{values = [{vals}], labels = [{labs}]}}"
 
 
-def test_workers_take_precursors_first():
-    """With the first precursor done, a free worker starts the next precursor before that
-    strength's bubble runs (the precursors are the critical path)."""
-    cfg = study.load_study(STUDY)
-    runs = study.plan(cfg)
-    pending = runs[1:]
-    order = [r["name"] for r in study.ready_runs(pending, {runs[0]["name"]})]
-    pre = [r["name"] for r in runs if r["kind"] == "precursor"]
-    assert order[: len(pre) - 1] == pre[1:]
-    assert all(r["deps"] == [runs[0]["name"]] for r in study.ready_runs(pending, {runs[0]["name"]})[len(pre) - 1:])
-    assert len(order) == len(pre) - 1 + sum(1 for r in runs if r["deps"] == [runs[0]["name"]])
-
-
-def test_quick_study_end_to_end(tmp_path):
-    """tiny mesh, jet precursor, one strength, one size, three couplings: the whole pipeline."""
-    out = tmp_path / "results"
-    rc = study.run_study(STUDY, out_dir=out, overrides=_over(tmp_path), quick=True, workers=1)
-    assert rc == 0
-    summ = json.loads((out / "summary.json").read_text())
-    assert summ["complete"] and not summ["runs_failed"]
-    assert len(summ["runs_done"]) == 4
-    pre = summ["precursors"]["C1.0"]
-    assert pre["gamma0_eq26"] == pytest.approx(0.01585, rel=1e-3)
-    assert np.isfinite(pre["gamma_measured_at_inject"])
-    # the bubble runs restarted from the precursor's injection state
-    for name in ("C1.0_one-way", "C1.0_d1100_two-way", "C1.0_d1100_volumetric"):
-        d = json.loads((tmp_path / "runs" / name / "done.json").read_text())
-        assert d["t_inject"] == pytest.approx(pre["t_inject"])
-        assert d["t_end"] > d["t_inject"]
-        b = _read(tmp_path / "runs" / name / "bubbles.csv")
-        # 8 bubbles of 1100 um released from t_inject on, inside the channel
-        assert set(b[:, 2]) == {1100} and set(b[:, 1].astype(int)) == set(range(8)) and b[:, 0].min() >= d["t_inject"]
-    t6 = list(csv.DictReader((out / "table_VI.csv").open()))
-    assert [int(r["d_um"]) for r in t6] == [1100] and float(t6[0]["paper_rs_oneway"]) > 0
-    assert "Table VI" in (out / "tables.md").read_text()
-    import matplotlib.image as mpimg
-
-    for f, size in (("fig10_trajectory.png", (550, 770)), ("fig15.png", (440, 605)), ("fig18.png", (440, 605)),
-                    ("fig21.png", (440, 605)), ("fig16_17.png", (600, 640))):
-        assert mpimg.imread(out / f).shape[:2] == size, f  # a real figure of its size (figsize x dpi)
-    assert "plot_error" not in summ
-    # case numbering against Table V
-    assert [c["case"] for c in summ["cases"]] == [10]
+def _over(tmp: Path, *extra, couplings=("one-way", "two-way", "volumetric")):
+    """A small study: C = 1, 1100 um, the release at X_c = 0.3 h_jet, bubble runs that stop 0.02
+    h_jet later (about 15 steps: the 8 releases, 10 ms apart, and a few samples after)."""
+    return [f'study.runs="{tmp / "runs"}"', "sweep.strength=[1.0]", _bubbles(couplings),
+            "metric.pre_track.stop_x=0.3", "metric.track.relative_to=0.3", "metric.track.stop_x=0.32",
+            "metric.track.snapshot_x=0.31", "metric.track.decay_window=[0.303, 0.318]",
+            "metric.settling.relative_to=0.3", "metric.settling.x_window=[0.3, 0.32]",
+            "study.checkpoint_every=4", *extra]
 
 
 def _read(p):
     return np.genfromtxt(p, delimiter=",", skip_header=1)
 
 
-def test_interrupted_study_resumes(tmp_path):
-    """A run stopped mid-way (checkpoint) resumes from it and ends exactly where an
-    uninterrupted run ends; finished runs are skipped."""
-    a, b = tmp_path / "a", tmp_path / "b"
-    extra = ['study.couplings=["one-way"]', "study.t_max_bubbles=0.2", "study.t_max_precursor=0.35"]
-    # reference, uninterrupted
-    assert study.run_study(STUDY, out_dir=a / "out", overrides=_over(a, *extra), quick=True, workers=1) == 0
-    # interrupted in the precursor
-    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra, "study.stop_after_steps=7"),
-                         quick=True, workers=1)
-    assert rc == study.INCOMPLETE  # runs left: run again to resume (not 3, a case error)
-    assert not (b / "runs" / "pre_C1.0" / "done.json").exists()
-    assert list((b / "runs" / "pre_C1.0" / "checkpoints").glob("ckpt_*"))
-    # resumed: the precursor finishes (max_runs=1: the bubble run is not started)
-    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1, max_runs=1)
-    assert rc == study.INCOMPLETE  # runs left: run again to resume (not 3, a case error)
-    assert (b / "runs" / "pre_C1.0" / "done.json").exists()
-    done_pre = (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns
-    # the bubble run is interrupted in its turn
-    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra, "study.stop_after_steps=3"),
-                         quick=True, workers=1)
-    assert rc == study.INCOMPLETE  # runs left: run again to resume (not 3, a case error)
-    assert not (b / "runs" / "C1.0_one-way" / "done.json").exists()
-    assert list((b / "runs" / "C1.0_one-way" / "checkpoints").glob("ckpt_*"))
-    rc = study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1)
+def test_eq26_gamma_and_sqrt_scaling():
+    """The study's inlet factors are sqrt(C): eq. 26 gives Gamma_0 proportional to C, the
+    paper's 159 / 207 / 254 cm^2/s."""
+    cfg = sweep.load_study(STUDY)
+    ax = next(a for a in cfg["sweep"] if a["name"] == "strength")
+    assert ax["keys"] == ["boundary.inlet.C"] and ax["labels"] == ["C1.0", "C1.3", "C1.6"]
+    assert [round(v * v, 12) for v in ax["values"]] == [1.0, 1.3, 1.6]
+    co = sweep.make_case(cfg, sweep.plan(cfg)[0])["boundary"]["inlet"]["coefficients"]
+    g = [mvt.gamma_eq26(s, co) for s in ax["values"]]
+    assert g[0] == pytest.approx(0.01585, rel=1e-3)
+    assert g[1] / g[0] == pytest.approx(1.3, rel=1e-9) and g[2] / g[0] == pytest.approx(1.6, rel=1e-9)
+    assert np.allclose(np.array(g) * 1e4, [159, 207, 254], atol=1.5)
+    assert mvt.gamma_eq26(1.6, co) / g[0] == pytest.approx(2.56, rel=1e-9)  # x C: Gamma_0 ~ C^2
+
+
+def test_plan_counts_table_v():
+    """30 runs: a precursor per strength first (the critical path: a pool takes them before any
+    bubble run), one one-way run per strength carrying the 4 sizes, a two-way and a volumetric
+    run per strength and size, each starting from the precursor of its strength."""
+    cfg = sweep.load_study(STUDY)
+    runs = sweep.plan(cfg)
+    assert len(runs) == 30
+    pre = [r for r in runs if r["kind"] == "precursor"]
+    assert [r["name"] for r in pre] == ["pre_C1.0", "pre_C1.3", "pre_C1.6"] and runs[:3] == pre
+    assert all("bubbles.inject" not in r["values"] for r in pre)
+    one = [r for r in runs if r["name"].endswith("_one-way")]
+    assert len(one) == 3
+    for r in runs[3:]:
+        assert r["deps"] == [f"pre_{r['name'].split('_')[0]}"]
+    case = sweep.make_case(cfg, one[0])
+    assert [i["diameter"] * 1e6 for i in case["bubbles"]["inject"]] == pytest.approx([500, 700, 900, 1100])
+    assert all(i["count"] == 8 and i["interval"] == 0.01 for i in case["bubbles"]["inject"])
+    names = {r["name"] for r in runs}
+    for C in ("C1.0", "C1.3", "C1.6"):
+        for d in (500, 700, 900, 1100):
+            assert {f"{C}_d{d}_two-way", f"{C}_d{d}_volumetric"} <= names
+    # the quick plan: 2 strengths x (precursor, one-way, 2 sizes x 2 couplings)
+    q = sweep.plan(sweep.load_study(STUDY, quick=True))
+    assert len(q) == 12 and [r["name"] for r in q[:2]] == ["pre_C1.0", "pre_C1.6"]
+    assert "C1.6_d1100_volumetric" in {r["name"] for r in q}
+
+
+def test_bubble_runs_count_from_their_precursor(tmp_path):
+    """[precursor] relative_time: a bubble run's time.end and release times are those of the
+    study file after the precursor's final time (0 before the precursor ran)."""
+    cfg = sweep.load_study(STUDY, [f'study.runs="{tmp_path}"'])
+    run = next(r for r in sweep.plan(cfg) if r["name"] == "C1.3_d700_volumetric")
+    c0 = sweep.make_case(cfg, run)
+    assert c0["time"]["end"] == 3.0 and c0["bubbles"]["inject"][0]["time"] == 0.0
+    (tmp_path / "pre_C1.3").mkdir()
+    (tmp_path / "pre_C1.3" / "done.json").write_text(json.dumps({"time": 6.25}))
+    c1 = sweep.make_case(cfg, run)
+    assert c1["time"]["end"] == 9.25 and c1["bubbles"]["inject"][0]["time"] == 6.25
+    assert c1["bubbles"]["coupling"] == "volumetric" and c1["mesh"]["resolution"] == "full-2d"
+    assert sweep.make_case(cfg, next(r for r in sweep.plan(cfg) if r["name"] == "pre_C1.3"))["time"]["end"] == 15.0
+
+
+def test_quick_study_end_to_end(tmp_path):
+    """tiny mesh, jet precursor, one strength, one size, three couplings: the whole pipeline,
+    with analysis.py's tables and figures."""
+    out = tmp_path / "results"
+    rc = sweep.run_study(STUDY, out_dir=out, overrides=_over(tmp_path), quick=True, workers=1)
     assert rc == 0
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["complete"] and not summ["runs_failed"] and len(summ["runs_done"]) == 4
+    runs = {r["name"]: r for r in summ["runs"]}
+    pre = runs["pre_C1.0"]
+    pt = pre["metrics"]["pre_track"]
+    assert "track" not in pre["metrics"] and "settling" not in pre["metrics"]  # measured_on = "precursor"
+    assert pt["gamma0_eq26"] == pytest.approx(0.01585, rel=1e-3) and np.isfinite(pt["gamma_end"])
+    # it stopped when the core reached X_c = 0.3 h_jet after the jet (t > 0.27 s)
+    assert pt["X_c_end_over_hjet"] >= 0.3 and pre["time"] > 0.27 and pt["last_row"][0] == pre["time"]
+    tr_pre = _read(tmp_path / "runs" / "pre_C1.0" / "track.csv")
+    assert tr_pre[-2, 1] < 0.03 <= tr_pre[-1, 1] or tr_pre[-2, 0] <= 0.27
+    for name in ("C1.0_one-way", "C1.0_d1100_two-way", "C1.0_d1100_volumetric"):
+        r = runs[name]
+        assert "pre_track" not in r["metrics"]
+        tr = _read(tmp_path / "runs" / name / "track.csv")
+        # the bubble runs restarted from the precursor's final state: their first core sample is
+        # the precursor's last, and they stop when X_c passes 0.32 + (X_c at release - 0.3) h_jet
+        np.testing.assert_array_equal(tr[0], tr_pre[-1])
+        assert tr[-1, 1] >= (0.32 + tr[0, 1] / 0.1 - 0.3) * 0.1 > tr[-2, 1]
+        b = _read(tmp_path / "runs" / name / "bubbles.csv")
+        # 8 bubbles of 1100 um released from the precursor's end on, 10 ms apart, at (+1, -1) r_c
+        # from the moving core
+        assert set(b[:, 2]) == {1100} and set(b[:, 1].astype(int)) == set(range(8))
+        assert b[:, 0].min() > pre["time"]
+        first = b[b[:, 1] == 0][0]
+        assert abs(first[3] - first[6] - 0.01145) < 0.005 and abs(first[4] - first[7] + 0.01145) < 0.005
+        s = r["metrics"]["settling"]
+        assert s["diameters_um"] == [1100] and s["settling"]["1100"]["n_samples"] > 0
+        assert 0 < s["settling"]["1100"]["r_s_over_rc"] < 3
+        assert (tmp_path / "runs" / name / "core_fig16.csv").is_file()
+    # analysis.py ran after the runs: Tables VI-VII beside the paper's, W and E, the figures
+    t6 = list(csv.DictReader((out / "table_VI.csv").open()))
+    assert [int(r["d_um"]) for r in t6] == [1100] and float(t6[0]["paper_rs_oneway"]) > 0
+    assert t6[0]["rs_volumetric"] != "" and t6[0]["rs_two-way"] != ""
+    tables = json.loads((out / "tables.json").read_text())
+    assert [c["case"] for c in tables["cases"]] == [10]  # case numbering against Table V
+    row = tables["cases"][0]
+    assert math.isfinite(row["W"]) and math.isfinite(row["E"]) and math.isfinite(row["E_twoway"])
+    # the settling point of the table is the run's own metric (the same samples, from the CSVs)
+    assert row["rs_volumetric"] == pytest.approx(
+        runs["C1.0_d1100_volumetric"]["metrics"]["settling"]["settling"]["1100"]["r_s_over_rc"], rel=1e-6)
+    assert "Table VI" in (out / "tables.md").read_text()
+    import matplotlib.image as mpimg
+
+    for f, size in (("fig10_trajectory.png", (550, 770)), ("fig15.png", (440, 605)), ("fig18.png", (440, 605)),
+                    ("fig21.png", (440, 605)), ("fig16_17.png", (600, 640))):
+        assert mpimg.imread(out / f).shape[:2] == size, f  # a real figure of its size (figsize x dpi)
+    assert "plot_error" not in tables
+    assert (out / "runs" / "C1.0_d1100_volumetric__bubbles.csv").is_file()  # the series copied beside
+
+
+def test_interrupted_study_resumes(tmp_path, monkeypatch):
+    """A run interrupted mid-way resumes from its newest checkpoint (the flow and the samplers:
+    the core track, the bubble rows) and ends exactly where an uninterrupted run ends; finished
+    runs are skipped."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    over = dict(couplings=("one-way",))
+    assert sweep.run_study(STUDY, out_dir=a / "out", overrides=_over(a, **over), quick=True, workers=1) == 0
+    calls = {"n": 0}
+    real = mvt.BubbleSampler.after_step
+
+    def killed(self, drv):  # the process dies in the 7th step of the bubble run (after the 4-step checkpoint)
+        calls["n"] += 1
+        if calls["n"] == 7:
+            raise KeyboardInterrupt
+        real(self, drv)
+
+    monkeypatch.setattr(mvt.BubbleSampler, "after_step", killed)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_study(STUDY, out_dir=b / "out", overrides=_over(b, **over), quick=True, workers=1)
+    monkeypatch.setattr(mvt.BubbleSampler, "after_step", real)
+    one = b / "runs" / "C1.0_one-way"
+    assert (b / "runs" / "pre_C1.0" / "done.json").exists() and not (one / "done.json").exists()
+    assert [c.name for c in (one / "checkpoints").glob("ckpt_*")] and not (one / "running.pid").exists()
+    done_pre = (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns
+    assert sweep.run_study(STUDY, out_dir=b / "out", overrides=_over(b, **over), quick=True, workers=1) == 0
     assert (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns == done_pre  # skipped
     for run, f in (("pre_C1.0", "track.csv"), ("C1.0_one-way", "track.csv"), ("C1.0_one-way", "bubbles.csv")):
-        ra, rb = _read(a / "runs" / run / f), _read(b / "runs" / run / f)
-        assert ra.shape == rb.shape, (run, f)
-        np.testing.assert_allclose(rb, ra, rtol=1e-10, atol=1e-14, err_msg=f"{run}/{f}")
-    # a completed study called again does nothing but re-analyse
-    assert study.run_study(STUDY, out_dir=b / "out", overrides=_over(b, *extra), quick=True, workers=1) == 0
+        assert (a / "runs" / run / f).read_bytes() == (b / "runs" / run / f).read_bytes(), (run, f)
+    ma = json.loads((a / "runs" / "C1.0_one-way" / "done.json").read_text())["metrics"]
+    mb = json.loads((b / "runs" / "C1.0_one-way" / "done.json").read_text())["metrics"]
+    assert ma["settling"] == mb["settling"] and ma["track"] == mb["track"]
+    # a completed study called again runs nothing and analyses again
+    assert sweep.run_study(STUDY, out_dir=b / "out", overrides=_over(b, **over), quick=True, workers=1) == 0
 
 
 @pytest.mark.slow
 def test_parallel_workers_match_serial(tmp_path):
     """Two worker processes give the same results as one."""
-    extra = ['study.couplings=["one-way", "volumetric"]', "study.t_max_precursor=0.3",
-             "study.t_max_bubbles=0.04"]
-    s1 = study.run_study(STUDY, out_dir=tmp_path / "s" / "out", overrides=_over(tmp_path / "s", *extra),
+    over = dict(couplings=("one-way", "volumetric"))
+    s1 = sweep.run_study(STUDY, out_dir=tmp_path / "s" / "out", overrides=_over(tmp_path / "s", **over),
                          quick=True, workers=1)
     import os
 
     env_before = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")}
-    s2 = study.run_study(STUDY, out_dir=tmp_path / "p" / "out", overrides=_over(tmp_path / "p", *extra),
+    s2 = sweep.run_study(STUDY, out_dir=tmp_path / "p" / "out", overrides=_over(tmp_path / "p", **over),
                          quick=True, workers=2)
     assert s1 == s2 == 0
     # the workers' one-thread settings do not leak into the caller's environment
@@ -155,56 +217,54 @@ def test_parallel_workers_match_serial(tmp_path):
                                    _read(tmp_path / "s" / "runs" / run / "bubbles.csv"), rtol=1e-9, atol=1e-13)
 
 
-def test_finished_run_of_another_mesh_is_not_reused(tmp_path):
-    """Resume reuses a finished run only if its fingerprint (mesh, precursor, velocity scale)
-    matches; the default run folder is per mesh and precursor."""
-    import json
+def test_finished_run_of_another_configuration_is_not_reused(tmp_path):
+    """Resume reuses a finished run only if it ran this very case (its case hash: another mesh
+    is refused, naming the folder) with this version of the solver's default scheme."""
+    from ufvm.flow.solver import SCHEME_VERSION
 
-    cfg = study.load_study(STUDY, overrides=["study.mesh=\"full-2d\""])
-    assert "full-2d" in cfg["runs"] and cfg["precursor"] in cfg["runs"]
-    d = tmp_path / "pre_C1.0"
+    cfg = sweep.load_study(STUDY, [f'study.runs="{tmp_path}"'])
+    run = sweep.plan(cfg)[0]
+    assert not sweep.check_done(cfg, run)
+    d = tmp_path / run["name"]
     d.mkdir()
-    assert not study.check_done(cfg, d)
-    (d / "done.json").write_text(json.dumps({"fingerprint": {"mesh": "quarter", "precursor": cfg["precursor"],
-                                                             "velocity_scale": "sqrt"}}))
-    with pytest.raises(ValueError, match="mesh 'quarter' != 'full-2d'"):
-        study.check_done(cfg, d)
-    fp = study.fingerprint(cfg)
-    (d / "done.json").write_text(json.dumps({"fingerprint": fp}))
-    assert study.check_done(cfg, d)
+    other = sweep.load_study(STUDY, [f'study.runs="{tmp_path}"', 'case.mesh.resolution="quarter"'])
+    (d / "done.json").write_text(json.dumps({"case_hash": sweep._fingerprint(sweep.make_case(other, run)),
+                                             "scheme": SCHEME_VERSION}))
+    with pytest.raises(RunFolderError, match="pre_C1.0.*another case"):
+        sweep.check_done(cfg, run)
+    h = sweep._fingerprint(sweep.make_case(cfg, run))
+    (d / "done.json").write_text(json.dumps({"case_hash": h, "scheme": SCHEME_VERSION}))
+    assert sweep.check_done(cfg, run)
     # a run made with another version of the solver's default scheme is not reused either
-    (d / "done.json").write_text(json.dumps({"fingerprint": {**fp, "scheme": fp["scheme"] - 1}}))
-    with pytest.raises(ValueError, match="scheme"):
-        study.check_done(cfg, d)
+    (d / "done.json").write_text(json.dumps({"case_hash": h, "scheme": SCHEME_VERSION - 1}))
+    with pytest.raises(RunFolderError, match="scheme"):
+        sweep.check_done(cfg, run)
 
 
-def test_kernel_width_of_the_one_cell_thick_grid(tmp_path):
-    """The committed study sets sigma = 1.25 mm (the paper grid's Delta) on the bubble runs of
+def test_kernel_width_of_the_one_cell_thick_grid():
+    """The committed study sets sigma = 1.25 mm (the paper grid's Delta) on the coupled runs of
     the one-cell-thick grid, where V^(1/3) of a 1.25 x 1.25 x 5 mm cell gives 1.98 mm; the
-    width is part of a finished run's fingerprint; the quick study keeps the case's 1 cell."""
+    one-way runs and the quick study keep the case's 1 cell; the width is part of the run's
+    case (hash)."""
     from ufvm.coupling.kernel import GaussianKernel
     from ufvm.mesh.generate import box
 
-    cfg = study.load_study(STUDY)
-    assert cfg["kernel_width"] == 1.25e-3 and cfg["mesh"] == "full-2d"
-    b = study.make_case(cfg, 1.6, "volumetric", [1100], t_inject=6.0, inject_xy=(0.5, -0.03))["bubbles"]
-    assert (b["kernel_width"], b["kernel_width_unit"]) == (1.25e-3, "m")
-    assert "bubbles" not in study.make_case(cfg, 1.6) or not study.make_case(cfg, 1.6)["bubbles"].get("enabled")
-    assert study.fingerprint(cfg, "C1.0_d500_volumetric")["kernel_width"] == 1.25e-3
-    # precursors and one-way runs do not use the kernel: another width reuses them
-    assert "kernel_width" not in study.fingerprint(cfg, "pre_C1.0")
-    assert "kernel_width" not in study.fingerprint(cfg, "C1.0_one-way")
-    for name, reused in (("pre_C1.0", True), ("C1.0_one-way", True), ("C1.0_d700_two-way", False)):
-        d = tmp_path / name
-        d.mkdir()
-        (d / "done.json").write_text(json.dumps({"fingerprint": study.fingerprint(cfg, name)}))
-        other = study.load_study(STUDY, overrides=["study.kernel_width=2e-3"])
-        if reused:
-            assert study.check_done(other, d)
-        else:
-            with pytest.raises(ValueError, match="kernel_width"):
-                study.check_done(other, d)
-    assert study.load_study(STUDY, quick=True)["kernel_width"] is None
+    cfg = sweep.load_study(STUDY)
+    runs = {r["name"]: r for r in sweep.plan(cfg)}
+    b = sweep.make_case(cfg, runs["C1.6_d1100_volumetric"])["bubbles"]
+    assert (b["kernel_width"], b["kernel_width_unit"]) == (1.25e-3, "m") and b["coupling"] == "volumetric"
+    assert [i["diameter"] for i in b["inject"]] == [1100 * 1e-6]  # the committed runs' value, bitwise
+    one = sweep.make_case(cfg, runs["C1.6_one-way"])["bubbles"]
+    assert (one["kernel_width"], one["kernel_width_unit"]) == (1.0, "cells")
+    assert not sweep.make_case(cfg, runs["pre_C1.6"])["bubbles"]["enabled"]
+    assert sweep.make_case(cfg, runs["C1.0_d500_volumetric"])["mesh"]["resolution"] == "full-2d"
+    wide = sweep.load_study(STUDY, ["case.bubbles.kernel_width=2e-3"])
+    assert sweep._fingerprint(sweep.make_case(wide, runs["C1.0_d700_two-way"])) != \
+        sweep._fingerprint(sweep.make_case(cfg, runs["C1.0_d700_two-way"]))
+    q = sweep.load_study(STUDY, quick=True)
+    for r in sweep.plan(q):
+        if r["kind"] != "precursor":
+            assert sweep.make_case(q, r)["bubbles"]["kernel_width_unit"] == "cells"
     # on a slab of 1.25 x 1.25 x 5 mm cells the in-plane second moment of the discrete kernel
     # is sigma^2 (to the discretisation), 1.25 mm with the study's width, 1.98 mm with 1 cell
     m = box(24, 24, 1, (0, 0, 0), (0.03, 0.03, 0.005), periodic="z")
@@ -216,3 +276,45 @@ def test_kernel_width_of_the_one_cell_thick_grid(tmp_path):
         d2 = ((m.cell_centroid[c, :2] - xb[0, :2]) ** 2).sum(axis=1)
         second = np.sqrt(0.5 * np.sum(w.w * d2))
         assert abs(second / sig - 1.0) < 0.15, (second, sig)
+
+
+@pytest.mark.parametrize("over,key", [
+    ("metric.track.release_offset=[1.0]", "release_offset"),
+    ("metric.settling.x_window=[5.9, 5.2]", "x_window"),
+    ("metric.track.stop_x=\"far\"", "stop_x"),
+    ("metric.pre_track.snapshot_file=\"../x.csv\"", "snapshot_file"),
+    ("metric.track.precursor_metric=\"nope\"", None),
+])
+def test_vortex_metric_tables_are_checked_up_front(over, key):
+    """The vortex-tube metric keys are validated when the study is loaded (types, pairs,
+    windows, file names), before any run; a precursor metric that is not there fails the run
+    that needs it (one line)."""
+    if key is None:
+        cfg = sweep.load_study(STUDY, [over])
+        t = next(m for m in cfg["metric"] if m["name"] == "track")
+        s = mvt.TrackSampler(t)
+        with pytest.raises(CaseError, match="no vortex_track metric 'nope'"):
+            s.from_precursor({"metrics": {"pre_track": {"last_row": [0.0] * 7}}})
+        return
+    with pytest.raises(CaseError, match=key):
+        sweep.load_study(STUDY, [over])
+
+
+def test_analysis_regenerates_the_committed_tables(tmp_path):
+    """analysis.py reads the committed results of the former engine (results/vortex_tube:
+    summary.json with its configuration, runs/<run>__<file>) and writes the committed Tables VI
+    and VII and tables.md byte for byte."""
+    import subprocess
+    import sys
+
+    res = ROOT / "results" / "vortex_tube"
+    if not (res / "runs" / "pre_C1.0__track.csv").is_file():
+        pytest.skip("the committed run data is not in this checkout")
+    r = subprocess.run([sys.executable, str(ROOT / "cases" / "vortex_tube" / "analysis.py"), str(res),
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    for f in ("table_VI.csv", "table_VII.csv", "tables.md", "fig15.csv", "fig21.csv", "fig18.csv"):
+        assert (tmp_path / f).read_bytes() == (res / f).read_bytes(), f
+    old = json.loads((res / "summary.json").read_text())
+    new = json.loads((tmp_path / "tables.json").read_text())
+    assert new["cases"] == old["cases"] and new["fig21_fit"] == old["fig21_fit"]

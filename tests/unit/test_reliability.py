@@ -198,17 +198,24 @@ def test_F4_case_name_cannot_leave_the_runs_folder(tmp_path, monkeypatch, capsys
     assert files_under(tmp_path) == before
 
 
-@pytest.mark.parametrize("key,value", [("name", '"../../x"'), ("runs", '"../../x"'),
-                                       ("runs", '"/tmp/ufvm-evil-runs"'), ("out", '"../out"'),
-                                       ("couplings", '["../../evil"]'), ("mesh", '"../m"')])
-def test_F5_study_file_paths_and_names_are_confined(tmp_path, key, value):
+@pytest.mark.parametrize("body,key", [
+    ('name = "../../x"\n', "study.name"), ('runs = "../../x"\n', "study.runs"),
+    ('runs = "/tmp/ufvm-evil-runs"\n', "study.runs"), ('out = "../out"\n', "study.out"),
+    ('[[sweep]]\nkey = "bubbles.coupling"\nvalues = ["one-way"]\nlabels = ["../../evil"]\n', "sweep[0].labels"),
+    ('[precursor]\nname = "../p"\n', "precursor.name")])
+def test_F5_study_file_paths_and_names_are_confined(tmp_path, body, key):
+    """The names that become folders (the study's, the precursor's, the run labels) are plain,
+    and the study file's out / runs stay inside the folder the study runs in."""
     from ufvm import study
     from ufvm.errors import CaseError
 
     f = write(tmp_path / "s.toml", f'[study]\ncase = "{Path(study.__file__).parents[2]}/cases/'
-                                   f'vortex_tube/case.toml"\n{key} = {value}\n')
-    with pytest.raises(CaseError, match=f"study.{key}"):
+                                   f'vortex_tube/case.toml"\n{body}')
+    with pytest.raises(CaseError, match=key.replace("[", r"\[").replace("]", r"\]")):
         study.load_study(f)
+    # the command line may name any place
+    ok = write(tmp_path / "ok.toml", f'[study]\ncase = "{Path(study.__file__).parents[2]}/cases/vortex_tube/case.toml"\n')
+    assert study.load_study(ok, [f'study.runs="{tmp_path / "elsewhere"}"'])["runs"] == str(tmp_path / "elsewhere")
 
 
 def test_F5_study_name_outside_creates_nothing(tmp_path, monkeypatch, capsys):
@@ -628,12 +635,17 @@ STUDY_HEAD = '[study]\ncase = "CASE"\n'
 
 
 @pytest.mark.parametrize("body,key", [
-    ("strengths = [1.0\n", "TOML syntax"),
-    ('strengths = "strong"\n', "study.strengths"),
-    ("diameters_um = [700, \"big\"]\n", "study.diameters_um"),
-    ("mehs = \"tiny\"\n", "did you mean 'mesh'"),
-    ("[studdy]\nx = 1\n", "did you mean [study]"),
-    ('[case_overrides]\nset = ["fluid.rhoo=1"]\n', "fluid.rhoo"),
+    ("label = [1.0\n", "TOML syntax"),
+    ('strengths = [1.0]\n', "unknown key 'study.strengths'"),
+    ('workers = "fast"\n', "study.workers"),
+    ("wrokers = 2\n", "did you mean 'study.workers'"),
+    ("[studdy]\nx = 1\n", "did you mean 'study'"),
+    ('[[sweep]]\nkey = "bubbles.coupling"\nvalues = ["one-way", "volumetrc"]\n', "did you mean 'volumetric'"),
+    ('[[sweep]]\nkey = "fluid.rhoo"\nvalues = [1.0]\n', "fluid.rhoo"),
+    ('[[metric]]\nname = "t"\ntype = "vortex_track"\nstop_x = "far"\n', "metric[0].stop_x"),
+    ('[[metric]]\nname = "s"\ntype = "tracked_settling"\n', "x_window"),
+    ('[precursor]\nper = ["strenght"]\n[[sweep]]\nname = "strength"\nkey = "boundary.inlet.C"\nvalues = [1.0]\n',
+     "unknown sweep 'strenght'"),
 ])
 def test_F20_study_file_errors_are_one_line_before_any_run(tmp_path, monkeypatch, capsys, body,
                                                            key):
