@@ -242,10 +242,10 @@ def test_finished_run_of_another_configuration_is_not_reused(tmp_path):
 
 
 def test_kernel_width_of_the_one_cell_thick_grid():
-    """The committed study sets sigma = 1.25 mm (the paper grid's Delta) on the coupled runs of
-    the one-cell-thick grid, where V^(1/3) of a 1.25 x 1.25 x 5 mm cell gives 1.98 mm; the
-    one-way runs and the quick study keep the case's 1 cell; the width is part of the run's
-    case (hash)."""
+    """The committed study sets sigma = 1.25 mm (the paper grid's Delta) on the bubble runs of
+    the one-cell-thick grid, where V^(1/3) of a 1.25 x 1.25 x 5 mm cell gives 1.98 mm (the
+    one-way runs carry it, as the former engine's did); the quick study keeps the case's 1
+    cell; the width is part of the run's case (hash)."""
     from ufvm.coupling.kernel import GaussianKernel
     from ufvm.mesh.generate import box
 
@@ -255,7 +255,7 @@ def test_kernel_width_of_the_one_cell_thick_grid():
     assert (b["kernel_width"], b["kernel_width_unit"]) == (1.25e-3, "m") and b["coupling"] == "volumetric"
     assert [i["diameter"] for i in b["inject"]] == [1100 * 1e-6]  # the committed runs' value, bitwise
     one = sweep.make_case(cfg, runs["C1.6_one-way"])["bubbles"]
-    assert (one["kernel_width"], one["kernel_width_unit"]) == (1.0, "cells")
+    assert (one["kernel_width"], one["kernel_width_unit"]) == (1.25e-3, "m") and one["coupling"] == "one-way"
     assert not sweep.make_case(cfg, runs["pre_C1.6"])["bubbles"]["enabled"]
     assert sweep.make_case(cfg, runs["C1.0_d500_volumetric"])["mesh"]["resolution"] == "full-2d"
     wide = sweep.load_study(STUDY, ["case.bubbles.kernel_width=2e-3"])
