@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ufvm.flow.poisson import PoissonInfo, PoissonSolver
+from ufvm.parallel.reduce import allsum
 
 
 PRECONDITIONERS = ("amg", "block_jacobi")
@@ -70,11 +71,11 @@ class DistributedPoisson:
     # ---- global operations
     def dot(self, a, b) -> float:
         self.reductions += 1
-        return float(self.comm.allreduce(float(a @ b)))
+        return allsum(self.comm, float(a @ b))
 
     def _sum(self, a) -> float:
         self.reductions += 1
-        return float(self.comm.allreduce(float(a.sum())))
+        return allsum(self.comm, float(a.sum()))
 
     def matvec(self, v):
         return self.A0.matvec(self.comm, v)

@@ -24,6 +24,7 @@ import logging
 import numpy as np
 
 from ufvm.flow.solver import FlowSolver
+from ufvm.parallel.reduce import allmax, allsum
 from ufvm.parallel.dpoisson import DistributedPoisson
 from ufvm.parallel.halo import build_plan
 from ufvm.parallel.partition import partition_cells, partition_stats
@@ -105,7 +106,7 @@ def _bicgstab(comm, matvec, dinv, b, x, tol, maxiter, counts=None):
 
     def dot(a, c):
         counts["reductions"] += 1
-        return float(comm.allreduce(float(a @ c)))
+        return allsum(comm, float(a @ c))
     bn = np.sqrt(dot(b, b))
     if bn == 0.0:
         return np.zeros_like(b), 0, 0.0
@@ -198,7 +199,7 @@ class PartitionedFlowSolver(FlowSolver):
             if p0 is not None:
                 p0 = np.array(p0, float).reshape(self.mesh.n_cells)
                 no = self.plan.n_owned
-                mean = self.comm.allreduce(float(np.sum(p0[:no]))) / self.global_mesh.n_cells
+                mean = allsum(self.comm, float(np.sum(p0[:no]))) / self.global_mesh.n_cells
                 self.p = p0 - mean
                 self.p_prev = self.p.copy()
         self._refresh()
@@ -213,24 +214,22 @@ class PartitionedFlowSolver(FlowSolver):
         return self._ofm
 
     def _cell_sum(self, a):
-        return self.comm.allreduce(np.sum(np.asarray(a)[:self.plan.n_owned], axis=0))
+        return allsum(self.comm, np.sum(np.asarray(a)[:self.plan.n_owned], axis=0))
 
     def _bnd_sum(self, a):
         m = self._owned_face_mask()[self.mesh.n_internal:]
-        return self.comm.allreduce(np.sum(np.asarray(a)[m], axis=0))
+        return allsum(self.comm, np.sum(np.asarray(a)[m], axis=0))
 
     def _face_sum(self, a, faces):
         m = self._owned_face_mask()[np.asarray(faces)]
-        return self.comm.allreduce(np.sum(np.asarray(a)[m], axis=0))
+        return allsum(self.comm, np.sum(np.asarray(a)[m], axis=0))
 
     def _cell_max(self, a):
         return self._allmax(np.max(np.asarray(a)[:self.plan.n_owned], initial=-np.inf))
 
     # ---- the solver's cell reductions, over the owned cells of every rank
     def _allmax(self, v: float) -> float:
-        from mpi4py import MPI
-
-        return float(self.comm.allreduce(float(v), op=MPI.MAX))
+        return allmax(self.comm, float(v))
 
     def cfl(self, dt, uN=None):
         uN = self.uN if uN is None else uN
@@ -241,12 +240,12 @@ class PartitionedFlowSolver(FlowSolver):
     def kinetic_energy(self):
         no = self.plan.n_owned
         rho_n = 0.5 * (self.rho_old + self.rho)[:no]
-        return float(self.comm.allreduce(float(0.5 * np.sum(rho_n * self.geom.volume[:no] * np.einsum("ci,ci->c", self.u[:no], self.u[:no])))))
+        return float(allsum(self.comm, float(0.5 * np.sum(rho_n * self.geom.volume[:no] * np.einsum("ci,ci->c", self.u[:no], self.u[:no])))))
 
     def liquid_momentum(self):
         no = self.plan.n_owned
         rho = 0.5 * (self.rho_old + self.rho)[:no]
-        return self.comm.allreduce(((self.geom.volume[:no] * rho)[:, None] * self.u[:no]).sum(0))
+        return allsum(self.comm, ((self.geom.volume[:no] * rho)[:, None] * self.u[:no]).sum(0))
 
     def _relax_weights(self, dt, Gu):
         """The "relaxed" face velocity's strain rate max_c |grad u|_F over the whole mesh: the

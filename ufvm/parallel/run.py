@@ -143,10 +143,10 @@ class ParallelVTK(VTKOutput):
 
 class ParallelSignalStop(SignalStop):
     def after_step(self, drv):
-        from mpi4py import MPI
+        from ufvm.parallel.reduce import anyrank
 
         sim = drv.sim
-        if not sim.comm.allreduce(bool(self.flag) if self.flag is not None else False, op=MPI.LOR):
+        if not anyrank(sim.comm, bool(self.flag) if self.flag is not None else False):
             return
         p = self.ck.write(drv)
         err = Interrupted(f"stopped by a signal at step {sim.step_no}, t = {sim.t:.6g} s; checkpoint {p}")

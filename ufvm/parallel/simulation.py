@@ -31,6 +31,7 @@ import numpy as np
 
 from ufvm.errors import UfvmError
 from ufvm.loop import Simulation
+from ufvm.parallel.reduce import allmax, allmin, allsum, allsum_int, anyrank
 
 log = logging.getLogger("ufvm.parallel")
 
@@ -175,14 +176,10 @@ class _Reduce:
         self.comm = comm
 
     def min(self, v: float) -> float:
-        from mpi4py import MPI
-
-        return float(self.comm.allreduce(float(v), op=MPI.MIN))
+        return allmin(self.comm, v)
 
     def any(self, flag: bool) -> bool:
-        from mpi4py import MPI
-
-        return bool(self.comm.allreduce(bool(flag), op=MPI.LOR))
+        return anyrank(self.comm, flag)
 
 
 class ParallelSimulation(Simulation):
@@ -289,12 +286,10 @@ class ParallelSimulation(Simulation):
 
     # ---- sums over the ranks ----------------------------------------------------------
     def allsum(self, a):
-        return self.comm.allreduce(np.asarray(a, float))
+        return allsum(self.comm, a)
 
     def allmax(self, v: float) -> float:
-        from mpi4py import MPI
-
-        return float(self.comm.allreduce(float(v), op=MPI.MAX))
+        return allmax(self.comm, v)
 
     # ---- the whole mesh's state (serial layout) ----------------------------------------
     def local_state(self) -> dict:
@@ -408,7 +403,7 @@ class ParallelSimulation(Simulation):
         out["peak_memory_mb"] = self.comm.allgather(round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1))
         out["partition"] = {"method": self.method, "halo_layers": self.halo_layers,
                             "owned_cells": self.comm.allgather(int(no)),
-                            "bubbles_migrated": int(self.comm.allreduce(int(getattr(self, "migrated", 0)))),
+                            "bubbles_migrated": allsum_int(self.comm, getattr(self, "migrated", 0)),
                             "deepest_halo_layer_of_a_bubble": int(self.allmax(getattr(self, "deepest_halo_layer", 0)))}
         if self.cloud is not None:
             from ufvm.parallel.bubbles import gather_cloud
