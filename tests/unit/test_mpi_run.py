@@ -158,6 +158,14 @@ def test_coupled_bubbles_crossing_the_partition_equal_serial(tmp_path, coupling)
     assert a["bubbles"]["counts"]["wrapped"] >= 1 and b["bubbles"]["counts"] == a["bubbles"]["counts"]
     assert b["bubbles"]["n"] == a["bubbles"]["n"] == 16
     _assert_same_state(_final(tmp_path / "s"), _final(tmp_path / "p"))
+    # the bubble series: the whole cloud as one .vtp per output (pyvista cannot read .pvtp), as serially
+    pv = pytest.importorskip("pyvista")
+    got = pv.read(tmp_path / "p" / "vtk" / "bubbles_00000040.vtp")
+    want = pv.read(tmp_path / "s" / "vtk" / "bubbles_00000040.vtp")
+    assert got.n_points == want.n_points == 16 and (tmp_path / "p" / "bubbles.pvd").read_text().count(".vtp") == 3
+    assert np.array_equal(np.asarray(got.point_data["id"]), np.asarray(want.point_data["id"]))
+    assert np.array_equal(np.asarray(got.point_data["cell"]), np.asarray(want.point_data["cell"]))
+    assert np.abs(np.asarray(got.points) - np.asarray(want.points)).max() <= 1e-12
     # the momentum budget closes on two ranks as it does serially
     assert b["momentum_budget"]["relative_residual"] <= max(10 * a["momentum_budget"]["relative_residual"], 1e-11)
 
