@@ -483,12 +483,24 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
     if case["flow"]["mode"] == "analytic":
         return None
     m = case["mesh"]
+    nmap = m.get("node_map")
     if m["file"]:
-        return read_mesh(m["file"], m["periodic"])
+        f = Path(m["file"])
+        if nmap:
+            if f.suffix != ".msh":
+                raise CaseError("mesh.node_map moves the nodes of a .msh file", file=case["_source"]["file"],
+                                key="mesh.node_map")
+            f = _mapped(f, nmap, work_dir)
+        return read_mesh(f, m["periodic"])
     name = m["generator"]
     if name in shipped_meshes():
         msh = cached_shipped_mesh(name, m["resolution"], work_dir)
+        if nmap:
+            msh = _mapped(msh, nmap, work_dir)
         return read_mesh(msh, m["periodic"])
+    if nmap:
+        raise CaseError(f"mesh.node_map moves the nodes of a .msh (mesh.file or a shipped mesh), not of "
+                        f"generator {name!r}", file=case["_source"]["file"], key="mesh.node_map")
     try:
         gen = importlib.import_module("ufvm.mesh.generate")
     except ImportError as e:
@@ -515,6 +527,16 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
     except Exception as e:  # bad parameter values: a user error, not a traceback
         raise MeshError(f"generator {name!r} with mesh.params {kwargs}: "
                         f"{type(e).__name__}: {e}") from e
+
+
+def _mapped(msh: Path, nmap: dict, work_dir: Path | None) -> Path:
+    """mesh.node_map: ``msh`` with its nodes moved, built once into the mesh cache."""
+    from ufvm.mesh.node_map import mapped_msh
+
+    try:
+        return mapped_msh(Path(msh), dict(nmap), Path(work_dir) if work_dir is not None else mesh_cache_dir())
+    except (OSError, ValueError) as e:
+        raise MeshError(f"mesh.node_map on {msh}: {type(e).__name__}: {e}") from e
 
 
 def check_case_mesh(case: dict, mesh) -> None:

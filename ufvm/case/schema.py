@@ -524,6 +524,27 @@ def _pair(v: str) -> str | None:
     return None
 
 
+def _node_map(v):
+    """mesh.node_map: a known map with its parameters (ufvm.mesh.node_map.NODE_MAPS)."""
+    import inspect
+
+    from ufvm.mesh.node_map import NODE_MAPS
+
+    if not isinstance(v, dict) or "type" not in v:
+        return "expected a table {type = NAME, ...}"
+    if v["type"] not in NODE_MAPS.names():
+        close = difflib.get_close_matches(str(v["type"]), NODE_MAPS.names(), n=1)
+        return f"unknown node map {v['type']!r}" + (f"; did you mean {close[0]!r}?" if close else
+                                                     f" (known: {', '.join(NODE_MAPS.names())})")
+    want = set(inspect.signature(NODE_MAPS.get(v["type"])).parameters)
+    got = set(v) - {"type"}
+    if got != want:
+        return f"node map {v['type']!r} takes {', '.join(sorted(want))} (got {', '.join(sorted(got)) or 'none'})"
+    if not all(isinstance(v[k], (int, float)) and not isinstance(v[k], bool) for k in got):
+        return "its parameters are numbers"
+    return None
+
+
 def _pairs(vs: list[str]) -> str | None:
     for v in vs:
         msg = _pair(v)
@@ -585,6 +606,10 @@ def _build_default_schema() -> None:
           "generator"),
         K("periodic", "list[str]", [], "periodic patch pairs \"a:b\" merged into internal "
           "faces", check=_pairs),
+        K("node_map", "table", None, "the nodes of the .msh (mesh.file or a shipped generator) "
+          "moved before it is read: {type = \"radial\", a, radius} (r -> R f(r/R), f(s) = s + a s "
+          "(s - 1): graded toward the centre) or {type = \"sine\", a} (x, y -> x + a sin x: the "
+          "periodic grading of the Taylor-Green box); ufvm.mesh.node_map", check=_node_map),
     ])
     register_section("fluid", "Liquid properties (water by default).", [
         K("rho", "float", 1000.0, "liquid density rho_l", unit="kg/m^3", min=0.0,
