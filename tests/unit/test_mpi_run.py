@@ -222,3 +222,34 @@ def test_an_analytic_flow_case_is_refused_on_every_rank(tmp_path):
     case = ROOT / "cases" / "gaussian_direct" / "case.toml"
     p = _run(case, tmp_path / "p", ranks=2)
     assert p.returncode == 7 and "no mesh to partition" in p.stderr, p.stderr[-2000:]
+
+
+def test_sigterm_stops_both_ranks_after_the_same_step_and_the_run_resumes(tmp_path):
+    """SIGTERM to mpiexec (which forwards it to every rank): the ranks agree on the stop, write
+    one checkpoint and exit with the serial code (143, summary "interrupted"); the checkpoint
+    continues the run serially."""
+    import signal
+    import time
+
+    case = _case(tmp_path, BUB.replace("end = 0.04", "end = 5.0"), "bub")
+    out = tmp_path / "p"
+    cmd = [_mpiexec(), "-n", "2", sys.executable, "-m", "ufvm", "run", str(case), "--out", str(out), "-q"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        t0 = time.time()
+        while not (out / "fields.pvd").is_file() and time.time() - t0 < 300:  # stepping has begun
+            time.sleep(0.2)
+        time.sleep(2.0)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=300)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, err[-3000:]
+    s = _summary(out)
+    assert s["status"] == "interrupted" and 0 < s["steps"] < 5000 and err.count("ufvm: interrupted") == 1
+    ck = checkpoint.latest(out / "checkpoints")
+    assert ck is not None and checkpoint.read(ck)[1]["step"] == s["steps"]
+    r = _run(case, tmp_path / "s", "--restart", str(ck), "--set", f"time.end={(s['steps'] + 3) * 1e-3}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert _summary(tmp_path / "s")["steps"] == s["steps"] + 3
