@@ -94,6 +94,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--largest", type=int, default=1, help="1: also the largest box that fits (2 ranks)")
+    ap.add_argument("--memory-gib", type=float, default=MEMORY_BYTES / 2**30,
+                    help="the memory the largest box is sized for (default this machine's 24 GiB; less when "
+                         "other jobs share it)")
     ap.add_argument("--out", default=str(OUT))
     a = ap.parse_args(argv)
     n1 = 32 if a.quick else 64  # 1 rank: n^3 cells; 2 ranks: n^2 x 2n
@@ -106,15 +109,20 @@ def main(argv=None):
         print(rows[-1], flush=True)
         if a.largest and not a.quick:
             bpc = rows[-1]["bytes_per_cell_per_rank"]
-            n_max = int(0.75 * MEMORY_BYTES / (2 * bpc))  # 2 ranks, each holding the whole mesh
+            mem = a.memory_gib * 2**30
+            n_max = int(0.75 * mem / (2 * bpc))  # 2 ranks, each holding the whole mesh
             n = int(round((n_max / 2) ** (1 / 3)))
             rows.append(_point(n, 2 * n, 2, max(3, a.steps // 3), work))
-            rows[-1]["sized_for"] = f"0.75 x 24 GiB / (2 ranks x {bpc:.0f} B per cell per rank) = {n_max:.3g} cells"
+            rows[-1]["sized_for"] = (f"0.75 x {a.memory_gib:g} GiB / (2 ranks x {bpc:.0f} B per cell per rank) = "
+                                     f"{n_max:.3g} cells")
+            full = int(0.75 * MEMORY_BYTES / (2 * bpc))
+            rows[-1]["largest_in_24_GiB"] = full
             print(rows[-1], flush=True)
     eff = rows[0]["wall_per_step_s"] / rows[1]["wall_per_step_s"]
     from ufvm.provenance import git_commit, git_dirty
 
-    res = {"command": "python benchmarks/weak_scaling.py" + (" --quick" if a.quick else ""),
+    res = {"command": "python benchmarks/weak_scaling.py" + (" --quick" if a.quick else "") +
+           (f" --memory-gib {a.memory_gib:g}" if a.memory_gib != MEMORY_BYTES / 2**30 else ""),
            "provenance": {"commit": git_commit(), "dirty": git_dirty(("ufvm",))}, "points": rows, "weak_efficiency_1_to_2": eff,
            "note": "one numba thread per rank; the machine has 2 cores (other work on it lowers the 2-rank point)"}
     out = Path(a.out)
@@ -137,6 +145,11 @@ def main(argv=None):
                      f"{r['setup_s']:.1f} | {r['poisson_iterations_mean']:.1f} | "
                      f"{', '.join(f'{m:.0f}' for m in r['peak_memory_mb'])} |")
     lines += ["", f"Weak-scaling efficiency 1 -> 2 ranks (same cells per rank): {eff:.2f}.", ""]
+    for r in rows:
+        if "sized_for" in r:
+            lines += [f"Largest box: sized for {r['sized_for']}; at 24 GiB the same model gives "
+                      f"{r['largest_in_24_GiB']:.3g} cells on 2 ranks (the set-up is replicated: each rank holds the "
+                      "whole mesh).", ""]
     (out / "weak_scaling.md").write_text("\n".join(lines))
     print("\n".join(lines))
 
