@@ -50,20 +50,24 @@ def _mesh(level):
     return m, float(np.sqrt(np.pi * R.R ** 2 / (m.n_cells / nz)))
 
 
-def _run(m, h, wall, mu=C.MU_WATER, T=2.5e-4, steps=None):
+def _run(m, h, wall, mu=C.MU_WATER, T=2.5e-4, steps=None, flow="lamb_oseen"):
     s = FlowSolver(m, C.RANKINE_RHO_L, mu, {"wall": wall}, cell_velocity="faces")
-    s.set_initial("lamb_oseen", **PAR)
+    if flow == "rankine":
+        s.set_initial("rankine", sense=-1.0)
+    else:
+        s.set_initial("lamb_oseen", **PAR)
     n = int(np.ceil(T / (0.5 * h / U_MAX))) if steps is None else steps
     for _ in range(n):
         s.step(T / n)
     return s
 
 
-def _errors(s, fl, m):
+def _errors(s, fl, m, band=(4.5, 6.0)):
     V = m.cell_volume
     r = np.hypot(m.cell_centroid[:, 0], m.cell_centroid[:, 1]) / C.RANKINE_RC
     d2 = (((s.u - fl.velocity(m.cell_centroid, s.t))[:, :2]) ** 2).sum(1) * V
-    return float(np.sqrt(d2.sum() / V.sum()) / U_MAX), float(np.sqrt(d2[r > 4.5].sum() / V.sum()) / U_MAX)
+    k = (r > band[0]) & (r <= band[1])
+    return float(np.sqrt(d2.sum() / V.sum()) / U_MAX), float(np.sqrt(d2[k].sum() / V.sum()) / U_MAX)
 
 
 def test_faces_inviscid_no_slip_value_does_not_enter():
@@ -94,3 +98,24 @@ def test_faces_lamb_oseen_no_slip_cylinder_order():
     assert o >= 1.8
     # the wall band stays a small part of the error (before the fix 5.9e-4 of 7.4e-4 on small)
     assert rows[-1][2] < 0.25 * rows[-1][1]
+
+
+def test_faces_rankine_no_slip_cylinder_orders():
+    """The Rankine study itself (eq. 24, no-slip wall, half its time): away from the kink at
+    r_c and from the wall layer (3 r_c < r <= 4.5 r_c) second order; over the disc the kink's
+    floor (the linear fit of a kinked field, O(h^1.5) in L2: results/issue14_diagnosis/
+    kink_floor.py, 4.48e-3, 1.53e-3 with no time step, orders 1.56, 1.44 to medium) bounds the
+    order.  Measured: the whole disc 5.59e-3, 2.43e-3 (1.21), 3-4.5 r_c 1.09e-4, 2.71e-5 (2.02)."""
+    from ufvm.analytic.flows import RankineVortex
+
+    fl = RankineVortex(sense=-1.0)
+    rows = []
+    for lv in ("tiny", "small"):
+        m, h = _mesh(lv)
+        rows.append((h, *_errors(_run(m, h, "wall", flow="rankine"), fl, m, band=(3.0, 4.5))))
+    h = [r[0] for r in rows]
+    o_all, o_out = (observed_orders(h, [r[i] for r in rows])[0] for i in (1, 2))
+    print(f"Rankine, no-slip wall, faces: {[r[1] for r in rows]} (order {o_all:.2f}); 3-4.5 r_c {[r[2] for r in rows]} "
+          f"({o_out:.2f})")
+    assert o_out >= 1.8
+    assert o_all >= 1.1
