@@ -17,6 +17,9 @@ Run:  python benchmarks/bench_bubbles.py [--fluid-steps 3] [--n 8 10000] [--step
               path before), the RK3 sub-steps with interpolation, tracking and search, and the
               coupling.  The two runs step interleaved in one process (dense, local, dense, ...)
               so that the background load hits both alike; numba threads ``--threads``.
+Every part steps through the driver loop (ufvm.driver.Driver via ufvm.stepper.run_steps: a
+BubbleStepper for the bubble intervals, a Lockstep of the two Simulations for the step share);
+the times are the sums of its per-step walls (StepTimer; Lockstep.walls per mode).
 Writes results/benchmarks/bubbles.{json,csv}.  Numba compilation is excluded (warm-up).
 """
 
@@ -81,44 +84,55 @@ def _step_case(coupling: str, n_bub: int, dt_b):
 def step_share(coupling="one-way", n_bub=8, dt_b=None, steps=8, warm=2) -> list[dict]:
     """Interleaved dense/local coupled steps; per mode the mean step wall and the part of it
     the loop books as bubble work (timings "bubbles" + "coupling")."""
-    from ufvm.loop import Simulation
-
     from ufvm.bubbles.local_fields import LocalLevel
+    from ufvm.loop import Simulation
+    from ufvm.stepper import Lockstep, run_steps
 
     case = _step_case(coupling, n_bub, dt_b)
     sims = {m: Simulation(case, bubble_levels=m) for m in ("dense", "local")}
     acc = {m: {"wall": [], "bub": [], "flow": [], "lev": []} for m in sims}
-    lev = {"s": 0.0}
+    lev = {m: 0.0 for m in sims}
 
-    def timed(f):
+    def timed(f, m):
         def g(*a, **k):
             t = time.perf_counter()
             try:
                 return f(*a, **k)
             finally:
-                lev["s"] += time.perf_counter() - t
+                lev[m] += time.perf_counter() - t
         return g
 
     # the part of the bubble time spent on the levels: making them (dense: interp_fields and
-    # packing) and filling rows (local: LocalLevel.ensure, called from the sampler)
-    for sim in sims.values():
-        sim._new_level = timed(sim._new_level)
+    # packing) and filling rows (local: LocalLevel.ensure, called from the sampler; only the
+    # local run has LocalLevels)
+    for m, sim in sims.items():
+        sim._new_level = timed(sim._new_level, m)
     ensure = LocalLevel.ensure
-    LocalLevel.ensure = timed(ensure)
-    try:
-        for k in range(warm + steps):
-            for m, sim in sims.items():
+    LocalLevel.ensure = timed(ensure, "local")
+
+    class Share:
+        """Driver-loop plugin: each mode's step wall (Lockstep.walls) and the part the loop books
+        as bubble work, flow and levels."""
+
+        def before_step(self, drv):
+            self.b0 = {m: sim.stats["timings"]["bubbles"] + sim.stats["timings"]["coupling"] for m, sim in sims.items()}
+            self.f0 = {m: sim.stats["timings"]["flow_total"] for m, sim in sims.items()}
+            lev.update({m: 0.0 for m in sims})
+
+        def after_step(self, drv):
+            for (m, sim), wall in zip(sims.items(), drv.sim.walls):
                 tm = sim.stats["timings"]
-                b0, f0 = tm["bubbles"] + tm["coupling"], tm["flow_total"]
-                lev["s"] = 0.0
-                t = time.perf_counter()
-                sim.step(case["time"]["dt"])
-                wall = time.perf_counter() - t
-                if k >= warm:
-                    acc[m]["wall"].append(wall)
-                    acc[m]["bub"].append(tm["bubbles"] + tm["coupling"] - b0)
-                    acc[m]["flow"].append(tm["flow_total"] - f0)
-                    acc[m]["lev"].append(lev["s"])
+                acc[m]["wall"].append(wall)
+                acc[m]["bub"].append(tm["bubbles"] + tm["coupling"] - self.b0[m])
+                acc[m]["flow"].append(tm["flow_total"] - self.f0[m])
+                acc[m]["lev"].append(lev[m])
+
+    # the two modes stepped in turn (dense, local, dense, ...) by the driver loop
+    lock = Lockstep(sims.values())
+    try:
+        if warm:
+            run_steps(lock, warm, case["time"]["dt"])
+        run_steps(lock, steps, case["time"]["dt"], [Share()])
     finally:
         LocalLevel.ensure = ensure
     same = bool(np.array_equal(sims["dense"].cloud.x, sims["local"].cloud.x))
@@ -137,6 +151,20 @@ def step_share(coupling="one-way", n_bub=8, dt_b=None, steps=8, warm=2) -> list[
     return rows
 
 
+class LevelTimes:
+    """Driver-loop plugin: before each step the sampler's two levels get the interval's times
+    (the fields stay: the timing needs the interpolation, not a changing flow)."""
+
+    def __init__(self, sampler):
+        self.sampler = sampler
+
+    def before_step(self, drv):
+        lv = self.sampler.levels
+        t = drv.sim.t
+        lv["a"] = (t,) + lv["a"][1:]
+        lv["b"] = (t + drv.dt,) + lv["b"][1:]
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, nargs="+", default=[8, 10000], help="bubble counts")
@@ -151,9 +179,9 @@ def main(argv=None) -> dict:
 
     from ufvm import constants as C
     from ufvm.analytic.flows import GaussianVortex
-    from ufvm.bubbles.integrate import advance, advance_analytic
     from ufvm.bubbles.interp import FIELD_NAMES, MeshFieldSampler
     from ufvm.mesh.generate import box
+    from ufvm.stepper import BubbleStepper, run_steps
 
     rng = np.random.default_rng(0)
     d, gamma0, _ = C.TABLE_I[10]
@@ -170,18 +198,15 @@ def main(argv=None) -> dict:
     dt, dtb = C.GAUSS_DT, C.GAUSS_DT_B
     rows = []
 
-    # warm-up (compile)
+    # warm-up (compile): one 1e-5 s interval each
     w = _cloud(flow, 4, d, rng)
-    advance_analytic(w, flow, 0.0, 1e-5, dt_b=dtb)
+    run_steps(BubbleStepper(w, flow, dt_b=dtb), 1, 1e-5)
     tracker.seed(w)
-    advance(w, sampler, 0.0, 1e-5, dt_b=dtb, tracker=tracker)
+    run_steps(BubbleStepper(w, sampler, dt_b=dtb, tracker=tracker), 1, 1e-5)
 
     for n in args.n:
         c = _cloud(flow, n, d, rng)
-        t = time.perf_counter()
-        for k in range(args.fluid_steps):
-            advance_analytic(c, flow, k * dt, (k + 1) * dt, dt_b=dtb)
-        el = time.perf_counter() - t
+        el = run_steps(BubbleStepper(c, flow, dt_b=dtb), args.fluid_steps, dt).wall_s  # the driver loop
         sub = args.fluid_steps * round(dt / dtb)
         rows.append({"bench": "analytic_rk3", "bubbles": n, "substeps": sub, "seconds": el,
                      "bubble_substeps_per_s": n * sub / el, "substeps_per_s": sub / el})
@@ -189,12 +214,7 @@ def main(argv=None) -> dict:
         c = _cloud(flow, n, d, rng)
         tracker.seed(c)
         steps = max(1, args.fluid_steps if n <= 1000 else 1)
-        t = time.perf_counter()
-        for k in range(steps):
-            sampler.levels["a"] = (k * dt,) + sampler.levels["a"][1:]
-            sampler.levels["b"] = ((k + 1) * dt,) + sampler.levels["b"][1:]
-            advance(c, sampler, k * dt, (k + 1) * dt, dt_b=dtb, tracker=tracker)
-        el = time.perf_counter() - t
+        el = run_steps(BubbleStepper(c, sampler, dt_b=dtb, tracker=tracker), steps, dt, [LevelTimes(sampler)]).wall_s
         sub = steps * round(dt / dtb)
         rows.append({"bench": "mesh_rk3_64x64x4", "bubbles": n, "substeps": sub, "seconds": el,
                      "bubble_substeps_per_s": n * sub / el, "substeps_per_s": sub / el,

@@ -3,7 +3,9 @@ Poisson (A.5, CG + AMG V-cycle, iterations per step) and gradients (LSQ / A.6).
 
 Case: Taylor-Green vortex (2D field, U = 1, nu = 0.01) in a periodic cube [0, 2 pi]^3 of
 hexahedra (and prisms), n^3 cells for n^3 ~ 1e4, 1e5 (and 1e6 with --max-cells 1e6), at
-CFL ~0.5; a warm-up step (numba compile/cache load) is not timed.
+CFL ~0.5; a warm-up step (numba compile/cache load) is not timed.  The steps are taken by the
+driver loop (ufvm.driver.Driver through ufvm.stepper.run_steps on a FlowStepper); the parts
+are the solver's own per-step timings (StepInfo.timings), as before.
 Run:   python benchmarks/bench_flow.py [--max-cells 1e5] [--steps 5] [--threads 1]
 Writes results/benchmarks/bench_flow.{json,csv}.
 """
@@ -33,6 +35,7 @@ def main(argv=None):
     numba.set_num_threads(min(a.threads, numba.config.NUMBA_NUM_THREADS))
     from ufvm.flow import FlowSolver
     from ufvm.mesh.generate import box
+    from ufvm.stepper import FlowStepper, run_steps
 
     L = 2 * np.pi
     rows = []
@@ -50,16 +53,13 @@ def main(argv=None):
             s.set_initial("taylor_green", nu=0.01)
             t_setup = time.perf_counter() - t0
             dt = 0.5 * (L / n) / 1.0
-            s.step(dt)  # warm-up
-            acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
-            its = []
-            mits = []
-            for _ in range(a.steps):
-                info = s.step(dt)
-                for k in acc:
-                    acc[k] += info.timings[k]
-                its.append(info.poisson_iterations)
-                mits.append(sum(info.momentum_iterations))
+            sim = FlowStepper(s)
+            run_steps(sim, 1, dt)  # warm-up
+            timer = run_steps(sim, a.steps, dt)  # the driver loop; the solver's own timings per step
+            acc = timer.timings()
+            its = [i.poisson_iterations for i in timer.infos]
+            mits = [sum(i.momentum_iterations) for i in timer.infos]
+            info = timer.infos[-1]
             nc = m.n_cells
             row = dict(kind=kind, cells=nc, steps=a.steps, mesh_s=t_mesh, setup_s=t_setup,
                        us_per_cell_step=1e6 * acc["total"] / (nc * a.steps),

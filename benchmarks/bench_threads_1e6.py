@@ -5,7 +5,9 @@ cost per bubble-step at 1e4 bubbles (benchmarks/bench_issue18.bubble_cost).
     python benchmarks/bench_threads_1e6.py [--n 100] [--steps 4] [--out results/benchmarks]
 
 Interleaved 1, 2, 1, 2 threads on one mesh (ufvm.mesh.generate.box), TG initial field, CFL
-0.25, one warm-up step per run; writes threads_1e6.json.
+0.25, one warm-up step per run, the steps taken by the driver loop (ufvm.stepper.run_steps on a
+FlowStepper; the parts from StepInfo.timings, the CPU time summed over the steps); writes
+threads_1e6.json.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,7 @@ def main(argv=None):
     from ufvm.flow import FlowSolver
     from ufvm.mesh.generate import box
     from ufvm.provenance import git_commit
+    from ufvm.stepper import FlowStepper, run_steps
 
     L = 2 * np.pi
     load0 = os.getloadavg()
@@ -47,14 +49,12 @@ def main(argv=None):
             numba.set_num_threads(min(th, numba.config.NUMBA_NUM_THREADS))
             s = FlowSolver(m, 1.0, 0.01, {})
             s.set_initial("taylor_green", nu=0.01)
-            s.step(dt)
-            acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
-            c0 = time.process_time()
-            for _ in range(a.steps):
-                info = s.step(dt)
-                for k in acc:
-                    acc[k] += info.timings[k]
-            cpu = time.process_time() - c0
+            sim = FlowStepper(s)
+            run_steps(sim, 1, dt)  # warm-up
+            timer = run_steps(sim, a.steps, dt)  # the driver loop
+            acc = timer.timings()
+            cpu = timer.cpu_s
+            info = timer.infos[-1]
             res.setdefault(th, []).append((s.u.copy(), s.p.copy(), s.uN.copy()))
             rows.append({"threads": th, "rep": rep, **{f"{k}_us_cs": 1e6 * v / (a.steps * m.n_cells) for k, v in acc.items()},
                          "cpu_us_cs": 1e6 * cpu / (a.steps * m.n_cells), "poisson_share": acc["poisson"] / acc["total"],

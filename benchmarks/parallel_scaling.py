@@ -9,7 +9,9 @@ Writes results/parallel/{scaling.json, partitions.csv, model.csv, scaling.png, R
 Parts:
 1. *Measured*, one run, interleaved: the 3-D periodic Taylor-Green box stepped by the serial
    ``FlowSolver`` and by ``PartitionedFlowSolver`` under ``mpiexec -n 1`` and ``-n 2`` (one
-   numba thread per rank), wall per step; a ping-pong and an allreduce on this machine.
+   numba thread per rank), wall per step (the steps taken by the driver loop: ufvm.stepper
+   run_steps on a FlowStepper; a plugin's barriers at its start and finish); a ping-pong and an
+   allreduce on this machine.
 2. *Emulated* (``ufvm.parallel.dpoisson.emulate_iterations``, the exact preconditioner on P
    parts in one process): Poisson CG iterations vs P, and the METIS partition statistics (halo
    cells, neighbours) vs P, on a large box.
@@ -46,6 +48,7 @@ logging.disable(logging.INFO)
 from ufvm.flow.solver import FlowSolver
 from ufvm.mesh.generate import box
 from ufvm.parallel.dsolver import PartitionedFlowSolver
+from ufvm.stepper import FlowStepper, run_steps
 n, steps, mode = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
 comm = MPI.COMM_WORLD
 L = 2 * np.pi
@@ -57,15 +60,19 @@ if mode == "serial":
 else:
     s = PartitionedFlowSolver(comm, m, 1.0, nu, {}, method="metis")
 s.set_initial("taylor_green", U=1.0, nu=nu)
-s.step(dt)  # compiled, warm
-comm.Barrier()
-t0 = time.perf_counter()
-its = []
-for _ in range(steps):
-    info = s.step(dt)
-    its.append(info.poisson_iterations)
-comm.Barrier()
-wall = (time.perf_counter() - t0) / steps
+class Barriers:  # the loop's wall from a barrier before the first step to one after the last
+    def start(self, drv):
+        comm.Barrier()
+        self.t0 = time.perf_counter()
+    def finish(self, drv):
+        comm.Barrier()
+        self.wall = time.perf_counter() - self.t0
+sim = FlowStepper(s)
+run_steps(sim, 1, dt)  # compiled, warm
+bar = Barriers()
+timer = run_steps(sim, steps, dt, [bar])  # the driver loop
+wall = bar.wall / steps
+its = [i.poisson_iterations for i in timer.infos]
 cc = s.comm_counts() if mode != "serial" else {}
 out = {"mode": mode, "ranks": comm.size, "cells": m.n_cells, "wall_per_step": wall, "poisson_its": float(np.mean(its)),
        "counts_per_step": {k: v / (steps + 1) for k, v in cc.items()}}

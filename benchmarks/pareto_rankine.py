@@ -26,7 +26,7 @@ except two solvers: p by GAMG (Gauss-Seidel smoother) instead of PCG+DIC, which 
 iterations per step already on tiny and grows with the mesh (medium would not fit), and U by
 PBiCGStab+DILU instead of smoothSolver/symGaussSeidel, which diverged (residual 1e80) on small at
 CFL 1: with central convection at cell Peclet ~1e4 the momentum matrix is not diagonally dominant
-above a Courant number of about 1.  The mesh is converted once per level and copied for every dt.  Wall time: ufvm = its time loop (setup in setup_s), icoFoam = the
+above a Courant number of about 1.  The mesh is converted once per level and copied for every dt.  Wall time: ufvm = its steps (the driver loop, ufvm.stepper.run_steps: the sum of its per-step walls; setup in setup_s), icoFoam = the
 icoFoam process (its ~0.1 s start-up and field I/O included); both run back to back per setting
 on 1 core, under the same load.
 """
@@ -112,23 +112,35 @@ def steps_for(cfl: float, h: float, t_end: float) -> tuple[int, float]:
 
 
 # ----------------------------------------------------------------------------- ufvm
+class Finite:
+    """A driver-loop plugin: after each step, a non-finite Poisson residual or velocity (every
+    ``stride``-th cell) ends the run with ``ok = False``."""
+
+    def __init__(self, stride: int = 1):
+        self.stride = stride
+        self.ok = True
+
+    def after_step(self, drv):
+        info, u = drv.sim.last_info, drv.sim.solver.u
+        if not (np.isfinite(info.poisson_residual) and np.all(np.isfinite(u[:: self.stride]))):
+            self.ok = False
+            drv.stop("non-finite Poisson residual or velocity")
+
+
 def run_ufvm(mesh, dt: float, nst: int) -> dict:
     from ufvm import constants as C
     from ufvm.flow import FlowSolver
+    from ufvm.stepper import FlowStepper, run_steps
 
     t0 = time.perf_counter()
     s = FlowSolver(mesh, C.RANKINE_RHO_L, C.MU_WATER, {"wall": "wall"})
     s.set_initial("rankine", sense=-1.0)
     setup = time.perf_counter() - t0
-    pits, ok = [], True
-    t0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(nst):
-        info = s.step(dt)
-        pits.append(info.poisson_iterations)
-        if not (np.isfinite(info.poisson_residual) and np.all(np.isfinite(s.u[:: max(1, mesh.n_cells // 1000)]))):
-            ok = False
-            break
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    finite = Finite(stride=max(1, mesh.n_cells // 1000))
+    timer = run_steps(FlowStepper(s), nst, dt, [finite])  # the driver loop; wall and CPU time of its steps
+    pits = [i.poisson_iterations for i in timer.infos]
+    ok = finite.ok
+    wall, cpu = timer.wall_s, timer.cpu_s
     err = l2_error(s.u, mesh.cell_centroid, mesh.cell_volume) if ok and np.all(np.isfinite(s.u)) else float("nan")
     return {"l2_error": err, "wall_s": wall, "loop_cpu_s": cpu, "setup_s": setup, "t_final": s.t,
             "cfl_measured": s.cfl(dt), "p_it_per_step": float(np.mean(pits)) if pits else None}

@@ -31,7 +31,10 @@ With ``--only`` naming a subset, REPORT.md keeps the sections (and goals) of the
 run from the existing REPORT.md, and meta.json keeps their entries; the header says which
 sections were re-run when.
 Numba compilation is excluded everywhere (a warm-up run first).  Every section is guarded: a
-failure is written into REPORT.md and the other sections still run.
+failure is written into REPORT.md and the other sections still run.  Every time loop is the
+driver loop (ufvm.driver.Driver): ``flow_steps`` steps a bare FlowSolver (ufvm.stepper
+FlowStepper), ``bubble_run`` a bubble interval (BubbleStepper); a StepTimer plugin keeps the
+per-step walls and the solver's StepInfos (the per-part timings as before).
 """
 
 from __future__ import annotations
@@ -195,6 +198,57 @@ def rel_l2_uv(u, ue, vol):
     return float(np.sqrt(np.sum(d.sum(1) * vol) / np.sum((ue[:, :2] ** 2).sum(1) * vol)))
 
 
+class StopUnless:
+    """A driver-loop plugin: after each step ``check(drv) -> (class, detail)`` (None while the
+    run is fine) ends the run and keeps the class, the detail and the steps taken before the
+    failing one (``at``)."""
+
+    def __init__(self, check):
+        self.check = check
+        self.result = None
+
+    def after_step(self, drv):
+        r = self.check(drv)
+        if r is not None:
+            self.result = (r[0], drv.n - 1, r[1])
+            drv.stop(r[0])
+
+
+class Hook:
+    """A driver-loop plugin from two callables: ``before(drv)`` before each step, ``after(drv)``
+    after it."""
+
+    def __init__(self, before=None, after=None):
+        self._before, self._after = before, after
+
+    def before_step(self, drv):
+        if self._before is not None:
+            self._before(drv)
+
+    def after_step(self, drv):
+        if self._after is not None:
+            self._after(drv)
+
+
+def flow_steps(s, n, dt, plugins=()):
+    """``n`` steps of exactly ``dt`` of the bare solver ``s`` by the driver loop
+    (ufvm.stepper.run_steps on a FlowStepper); the StepTimer (per-step walls, CPU times and
+    StepInfos)."""
+    from ufvm.stepper import FlowStepper, run_steps
+
+    return run_steps(FlowStepper(s), n, dt, plugins)
+
+
+def bubble_run(cloud, flow, t_end, **kw):
+    """The bubbles of ``cloud`` from 0 to ``t_end`` in one interval of the bubble integrator
+    (``kw``: dt_b, cfl, scheme, ...), taken by the driver loop (ufvm.stepper.BubbleStepper);
+    the StepTimer (``infos[0]``: the integrator's return, the sub-steps per bubble of
+    ``advance_analytic``)."""
+    from ufvm.stepper import BubbleStepper, run_steps
+
+    return run_steps(BubbleStepper(cloud, flow, **kw), 1, t_end)
+
+
 def tg_solver(mesh, nu, **kw):
     from ufvm.flow import FlowSolver
 
@@ -256,13 +310,11 @@ def sec_tg(ctx):
                 setup = time.perf_counter() - t0
                 t0 = time.perf_counter()
                 c0 = time.process_time()
-                ok = True
+                finite = StopUnless(lambda d: None if np.isfinite(d.sim.last_info.poisson_residual)
+                                    else ("Poisson residual not finite", ""))
                 try:
-                    for _ in range(nst):
-                        info = s.step(dt)
-                        if not np.isfinite(info.poisson_residual):
-                            ok = False
-                            break
+                    flow_steps(s, nst, dt, [finite])  # the driver loop
+                    ok = finite.result is None
                 except Exception:
                     ok = False
                 loop = time.perf_counter() - t0
@@ -379,9 +431,9 @@ def bubble_step_cost(mesh, s, n_bub=8, reps=2):
     the level set-up, the advance (which fills the rows it samples) and, for reference, the
     dense interp_fields() pass over every cell that the loop used before the local levels."""
     from ufvm.bubbles.cloud import BubbleCloud
-    from ufvm.bubbles.integrate import advance
     from ufvm.bubbles.interp import MeshFieldSampler
     from ufvm.bubbles.local_fields import LocalLevel
+    from ufvm.stepper import BubbleStepper, run_steps
 
     sampler = MeshFieldSampler(mesh)
     rng = np.random.default_rng(0)
@@ -391,17 +443,27 @@ def bubble_step_cost(mesh, s, n_bub=8, reps=2):
     sampler.tracker.seed(cloud)
     dt = 0.01
     times = []
-    for k in range(reps + 1):
-        t0 = time.perf_counter()
-        sampler.set_level("a", k * dt, LocalLevel.from_solver(s))
-        sampler.set_level("b", (k + 1) * dt, LocalLevel.from_solver(s))
-        t1 = time.perf_counter()
-        advance(cloud, sampler, k * dt, (k + 1) * dt, tracker=sampler.tracker)
-        t2 = time.perf_counter()
-        s.interp_fields()
-        t3 = time.perf_counter()
-        if k > 0:  # first: compile
-            times.append((t1 - t0, t2 - t1, t3 - t2))
+
+    class Parts:
+        """Driver-loop plugin: the levels of the interval (timed) before each bubble step; after
+        it the advance's time and, for reference, a dense interp_fields() pass (timed)."""
+
+        def before_step(self, drv):
+            t, dt = drv.sim.t, drv.dt
+            self.t0 = time.perf_counter()
+            sampler.set_level("a", t, LocalLevel.from_solver(s))
+            sampler.set_level("b", t + dt, LocalLevel.from_solver(s))
+            self.t1 = time.perf_counter()
+
+        def after_step(self, drv):
+            t2 = time.perf_counter()
+            s.interp_fields()
+            t3 = time.perf_counter()
+            if drv.sim.step_no > 1:  # first: compile
+                times.append((self.t1 - self.t0, t2 - self.t1, t3 - t2))
+
+    # the bubble intervals by the driver loop (RK3 adaptive sub-steps with tracking)
+    run_steps(BubbleStepper(cloud, sampler, tracker=sampler.tracker), reps + 1, dt, [Parts()])
     a = np.array(times).mean(0)
     return float(a[0]), float(a[1]), float(a[2])
 
@@ -413,7 +475,7 @@ def profile_step(s, dt, top=15):
     pr = cProfile.Profile()
     t0 = time.perf_counter()
     pr.enable()
-    s.step(dt)
+    flow_steps(s, 1, dt)  # one step by the driver loop
     pr.disable()
     tot = time.perf_counter() - t0
     st = pstats.Stats(pr)
@@ -455,17 +517,13 @@ def sec_scaling(ctx):
         tsetup = time.perf_counter() - t0
         infos = record_poisson(s)
         dt = 0.25 * (2 * np.pi / nx)  # CFL ~0.25
-        s.step(dt)  # warm-up
-        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
-        pits, cfs, mits = [], [], []
-        for _ in range(nsteps):
-            infos.clear()
-            i = s.step(dt)
-            for k in acc:
-                acc[k] += i.timings[k]
-            pits.append(i.poisson_iterations)
-            cfs.append(conv_factor(infos[-1]))
-            mits.append(sum(i.momentum_iterations))
+        flow_steps(s, 1, dt)  # warm-up
+        cfs = []
+        poisson_factor = Hook(before=lambda d: infos.clear(), after=lambda d: cfs.append(conv_factor(infos[-1])))
+        timer = flow_steps(s, nsteps, dt, [poisson_factor])  # the driver loop
+        acc = timer.timings()
+        pits = [i.poisson_iterations for i in timer.infos]
+        mits = [sum(i.momentum_iterations) for i in timer.infos]
         fields_s, bub_s, dense_s = bubble_step_cost(mesh, s)
         cs = nsteps * n
         r = {"cells": n, "dims": f"{nx}x{ny}x{nz}", "mesh_s": tmesh, "setup_s": tsetup,
@@ -490,11 +548,7 @@ def sec_scaling(ctx):
     # second pass, largest first (A, B, ..., B, A): the load changes while the sizes run one after
     # the other; each size keeps the pass with the lower total
     for s, dt, r in reversed(kept):
-        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
-        for _ in range(nsteps):
-            i = s.step(dt)
-            for k in acc:
-                acc[k] += i.timings[k]
+        acc = flow_steps(s, nsteps, dt).timings()  # the driver loop
         cs = nsteps * s.geom.n
         r["total_us_cs_pass1"] = r["total_us_cs"]
         r["total_us_cs_pass2"] = 1e6 * acc["total"] / cs
@@ -787,14 +841,12 @@ def sec_roofline(ctx):
         m = box(nx, ny, nz, (0, 0, 0), (2 * np.pi, 2 * np.pi, 2 * np.pi * nz / nx), periodic="xyz", kind="hex")
         s = tg_solver(m, 0.01)
         dt = 0.25 * 2 * np.pi / nx
-        s.step(dt)
-        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
-        by = None
+        flow_steps(s, 1, dt)  # warm-up
         ns = 3
-        for _ in range(ns):
-            i = s.step(dt)
-            for k in acc:
-                acc[k] += i.timings[k]
+        timer = flow_steps(s, ns, dt)  # the driver loop
+        acc = timer.timings()
+        by = None
+        for i in timer.infos:  # the model of each step (its Poisson iterations; the solver state after the run)
             b = bytes_model(s, i, i.poisson_iterations)
             by = b if by is None else {k: by[k] + b[k] for k in b}
         by = {k: v / ns for k, v in by.items()}
@@ -842,27 +894,37 @@ def sec_roofline(ctx):
 
 # ----------------------------------------------------------------------------- 5. stability
 def classify_run(s, dt, nsteps, E0):
-    """Run nsteps; return (class, step reached, detail)."""
+    """Run nsteps by the driver loop; return (class, step reached, detail): the first failure
+    (a step's exception, or a check after it) ends the run."""
     import warnings
 
-    for k in range(nsteps):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                i = s.step(dt)
-        except FloatingPointError as e:
-            return "floating-point error", k, repr(e)[:80]
-        except Exception as e:  # noqa: BLE001
-            return f"exception {type(e).__name__}", k, repr(e)[:80]
+    def check(drv):
+        i = drv.sim.last_info
         if not (np.all(np.isfinite(s.u)) and np.all(np.isfinite(s.p))):
-            return "NaN/Inf in u or p", k, ""
+            return "NaN/Inf in u or p", ""
         E = s.kinetic_energy()
         if E > 1.05 * E0:
-            return "energy growth (>5 %)", k, f"E/E0 = {E / E0:.3g}"
+            return "energy growth (>5 %)", f"E/E0 = {E / E0:.3g}"
         if i.momentum_residual > 1e-6:
-            return "momentum solve not converged", k, f"res {i.momentum_residual:.2g}"
+            return "momentum solve not converged", f"res {i.momentum_residual:.2g}"
         if i.poisson_residual > 1e-6:
-            return "Poisson not converged", k, f"res {i.poisson_residual:.2g}"
+            return "Poisson not converged", f"res {i.poisson_residual:.2g}"
+        return None
+
+    from ufvm.driver import Driver
+    from ufvm.stepper import FlowStepper, StepTimer
+
+    stop, timer = StopUnless(check), StepTimer()  # timer.wall: the steps completed
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            Driver(FlowStepper(s), [timer, stop], n_steps=nsteps, dt=dt).run()
+    except FloatingPointError as e:
+        return "floating-point error", len(timer.wall), repr(e)[:80]
+    except Exception as e:  # noqa: BLE001
+        return f"exception {type(e).__name__}", len(timer.wall), repr(e)[:80]
+    if stop.result is not None:
+        return stop.result
     return "stable", nsteps, ""
 
 
@@ -897,14 +959,13 @@ def sec_stability(ctx):
     from ufvm.analytic.flows import Quiescent
     from ufvm.bubbles.cloud import BubbleCloud
     from ufvm.bubbles.forces import BubblePhysics, response_time
-    from ufvm.bubbles.integrate import advance_analytic
 
     phys = BubblePhysics()
 
     def terminal(d):
         c = BubbleCloud.create([[0, 0, 0]], [0, 0, 0], d=d, rho=C.RHO_AIR)
         tau = response_time(d, C.RHO_AIR, phys)
-        advance_analytic(c, Quiescent(), 0.0, 200 * tau)
+        bubble_run(c, Quiescent(), 200 * tau)
         return c.u[0, 1]
 
     bub = []
@@ -917,13 +978,13 @@ def sec_stability(ctx):
             c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
             dt = ratio * tau_b
             with np.errstate(all="ignore"):
-                advance_analytic(c, Quiescent(), 0.0, 400 * dt, dt_b=dt, scheme="rk3")
+                bubble_run(c, Quiescent(), 400 * dt, dt_b=dt, scheme="rk3")
             return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut)
 
         def stable_adaptive(cfl, ut=ut, tau_b=tau_b, d=d):
             c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
             with np.errstate(all="ignore"):
-                nsub = advance_analytic(c, Quiescent(), 0.0, 400 * tau_b, cfl=cfl, scheme="rk3")
+                nsub = bubble_run(c, Quiescent(), 400 * tau_b, cfl=cfl, scheme="rk3").infos[0]
             return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut), int(nsub[0])
 
         lo, hi = 0.01, 4.0
@@ -1067,19 +1128,14 @@ def sec_threads(ctx):
             for th in (1, min(2, maxth)):
                 numba.set_num_threads(th)
                 s = tg_solver(m, 0.01)
-                s.step(dt)  # warm-up (also compiles for this thread count)
-                acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0, "total": 0.0}
-                for _ in range(ns):
-                    i = s.step(dt)
-                    for k in acc:
-                        acc[k] += i.timings[k]
+                flow_steps(s, 1, dt)  # warm-up (also compiles for this thread count)
+                acc = flow_steps(s, ns, dt).timings()  # the driver loop
                 res.setdefault(th, []).append((s.u.copy(), s.p.copy(), s.uN.copy()))
                 rows.append({"threads": th, "rep": rep, "cells": m.n_cells,
                              **{f"{k}_s_per_step": v / ns for k, v in acc.items()}, "load": load()})
         # bubbles: 10k bubbles in numba analytic driver (parallel above 256)
         from ufvm.analytic.flows import GaussianVortex
         from ufvm.bubbles.cloud import BubbleCloud
-        from ufvm.bubbles.integrate import advance_analytic
 
         flow = GaussianVortex(gamma0=0.04)
         rng = np.random.default_rng(0)
@@ -1092,12 +1148,11 @@ def sec_threads(ctx):
             for th in (1, min(2, maxth)):
                 numba.set_num_threads(th)
                 c = BubbleCloud.create(x0, flow.velocity(x0), d=900e-6, rho=1.2)
-                advance_analytic(c, flow, 0.0, 1e-4)
+                bubble_run(c, flow, 1e-4)  # warm-up
                 c = BubbleCloud.create(x0, flow.velocity(x0), d=900e-6, rho=1.2)
-                t0 = time.perf_counter()
-                advance_analytic(c, flow, 0.0, 0.02)
+                wall = bubble_run(c, flow, 0.02).wall_s  # one 0.02 s interval by the driver loop
                 rows.append({"threads": th, "rep": rep, "bench": f"bubbles {nb_} analytic 0.02 s",
-                             "total_s_per_step": time.perf_counter() - t0, "load": load()})
+                             "total_s_per_step": wall, "load": load()})
                 bres.setdefault(th, []).append(c.x.copy())
     finally:
         numba.set_num_threads(old)
@@ -1189,12 +1244,9 @@ def sec_scene(ctx):
         m = box(64, 64, nz, (-L, -L, 0.0), (L, L, C.GAUSS_DOMAIN[2] * rc * nz / 4), periodic="xyz", kind="hex")
         s = FlowSolver(m, C.RHO_WATER, C.MU_WATER, {})
         s.set_initial("gaussian", gamma0=gamma0)
-        s.step(C.GAUSS_DT)
+        flow_steps(s, 1, C.GAUSS_DT)  # warm-up
         ns = 3 if ctx.quick else 8
-        t0 = time.perf_counter()
-        for _ in range(ns):
-            s.step(C.GAUSS_DT)
-        per = (time.perf_counter() - t0) / ns
+        per = flow_steps(s, ns, C.GAUSS_DT).wall_s / ns  # the driver loop
         r = {"model": f"one-way NS, 64x64x{nz} mesh, 1.9 s (flow cost; bubbles < 1 %)", "cells": m.n_cells,
              "s_per_step": per, "wall_s": per * nsteps_full, "steps": nsteps_full}
         got, meta, stem, wall_then = stored(stems)

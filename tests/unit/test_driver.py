@@ -126,7 +126,8 @@ _LOOPS = ("For", "AsyncFor", "While", "ListComp", "SetComp", "DictComp", "Genera
 
 def _time_loops(tree) -> list[str]:
     """``X.step(...)`` calls anywhere, and stepper calls (``_STEPPERS``) inside a loop or a
-    comprehension: what a time loop of its own looks like."""
+    comprehension: what a time loop of its own looks like.  A string that is a Python program
+    (the code a benchmark hands to ``python -c`` or ``mpiexec``) is searched too."""
     import ast
 
     def name(call):
@@ -141,28 +142,65 @@ def _time_loops(tree) -> list[str]:
             for sub in ast.walk(node):
                 if isinstance(sub, ast.Call) and name(sub) in _STEPPERS - {"step"}:
                     found.append(f"line {sub.lineno}: {name(sub)}( in a loop")
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and "\n" in node.value:
+            try:
+                code = ast.parse(node.value)
+            except SyntaxError:
+                continue
+            found += [f"line {node.lineno} (code in a string): {h}" for h in _time_loops(code)]
     return found
+
+
+def _step_methods_only(tree) -> list[str]:
+    """The hits of :func:`_time_loops` that are not inside a method named ``step``: a module of
+    one-step adapters (ufvm/stepper.py) has none."""
+    import ast
+
+    inside = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef) and node.name == "step":
+            inside |= {n.lineno for n in ast.walk(node) if hasattr(n, "lineno")}
+    return [h for h in _time_loops(tree) if int(h.split(":")[0].split()[1]) not in inside]
+
+
+#: the one loop (ufvm/driver.py) and Simulation.step itself (ufvm/loop.py)
+LOOP_FILES = {"ufvm/driver.py", "ufvm/loop.py"}
+#: one-step adapters the driver loop steps (a bare FlowSolver, a bubble cloud, sims in lockstep):
+#: a ``.step(`` call only inside their ``step`` methods
+STEP_ADAPTERS = {"ufvm/stepper.py"}
+#: not yet on the driver loop: benchmarks/bench_issue18.py (issue 18's benchmark, the memory
+#: work's file) still times bare ``FlowSolver.step`` and bubble-interval loops of its own.  The
+#: test fails once it has none, so that the entry goes with them.
+NOT_YET = {"benchmarks/bench_issue18.py"}
 
 
 def test_one_time_loop_in_the_code():
     """The flow is stepped only by the driver (and Simulation.step itself, ufvm/loop.py, which
-    also advances its bubbles): no other file of the package or the cases calls ``X.step(`` or
-    advances bubbles interval by interval in a loop.  The numerical core (ufvm/flow, fv,
-    bubbles, parallel: the step itself, the bubble integrators and their whole-run drivers such
-    as ufvm.bubbles.direct.run_direct) is not searched."""
+    also advances its bubbles): no other file of the package, the cases or the benchmarks calls
+    ``X.step(`` or advances bubbles interval by interval in a loop; the benchmarks step a bare
+    solver or a bubble cloud through ufvm.stepper's one-step adapters.  The numerical core
+    (ufvm/flow, fv, bubbles, parallel: the step itself, the bubble integrators and their
+    whole-run drivers such as ufvm.bubbles.direct.run_direct) is not searched."""
     import ast
 
-    allowed = {"ufvm/driver.py", "ufvm/loop.py"}
     found = {}
-    for p in [*ROOT.glob("ufvm/**/*.py"), *ROOT.glob("cases/**/*.py")]:
+    files = [*ROOT.glob("ufvm/**/*.py"), *ROOT.glob("cases/**/*.py"), *ROOT.glob("benchmarks/**/*.py")]
+    assert any(p.match("benchmarks/run_all.py") for p in files)
+    for p in files:
         rel = p.relative_to(ROOT).as_posix()
         if rel.startswith(("ufvm/flow/", "ufvm/parallel/", "ufvm/fv/", "ufvm/bubbles/")):
             continue
-        hits = _time_loops(ast.parse(p.read_text(), filename=rel))
+        tree = ast.parse(p.read_text(), filename=rel)
+        if rel in STEP_ADAPTERS:
+            assert _time_loops(tree), rel  # the search sees the adapters' steps
+            assert not _step_methods_only(tree), (rel, _step_methods_only(tree))
+            continue
+        hits = _time_loops(tree)
         if hits:
             found[rel] = hits
+    allowed = LOOP_FILES | NOT_YET
     assert set(found) <= allowed, {k: v for k, v in found.items() if k not in allowed}
-    assert set(found) == allowed  # the search sees the loop that is there
+    assert set(found) == allowed  # the search sees the loop that is there (and NOT_YET is not stale)
 
 
 def test_the_loop_search_sees_the_patterns():
@@ -176,8 +214,55 @@ def test_the_loop_search_sees_the_patterns():
     assert hits("self.solver.step(dt)\n")
     assert hits("while t < t_end:\n    advance_analytic(c, flow, t, t + dt)\n    t += dt\n")
     assert hits("for k in range(10):\n    integrate.advance(c, f, t0 + k, t0 + k + 1)\n")
+    assert hits("WORKER = '''\nimport x\nfor _ in range(steps):\n    info = s.step(dt)\n'''\n")
     assert not hits("advance_analytic(c, flow, 0.0, 2.9)\nfor c in cases:\n    run_direct(flow, c, 3.0)\n")
     assert not hits("for name in names:\n    plot(name)\n")
+    assert not hits("DOC = '''\nRun: python x.py --steps 5 (s.step(dt) per step\n'''\n")
+    adapters = ast.parse(textwrap.dedent("""
+        class A:
+            def step(self, dt):
+                for s in self.sims:
+                    s.step(dt)
+        def run(a):
+            a.step(1.0)
+        """))
+    assert [h.split(":")[1] for h in _step_methods_only(adapters)] == [" .step("]
+
+
+def test_the_benchmarks_step_through_the_driver():
+    """ufvm.stepper's adapters: a bare solver stepped by the driver equals the hand-written
+    loop bitwise; a bubble interval equals the integrator called directly; the timer sees each
+    step; Lockstep steps its members in turn."""
+    from ufvm.analytic.flows import GaussianVortex
+    from ufvm.bubbles.cloud import BubbleCloud
+    from ufvm.bubbles.integrate import advance_analytic
+    from ufvm.flow import FlowSolver
+    from ufvm.mesh.generate import box
+    from ufvm.stepper import BubbleStepper, FlowStepper, Lockstep, run_steps
+
+    m = box(6, 6, 1, (0, 0, 0), (2 * np.pi, 2 * np.pi, 1.0), periodic="xyz", kind="hex")
+    a, b = (FlowSolver(m, 1.0, 0.01, {}) for _ in range(2))
+    for s in (a, b):
+        s.set_initial("taylor_green", nu=0.01)
+    for _ in range(3):
+        a.step(0.1)
+    timer = run_steps(FlowStepper(b), 3, 0.1)
+    assert np.array_equal(a.u, b.u) and np.array_equal(a.p, b.p) and b.t == a.t
+    assert len(timer.wall) == len(timer.cpu) == 3 and all(w > 0 for w in timer.wall)
+    assert [i.poisson_iterations for i in timer.infos] and timer.timings()["total"] > 0
+
+    flow = GaussianVortex(gamma0=0.04)
+    x0 = np.asarray(flow.point(flow.rc, 0.0))[None]
+    c1, c2 = (BubbleCloud.create(x0, flow.velocity(x0), d=900e-6, rho=1.2) for _ in range(2))
+    n1 = advance_analytic(c1, flow, 0.0, 0.01, dt_b=1e-4)
+    bs = BubbleStepper(c2, flow, dt_b=1e-4)
+    run_steps(bs, 1, 0.01)
+    assert np.array_equal(c1.x, c2.x) and np.array_equal(n1, bs.last_info) and bs.t == 0.01
+
+    s1, s2 = Simulation(_case()), Simulation(_case())
+    lock = Lockstep([s1, s2])
+    run_steps(lock, 2, 1e-3)
+    assert s1.step_no == s2.step_no == 2 and np.array_equal(s1.solver.u, s2.solver.u) and min(lock.walls) > 0
 
 
 def test_case_named_after_its_file(tmp_path):
