@@ -165,7 +165,9 @@ class _Level:
         self.r = np.zeros(self.n, dtype)
         self.d = np.zeros(self.n, dtype)
         self.dn = np.zeros(self.n, dtype)
-        self.res = np.zeros(self.n, dtype)
+        # the residual after the pre-smoothing is restricted before the post-smoothing rewrites
+        # r: one array for both (issue 18, memory)
+        self.res = self.r
         self.cheb = None  # (1/theta, c1 (deg-1,), c2 (deg-1,)), lambda_max
 
     def set_chebyshev(self, lam_max, ratio, degree):
@@ -290,7 +292,10 @@ class PoissonSolver:
         n = A.shape[0]
         self._ops = K.ops(n)
         self._z = np.zeros(n)
-        self._q = np.zeros(n)
+        # CG's A d: written by the product, read by the update, free while the cycle runs, so
+        # it shares the fine level's Chebyshev work vector (float64 levels; issue 18, memory)
+        L0 = self._lv[0]
+        self._q = L0.dn if (len(self._lv) > 1 and L0.dn.dtype == np.float64 and L0.dn.size == n) else np.zeros(n)
         self._dcg = np.zeros(n)
         self._r = np.zeros(n)
         self.M = LinearOperator((n, n), matvec=self.precondition, dtype=float)

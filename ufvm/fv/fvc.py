@@ -3,11 +3,15 @@
 ``Geometry(mesh)`` precomputes, once per mesh, everything the operators reuse:
   d_f      owner -> neighbour-image vector (face_shift applied) or owner -> face centroid
   dn_f     d_f . N_f  (> 0), the distance used by the face-normal two-point gradient
-  k_f      N_f - d_f / dn_f, the non-orthogonal part (zero on orthogonal meshes)
+  k_f      N_f - d_f / dn_f, the non-orthogonal part (zero on orthogonal meshes; built on
+           first use, like rskew, the skewness vectors x_f - x_mid)
   Minv     per-cell pseudo-inverse of the area-weighted least-squares matrix
            sum_f w_f d_f d_f^T,  w_f = A_f / |d_f|^2 (cell-value gradient; boundary faces in)
-  Minv_int the same over internal faces only (pressure: no boundary values)
+  Minv_int the same over internal faces only (pressure: no boundary values; built on first
+           use, Minv itself on a mesh without boundary faces)
   Ninv     per-cell inverse of sum_f A_f N_f N_f^T (A.6 reconstruction)
+Index arrays stay in the mesh's integer type (int32 below 2^31 entries); |d_f| and the d-N
+angles are not kept (issue 18, memory: ``dlen``, ``nonorth_deg`` recompute them).
 
 Operators:
   grad(phi, phib)           least-squares cell gradient, exact for linear phi (with exact phib)
@@ -26,9 +30,19 @@ Operators:
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from ufvm.fv import kernels as K
+
+
+def _as_index(a):
+    """A contiguous integer index array in its own type (int32 or int64), never a copy to widen it."""
+    a = np.asarray(a)
+    if a.dtype not in (np.int32, np.int64):
+        a = a.astype(np.int64)
+    return np.ascontiguousarray(a)
 
 
 def _as2d(a):
@@ -45,10 +59,11 @@ class Geometry:
         self.n = m.n_cells
         self.F = m.n_faces
         self.ni = m.n_internal
-        self.owner = np.ascontiguousarray(m.face_owner, dtype=np.int64)
-        self.neigh = np.ascontiguousarray(m.face_neighbour, dtype=np.int64)
-        self.cfp = np.ascontiguousarray(m.cell_face_ptr, dtype=np.int64)
-        self.cfi = np.ascontiguousarray(m.cell_face_idx, dtype=np.int64)
+        # index arrays in the mesh's own integer type (int32 below 2^31 entries: no int64 copies)
+        self.owner = _as_index(m.face_owner)
+        self.neigh = _as_index(m.face_neighbour)
+        self.cfp = _as_index(m.cell_face_ptr)
+        self.cfi = _as_index(m.cell_face_idx)
         self.cfs = np.ascontiguousarray(m.cell_face_sign, dtype=np.float64)
         self.area = np.ascontiguousarray(m.face_area, dtype=np.float64)
         self.normal = np.ascontiguousarray(m.face_normal, dtype=np.float64)
@@ -58,23 +73,61 @@ class Geometry:
         if np.any(self.dn <= 0):
             bad = int(np.argmin(self.dn))
             raise ValueError(f"face {bad}: centroid distance . normal = {self.dn[bad]:.3e} <= 0 (inverted or badly skewed cell)")
-        self.dlen = np.linalg.norm(self.d, axis=1)
-        self.kvec = self.normal - self.d / self.dn[:, None]
-        # non-orthogonality angle between d and N per face [deg]
-        self.nonorth_deg = np.degrees(np.arccos(np.clip(self.dn / self.dlen, -1, 1)))
-        # skewness vector: face centroid minus the midpoint of the two centroids
-        mid = self.mesh.cell_centroid[self.owner] + 0.5 * self.d
-        self.rskew = self.mesh.face_centroid - mid
-        self.rskew[self.ni :] = 0.0
-        self.skewed = bool(np.max(np.linalg.norm(self.rskew, axis=1) / self.dlen) > 1e-8)
-        self.w = self.area / self.dlen**2
+        # what set-up needs but the operators do not read is not kept (issue 18, memory): |d|,
+        # the angles (their maximum is), the skewness vectors and k (built on first use, the
+        # same arithmetic: ``rskew``, ``kvec``, ``nonorth_deg``)
+        dlen = np.linalg.norm(self.d, axis=1)
+        self.nonorth_deg_max = float(self._angles(dlen).max())
+        rs = self._skew_vectors()
+        self.skewed = bool(np.max(np.linalg.norm(rs, axis=1) / dlen) > 1e-8)
+        del rs
+        self.w = self.area / dlen**2
+        del dlen
         nb_ = self.F - self.ni
         self.all_bnd = np.ones(nb_, dtype=np.bool_)
         self.no_bnd = np.zeros(nb_, dtype=np.bool_)
         self.Minv = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.all_bnd, self.ni, self.n))
-        self.Minv_int = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.no_bnd, self.ni, self.n))
+        if nb_ == 0:
+            # no boundary face (periodic box): the internal-face matrix is the same one
+            self.Minv_int = self.Minv
         # A.6 normal matrix sum A N N^T: same kernel with d := N, w := A
         self.Ninv = self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.normal, self.area, self.all_bnd, self.ni, self.n))
+
+    def _angles(self, dlen):
+        """Non-orthogonality angle between d and N per face [deg]."""
+        return np.degrees(np.arccos(np.clip(self.dn / dlen, -1, 1)))
+
+    def _skew_vectors(self):
+        """Face centroid minus the midpoint of the two centroids (zero on boundary faces)."""
+        mid = self.mesh.cell_centroid[self.owner] + 0.5 * self.d
+        r = self.mesh.face_centroid - mid
+        r[self.ni :] = 0.0
+        return r
+
+    @cached_property
+    def Minv_int(self):
+        """Pseudo-inverse of the least-squares matrix over internal faces only (built on first use)."""
+        return self._pinv(K.lsq_cell_matrix(self.cfp, self.cfi, self.cfs, self.owner, self.neigh, self.d, self.w, self.no_bnd, self.ni, self.n))
+
+    @cached_property
+    def kvec(self):
+        """k_f = N_f - d_f / dn_f, the non-orthogonal part (built on first use)."""
+        return self.normal - self.d / self.dn[:, None]
+
+    @cached_property
+    def rskew(self):
+        """Skewness vectors x_f - x_mid, zero on boundary faces (built on first use)."""
+        return self._skew_vectors()
+
+    @property
+    def dlen(self):
+        """|d_f| (computed on each use)."""
+        return np.linalg.norm(self.d, axis=1)
+
+    @property
+    def nonorth_deg(self):
+        """Non-orthogonality angle between d and N per face [deg] (computed on each use)."""
+        return self._angles(self.dlen)
 
     @staticmethod
     def _pinv(M):
@@ -89,7 +142,7 @@ class Geometry:
 
     @property
     def orthogonal(self) -> bool:
-        return float(self.nonorth_deg.max()) < self.ORTHOGONAL_DEG
+        return self.nonorth_deg_max < self.ORTHOGONAL_DEG
 
     # ---------------------------------------------------------------- operators
     def grad(self, phi, phib):

@@ -24,20 +24,25 @@ class Pattern:
         n, ni = geom.n, geom.ni
         own = geom.owner[:ni]
         nb = geom.neigh[:ni]
-        rows = np.concatenate([own, nb, np.arange(n)])
-        cols = np.concatenate([nb, own, np.arange(n)])
-        key = rows * n + cols
+        ar = np.arange(n, dtype=np.int64)
+        # the keys in int64 whatever the mesh's index type (row * n overflows int32)
+        key = np.concatenate([own, nb, ar]).astype(np.int64) * n + np.concatenate([nb, own, ar])
+        del ar
         uniq, inv = np.unique(key, return_inverse=True)
+        del key
         self.n = n
         self.ni = ni
         self.indices = (uniq % n).astype(np.int32)
         r = uniq // n
         self.indptr = np.zeros(n + 1, dtype=np.int32)
         np.cumsum(np.bincount(r, minlength=n), out=self.indptr[1:])
-        self.nnz = uniq.size
-        self.slot_on = np.ascontiguousarray(inv[:ni], dtype=np.int64)
-        self.slot_no = np.ascontiguousarray(inv[ni : 2 * ni], dtype=np.int64)
-        self.diag_slot = np.ascontiguousarray(inv[2 * ni :], dtype=np.int64)
+        del r, uniq
+        self.nnz = int(self.indices.size)
+        # slots in int32 while the matrix has fewer than 2^31 entries (issue 18, memory)
+        st = np.int32 if self.nnz < 2**31 - 1 else np.int64
+        self.slot_on = np.ascontiguousarray(inv[:ni], dtype=st)
+        self.slot_no = np.ascontiguousarray(inv[ni : 2 * ni], dtype=st)
+        self.diag_slot = np.ascontiguousarray(inv[2 * ni :], dtype=st)
         self.owner = geom.owner
         self.neigh = geom.neigh
 

@@ -10,7 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from ufvm.errors import MeshError
+from ufvm.linalg import malloc as _malloc
 from ufvm.mesh.mesh import Mesh
+
+_malloc.configure()  # freed mesh-sized arrays go back to the system (issue 18, memory)
 
 __all__ = ["Mesh", "load", "import_msh"]
 

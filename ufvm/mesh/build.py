@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ufvm.errors import MeshError
-from ufvm.mesh.mesh import VTK_HEXAHEDRON, VTK_PYRAMID, VTK_TETRA, VTK_WEDGE, Mesh
+from ufvm.mesh.mesh import VTK_HEXAHEDRON, VTK_PYRAMID, VTK_TETRA, VTK_WEDGE, Mesh, index_dtype
 
 # Local faces of each cell type, VTK node ordering, each listed counter-clockwise when seen
 # from outside (right-hand normal points out of the cell).
@@ -275,10 +275,14 @@ def _cells(points, cell_blocks, name):
     # ---- cells ------------------------------------------------------------
     ctype, cnodes_list, lf_nodes, lf_cell, lf_k = [], [], [], [], []
     offset = 0
+    total = sum(int(np.shape(c)[0]) * max(int(np.shape(c)[1]) if np.ndim(c) == 2 else 0, 6) for _, c in cell_blocks)
+    it = index_dtype(P, total)
     for tname, conn in cell_blocks:
         if tname not in LOCAL_FACES:
             raise MeshError(f"{name}: unsupported cell type {tname!r} (supported: {', '.join(LOCAL_FACES)})")
-        conn = np.asarray(conn, dtype=np.int64)
+        conn = np.asarray(conn)
+        if conn.dtype.kind not in "iu":
+            conn = conn.astype(np.int64)
         if conn.size == 0:
             continue
         if conn.ndim != 2 or conn.shape[1] != NODES_PER_CELL[tname]:
@@ -287,10 +291,10 @@ def _cells(points, cell_blocks, name):
             raise MeshError(f"{name}: {tname} block references a node outside 0..{P - 1}")
         n = conn.shape[0]
         ctype.append(np.full(n, VTK_IDS[tname], np.int8))
-        cnodes_list.append(conn)
-        cells = np.arange(offset, offset + n)
+        cnodes_list.append(conn.astype(it, copy=False))
+        cells = np.arange(offset, offset + n, dtype=it)
         for loc in LOCAL_FACES[tname]:
-            fn = np.full((n, 4), -1, np.int32 if P < 2**31 else np.int64)
+            fn = np.full((n, 4), -1, it)
             fn[:, : len(loc)] = conn[:, loc]
             lf_nodes.append(fn)
             lf_cell.append(cells)
@@ -300,8 +304,8 @@ def _cells(points, cell_blocks, name):
     if nc == 0:
         raise MeshError(f"{name}: no volume cells (hexahedron, wedge, tetra, pyramid) found")
     cell_type = np.concatenate(ctype)
-    counts = np.concatenate([np.full(c.shape[0], c.shape[1]) for c in cnodes_list])
-    cell_node_ptr = np.zeros(nc + 1, np.int64)
+    counts = np.concatenate([np.full(c.shape[0], c.shape[1], it) for c in cnodes_list])
+    cell_node_ptr = np.zeros(nc + 1, it)
     np.cumsum(counts, out=cell_node_ptr[1:])
     cell_node_idx = np.concatenate([c.ravel() for c in cnodes_list])
     lf_nodes = np.concatenate(lf_nodes)
@@ -511,7 +515,7 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
         sel = sel[np.argsort(lf_cell[bnd_lf[sel]], kind="stable")]
         lfs = bnd_lf[sel]
         own_list.append(lf_cell[lfs])
-        nb_list.append(np.full(lfs.size, -1, np.int64))
+        nb_list.append(np.full(lfs.size, -1, lf_cell.dtype))
         S_list.append(lS[lfs])
         C_list.append(lC[lfs])
         shift_list.append(np.zeros((lfs.size, 3)))
@@ -534,21 +538,27 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
 def _adjacency(face_owner, face_neighbour, n_internal, nc):
     """Phase 7: cell -> faces (with the owner sign) and cell -> neighbour cells, CSR."""
     F = face_owner.size
+    it = index_dtype(nc, F, 2 * F)
+    face_owner = np.asarray(face_owner, it)
+    face_neighbour = np.asarray(face_neighbour, it)
     # ---- CSR adjacency ----------------------------------------------------------------------
-    fi = np.arange(F)
+    fi = np.arange(F, dtype=it)
     cells_cf = np.concatenate([face_owner, face_neighbour[:n_internal]])
     faces_cf = np.concatenate([fi, fi[:n_internal]])
     sign_cf = np.concatenate([np.ones(F), -np.ones(n_internal)])
     o = np.argsort(cells_cf, kind="stable")
     cell_face_idx = faces_cf[o]
     cell_face_sign = sign_cf[o]
-    cell_face_ptr = np.zeros(nc + 1, np.int64)
+    del o, faces_cf, sign_cf, fi
+    cell_face_ptr = np.zeros(nc + 1, it)
     np.cumsum(np.bincount(cells_cf, minlength=nc), out=cell_face_ptr[1:])
+    del cells_cf
     cc_a = np.concatenate([face_owner[:n_internal], face_neighbour[:n_internal]])
     cc_b = np.concatenate([face_neighbour[:n_internal], face_owner[:n_internal]])
     o = np.argsort(cc_a, kind="stable")
     cell_cell_idx = cc_b[o]
-    cell_cell_ptr = np.zeros(nc + 1, np.int64)
+    del o, cc_b
+    cell_cell_ptr = np.zeros(nc + 1, it)
     np.cumsum(np.bincount(cc_a, minlength=nc), out=cell_cell_ptr[1:])
     return cell_face_ptr, cell_face_idx, cell_face_sign, cell_cell_ptr, cell_cell_idx
 

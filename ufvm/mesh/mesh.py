@@ -19,6 +19,16 @@ VTK_PYRAMID = 14
 
 CELL_TYPE_NAMES = {VTK_TETRA: "tetra", VTK_HEXAHEDRON: "hexahedron", VTK_WEDGE: "wedge", VTK_PYRAMID: "pyramid"}
 
+#: the connectivity arrays, stored in one integer type: ``index_dtype`` of the mesh's sizes
+INDEX_FIELDS = ("cell_node_ptr", "cell_node_idx", "face_owner", "face_neighbour", "cell_face_ptr", "cell_face_idx",
+                "cell_cell_ptr", "cell_cell_idx")
+
+
+def index_dtype(*sizes):
+    """The integer type of a mesh's index arrays: int32 while every count and CSR length is below
+    2^31 (half the bytes of int64: issue 18, memory), int64 beyond."""
+    return np.int32 if max((int(x) for x in sizes), default=0) < 2**31 - 1 else np.int64
+
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
@@ -30,7 +40,7 @@ class Mesh:
     name: str
     points: np.ndarray  # (n_points, 3) node coordinates [m]
     cell_type: np.ndarray  # (n,) int8 VTK cell type (10 tet, 12 hex, 13 wedge, 14 pyramid)
-    cell_node_ptr: np.ndarray  # (n+1,) CSR pointer into cell_node_idx
+    cell_node_ptr: np.ndarray  # (n+1,) CSR pointer into cell_node_idx (index arrays: int32, int64 beyond 2^31)
     cell_node_idx: np.ndarray  # (sum nodes,) node ids per cell, VTK ordering
     cell_centroid: np.ndarray  # (n, 3) volume centroid [m]
     cell_volume: np.ndarray  # (n,) volume [m^3], > 0
@@ -52,6 +62,16 @@ class Mesh:
     cell_cell_ptr: np.ndarray  # (n+1,) CSR pointer: face neighbours of each cell
     cell_cell_idx: np.ndarray  # neighbour cell ids (through internal faces)
     meta: dict = field(default_factory=dict)  # provenance: source file, hash, build time
+
+    def __post_init__(self):
+        # one index type for every connectivity array (int32 below 2^31 entries), whoever built
+        # the mesh (the builder, a native file written with int64, a rank's local mesh)
+        sizes = [self.points.shape[0]] + [np.shape(getattr(self, k))[0] for k in INDEX_FIELDS]
+        it = index_dtype(*sizes)
+        for k in INDEX_FIELDS:
+            a = getattr(self, k)
+            if not (isinstance(a, np.ndarray) and a.dtype == it and a.flags.c_contiguous):
+                object.__setattr__(self, k, np.ascontiguousarray(a, dtype=it))
 
     # ---- derived sizes -------------------------------------------------
     @property
