@@ -402,6 +402,29 @@ def test_taylor_green_studies_plan_the_former_matrix():
         assert c["time"]["dt"] == 2.0 / math.ceil(2.0 / (0.5 * 2 * math.pi / n))
     t = sweep.load_study(tg / "study_time.toml")
     assert [r["name"] for r in sweep.plan(t)][:4] == ["hex_16_T8", "hex_16_T16", "hex_16_T32", "hex_16_T128"]
+    mov = sweep.load_study(tg / "study_moving.toml")  # the former "moving" test: U0 = (1, 0.5), CFL 0.25, T = 3
+    runs = sweep.plan(mov)
+    assert [r["name"] for r in runs] == [r["name"] for r in sweep.plan(cfg)]
+    for r in runs:
+        n = int(r["name"].split("_")[1])
+        c = sweep.make_case(mov, r)
+        assert c["initial"]["params"] == {"U": 1.0, "nu": 0.05, "U0": [1.0, 0.5]} and c["fluid"]["mu"] == 0.05
+        assert c["time"]["end"] == 3.0 and c["mesh"] == sweep.make_case(cfg, r)["mesh"]
+        assert c["time"]["dt"] == 3.0 / math.ceil(3.0 / (0.25 * (2 * math.pi / n) / (1.0 + math.hypot(1.0, 0.5))))
+
+
+def test_moving_taylor_green_study_reproduces_the_former_script(tmp_path, monkeypatch, capsys):
+    """The first run of study_moving.toml (hex 8 x 8, 33 steps) gives the former
+    run_convergence.py's moving-vortex error (results/taylor_green/verification.json at 67b12bc:
+    0.18236525254072652); the exact solution is the advected vortex of ufvm.flow.initial."""
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(["study", ROOT / "cases" / "taylor_green" / "study_moving.toml", "--quick", "--max-runs", "1"],
+                        capsys)
+    assert rc == 10, (out, err)  # one run of three done: the rest on resume
+    summ = json.loads((tmp_path / "results" / "taylor_green_moving_quick" / "summary.json").read_text())
+    (run,) = summ["runs"]
+    assert run["name"] == "hex_8" and run["steps"] == 33
+    assert run["metrics"]["error"] == pytest.approx(0.18236525254072652, rel=1e-9)
 
 
 def test_taylor_green_quick_studies_and_their_analysis(tmp_path, monkeypatch, capsys):

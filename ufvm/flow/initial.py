@@ -5,7 +5,9 @@ Each entry is a factory ``make(**params) -> f`` with ``f(x (n,3)) -> (u (n,3), p
 fractional step removes, so a good one keeps the first step second-order accurate).
 
   taylor_green  u = U (cos kx sin ky, -sin kx cos ky, 0) e^{-2 nu k^2 t},
-                p = -rho U^2/4 (cos 2kx + cos 2ky) e^{-4 nu k^2 t},  k = 2 pi / L
+                p = -rho U^2/4 (cos 2kx + cos 2ky) e^{-4 nu k^2 t},  k = 2 pi / L;
+                with a uniform stream U0 = [U0x, U0y] (default none): the vortex carried by
+                it, u = U0 + u_TG(x - U0 t, t), p = p_TG(x - U0 t, t) (exact on the periodic box)
   gaussian      eq. 16 (stationary Gaussian vortex), p from dp/dr = rho u_theta^2 / r
   lamb_oseen    Gaussian vortex with viscously spreading core (exact NS solution)
   rankine       eqs 24-25
@@ -23,16 +25,27 @@ INITIAL_CONDITIONS: Registry = Registry("initial condition")
 
 
 @INITIAL_CONDITIONS.register("taylor_green")
-def taylor_green(U=1.0, L=2 * np.pi, nu=0.0, t=0.0, rho=1.0, origin=(0.0, 0.0)):
+def taylor_green(U=1.0, L=2 * np.pi, nu=0.0, t=0.0, rho=1.0, origin=(0.0, 0.0), U0=None):
     k = 2 * np.pi / L
+    # U0: a uniform stream [U0x, U0y] carrying the vortex (None or zero: the standing vortex, the
+    # same bits as without the parameter)
+    U0 = None if U0 is None or not np.any(U0) else np.asarray(U0, float)
+    if U0 is not None and U0.shape != (2,):
+        raise ValueError(f"taylor_green: U0 is [U0x, U0y], got {U0.tolist()}")
 
     def f(x):
-        X = k * (x[:, 0] - origin[0])
-        Y = k * (x[:, 1] - origin[1])
+        x0, x1 = x[:, 0], x[:, 1]
+        if U0 is not None:
+            x0, x1 = x0 - U0[0] * t, x1 - U0[1] * t
+        X = k * (x0 - origin[0])
+        Y = k * (x1 - origin[1])
         e = np.exp(-2 * nu * k * k * t)
         u = np.zeros((x.shape[0], 3))
         u[:, 0] = U * np.cos(X) * np.sin(Y) * e
         u[:, 1] = -U * np.sin(X) * np.cos(Y) * e
+        if U0 is not None:
+            u[:, 0] += U0[0]
+            u[:, 1] += U0[1]
         p = -rho * U * U / 4 * (np.cos(2 * X) + np.cos(2 * Y)) * e * e
         return u, p
 
