@@ -692,6 +692,7 @@ class FlowSolver:
         visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
         d_bnd = np.where(self.is_dir, visc_b, 0.0) + np.where(self.is_pres, 0.5 * rf_n1[ni:] * m[ni:], 0.0)
         M = face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd, rho_n1 * V / dt)
+        del conv, visc, d_bnd  # issue 18 (memory): face temporaries freed once read for the last time
         # ---- explicit face fluxes (out of the owner), per component
         ubar = g.face_mean(self.u, np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n))
         Fx = -0.5 * (rf_n * m)[:, None] * ubar
@@ -728,6 +729,7 @@ class FlowSolver:
         if self.is_dir.any():
             kb = np.where(self.is_dir[:, None], (visc_b - 0.5 * rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
             rhs += np.stack([np.bincount(g.owner[ni:], weights=kb[:, i], minlength=n) for i in range(3)], axis=1)
+        del Fx, rhs_t, c_t, theta_f, mu_f  # issue 18 (memory)
         # ---- solve; on non-orthogonal meshes the viscous correction is time-centred,
         # k.grad((u* + u^n)/2), by ``nonorth_iters`` Picard passes (the first uses u^n:
         # explicit; an explicit correction alone is unstable at large viscous CFL)
@@ -768,6 +770,7 @@ class FlowSolver:
         visc_bf = (wv[ni:, None] * du[ni:]
                    + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
                    + (flux_t[ni:] if flux_t is not None else 0.0) + visc_corr_b)
+        del ubar, du, wv, corr_mask, corr_w, rhs, rhs_k, flux_t, rf_n, uNh, bh, m, Gs, cflux, visc_corr_b  # issue 18 (memory)
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
