@@ -191,12 +191,31 @@ def _keys_kernel(fn, n):  # pragma: no cover - numba
     return key, low
 
 
-def _face_keys(fn: np.ndarray, n_points: int):
-    """An integer key per face (triangles padded with -1) and each face's lowest node id."""
+#: meshes with more points than this key their faces by two integers (below: one)
+ONE_INT_KEY_POINTS = int(2.0 ** (62 / 3)) - 2
+
+#: the two-integer face key: (second smallest node id, third * n + largest), ordered as the
+#: one-integer key ((s1 n + s2) n + s3) would be if it did not overflow
+PAIR_KEY = np.dtype([("hi", np.int64), ("lo", np.int64)])
+
+
+def _face_keys(fn: np.ndarray, n_points: int, pair: bool | None = None):
+    """A key per face (triangles padded with -1) and each face's lowest node id: one int64
+    below ONE_INT_KEY_POINTS points, else a PAIR_KEY record (sorted, compared and searched by
+    numpy as lexicographic pairs, the same order), so that meshes of any size up to 2^31
+    points build."""
     n = n_points + 1
-    if float(n) ** 3 >= 2.0**62:
-        raise MeshError(f"mesh too large for 64-bit face keys ({n_points} points)")
-    return _keys_kernel(np.ascontiguousarray(fn), np.int64(n))
+    if pair is None:
+        pair = n_points > ONE_INT_KEY_POINTS
+    if not pair:
+        return _keys_kernel(np.ascontiguousarray(fn), np.int64(n))
+    if float(n) ** 2 >= 2.0**62:
+        raise MeshError(f"mesh too large for its face keys ({n_points} points, at most 2^31)")
+    sn = np.sort(np.asarray(fn, np.int64), axis=1)
+    key = np.empty(sn.shape[0], PAIR_KEY)
+    key["hi"] = sn[:, 1]
+    key["lo"] = sn[:, 2] * n + sn[:, 3]
+    return key, np.ascontiguousarray(sn[:, 0])
 
 
 def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", meta=None) -> Mesh:
@@ -411,7 +430,7 @@ def _boundary_patches(boundary_blocks, key, bnd_lf, lf_cell, lC, P, name):
             k, _ = _face_keys(fn, P)
             bkeys.append(k)
             bpid.append(np.full(arr.shape[0], pid, np.int32))
-    bkeys = np.concatenate(bkeys) if bkeys else np.zeros(0, np.int64)
+    bkeys = np.concatenate(bkeys) if bkeys else np.zeros(0, key.dtype)
     bpid = np.concatenate(bpid) if bpid else np.zeros(0, np.int32)
     # a boundary element listed twice in the same group is harmless; in two groups is an error
     uk, inv = np.unique(bkeys, return_inverse=True)
