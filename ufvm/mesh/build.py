@@ -509,7 +509,7 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
     nb_list = [lf_cell[nb_lf]]
     S_list = [lS[own_lf]]
     C_list = [lC[own_lf]]
-    shift_list = [np.zeros((own_lf.size, 3))]
+    shift_rows = []  # (start, stop, translation) of the periodic faces: the only non-zero shifts
     periodic_info = {}
     nint = own_lf.size
     per_bnd = np.zeros(bnd_lf.size, bool)
@@ -519,7 +519,7 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
         nb_list.append(lf_cell[lb])
         S_list.append(lS[la])
         C_list.append(lC[la])
-        shift_list.append(np.tile(-t, (la.size, 1)))
+        shift_rows.append((nint, nint + la.size, -t))
         periodic_info[f"{pa}:{pb}"] = {"faces": np.arange(nint, nint + la.size), "translation": t}
         nint += la.size
         per_bnd[ia] = True
@@ -537,7 +537,6 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
         nb_list.append(np.full(lfs.size, -1, lf_cell.dtype))
         S_list.append(lS[lfs])
         C_list.append(lC[lfs])
-        shift_list.append(np.zeros((lfs.size, 3)))
         fp_list.append(np.full(lfs.size, new_id, np.int32))
         patch_slices[p] = (pos_f, pos_f + lfs.size)
         pos_f += lfs.size
@@ -545,7 +544,11 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
     face_neighbour = np.concatenate(nb_list)
     face_S = np.concatenate(S_list)
     face_C = np.concatenate(C_list)
-    face_shift = np.concatenate(shift_list)
+    # zeros where no periodic pair is: np.zeros' pages that are never written are never backed
+    # by memory (issue 18, memory: 72 B per cell on a periodic box, all but its periodic faces)
+    face_shift = np.zeros((face_owner.size, 3))
+    for a, b, t in shift_rows:
+        face_shift[a:b] = t
     face_patch = np.concatenate(fp_list)
     F = face_owner.size
     face_A = np.linalg.norm(face_S, axis=1)
