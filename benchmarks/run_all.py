@@ -230,13 +230,13 @@ class Hook:
             self._after(drv)
 
 
-def flow_steps(s, n, dt, plugins=()):
+def flow_steps(s, n, dt, plugins=(), timer=None):
     """``n`` steps of exactly ``dt`` of the bare solver ``s`` by the driver loop
     (ufvm.stepper.run_steps on a FlowStepper); the StepTimer (per-step walls, CPU times and
-    StepInfos)."""
+    StepInfos; ``timer``: one made by the caller)."""
     from ufvm.stepper import FlowStepper, run_steps
 
-    return run_steps(FlowStepper(s), n, dt, plugins)
+    return run_steps(FlowStepper(s), n, dt, plugins, timer=timer)
 
 
 def bubble_run(cloud, flow, t_end, **kw):
@@ -283,6 +283,7 @@ def sec_tg(ctx):
 
     import ufvm.mesh
     from ufvm.flow.initial import taylor_green
+    from ufvm.stepper import StepTimer
 
     try:
         import icofoam
@@ -308,17 +309,15 @@ def sec_tg(ctx):
                 t0 = time.perf_counter()
                 s = tg_solver(mesh, nu)
                 setup = time.perf_counter() - t0
-                t0 = time.perf_counter()
-                c0 = time.process_time()
                 finite = StopUnless(lambda d: None if np.isfinite(d.sim.last_info.poisson_residual)
                                     else ("Poisson residual not finite", ""))
+                timer = StepTimer()
                 try:
-                    flow_steps(s, nst, dt, [finite])  # the driver loop
+                    flow_steps(s, nst, dt, [finite], timer=timer)  # the driver loop
                     ok = finite.result is None
                 except Exception:
                     ok = False
-                loop = time.perf_counter() - t0
-                loop_cpu = time.process_time() - c0
+                loop, loop_cpu = timer.wall_s, timer.cpu_s  # the steps' wall and CPU time
                 ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(mesh.cell_centroid)
                 err = rel_l2_uv(s.u, ue, mesh.cell_volume) if ok else float("nan")
                 rows.append({"code": "ufvm", "kind": kind, "N": N, "cells": mesh.n_cells, "dt": dt, "steps": nst,

@@ -162,9 +162,10 @@ class StepTimer(Plugin):
         return {k: float(sum(i.timings[k] for i in self.infos)) for k in keys}
 
 
-def run_steps(sim, n_steps: int, dt: float, plugins: Iterable[Any] = ()) -> StepTimer:
+def run_steps(sim, n_steps: int, dt: float, plugins: Iterable[Any] = (), timer: StepTimer | None = None) -> StepTimer:
     """``n_steps`` steps of exactly ``dt`` by the driver loop with a :class:`StepTimer` first
-    and then ``plugins``; returns the timer."""
-    timer = StepTimer()
+    (``timer``, or a new one: pass one to keep the steps timed before an exception) and then
+    ``plugins``; returns the timer."""
+    timer = StepTimer() if timer is None else timer
     Driver(sim, [timer, *plugins], n_steps=int(n_steps), dt=float(dt)).run()
     return timer
