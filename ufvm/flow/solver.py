@@ -507,6 +507,10 @@ class FlowSolver:
         rho = 0.5 * (self.rho_old + self.rho)
         return ((self.geom.volume * rho)[:, None] * self.u).sum(0)
 
+    def _cell_max(self, a) -> float:
+        """max over the cells (the partitioned solver: over the cells of every rank)."""
+        return float(np.max(a))
+
     def continuity_residual(self, dt=None):
         """Per-cell discrete continuity sum_f rho_f u_N A (+ V drho/dt), [kg/s]."""
         g = self.geom
@@ -910,7 +914,7 @@ class FlowSolver:
         # ---- continuity residual (every cell)
         cres = g.div(rf_n1 * uN_new * A) + V * self._drho
         scale = self._abs_sum(np.abs(flux))
-        cr = float(np.max(np.abs(cres)) / max(np.max(scale), 1e-300))
+        cr = float(self._cell_max(np.abs(cres)) / max(self._cell_max(scale), 1e-300))
         # ---- commit
         self.u_prev = self.u
         self.u = u_new
