@@ -200,7 +200,8 @@ def test_one_time_loop_in_the_code():
             found[rel] = hits
     allowed = LOOP_FILES | NOT_YET
     assert set(found) <= allowed, {k: v for k, v in found.items() if k not in allowed}
-    assert set(found) == allowed  # the search sees the loop that is there (and NOT_YET is not stale)
+    assert set(found) == allowed, (f"no loop found in {sorted(allowed - set(found))}: the search misses the loop, "
+                                   "or a NOT_YET file is on the driver loop now (remove it from NOT_YET)")
 
 
 def test_the_loop_search_sees_the_patterns():
