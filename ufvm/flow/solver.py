@@ -700,12 +700,16 @@ class FlowSolver:
         # ---- explicit face fluxes (out of the owner), per component
         ubar = g.face_mean(self.u, np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n))
         Fx = -0.5 * (rf_n * m)[:, None] * ubar
+        ubar_b = ubar[ni:].copy()  # the boundary values are read again below, the rest not
+        del ubar  # issue 18 (memory)
         du = np.empty((F, 3))
         du[:ni] = self.u[g.neigh[:ni]] - self.u[g.owner[:ni]]
         du[ni:] = ub_n - self.u[g.owner[ni:]]
         wv = 0.5 * mu_f * self.coef
         wv[ni:] = np.where(self.is_dir, wv[ni:], np.where(self.is_slip, 2.0 * wv[ni:], 0.0))
         Fx += wv[:, None] * du
+        du_b = du[ni:].copy()
+        del du  # issue 18 (memory)
         if self.convection_face == "centroid" and g.skewed:
             # convective face value moved to the face centroid, r_f . grad u^{n+1/2} (grad u
             # extrapolated from t^n and t^{n-1}): second-order face fluxes on skewed faces
@@ -768,13 +772,13 @@ class FlowSolver:
         # predictor as the discretisation applies them; the interior fluxes telescope
         own_b = g.owner[ni:]
         visc_corr_b = cflux[ni:] if cflux is not None else 0.0  # the last pass's, as solved
-        conv_b = (-0.5 * (rf_n * m)[ni:, None] * ubar[ni:]
+        conv_b = (-0.5 * (rf_n * m)[ni:, None] * ubar_b
                   - np.where(self.is_dir[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
                   - np.where(self.is_pres[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ustar[own_b], 0.0))
-        visc_bf = (wv[ni:, None] * du[ni:]
+        visc_bf = (wv[ni:, None] * du_b
                    + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
                    + (flux_t[ni:] if flux_t is not None else 0.0) + visc_corr_b)
-        del ubar, du, wv, corr_mask, corr_w, rhs, rhs_k, flux_t, rf_n, uNh, bh, m, Gs, cflux, visc_corr_b  # issue 18 (memory)
+        del ubar_b, du_b, wv, corr_mask, corr_w, rhs, rhs_k, flux_t, rf_n, uNh, bh, m, Gs, cflux, visc_corr_b  # issue 18 (memory)
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
