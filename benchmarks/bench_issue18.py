@@ -183,31 +183,71 @@ def pairs(rows: list[dict]) -> list[dict]:
 
 # ------------------------------------------------------------------------ peak memory
 _MEM = r'''
-import sys, json, numpy as np
+import sys, json, dataclasses, numpy as np
 def st(k):
     return int(open("/proc/self/status").read().split(k + ":")[1].split()[0]) * 1024
-n = int(sys.argv[1])
+def reset_hwm():
+    try:
+        open("/proc/self/clear_refs", "w").write("5")  # VmHWM := VmRSS (Linux)
+        return True
+    except OSError:
+        return False
+n = int(sys.argv[1]); kind = sys.argv[2] if len(sys.argv) > 2 else "hex"; nz = int(sys.argv[3]) if len(sys.argv) > 3 else n
 from ufvm.flow import FlowSolver
 from ufvm.mesh.generate import box
 L = 2 * np.pi
 r0 = st("VmRSS")
-m = box(n, n, n, (0, 0, 0), (L, L, L), periodic="xyz", kind="hex")
+m = box(n, n, nz, (0, 0, 0), (L, L, L * nz / n), periodic="xyz", kind=kind)
 nc = m.n_cells
-out = {"cells": nc, "base_rss": r0, "after_mesh_rss": st("VmRSS"), "after_mesh_hwm": st("VmHWM")}
+out = {"cells": nc, "kind": kind, "base_rss": r0, "after_mesh_rss": st("VmRSS"), "after_mesh_hwm": st("VmHWM")}
 s = FlowSolver(m, 1.0, 0.01, {})
 s.set_initial("taylor_green", nu=0.01)
 out.update(after_setup_rss=st("VmRSS"), after_setup_hwm=st("VmHWM"), poisson_bytes=s.poisson.memory_bytes())
+# the arrays each part holds (numpy nbytes, every buffer counted once, in this order)
+seen = set()
+def held(objs):
+    tot = 0
+    for v in objs:
+        if isinstance(v, np.ndarray):
+            b = v
+            while isinstance(b.base, np.ndarray):
+                b = b.base
+            if id(b) not in seen:
+                seen.add(id(b))
+                tot += b.nbytes
+    return tot
+parts = {"mesh": held(getattr(m, f.name) for f in dataclasses.fields(m)), "geometry": held(vars(s.geom).values()),
+         "matrix_pattern": held(vars(s.pattern).values()), "poisson_matrix": held((s.lap.data, s.lap.indices, s.lap.indptr))}
+parts["poisson_hierarchy"] = s.poisson.memory_bytes() - parts["poisson_matrix"]
+P = s.poisson
+for lvl in P.ml.levels:
+    for k in ("A", "P", "R"):
+        M = getattr(lvl, k, None)
+        if M is not None:
+            held((M.data, M.indices, M.indptr))
+for L_ in P._lv:
+    held((L_.dinv, L_.b, L_.x, L_.r, L_.d, L_.dn, L_.res))
+held((P._z, P._q, P._dcg, P._r))
+parts["solver_state"] = held(vars(s).values())
+out["held_bytes"] = parts
+hwm = st("VmHWM")
+can = reset_hwm()
+r_before = st("VmRSS")
 for k in range(3):
     s.step(0.25 * L / n)
-out.update(after_steps_rss=st("VmRSS"), peak_hwm=st("VmHWM"))
+out["step_peak_over_held"] = st("VmHWM") - r_before if can else None
+out.update(after_steps_rss=st("VmRSS"), peak_hwm=max(st("VmHWM"), hwm))
 print(json.dumps(out))
 '''
 
 
-def peak_memory(n: int = 100) -> dict:
-    """Peak resident memory of a fresh process: 1e6-cell hex box, FlowSolver, 3 steps."""
+def peak_memory(n: int = 100, kind: str = "hex", nz: int | None = None) -> dict:
+    """Peak resident memory of a fresh process: an n^3 (n x n x nz) periodic box of ``kind``
+    cells (1e6 hexahedra at n = 100), FlowSolver, 3 steps; the arrays each part holds (numpy
+    nbytes) and the steps' peak above them (VmHWM reset before the steps)."""
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
-    r = subprocess.run([sys.executable, "-c", _MEM, str(n)], capture_output=True, text=True, env=env, cwd=ROOT)
+    args = [str(n), kind] + ([str(nz)] if nz else [])
+    r = subprocess.run([sys.executable, "-c", _MEM] + args, capture_output=True, text=True, env=env, cwd=ROOT)
     if r.returncode:
         return {"error": r.stderr[-500:]}
     d = json.loads(r.stdout.strip().splitlines()[-1])
@@ -219,6 +259,9 @@ def peak_memory(n: int = 100) -> dict:
     d["solver_held_kB_per_cell"] = (d["after_setup_rss"] - d["after_mesh_rss"]) / nc / 1e3
     d["steps_rss_kB_per_cell"] = (d["after_steps_rss"] - d["base_rss"]) / nc / 1e3
     d["poisson_kB_per_cell"] = d["poisson_bytes"] / nc / 1e3
+    d["held_B_per_cell"] = {k: v / nc for k, v in d["held_bytes"].items()}
+    if d.get("step_peak_over_held") is not None:
+        d["step_peak_over_held_B_per_cell"] = d["step_peak_over_held"] / nc
     return d
 
 

@@ -5,10 +5,12 @@ glibc's malloc serves a request from its heap unless it is above a threshold, wh
 has freed its first temporaries, the 8-32 MiB arrays of a 1e6-cell mesh (one value per cell or
 face) come from the heap, and the heap keeps what they free: measured on the 1e6-cell box,
 0.5-0.9 kB per cell held above the arrays alive.  ``configure()`` fixes the threshold at
-``UFVM_MMAP_THRESHOLD`` bytes (default 1 MiB; 0 leaves glibc's dynamic rule): every array of
-1 MiB or more gets its own mapping, returned on free, so the process holds what is alive.  The
-cost is a fresh zeroed mapping per large temporary (page faults: ~1 % of a step at 1e6 cells).
-Results do not change (where an array lives is not what it holds).  A no-op off glibc.
+``UFVM_MMAP_THRESHOLD`` bytes when that variable is set (e.g. 1048576): every array of that
+size or more gets its own mapping, returned on free, so the process holds what is alive.  Off by default (glibc's dynamic rule): measured on the 1e6-cell
+hex box (benchmarks/bench_issue18.py peak_memory) the 1 MiB threshold lowers the peak from 2.26
+to 2.13 kB per cell, but a fresh zeroed mapping per large temporary costs page faults: +40-60 %
+CPU time per step on a 97k-cell box (0.27-0.33 s against 0.44-0.45 s, load 5).  Results do not
+change (where an array lives is not what it holds).  A no-op off glibc.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import os
 
 M_TRIM_THRESHOLD = -1
 M_MMAP_THRESHOLD = -3
-DEFAULT_THRESHOLD = 1 << 20
+DEFAULT_THRESHOLD = 0  # off unless UFVM_MMAP_THRESHOLD is set
 
 _done = None
 
