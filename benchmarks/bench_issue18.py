@@ -218,7 +218,8 @@ def held(objs):
     return tot
 parts = {"mesh": held(getattr(m, f.name) for f in dataclasses.fields(m)), "geometry": held(vars(s.geom).values()),
          "matrix_pattern": held(vars(s.pattern).values()), "poisson_matrix": held((s.lap.data, s.lap.indices, s.lap.indptr))}
-parts["poisson_hierarchy"] = s.poisson.memory_bytes() - parts["poisson_matrix"]
+# the rest of what the Poisson solver holds (its fine matrix's indices are the pattern's)
+parts["poisson_hierarchy"] = s.poisson.memory_bytes() - sum(a.nbytes for a in (s.lap.data, s.lap.indices, s.lap.indptr))
 P = s.poisson
 for lvl in P.ml.levels:
     for k in ("A", "P", "R"):
