@@ -113,10 +113,14 @@ class CouplingMode:
         cells = cloud.cell[rows] if x is None else None
         return self.kernel.weights(xx, d=cloud.d[rows], cells=cells, ids=cloud.id[rows], rows=rows)
 
+    def _scatter(self, W: KernelWeights, q) -> np.ndarray:
+        """sum_b w_bc q_b per cell (over MPI ranks: every rank's bubbles, ufvm.parallel.simulation)."""
+        return W.scatter(q)
+
     def theta_from(self, W: KernelWeights, cloud, step=None, time=None) -> np.ndarray:
         """Theta_l = 1 - sum_b V_b w_bc / V_c over the occupying bubbles among W's rows."""
         vb = np.where(self.occupies(cloud)[W.rows], cloud.volume[W.rows], 0.0)
-        theta = 1.0 - W.scatter(vb) / self.mesh.cell_volume
+        theta = 1.0 - self._scatter(W, vb) / self.mesh.cell_volume
         self.check_theta(theta, W, cloud, step=step, time=time)
         if self.theta_clip > 0:
             theta = np.maximum(theta, self.theta_clip)
@@ -125,7 +129,7 @@ class CouplingMode:
     def force_from(self, W: KernelWeights, cloud) -> np.ndarray:
         """f_c = sum_b w_bc R_b / V_c with R_b = cloud.reaction() (eq. 13)."""
         R = cloud.reaction()[W.rows]
-        return W.scatter(R) / self.mesh.cell_volume[:, None]
+        return self._scatter(W, R) / self.mesh.cell_volume[:, None]
 
     def theta(self, cloud, x=None, *, step=None, time=None) -> np.ndarray:
         """Theta_l (n_cells,) with the active and wall-stuck bubbles at ``x`` (default cloud.x)."""

@@ -65,13 +65,41 @@ def on_root_first(comm, fn):
     return out if comm.rank == 0 else fn()
 
 
+class _RankSums:
+    """Mixed into a coupling mode's class over MPI ranks: the kernel sums of every rank's bubbles
+    added (one allreduce of a whole-mesh array each), and a volume fraction below the limit
+    agreed over the ranks (the rank whose bubbles fill the cell names them)."""
+
+    comm = None
+
+    def _scatter(self, W, q):
+        from mpi4py import MPI
+
+        part = np.ascontiguousarray(super()._scatter(W, q))
+        total = np.empty_like(part)
+        self.comm.Allreduce(part, total, op=MPI.SUM)
+        return total
+
+    def check_theta(self, theta, W, cloud, step=None, time=None):
+        err = None
+        try:
+            super().check_theta(theta, W, cloud, step=step, time=time)
+        except UfvmError as e:
+            err = e
+        err = agreed(self.comm, err)
+        if err is not None:
+            raise err
+
+
 class ParallelCoupling:
     """A coupling mode (``ufvm.coupling.modes``) over the ranks: each rank distributes the
-    volume and reaction of its bubbles with the kernel on the whole mesh, the sums are added
-    over the ranks (one allreduce of a whole-mesh array each), and each rank keeps its cells."""
+    volume and reaction of its bubbles with the kernel on the whole mesh (the mode's own
+    ``evaluate``, its sums added over the ranks by :class:`_RankSums`), and keeps its cells."""
 
     def __init__(self, sim: "ParallelSimulation", mode):
         self.sim = sim
+        mode.__class__ = type(f"Ranks{type(mode).__name__}", (_RankSums, type(mode)), {})
+        mode.comm = sim.comm
         self.mode = mode
 
     def __getattr__(self, name):  # name, volumetric, two_way, kernel, describe(), ...
@@ -84,61 +112,14 @@ class ParallelCoupling:
         parts = self.sim.comm.allgather(self.mode.snapshot(cloud))
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
-    def _global_view(self, cloud):
-        g = copy.copy(cloud)
+    def evaluate(self, cloud, x_theta=None, x_force=None, *, start=None, step=None, time=None):
+        """The mode's fields for this rank's cells, from every rank's bubbles."""
+        g = copy.copy(cloud)  # the cloud with its cells as global ids: the kernel's mesh is the whole one
         lid = self.sim.solver.plan.local_ids
         g.cell = np.where(cloud.cell >= 0, lid[np.clip(cloud.cell, 0, None)], -1)
-        return g
-
-    def evaluate(self, cloud, x_theta=None, x_force=None, *, start=None, step=None, time=None):
-        from mpi4py import MPI
-
-        from ufvm.coupling.modes import CouplingFields
-
-        m, sim = self.mode, self.sim
-        comm, lid = sim.comm, sim.solver.plan.local_ids
-        V = sim.global_mesh.cell_volume
-        out = CouplingFields(theta=np.ones(sim.mesh.n_cells), f=np.zeros((sim.mesh.n_cells, 3)))
-        if not (m.volumetric or m.two_way):
-            return out
-        g = self._global_view(cloud)
-        if start is not None and m.two_way:
-            x_force = m.mid_positions(g, start)
-        frows = np.flatnonzero(m._force_rows(g)) if m.two_way else np.zeros(0, np.int64)
-        trows = np.flatnonzero(m.occupies(g)) if m.volumetric else np.zeros(0, np.int64)
-        if x_theta is None and x_force is None:
-            W = m._weights(g, np.union1d(frows, trows))
-            Wt, Wf = (W if m.volumetric else None), (W if m.two_way else None)
-        else:
-            Wt = m._weights(g, trows, x_theta) if m.volumetric else None
-            Wf = m._weights(g, frows, x_force) if m.two_way else None
-
-        def total(a):
-            s = np.zeros_like(a)
-            comm.Allreduce(np.ascontiguousarray(a), s, op=MPI.SUM)
-            return s
-        if Wt is not None:
-            vb = np.where(m.occupies(g)[Wt.rows], g.volume[Wt.rows], 0.0)
-            theta = 1.0 - total(Wt.scatter(vb)) / V  # A.11, every rank's bubbles
-            err = None
-            try:
-                m.check_theta(theta, Wt, g, step=step, time=time)
-            except UfvmError as e:
-                err = e
-            err = agreed(comm, err)
-            if err is not None:
-                raise err
-            if m.theta_clip > 0:
-                theta = np.maximum(theta, m.theta_clip)
-            out.theta = theta[lid]
-            out.theta_min = float(theta.min()) if theta.size else 1.0
-            out.displaced_volume = float(np.sum(V * (1.0 - theta)))
-            out.weights_theta = Wt
-        if Wf is not None:
-            f = total(Wf.scatter(g.reaction()[Wf.rows])) / V[:, None]  # eq. 13
-            out.f = f[lid]
-            out.total_force = np.einsum("i,ij->j", V, f)
-            out.weights_force = Wf
+        out = self.mode.evaluate(g, x_theta, x_force, start=start, step=step, time=time)
+        out.theta = out.theta[lid]
+        out.f = out.f[lid]
         return out
 
 
@@ -303,16 +284,13 @@ class ParallelSimulation(Simulation):
         out = dict(st)
         out["flow"] = self.solver.global_state(st["flow"])
         if "bubbles" in st:
-            b = dict(st["bubbles"])
-            from ufvm.bubbles.cloud import BubbleCloud
-
-            c = BubbleCloud(np.array(b["x"]), np.array(b["u"]), np.array(b["d"]), np.array(b["rho"]),
-                            np.array(b["cell"]), np.array(b["status"]), np.array(b["id"]))
-            c.set_force_avg(np.array(b["force_avg"]).reshape(c.n, 5, 3))
             import json
 
-            counts = json.loads(bytes(np.asarray(b["counts"], np.uint8)).decode())
-            c.counts = counts
+            from ufvm.bubbles.cloud import BubbleCloud
+
+            b = dict(st["bubbles"])
+            c = BubbleCloud.from_state(b)
+            counts = c.counts
             g = gather_cloud(self.comm, self.plan, c)
             tot = {}
             for cnt in self.comm.allgather(counts):
@@ -347,10 +325,7 @@ class ParallelSimulation(Simulation):
             loc["flow"][name] = np.asarray(st["flow"][name])[self.solver.gface[a:b] - ga]
         if "bubbles" in st and self.cloud is not None:
             b = dict(st["bubbles"])
-            c = BubbleCloud(np.array(b["x"]), np.array(b["u"]), np.array(b["d"]), np.array(b["rho"]),
-                            np.array(b["cell"]), np.array(b["status"]), np.array(b["id"]))
-            c.set_force_avg(np.array(b["force_avg"]).reshape(c.n, 5, 3))
-            c.counts = json.loads(bytes(np.asarray(b["counts"], np.uint8)).decode())
+            c = BubbleCloud.from_state(b)
             gcell = np.asarray(c.cell, np.int64)
             # a bubble without a cell (it left the domain) stays with rank 0
             home = np.where(gcell >= 0, gcell, int(np.flatnonzero(self.part == 0)[0]))
