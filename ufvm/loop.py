@@ -442,11 +442,7 @@ class Simulation:
         self.step_no = int(st["step"])
         if self.cloud is not None and "bubbles" in st:
             b = st["bubbles"]
-            c = BubbleCloud(np.array(b["x"]), np.array(b["u"]), np.array(b["d"]), np.array(b["rho"]),
-                            np.array(b["cell"]), np.array(b["status"]), np.array(b["id"]))
-            c.set_force_avg(np.array(b["force_avg"]).reshape(c.n, 5, 3))
-            c.counts = json.loads(bytes(np.asarray(b["counts"], np.uint8)).decode())
-            self.cloud = c
+            self.cloud = BubbleCloud.from_state(b)
             self.t_b = float(b["t_b"])
             self.injector.next = int(b["inj_next"])
             self.injector.next_id = int(b["inj_id"])

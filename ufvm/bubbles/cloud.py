@@ -43,6 +43,17 @@ class BubbleCloud:
         c.counts = {"removed_outlet": 0, "stuck_wall": 0, "lost": 0, "wrapped": 0}
         return c
 
+    @classmethod
+    def from_state(cls, b) -> "BubbleCloud":
+        """The cloud of a checkpoint's ``bubbles`` table (``ufvm.loop.Simulation.state``)."""
+        import json
+
+        c = cls(np.array(b["x"]), np.array(b["u"]), np.array(b["d"]), np.array(b["rho"]), np.array(b["cell"]),
+                np.array(b["status"]), np.array(b["id"]))
+        c.set_force_avg(np.array(b["force_avg"]).reshape(c.n, len(FORCE_NAMES), 3))
+        c.counts = json.loads(bytes(np.asarray(b["counts"], np.uint8)).decode())
+        return c
+
     def reset_force_avg(self):
         self.force_avg = {k: np.zeros((self.n, 3)) for k in FORCE_NAMES}
 
