@@ -292,10 +292,7 @@ class ParallelSimulation(Simulation):
             c = BubbleCloud.from_state(b)
             counts = c.counts
             g = gather_cloud(self.comm, self.plan, c)
-            tot = {}
-            for cnt in self.comm.allgather(counts):
-                for k, v in cnt.items():
-                    tot[k] = tot.get(k, 0) + int(v)
+            tot = self._total_counts(counts)
             b.update({"x": g.x, "u": g.u, "d": g.d, "rho": g.rho, "cell": g.cell, "status": g.status, "id": g.id,
                       "force_avg": g.force_avg_array(),
                       "counts": np.frombuffer(json.dumps(tot).encode(), np.uint8)})
@@ -304,6 +301,14 @@ class ParallelSimulation(Simulation):
             if key in st:
                 out[key] = self.solver.globalize(dict(st[key]))
         return out
+
+    def _total_counts(self, counts: dict) -> dict:
+        """The cloud's tallies (removed, stuck, lost, wrapped) added over the ranks."""
+        tot: dict = {}
+        for cnt in self.comm.allgather(dict(counts)):
+            for k, v in cnt.items():
+                tot[k] = tot.get(k, 0) + int(v)
+        return tot
 
     def state(self) -> dict:
         return self.globalize(self.local_state())
@@ -384,10 +389,7 @@ class ParallelSimulation(Simulation):
             from ufvm.parallel.bubbles import gather_cloud
 
             g = gather_cloud(self.comm, self.plan, self.cloud)
-            tot = {}
-            for cnt in self.comm.allgather(dict(self.cloud.counts)):
-                for k, v in cnt.items():
-                    tot[k] = tot.get(k, 0) + int(v)
+            tot = self._total_counts(self.cloud.counts)
             out["bubbles"].update({"n": int(g.n), "active": int((g.status == 0).sum()), "counts": tot,
                                    "x": g.x.tolist(), "u": g.u.tolist(), "diameter": g.d.tolist()})
             if self.coupling.volumetric:
