@@ -49,19 +49,58 @@ def _read(p):
     return np.genfromtxt(p, delimiter=",", skip_header=1)
 
 
-def test_eq26_gamma_and_sqrt_scaling():
-    """The study's inlet factors are sqrt(C): eq. 26 gives Gamma_0 proportional to C, the
-    paper's 159 / 207 / 254 cm^2/s."""
+def test_eq26_gamma_and_velocity_x_c():
+    """The study's inlet factors are the paper's C (velocity x C, docs/decisions.md): eq. 26
+    gives Gamma_0 ~ C^2 (159 / 268 / 406 cm^2/s); velocity x sqrt(C), the alternative, gives the
+    paper's printed 159 / 207 / 254."""
     cfg = sweep.load_study(STUDY)
     ax = next(a for a in cfg["sweep"] if a["name"] == "strength")
     assert ax["keys"] == ["boundary.inlet.C"] and ax["labels"] == ["C1.0", "C1.3", "C1.6"]
-    assert [round(v * v, 12) for v in ax["values"]] == [1.0, 1.3, 1.6]
+    assert ax["values"] == [1.0, 1.3, 1.6]
     co = sweep.make_case(cfg, sweep.plan(cfg)[0])["boundary"]["inlet"]["coefficients"]
     g = [mvt.gamma_eq26(s, co) for s in ax["values"]]
     assert g[0] == pytest.approx(0.01585, rel=1e-3)
-    assert g[1] / g[0] == pytest.approx(1.3, rel=1e-9) and g[2] / g[0] == pytest.approx(1.6, rel=1e-9)
-    assert np.allclose(np.array(g) * 1e4, [159, 207, 254], atol=1.5)
-    assert mvt.gamma_eq26(1.6, co) / g[0] == pytest.approx(2.56, rel=1e-9)  # x C: Gamma_0 ~ C^2
+    assert g[1] / g[0] == pytest.approx(1.69, rel=1e-9) and g[2] / g[0] == pytest.approx(2.56, rel=1e-9)
+    assert np.allclose(np.array(g) * 1e4, [159, 268, 406], atol=1.5)
+    gs = [mvt.gamma_eq26(math.sqrt(c), co) for c in ax["values"]]
+    assert np.allclose(np.array(gs) * 1e4, [159, 207, 254], atol=1.5)
+
+
+def test_default_plan_is_the_x_c_study_started_with_overrides():
+    """The file's default plan is the velocity x C study that was started before it was the
+    default (--set sweep.strength=[1.0,1.3,1.6] --set case.solver.threads=1): every run's
+    fingerprint (case hash) and its precursor are the same, so the plain command resumes it; the
+    run names of the C = 1.3 / 1.6 runs were 1.3 / 1.6 there (those values had no label in the
+    file then), C1.3 / C1.6 here."""
+    cfg = sweep.load_study(STUDY)
+    old = sweep.load_study(STUDY, ["sweep.strength=[1.0,1.3,1.6]", "case.solver.threads=1"])
+    a, b = sweep.plan(cfg), sweep.plan(old)
+    assert len(a) == len(b) == 30
+    for ra, rb in zip(a, b):
+        assert ra["name"] == rb["name"].replace("1.3", "C1.3").replace("1.6", "C1.6")
+        assert sweep._fingerprint(sweep.make_case(cfg, ra)) == sweep._fingerprint(sweep.make_case(old, rb)), ra["name"]
+    assert sweep.make_case(cfg, a[0])["solver"]["threads"] == 1
+
+
+def test_progress_fraction_before_the_core_is_tracked():
+    """The progress line: the larger of the time fraction and the fraction of the way to
+    stop_x from where the core was first tracked after the jet; the jet-phase samples (the
+    eq-28 sum over the domain: at t = dt its centroid was at X = 0.95 m, beyond stop_x = 0.5 m,
+    which printed -93944476134.9 %) do not count."""
+    rows = [[0.001, 0.9536, -0.01], [0.17, 0.0142, -0.02], [0.26, 0.020, -0.02]]
+    # during the jet: only the time counts (t / time.end = 0.17 / 15 at the logged sample)
+    assert mvt.progress_fraction(rows[:2], 0.17, 15.0, 0.5, 0.27) == pytest.approx((0.17 - 0.001) / (15 - 0.001))
+    rows += [[0.30, 0.025, -0.027], [2.0, 0.2625, -0.028]]
+    f = mvt.progress_fraction(rows, 2.0, 15.0, 0.5, 0.27)
+    assert f == pytest.approx((0.2625 - 0.025) / (0.5 - 0.025))  # halfway from X = 0.025 m to 0.5 m
+    assert mvt.progress_fraction(rows, 14.0, 15.0, 0.5, 0.27) == pytest.approx(13.999 / 14.999)  # time nearer
+    assert mvt.progress_fraction(rows + [[2.1, 0.51, -0.03]], 2.1, 15.0, 0.5, 0.27) == 1.0
+    # a run continuing its precursor: from its first sample (the precursor's last) on
+    cont = [[5.0, 0.500, -0.028], [5.5, 0.545, -0.028]]
+    assert mvt.progress_fraction(cont, 5.5, 8.0, 0.595, 0.27) == pytest.approx(0.045 / 0.095)
+    # no stop position: the time; no samples: 0
+    assert mvt.progress_fraction(cont, 5.5, 8.0, None, 0.27) == pytest.approx(0.5 / 3.0)
+    assert mvt.progress_fraction([], 1.0, 2.0, 0.5, 0.27) == 0.0
 
 
 def test_plan_counts_table_v():
@@ -191,9 +230,18 @@ def test_interrupted_study_resumes(tmp_path, monkeypatch):
     assert (b / "runs" / "pre_C1.0" / "done.json").stat().st_mtime_ns == done_pre  # skipped
     for run, f in (("pre_C1.0", "track.csv"), ("C1.0_one-way", "track.csv"), ("C1.0_one-way", "bubbles.csv")):
         assert (a / "runs" / run / f).read_bytes() == (b / "runs" / run / f).read_bytes(), (run, f)
-    ma = json.loads((a / "runs" / "C1.0_one-way" / "done.json").read_text())["metrics"]
-    mb = json.loads((b / "runs" / "C1.0_one-way" / "done.json").read_text())["metrics"]
+    da = json.loads((a / "runs" / "C1.0_one-way" / "done.json").read_text())
+    db = json.loads((b / "runs" / "C1.0_one-way" / "done.json").read_text())
+    ma, mb = da["metrics"], db["metrics"]
     assert ma["settling"] == mb["settling"] and ma["track"] == mb["track"]
+    # the run's cost counts both calls (the time loop up to the checkpoint it resumed from, then
+    # the resumed call's), and is the cost metric of the summary
+    assert (da["calls"], db["calls"]) == (1, 2) and da["wall_loop_s_complete"] and db["wall_loop_s_complete"]
+    assert da["wall_loop_s"] == da["wall_loop_s_this_call"]
+    assert db["wall_loop_s"] > db["wall_loop_s_this_call"] > 0
+    summ = json.loads((b / "out" / "summary.json").read_text())
+    one = next(r for r in summ["runs"] if r["name"] == "C1.0_one-way")
+    assert one["metrics"]["cost"] == one["wall_loop_s"] == db["wall_loop_s"]
     # a completed study called again runs nothing and analyses again
     assert sweep.run_study(STUDY, out_dir=b / "out", overrides=_over(b, **over), quick=True, workers=1) == 0
 

@@ -220,10 +220,9 @@ class TrackSampler:
         if every and time.perf_counter() > self._next_report and self.rows:
             self._next_report = time.perf_counter() + every
             xc = self.rows[-1][1]
-            stop = self._x(self.spec["stop_x"])
-            x0 = self.rows[0][1] if self.rows else 0.0
-            frac = (xc - x0) / max(stop - x0, 1e-9) if stop is not None else sim.t / drv.t_end
-            print(f"[{time.strftime('%H:%M:%S')}] {Path(sim.out_dir or '.').name}: {100 * min(frac, 1):5.1f}%  "
+            frac = progress_fraction(self.rows, sim.t, drv.t_end, self._x(self.spec["stop_x"]),
+                                     float(self.spec["jet_end"]))
+            print(f"[{time.strftime('%H:%M:%S')}] {Path(sim.out_dir or '.').name}: {100 * frac:5.1f}%  "
                   f"t = {sim.t:.4f} s  X_c/h_jet = {xc / self.hj:.3f}  ({time.perf_counter() - self._t0:.0f} s)",
                   flush=True)
         if self._arrived(sim):
@@ -236,6 +235,29 @@ class TrackSampler:
     def arrays(self) -> dict[str, np.ndarray]:
         a = np.array(self.rows, float).reshape(-1, len(TRACK_KEYS))
         return {k: a[:, i] for i, k in enumerate(TRACK_KEYS)}
+
+
+def progress_fraction(rows, t: float, t_end: float, stop_x_m: float | None, jet_end: float) -> float:
+    """How far a tracked run is, in [0, 1]: the larger of the fraction of its time span (from
+    its first sample's time to t_end) and, with a stop position, the fraction of the way from
+    where the core was first tracked to stop_x_m [m], whichever end is nearer.
+
+    The way to stop_x counts from the first sample after jet_end (a precursor) or the run's
+    first sample (a run continuing its precursor, whose first sample is the precursor's last):
+    before the jet ends the eq-28 sum over the whole domain is not yet a core (its first
+    samples may lie anywhere, e.g. near the outlet), so only the time counts then."""
+    if not rows:
+        return 0.0
+    t0 = float(rows[0][0])
+    ft = (t - t0) / (t_end - t0) if t_end > t0 else 1.0
+    fx = 0.0
+    if stop_x_m is not None:
+        x0 = next((float(r[1]) for r in rows if r[0] > jet_end), None)
+        if x0 is not None:
+            xc = float(rows[-1][1])
+            fx = 1.0 if stop_x_m <= x0 else (xc - x0) / (stop_x_m - x0)
+    f = max(ft, fx)
+    return float(min(max(f, 0.0), 1.0)) if np.isfinite(f) else 0.0
 
 
 def travel_summary(a: dict, jet_end: float, h_jet: float = H_JET) -> dict:

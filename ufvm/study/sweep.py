@@ -55,6 +55,10 @@ from ufvm.errors import CaseError
 
 INCOMPLETE = 10  # exit code: runs left for a later call (the same as the vortex-tube study)
 
+#: a checkpoint's record of the run's cost so far: [time-loop wall s, 1 if every call before
+#: this one recorded it (0: a checkpoint written without it), calls that worked on the run]
+COST_KEY = "_cost__wall_loop_s"
+
 #: sweep keys under this prefix are not case keys: run parameters for the charts (x, by), e.g.
 #: ``param.refinement`` = 1 / N beside the mesh of a multi-key axis
 PARAM = "param."
@@ -486,10 +490,18 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
 
             ck_args = (comm,)
 
+        # the run's cost over all the calls that worked on it: the time loop's wall time up to
+        # the checkpoint a call resumes from travels in that checkpoint (COST_KEY)
+        import numpy as np
+
+        cost = {"before": 0.0, "known": True, "calls": 1, "T0": None}
+
         class StudyCheckpoints(base):
             def write(self, drv):
                 st = drv.sim.state()
                 st["study"] = extra()
+                st["study"][COST_KEY] = np.array([cost["before"] + time.perf_counter() - cost["T0"],
+                                                  float(cost["known"]), float(cost["calls"])])
                 self.last = self.write_state(st, drv.sim.step_no, drv.sim.t)
                 return self.last
 
@@ -498,6 +510,8 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
             st, _ = checkpoint.read(last)
             sim.set_state(st)
             sv = st.get("study", {})
+            c = np.asarray(sv.get(COST_KEY, [0.0, 0.0, 0.0]), float).ravel()
+            cost.update(before=float(c[0]), known=bool(c[1]), calls=max(int(c[2]), 1) + 1)
             for k, s in samplers.items():
                 mine = {a[len(k) + 2:]: v for a, v in sv.items() if a.startswith(f"{k}__")}
                 if mine:
@@ -528,9 +542,10 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
             kw = {"n_steps": max(0, n_total - sim.step_no), "dt": tm["dt"]}
         cks = StudyCheckpoints(*ck_args, d / "checkpoints", case_hash=h, every_steps=cfg["study"]["checkpoint_every"],
                                keep=2, final=False)
-        T0 = time.perf_counter()
+        T0 = cost["T0"] = time.perf_counter()
         Driver(sim, [*samplers.values(), cks], case=case, **kw).run()
-        wall = time.perf_counter() - T0
+        wall_call = time.perf_counter() - T0
+        wall = cost["before"] + wall_call
         summ = sim.summary()
         summ["wall_loop_s"] = wall
         st_final = sim.state()
@@ -551,6 +566,7 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
         res = {"name": run["name"], "kind": run["kind"], "point": run["point"], "values": run["values"],
                "metrics": metrics, "scheme": SCHEME_VERSION,
                "cells": n_cells, "steps": sim.step_no, "time": sim.t, "wall_loop_s": wall,
+               "wall_loop_s_this_call": wall_call, "calls": cost["calls"], "wall_loop_s_complete": cost["known"],
                "wall_s": time.perf_counter() - T, "cost_cell_steps": n_cells * sim.step_no,
                "case_hash": h, "final_checkpoint": str(final)}
         if comm is not None:
