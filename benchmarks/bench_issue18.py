@@ -8,8 +8,10 @@ Every setting runs its codes back to back per repetition, interleaved: ufvm 1 th
 GAMG, ufvm 2 threads, icoFoam PCG, then the next repetition.  Same meshes for both codes where
 icoFoam reads gmsh (2D: benchmarks/openfoam/tg_mesh.py; 3D: the same gmsh box for icoFoam,
 ufvm's own generator for ufvm: the same hexahedra, numbered differently), same dt, same
-number of steps, icoFoam writing only the end.  ufvm's time is its time loop (the mesh and the
-solver set-up are outside it, reported apart); icoFoam's wall is its process (mesh reading
+number of steps, icoFoam writing only the end.  ufvm's time is the sum of its steps' wall and
+CPU times, taken by the driver loop (ufvm.driver.Driver through ufvm.stepper.run_steps on a
+FlowStepper, or on the Simulation for the bubbles; the mesh and the solver set-up are outside
+it, reported apart); icoFoam's wall is its process (mesh reading
 included: ~0.1 s on 16k cells, seconds on 1e6) and its CPU time the loop's ExecutionTime.
 Tolerances: icoFoam p 1e-8 absolute (relTol 0) with GAMG (GaussSeidel smoother) or PCG+DIC, U
 1e-10; ufvm Poisson 1e-10 relative, momentum 1e-12 relative (its defaults: ufvm1, ufvm2), and
@@ -55,6 +57,7 @@ def _ufvm_run(mesh, dt, steps, threads, nu=0.01, **kw):
 
     from ufvm.flow import FlowSolver
     from ufvm.flow.initial import taylor_green
+    from ufvm.stepper import FlowStepper, StepTimer, run_steps
 
     old = numba.get_num_threads()
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
@@ -63,26 +66,19 @@ def _ufvm_run(mesh, dt, steps, threads, nu=0.01, **kw):
         s = FlowSolver(mesh, 1.0, nu, {}, **kw)
         s.set_initial("taylor_green", U=1.0, nu=nu)
         setup = time.perf_counter() - t0
-        acc = {"momentum": 0.0, "poisson": 0.0, "gradients": 0.0}
-        its = []
-        t0 = time.perf_counter()
-        c0 = time.process_time()
-        for _ in range(steps):
-            info = s.step(dt)
-            for k in acc:
-                acc[k] += info.timings[k]
-            its.append(info.poisson_iterations)
-        wall = time.perf_counter() - t0
-        cpu = time.process_time() - c0
+        timer = run_steps(FlowStepper(s), steps, dt)  # the driver loop; wall and CPU time of each step
     finally:
         numba.set_num_threads(old)
+    wall, cpu = timer.wall_s, timer.cpu_s
+    acc = timer.timings(("momentum", "poisson", "gradients"))
+    its = [i.poisson_iterations for i in timer.infos]
     ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(mesh.cell_centroid)
     d = (s.u[:, :2] - ue[:, :2]) ** 2
     err = float(np.sqrt(np.sum(d.sum(1) * mesh.cell_volume) / np.sum((ue[:, :2] ** 2).sum(1) * mesh.cell_volume)))
     n = mesh.n_cells
     return {"wall_s": wall, "cpu_s": cpu, "setup_s": setup, "us_cs": 1e6 * wall / (n * steps),
             "us_cs_cpu": 1e6 * cpu / (n * steps), "l2_error_u": err, "poisson_share": acc["poisson"] / wall,
-            "momentum_share": acc["momentum"] / wall, "poisson_its": float(np.mean(its)), "solver": s, "info": info}
+            "momentum_share": acc["momentum"] / wall, "poisson_its": float(np.mean(its)), "solver": s, "info": timer.infos[-1]}
 
 
 def icofoam_best(work: Path, quick: bool = False, reps: int = 2, log=print) -> list[dict]:
@@ -195,6 +191,8 @@ def reset_hwm():
 n = int(sys.argv[1]); kind = sys.argv[2] if len(sys.argv) > 2 else "hex"; nz = int(sys.argv[3]) if len(sys.argv) > 3 else n
 from ufvm.flow import FlowSolver
 from ufvm.mesh.generate import box
+from ufvm.stepper import FlowStepper, run_steps
+import threadpoolctl  # what the driver loop imports, loaded before the resident-memory marks
 L = 2 * np.pi
 r0 = st("VmRSS")
 m = box(n, n, nz, (0, 0, 0), (L, L, L * nz / n), periodic="xyz", kind=kind)
@@ -234,8 +232,7 @@ out["held_bytes"] = parts
 hwm = st("VmHWM")
 can = reset_hwm()
 r_before = st("VmRSS")
-for k in range(3):
-    s.step(0.25 * L / n)
+run_steps(FlowStepper(s), 3, 0.25 * L / n)  # the driver loop
 out["step_peak_over_held"] = st("VmHWM") - r_before if can else None
 out.update(after_steps_rss=st("VmRSS"), peak_hwm=max(st("VmHWM"), hwm))
 print(json.dumps(out))
@@ -325,7 +322,9 @@ def bubble_cost(n_bub: int = 10000, steps: int = 6) -> list[dict]:
     import numba
 
     import bench_bubbles as BB
+    from ufvm.driver import Driver
     from ufvm.loop import Simulation
+    from ufvm.stepper import run_steps
 
     rows = []
     old = numba.get_num_threads()
@@ -335,14 +334,10 @@ def bubble_cost(n_bub: int = 10000, steps: int = 6) -> list[dict]:
             case = BB._step_case(coupling, n_bub, None)
             sim = Simulation(case, bubble_levels="local")
             dt = case["time"]["dt"]
-            for _ in range(2):
-                sim.step(dt)
+            Driver(sim, [], n_steps=2, dt=dt).run()  # warm-up, by the driver loop
             tm = sim.stats["timings"]
             b0, f0 = tm["bubbles"] + tm["coupling"], tm["flow_total"]
-            t = time.perf_counter()
-            for _ in range(steps):
-                sim.step(dt)
-            w = time.perf_counter() - t
+            w = run_steps(sim, steps, dt).wall_s  # the driver loop; the sum of its step walls
             b = tm["bubbles"] + tm["coupling"] - b0
             rows.append({"coupling": coupling, "bubbles": n_bub, "active": int((sim.cloud.status == 0).sum()),
                          "cells": sim.mesh.n_cells, "step_s": w / steps, "bubble_s": b / steps,

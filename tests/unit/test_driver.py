@@ -168,10 +168,12 @@ LOOP_FILES = {"ufvm/driver.py", "ufvm/loop.py"}
 #: one-step adapters the driver loop steps (a bare FlowSolver, a bubble cloud, sims in lockstep):
 #: a ``.step(`` call only inside their ``step`` methods
 STEP_ADAPTERS = {"ufvm/stepper.py"}
-#: not yet on the driver loop: benchmarks/bench_issue18.py (issue 18's benchmark, the memory
-#: work's file) still times bare ``FlowSolver.step`` and bubble-interval loops of its own.  The
-#: test fails once it has none, so that the entry goes with them.
-NOT_YET = {"benchmarks/bench_issue18.py"}
+#: files not yet on the driver loop (none now: benchmarks/bench_issue18.py, the last, steps
+#: through ufvm.stepper).  The test fails once such a file has no loop, so that its entry goes.
+NOT_YET: set[str] = set()
+#: files in the numerical core's folders that are searched all the same: runs built on the step,
+#: not the step (ufvm/flow/verification.py's exact-solution runs step by the driver loop)
+SEARCHED_IN_CORE = {"ufvm/flow/verification.py"}
 
 
 def test_one_time_loop_in_the_code():
@@ -180,15 +182,17 @@ def test_one_time_loop_in_the_code():
     ``X.step(`` or advances bubbles interval by interval in a loop; the benchmarks step a bare
     solver or a bubble cloud through ufvm.stepper's one-step adapters.  The numerical core
     (ufvm/flow, fv, bubbles, parallel: the step itself, the bubble integrators and their
-    whole-run drivers such as ufvm.bubbles.direct.run_direct) is not searched."""
+    whole-run drivers such as ufvm.bubbles.direct.run_direct) is not searched, but for the runs
+    built on the step there (SEARCHED_IN_CORE)."""
     import ast
 
     found = {}
     files = [*ROOT.glob("ufvm/**/*.py"), *ROOT.glob("cases/**/*.py"), *ROOT.glob("benchmarks/**/*.py")]
     assert any(p.match("benchmarks/run_all.py") for p in files)
+    assert SEARCHED_IN_CORE <= {p.relative_to(ROOT).as_posix() for p in files}
     for p in files:
         rel = p.relative_to(ROOT).as_posix()
-        if rel.startswith(("ufvm/flow/", "ufvm/parallel/", "ufvm/fv/", "ufvm/bubbles/")):
+        if rel.startswith(("ufvm/flow/", "ufvm/parallel/", "ufvm/fv/", "ufvm/bubbles/")) and rel not in SEARCHED_IN_CORE:
             continue
         tree = ast.parse(p.read_text(), filename=rel)
         if rel in STEP_ADAPTERS:

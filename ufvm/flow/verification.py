@@ -1,6 +1,9 @@
 """Exact-solution runs shared by the tests, the case scripts and the benchmarks.
 
-Each returns plain numbers so that a test asserts on them and a script prints/saves them.
+Each returns plain numbers so that a test asserts on them and a script prints/saves them.  The
+runs step a bare FlowSolver through the one driver loop (ufvm.driver.Driver, by
+ufvm.stepper.run_steps on a FlowStepper): n steps of exactly dt, the same bits as a loop of
+``solver.step(dt)`` calls.
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ import numpy as np
 from ufvm.flow.initial import taylor_green
 from ufvm.flow.solver import FlowSolver
 from ufvm.mesh.generate import box
+from ufvm.stepper import FlowStepper, run_steps
 
 L_TG = 2 * np.pi
 
@@ -43,7 +47,7 @@ def run_tg(mesh, nu, dt, T, U=1.0, return_solver=False, **solver_kw):
     s = FlowSolver(mesh, 1.0, nu, {}, **solver_kw)
     s.set_initial("taylor_green", U=U, nu=nu)
     nst = int(round(T / dt))
-    infos = [s.step(dt) for _ in range(nst)]
+    infos = run_steps(FlowStepper(s), nst, dt).infos  # the driver loop (issue 15)
     ue, _ = taylor_green(U=U, nu=nu, t=s.t)(mesh.cell_centroid)
     err = l2(s.u, ue, mesh.cell_volume)
     return (err, s, infos) if return_solver else err
@@ -68,8 +72,7 @@ def run_tg_advected(mesh, nu, T, U0=(1.0, 0.5, 0.0), cfl=0.25, h=None, return_so
     s.set_initial(lambda x: ex(x, 0.0))
     h = float(np.median(s.geom.dn[: s.geom.ni])) if h is None else float(h)
     n = int(np.ceil(T / (cfl * h / (1.0 + np.linalg.norm(U0)))))
-    for _ in range(n):
-        s.step(T / n)
+    run_steps(FlowStepper(s), n, T / n)  # the driver loop: n steps of T / n
     err = l2(s.u, ex(mesh.cell_centroid, s.t)[0], mesh.cell_volume)
     return (err, s) if return_solver else err
 
