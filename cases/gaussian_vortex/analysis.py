@@ -21,7 +21,6 @@ summary); default out: the results folder, stem fig3 (fig3_quick for a --quick s
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -166,15 +165,12 @@ def plot(rows: list[dict], path: Path, title: str):
     plt.close(fig)
 
 
-def run_record(cfg: dict, run: dict, result: dict) -> dict:
-    """The record of one Gamma_0 run of the study (``run``: its plan entry, ``result``: its
+def run_record(case: dict, result: dict) -> dict:
+    """The record of one Gamma_0 run of the study (``case``: its validated case, ``result``: its
     done.json) in the form :func:`assemble_rows` takes: the arrays of its ``track`` metric and
     the Table I case ids of its Gamma_0 (the bubble ids are the release order = the injection
     order of the study file)."""
-    from ufvm.study import sweep
-
     tr = result["metrics"]["track"]
-    case = sweep.make_case(cfg, run)
     gamma = float(case["initial"]["params"]["gamma"])
     b = case["bubbles"]
     return dict(gamma=gamma, mesh=str(case["mesh"]["resolution"]), n_cells=result["cells"],
@@ -187,15 +183,10 @@ def run_record(cfg: dict, run: dict, result: dict) -> dict:
                 name=result["name"])
 
 
-def runs_from_summary(summary: dict) -> list[dict]:
-    """The records of the study's finished runs (:func:`run_record`), by Gamma_0; the study
-    is loaded as its summary says it ran (file, --set values, --quick)."""
-    from ufvm.study import sweep
-
-    sets = [c[len("--set="):] for c in summary.get("command", []) if c.startswith("--set=")]
-    cfg = sweep.load_study(summary["study_file"], sets, quick=summary.get("quick", False))
-    plans = {r["name"]: r for r in sweep.plan(cfg)}
-    return sorted((run_record(cfg, plans[r["name"]], r) for r in summary["runs"]), key=lambda run: run["gamma"])
+def runs_from_results(res) -> list[dict]:
+    """The records of the study's finished runs (:func:`run_record`), by Gamma_0 (``res``: a
+    ufvm.study.analysis.StudyResults, the study as its summary says it ran)."""
+    return sorted((run_record(res.case(r), r) for r in res.runs), key=lambda run: run["gamma"])
 
 
 def assemble(out: Path, runs: list[dict], meta: dict):
@@ -239,34 +230,17 @@ def assemble(out: Path, runs: list[dict], meta: dict):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results", nargs="?", default=None,
-                    help="the study's results folder (default results/fig3, with --quick results/fig3_quick); "
-                         "ufvm study runs `analysis.py RESULTS` after the runs ([study] analysis)")
-    ap.add_argument("--quick", action="store_true", help="the study's --quick results (results/fig3_quick)")
-    ap.add_argument("--out", default=None, help="output folder (default: the results folder)")
-    ap.add_argument("--stem", default=None, help="output name stem (default fig3, of a --quick study fig3_quick)")
-    a = ap.parse_args(argv)
-    res = Path(a.results) if a.results else Path("results") / ("fig3_quick" if a.quick else "fig3")
-    f = res / "summary.json"
-    if not f.is_file():
-        raise SystemExit(f"no study results at {f}: run `ufvm study {STUDY.relative_to(ROOT)}"
-                         f"{' --quick' if a.quick else ''}` first")
-    summary = json.loads(f.read_text())
-    runs = runs_from_summary(summary)
-    if not runs:
-        raise SystemExit(f"{f}: no finished runs")
-    out = Path(a.out) if a.out else res
-    quick = bool(summary.get("quick"))
+    from ufvm.study.analysis import parse_results
+
+    a, res = parse_results(__doc__.splitlines()[0], study=str(STUDY.relative_to(ROOT)), name="fig3", argv=argv,
+                           stem_help="output name stem (default fig3, of a --quick study fig3_quick)")
+    runs = runs_from_results(res)
     t_avg = [float(x) for x in runs[0]["t_avg"]]
     dt_b = runs[0]["dt_b"]
-    meta = dict(command="python cases/gaussian_vortex/analysis.py " + " ".join(sys.argv[1:] if argv is None else argv),
-                study_command=" ".join(summary.get("command", [])), study_commit=summary.get("commit"),
-                study_summary=str(f), mesh=runs[0]["mesh"], t_avg=t_avg, dt=runs[0]["dt"],
-                dt_b="adaptive (0.5 tau_eff)" if dt_b < 0 else dt_b, gamma_reduction=REDUCTION,
-                stem=a.stem or ("fig3_quick" if quick else "fig3"))
-    meta["command"] = meta["command"].strip()
-    assemble(out, runs, meta)
+    meta = dict(res.provenance("cases/gaussian_vortex/analysis.py", argv), mesh=runs[0]["mesh"], t_avg=t_avg,
+                dt=runs[0]["dt"], dt_b="adaptive (0.5 tau_eff)" if dt_b < 0 else dt_b, gamma_reduction=REDUCTION,
+                stem=a.stem or ("fig3_quick" if res.quick else "fig3"))
+    assemble(a.out, runs, meta)
 
 
 if __name__ == "__main__":

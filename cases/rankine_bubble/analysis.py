@@ -20,10 +20,8 @@ commit), <stem>fig6_trajectory.png, <stem>fig7_error.png}; default out: the resu
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -191,17 +189,13 @@ def git_commit(root=None) -> str:
     return _gc(root=root)
 
 
-def runs_from_summary(summary: dict) -> dict:
-    """The study's runs by level, in the form :func:`assemble` takes (bubble 0's record)."""
-    from ufvm.study import sweep
-
-    sets = [c[len("--set="):] for c in summary.get("command", []) if c.startswith("--set=")]
-    cfg = sweep.load_study(summary["study_file"], sets, quick=summary.get("quick", False))
-    plans = {r["name"]: r for r in sweep.plan(cfg)}
+def runs_from_results(res) -> dict:
+    """The study's runs by level, in the form :func:`assemble` takes (bubble 0's record;
+    ``res``: a ufvm.study.analysis.StudyResults)."""
     runs = {}
-    for r in summary["runs"]:
+    for r in res.runs:
         tr = r["metrics"]["track"]
-        case = sweep.make_case(cfg, plans[r["name"]])
+        case = res.case(r)
         lv = str(case["mesh"]["resolution"])
         x, u = np.array(tr["x"])[:, 0, :], np.array(tr["u"])[:, 0, :]
         runs[lv] = dict(level=lv, n_xy=N_XY.get(lv, 0), cells=r["cells"], dt=case["time"]["dt"], steps=r["steps"],
@@ -214,30 +208,16 @@ def runs_from_summary(summary: dict) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results", nargs="?", default=None,
-                    help="the study's results folder (default results/rankine_bubble, with --quick "
-                         "results/rankine_bubble_quick); ufvm study runs `analysis.py RESULTS` after the runs")
-    ap.add_argument("--quick", action="store_true", help="the study's --quick results")
-    ap.add_argument("--out", default=None, help="output folder (default: the results folder)")
-    ap.add_argument("--stem", default=None, help="prefix of the output names (default '', of a --quick study 'quick_')")
-    a = ap.parse_args(argv)
-    res = Path(a.results) if a.results else Path("results") / ("rankine_bubble_quick" if a.quick else "rankine_bubble")
-    f = res / "summary.json"
-    if not f.is_file():
-        raise SystemExit(f"no study results at {f}: run `ufvm study cases/rankine_bubble/study.toml"
-                         f"{' --quick' if a.quick else ''}` first")
-    summary = json.loads(f.read_text())
-    runs = runs_from_summary(summary)
-    if not runs:
-        raise SystemExit(f"{f}: no finished runs")
-    out = Path(a.out) if a.out else res
-    stem = a.stem if a.stem is not None else ("quick_" if summary.get("quick") else "")
-    meta = dict(command=("python cases/rankine_bubble/analysis.py " + " ".join(sys.argv[1:] if argv is None else argv)).strip(),
-                study_command=" ".join(summary.get("command", [])), study_commit=summary.get("commit"),
-                study_summary=str(f), t_end=max(r["t_end"] for r in runs.values()), levels_run=list(runs),
+    from ufvm.study.analysis import parse_results
+
+    a, res = parse_results(__doc__.splitlines()[0], study="cases/rankine_bubble/study.toml", name="rankine_bubble",
+                           argv=argv, stem_help="prefix of the output names (default '', of a --quick study 'quick_')")
+    runs = runs_from_results(res)
+    stem = a.stem if a.stem is not None else ("quick_" if res.quick else "")
+    meta = dict(res.provenance("cases/rankine_bubble/analysis.py", argv), t_end=max(r["t_end"] for r in runs.values()),
+                levels_run=list(runs),
                 note="large (472^2 x 8, 1.8M cells) not run: does not fit the time budget on 2 shared cores")
-    assemble(out, runs, meta, stem)
+    assemble(a.out, runs, meta, stem)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -98,13 +97,13 @@ def _t_end(cfg, run) -> float:
     return float(sweep.make_case(cfg, run)["time"]["end"])
 
 
-def write(rows: list[dict], out: Path, sources: dict) -> None:
+def write(rows: list[dict], out: Path, sources: dict, command: str) -> None:
     from ufvm.provenance import git_commit
+    from ufvm.study.analysis import provenance_line
 
     out.mkdir(parents=True, exist_ok=True)
     commit = git_commit(short=False)
-    meta = dict(command="python cases/taylor_green/analysis.py " + " ".join(sys.argv[1:]), git_commit=commit,
-                studies=sources, rows=rows)
+    meta = dict(command=command, git_commit=commit, studies=sources, rows=rows)
     (out / "verification.json").write_text(json.dumps(meta, indent=2) + "\n")
     with open(out / "verification.csv", "w") as f:
         f.write("mesh,test,level,refinement,error,order_to_next,energy_change\n")
@@ -138,8 +137,8 @@ def write(rows: list[dict], out: Path, sources: dict) -> None:
     fig.savefig(out / "verification.png", dpi=120)
     plt.close(fig)
     lines = ["# Taylor-Green verification matrix of the flow solver", "",
-             f"Made by `{meta['command'].strip()}` at commit `{commit[:7]}` from the results of "
-             + ", ".join(f"`{v}`" for v in sources.values()) + " (set-ups: the study files, cases/taylor_green/).", "",
+             provenance_line(command, commit, list(sources.values()))
+             + " (set-ups: the study files, cases/taylor_green/).", "",
              "![verification](verification.png)", "",
              "| mesh | test | errors | observed orders | E(T)/E0 - 1 |", "|---|---|---|---|---|"]
     for r in rows:
@@ -156,12 +155,14 @@ def main(argv=None):
     ap.add_argument("--time-runs", default=None, help="the time study's run folders (default: its study.runs)")
     ap.add_argument("--out", default="results/taylor_green")
     a = ap.parse_args(argv)
+    from ufvm.study.analysis import read_summary
+
     rows, sources = [], {}
     for test, folder in (("space", a.space), ("inviscid", a.inviscid)):
-        f = Path(folder) / "summary.json"
-        if f.is_file():
-            rows += _rows_from_summary(json.loads(f.read_text()), test)
-            sources[test] = str(f)
+        summary = read_summary(folder)
+        if summary is not None:
+            rows += _rows_from_summary(summary, test)
+            sources[test] = str(Path(folder) / "summary.json")
     t_rows = _time_rows(HERE / "study_time.toml", Path(a.time_runs) if a.time_runs else None)
     if t_rows:
         rows += t_rows
@@ -170,7 +171,9 @@ def main(argv=None):
     rows.sort(key=lambda r: (KINDS.index(r["mesh"]), order[r["test"]]))
     if not rows:
         raise SystemExit("no study results found: run the studies first (see the docstring)")
-    write(rows, Path(a.out), sources)
+    from ufvm.study.analysis import command_line
+
+    write(rows, Path(a.out), sources, command_line("cases/taylor_green/analysis.py", argv))
     for r in rows:
         print(f"{r['mesh']:17s} {r['test']:8s} errors " + " ".join(f"{v:.3g}" for v in r["errors"])
               + "  orders " + " ".join(f"{v:.2f}" for v in r["orders"]))
