@@ -77,6 +77,7 @@ from ufvm.fv.fvc import Geometry
 from ufvm.fv.fvm import Pattern, face_pair_matrix, neg_laplacian
 from ufvm.fv.krylov import bicgstab3
 from ufvm.flow.bc import make_bc
+from ufvm.flow.face_velocity import FACE_VELOCITY, relaxation_weights, resolve_face_interp
 from ufvm.flow.poisson import PoissonSolver
 
 log = logging.getLogger("ufvm.flow")
@@ -97,6 +98,33 @@ class StepInfo:
     continuity_residual: float  # max_c |sum_f rho_f u_N A + V drho/dt| / max_c sum_f |rho_f u^_N A|
     cfl: float
     timings: dict = field(default_factory=dict)  # seconds: momentum, poisson, gradients, total
+
+
+@dataclass
+class StepState:
+    """The fields one ``FlowSolver.step`` (t^n -> t^{n+1}) hands from one sub-step to the next;
+    per cell (n, ...), per face (F, ...) or per boundary face (nb = F - n_internal, ...).  The
+    face-velocity schemes (ufvm.flow.face_velocity) read it."""
+
+    dt: float
+    t: float  # t^n
+    theta_new: np.ndarray  # Theta_l at t^{n+3/2} (n,)
+    rho_new: np.ndarray  # rho at t^{n+3/2} (n,)
+    rho_n: np.ndarray  # rho^n = (rho^{n-1/2} + rho^{n+1/2}) / 2 (n,)
+    rho_n1: np.ndarray  # rho^{n+1} = (rho^{n+1/2} + rho^{n+3/2}) / 2 (n,)
+    rf_n: np.ndarray  # rho^n on the faces (arithmetic mean; the owner's on boundary faces) (F,)
+    rf_n1: np.ndarray  # rho^{n+1} on the faces (F,)
+    ub_n: np.ndarray  # boundary face velocity at t^n (nb, 3)
+    ub_h: np.ndarray  # ... at t^{n+1/2}
+    ub_n1: np.ndarray  # ... at t^{n+1}
+    m: np.ndarray = None  # advecting volumetric flux u_N^{n+1/2} A out of the owner (F,)
+    Gu: np.ndarray = None  # grad u^n (n, 3, 3), [c, i, j] = du_i/dx_j
+    M: object = None  # A.1 matrix (CSR, the same for the three components)
+    dinv: np.ndarray = None  # 1 / diag(M) (n,)
+    ustar: np.ndarray = None  # A.1 predictor u* (n, 3)
+    uhat: np.ndarray = None  # A.2 u^ = u* + dt/rho^{n+1} grad p^n (n, 3)
+    uhN: np.ndarray = None  # A.3/A.4 predicted face velocity u^_N (F,)
+    tg: float = 0.0  # seconds spent in gradients
 
 
 def transpose_flux(geom, Gu, c_f):
@@ -144,8 +172,9 @@ FACE_FIT = ("linear", "quadratic")
 #: "faces", mean with "a8"
 CONVECTION_FACE = ("auto", "mean", "centroid")
 
-#: how the predicted face velocity u^_N is formed (A.2-A.4); "auto" picks by mesh geometry
-FACE_INTERP = ("auto", "compact", "increment", "paper", "relaxed", "consistent")
+#: how the predicted face velocity u^_N is formed (A.2-A.4): a scheme of the registry
+#: ufvm.flow.face_velocity.FACE_VELOCITY, or "auto" (picked by mesh geometry)
+FACE_INTERP = ("auto", *FACE_VELOCITY)
 
 #: "relaxed" face velocity without a fixed face_tau: the face memory relaxes over this many
 #: strain times of the flow, tau = FACE_TAU_STRAIN / max|grad u| (docs/decisions.md "relaxed
@@ -181,8 +210,6 @@ class FlowSolver:
         self.momentum_tol = float(momentum_tol)
         self.nonorth = nonorth if not g.orthogonal else "none"
         self.transpose = bool(transpose)
-        if face_interp not in FACE_INTERP:
-            raise ValueError(f"face_interp must be one of {', '.join(map(repr, FACE_INTERP))}, not {face_interp!r}")
         face_interp_asked = face_interp
         if cell_velocity not in CELL_VELOCITY:
             raise ValueError(f"cell_velocity must be one of {', '.join(map(repr, CELL_VELOCITY))}, not {cell_velocity!r}")
@@ -196,32 +223,11 @@ class FlowSolver:
             # velocities")
             cell_velocity = "a8"
         self.cell_velocity = cell_velocity
-        if cell_velocity == "faces" and face_interp == "auto":
-            # the face velocity is the prognostic variable, carried by increments (compact and
-            # relaxed re-impose the interpolation of the cells every step); "consistent": the
-            # increment of the pressure-free predictor with its implicit half at the
-            # face-consistent state (second order in dt where "increment" is first order:
-            # docs/decisions.md "consistent face-velocity scheme")
-            face_interp = "consistent"
-        if face_interp == "auto":  # with cell_velocity "a8"
-            # "compact" where it is second order in time and keeps no face memory (orthogonal
-            # cells whose face centroids sit at the midpoint of the two cell centroids: uniform
-            # hex); "increment" on orthogonal skewed or graded cells (split boxes, graded hex),
-            # where the compact re-interpolation re-imposes the skewed-face error every step and
-            # has no pressure stabilisation at steady state (docs/decisions.md "face velocity on
-            # skewed cells"); "relaxed" with the strain-time memory on non-orthogonal cells
-            # (tets, Delaunay prisms), where the increment's frozen memory does not converge
-            # once the flow pattern moves (docs/decisions.md "relaxed face velocity on
-            # non-orthogonal cells")
-            if g.orthogonal:
-                face_interp = "compact" if not g.skewed else "increment"
-            else:
-                face_interp = "relaxed"
-        self.face_interp = face_interp
+        # the predicted face velocity (A.2-A.4): "auto" by the mesh geometry and cell velocity
+        # (ufvm.flow.face_velocity.auto_face_interp: the measured choices)
+        self.face_interp = face_interp = resolve_face_interp(face_interp, g, cell_velocity)
         if convection_face not in CONVECTION_FACE:
             raise ValueError(f"convection_face must be one of {', '.join(map(repr, CONVECTION_FACE))}, not {convection_face!r}")
-        if face_interp == "consistent" and cell_velocity != "faces":
-            raise ValueError("face_interp 'consistent' needs cell_velocity 'faces' (it advances the face velocity)")
         cf_asked = convection_face
         if convection_face == "auto":
             # the face centroid with the fitted cell velocity (whose face velocity is the state:
@@ -435,16 +441,6 @@ class FlowSolver:
             gN[ni:][other] = np.einsum("fi,fi->f", gi[own_b[other]], g.normal[ni:][other])
         return gN
 
-    def _consistent_predictor(self, ustar, dt, rho_n1, ub_n, ub_n1):
-        """face_interp "consistent": u~* = fit(u_N^n + mean(u* - u^n + dt/rho G^n).N) - dt/rho G^n,
-        the predictor as the face velocities carry it."""
-        g = self.geom
-        Gr = (dt / rho_n1)[:, None] * self.grad_p
-        free_f = np.ones(g.F, bool)
-        free_f[g.ni:] = self.is_pres
-        uh = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, ub_n1 - ub_n), self._interp_uN(ustar, ub_n1))
-        return g.face_recon(uh, quadratic=self.fit_quadratic) - Gr
-
     def _fit_grad_p(self, gN):
         """Cell pressure gradient fitted to the face-normal gradients gN (linear least squares
         over two cell rings, ``Geometry.face_recon``), over internal and pressure faces (the
@@ -574,19 +570,29 @@ class FlowSolver:
         return uN
 
     def _relax_weights(self, dt, Gu):
-        """"relaxed": (1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda) for a fixed face_tau, or for
-        tau = face_tau_strain / S with S = max_c |grad u|_F (Gu: grad u^n; the flow's
-        shortest strain time; lambda = tau; S = 0 gives the limits 0 and dt, i.e. the
-        increment form while the liquid is at rest)."""
-        if self.face_tau is not None:
-            a = math.exp(-dt / self.face_tau)
-            return 1.0 - a, (1.0 - a) * self.face_lambda
-        S = float(np.sqrt(np.max(np.einsum("cij,cij->c", Gu, Gu), initial=0.0)))
-        x = dt * S / self.face_tau_strain  # dt / tau
-        if x <= 0.0:
-            return 0.0, dt
-        w = -math.expm1(-x)
-        return w, dt * w / x
+        """"relaxed" (ufvm.flow.face_velocity): (1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda) for a
+        fixed face_tau, or for tau = face_tau_strain / S with S = max_c |grad u|_F (Gu: grad
+        u^n; the flow's shortest strain time; lambda = tau)."""
+        S = 0.0
+        if self.face_tau is None:
+            S = float(np.sqrt(np.max(np.einsum("cij,cij->c", Gu, Gu), initial=0.0)))
+        return relaxation_weights(dt, self.face_tau, self.face_lambda, self.face_tau_strain, S)
+
+    def _free_faces(self):
+        """(F,) bool: the faces whose normal velocity the projection changes (internal and
+        pressure faces; u_N is prescribed on the others)."""
+        free = np.ones(self.geom.F, bool)
+        free[self.geom.ni:] = self.is_pres
+        return free
+
+    def _grad_dirichlet(self, s, u, ub):
+        """grad of the cell vector field u with the boundary values ub on Dirichlet faces and the
+        owner's value on the others (the time counted in ``s.tg``)."""
+        T = time.perf_counter()
+        g = self.geom
+        G = g.grad(u, np.where(self.is_dir[:, None], ub, u[g.owner[g.ni:]]))
+        s.tg += time.perf_counter() - T
+        return G
 
     def _initial_projection(self):
         g = self.geom
@@ -760,10 +766,11 @@ class FlowSolver:
             if k + 1 < npass:
                 Tg2 = time.perf_counter()
                 us_c = ustar
-                if self.face_interp == "consistent":
+                if FACE_VELOCITY.get(self.face_interp).predictor is not None:
                     # the face-consistent predictor (the grid-scale part of u* that the face
                     # velocities cannot carry makes the centred correction first order in dt)
-                    us_c = self._consistent_predictor(ustar, dt, rho_n1, ub_n, ub_n1)
+                    st0 = StepState(dt, t, theta_new, rho_new, rho_n, rho_n1, rf_n, rf_n1, ub_n, ub_h, ub_n1)
+                    us_c = FACE_VELOCITY.get(self.face_interp).predictor(self, st0, ustar)
                 Gs = g.grad(us_c, np.where(self.is_dir[:, None], ub_n1, us_c[g.owner[ni:]]))
                 tg += time.perf_counter() - Tg2
                 x0 = ustar
@@ -778,76 +785,14 @@ class FlowSolver:
         visc_bf = (wv[ni:, None] * du_b
                    + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
                    + (flux_t[ni:] if flux_t is not None else 0.0) + visc_corr_b)
-        del ubar_b, du_b, wv, corr_mask, corr_w, rhs, rhs_k, flux_t, rf_n, uNh, bh, m, Gs, cflux, visc_corr_b  # issue 18 (memory)
+        del ubar_b, du_b, wv, corr_mask, corr_w, rhs, rhs_k, flux_t, uNh, bh, Gs, cflux, visc_corr_b  # issue 18 (memory)
         # ---- A.2 remove the old pressure gradient
         uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
         # ---- A.3/A.4 face-normal predicted velocity
-        Guh = None
-        if self.skew and self.face_interp == "paper":
-            Tg2 = time.perf_counter()
-            Guh = g.grad(uhat, np.where(self.is_dir[:, None], ub_n1, uhat[g.owner[ni:]]))
-            tg += time.perf_counter() - Tg2
-        free_f = np.ones(F, bool)
-        free_f[ni:] = self.is_pres
-        if self.face_interp == "increment":
-            # u^_N = u_N^n + mean(u* - u^n).N + dt/rho_f dp^n/dN
-            du_c = ustar - self.u
-            du_b = ub_n1 - ub_n
-            Gus = None
-            if self.skew:
-                Tg2 = time.perf_counter()
-                Gus = g.grad(du_c, np.where(self.is_dir[:, None], du_b, du_c[g.owner[ni:]]))
-                tg += time.perf_counter() - Tg2
-            inc = self._interp_uN(du_c, du_b, Gus)
-            uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
-        elif self.face_interp == "consistent":
-            # (cell_velocity "faces") u^_N = u_N^n + mean(u** - u^n + dt/rho G^n).N with G^n the
-            # cell pressure gradient the predictor used and u** the predictor whose implicit half
-            # is taken at the face-consistent u~* = fit(u^_N) - dt/rho G^n (one explicit pass)
-            Gr = (dt / rho_n1)[:, None] * self.grad_p
-            du_b = ub_n1 - ub_n
-            uh_fixed = self._interp_uN(ustar, ub_n1)
-            dlt = ustar - self._consistent_predictor(ustar, dt, rho_n1, ub_n, ub_n1)
-            # the implicit half H = M - rho V/dt re-taken at the face-consistent predictor,
-            # rho V/dt u** + H u~* = rhs = M u*:  u** = u* + w dt/(rho V) H (u* - u~*), limited
-            # by w = min(1, beta^-2), beta = dt diag(H)/(rho V) the cell's implicit (viscous)
-            # number: the full pass where beta <= 1, bounded where beta >> 1 (unlimited it
-            # blows up at viscous CFL > ~1; w = 1/(1 + beta) or 1/(1 + beta^2) cost the time
-            # order on split-box prisms, 1.41/1.78 and 1.39/1.76)
-            Dl = rho_n1 * V / dt
-            beta = np.maximum(1.0 / (dinv * Dl) - 1.0, 0.0)
-            w = np.minimum(1.0, 1.0 / np.maximum(beta * beta, 1e-300))
-            ustar = ustar + (w / Dl)[:, None] * (M @ dlt - Dl[:, None] * dlt)
-            uhN = np.where(free_f, self.uN + self._interp_uN(ustar - self.u + Gr, du_b), uh_fixed)
-        elif self.face_interp == "relaxed":
-            # the face memory delta = u_N - mean(u).N relaxes towards the Rhie-Chow offset
-            # -lambda/rho D, D = g_N - mean(grad p).N, over a fixed time tau (exponential
-            # integrator): u^_N = mean(u*).N + e^{-dt/tau} delta^n - (1 - e^{-dt/tau}) lambda/rho D^n
-            # + dt/rho g_N^n
-            if self.skew:
-                Tg2 = time.perf_counter()
-                Gus = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
-                tg += time.perf_counter() - Tg2
-                inc = self._interp_uN(ustar, ub_n1, Gus) - self._interp_uN(self.u, ub_n, Gu)
-                delta = self.uN - self._interp_uN(self.u, ub_n, Gu)
-            else:
-                inc = self._interp_uN(ustar - self.u, ub_n1 - ub_n)
-                delta = self.uN - self._interp_uN(self.u, ub_n)
-            D = self.gN - self._interp_uN(self.grad_p, self.grad_p[g.owner[ni:]])
-            w, wl = self._relax_weights(dt, Gu)  # 1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda
-            uhN = np.where(free_f, self.uN + inc + dt / rf_n1 * self.gN - w * delta - wl / rf_n1 * D,
-                           self._interp_uN(ustar, ub_n1))
-        elif self.face_interp == "compact":
-            # u^_N = mean(u*).N + dt/rho_f dp^n/dN: the old pressure gradient removed at the
-            # face with the compact gradient that A.7 adds back (docs/decisions.md)
-            Gus = None
-            if self.skew:
-                Tg2 = time.perf_counter()
-                Gus = g.grad(ustar, np.where(self.is_dir[:, None], ub_n1, ustar[g.owner[ni:]]))
-                tg += time.perf_counter() - Tg2
-            uhN = np.where(free_f, self._interp_uN(ustar, ub_n1, Gus) + dt / rf_n1 * self.gN, self._interp_uN(ustar, ub_n1))
-        else:
-            uhN = self._interp_uN(uhat, ub_n1, Guh)
+        st = StepState(dt, t, theta_new, rho_new, rho_n, rho_n1, rf_n, rf_n1, ub_n, ub_h, ub_n1, m=m, Gu=Gu, M=M, dinv=dinv,
+                       ustar=ustar, uhat=uhat, tg=tg)
+        uhN = FACE_VELOCITY.get(self.face_interp).predict(self, st)
+        tg = st.tg
         # ---- A.5 pressure Poisson equation
         Tp = time.perf_counter()
         flux = rf_n1 * uhN * A
@@ -856,7 +801,7 @@ class FlowSolver:
         # non-orthogonal correction with the lagged gradient grad p^n (extrapolating it to
         # n+1 is unstable on skewed cells, docs/decisions.md "Non-orthogonal correction")
         Gp_ext = self.grad_p
-        if self.face_interp == "consistent" and self.nstep > 0 and self._nonorth_extrapolate:
+        if FACE_VELOCITY.get(self.face_interp).extrapolate_nonorth and self.nstep > 0 and self._nonorth_extrapolate:
             # with the consistent face scheme, the correction from grad p extrapolated to the
             # new pressure, 2 G^n - G^{n-1}: the lagged one is its first order in dt on graded
             # Delaunay prisms (docs/decisions.md "consistent face-velocity scheme")
