@@ -446,6 +446,28 @@ def _fingerprint(case: dict) -> str:
     return case_hash(case)
 
 
+def _extruded(cfg: dict, run: dict, flow: dict, mesh, n_pre: int) -> dict:
+    """The precursor's flow state on this run's mesh when that mesh extrudes the precursor's
+    in Z (a one-cell-thick 2-D precursor seeding runs with several cells in Z: ufvm.study.seed);
+    any other change of mesh is refused."""
+    from ufvm.case.loader import load_case_mesh
+    from ufvm.study.seed import SeedError, extrude_state
+
+    def refused(why: str) -> CaseError:
+        return CaseError(f"the precursor's state has {n_pre} cells, this run's mesh {mesh.n_cells}{why}: a "
+                         "precursor seeds runs on its own mesh or on an extrusion of it in Z (precursor = false "
+                         "on a mesh sweep)", file=cfg["study_file"], key=f"sweep {run['name']}")
+
+    if mesh.n_cells % n_pre:
+        raise refused("")
+    pre_run = next(r for r in plan(cfg) if r["name"] == run["deps"][0])
+    thin = load_case_mesh(make_case(cfg, pre_run), Path(cfg["runs"]) / pre_run["name"])
+    try:
+        return extrude_state(flow, thin, mesh)
+    except SeedError as e:
+        raise refused(f" ({e})") from None
+
+
 def run_one(cfg: dict, run: dict, comm=None) -> dict:
     """One run of the study in its folder: restart from its newest checkpoint (resume) or
     from the precursor's final state, the driver loop with checkpoints and the metrics'
@@ -522,9 +544,7 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
             n_mesh = getattr(sim, "global_mesh", sim.mesh).n_cells
             n_pre = len(st["flow"]["u"]) if "u" in st["flow"] else n_mesh
             if n_pre != n_mesh:
-                raise CaseError(f"the precursor's state has {n_pre} cells, this run's mesh {n_mesh}: a "
-                                "precursor seeds runs on its own mesh (precursor = false on a mesh sweep)",
-                                file=cfg["study_file"], key=f"sweep {run['name']}")
+                st["flow"] = _extruded(cfg, run, st["flow"], getattr(sim, "global_mesh", sim.mesh), n_pre)
             sim.set_state({k: v for k, v in st.items() if k in ("flow", "t", "step")})
             if sim.cloud is not None:
                 sim.t_b = sim.t
