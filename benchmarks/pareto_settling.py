@@ -95,7 +95,7 @@ def fluid_run(mesh: str, t_end: float, t_avg, dt_b=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="ufvm-pareto-") as tmp:
         cfg = sweep.load_study(F.STUDY, sets + [f'study.runs="{tmp}"'])
         run = next(r for r in sweep.plan(cfg) if r["name"] == f"G{GAMMA:.2f}")
-        return F.run_record(cfg, run, sweep.run_one(cfg, run))
+        return F.run_record(sweep.make_case(cfg, run), sweep.run_one(cfg, run))
 
 
 def bubbles():
