@@ -278,25 +278,75 @@ def conv_factor(info):
 
 
 # ----------------------------------------------------------------------------- 1. TG Pareto
-def sec_tg(ctx):
-    from tg_mesh import build
-
-    import ufvm.mesh
-    from ufvm.flow.initial import taylor_green
-    from ufvm.stepper import StepTimer
-
+def _icofoam():
+    """The icoFoam harness (benchmarks/openfoam/icofoam.py) if icoFoam runs here, else None."""
     try:
         import icofoam
 
-        have_of = icofoam.available()
+        return icofoam if icofoam.available() else None
     except Exception:
-        have_of = False
-    quick = ctx.quick
+        return None
+
+
+def tg_settings(quick):
+    """(nu, t_end, {kind: N values}, dt values) of the Taylor-Green Pareto sweep."""
     nu, T = 0.01, (0.2 if quick else 0.5)
     grid = {"hex": (16, 32, 64) if quick else (16, 32, 64, 128),
             "prism": (16, 32) if quick else (16, 32, 64, 128),
             "tet": (8, 16) if quick else (8, 16, 32)}
     dts = (0.02, 0.01) if quick else (0.05, 0.02, 0.01, 0.005)  # t_end / dt integral (icoFoam)
+    return nu, T, grid, dts
+
+
+def tg_run_ufvm(mesh, kind, N, nu, T, dt):
+    """One ufvm Taylor-Green run to ``T`` at ``dt`` by the driver loop: its CSV row (error,
+    wall and CPU time of the steps, set-up apart)."""
+    from ufvm.flow.initial import taylor_green
+    from ufvm.stepper import StepTimer
+
+    nst = int(round(T / dt))
+    t0 = time.perf_counter()
+    s = tg_solver(mesh, nu)
+    setup = time.perf_counter() - t0
+    finite = StopUnless(lambda d: None if np.isfinite(d.sim.last_info.poisson_residual)
+                        else ("Poisson residual not finite", ""))
+    timer = StepTimer()
+    try:
+        flow_steps(s, nst, dt, [finite], timer=timer)  # the driver loop
+        ok = finite.result is None
+    except Exception:
+        ok = False
+    loop, loop_cpu = timer.wall_s, timer.cpu_s  # the steps' wall and CPU time
+    ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(mesh.cell_centroid)
+    err = rel_l2_uv(s.u, ue, mesh.cell_volume) if ok else float("nan")
+    return {"code": "ufvm", "kind": kind, "N": N, "cells": mesh.n_cells, "dt": dt, "steps": nst,
+            "l2_error_u": err, "wall_s": loop, "setup_s": setup,
+            "us_per_cell_step": 1e6 * loop / (nst * mesh.n_cells), "loop_cpu_s": loop_cpu,
+            "us_per_cell_step_cpu": 1e6 * loop_cpu / (nst * mesh.n_cells), "cfl": s.cfl(dt), "load": load()}
+
+
+def tg_run_icofoam(icofoam, ctx, b, kind, N, nu, T, dt):
+    """The same run by icoFoam on the same gmsh mesh ``b``: its CSV row (or the error)."""
+    try:
+        r = icofoam.run_taylor_green(b["msh22"], dt=dt, t_end=T, nu=nu, p_tol=1e-8, n_threads=1,
+                                     workdir=str(ctx.work / f"of_{kind}{N}_{dt}"))
+        return {"code": "icoFoam", "kind": kind, "N": N, "cells": r["cells"], "dt": dt,
+                "steps": r["steps"], "l2_error_u": r["l2_error_u"], "wall_s": r["wall_s"],
+                "setup_s": r.get("setup_s"), "loop_cpu_s": r.get("loop_cpu_s"),
+                "us_per_cell_step": 1e6 * r["wall_s"] / (r["steps"] * r["cells"]),
+                "us_per_cell_step_cpu": 1e6 * r["time_per_cell_step_cpu"],
+                "p_it_per_step": r.get("p_iterations_per_step"), "load": load()}
+    except Exception as e:  # noqa: BLE001
+        return {"code": "icoFoam", "kind": kind, "N": N, "dt": dt, "error": repr(e)[:200]}
+
+
+def tg_measure(ctx, icofoam, nu, T, grid, dts):
+    """Every (kind, N, dt): ufvm (A) then icoFoam (B, when ``icofoam``) back to back, so that
+    they share the same load; the rows of both."""
+    from tg_mesh import build
+
+    import ufvm.mesh
+
     mdir = ctx.work / "tg_meshes"
     rows = []
     for kind, Ns in grid.items():
@@ -304,44 +354,16 @@ def sec_tg(ctx):
             b = build(N, kind, mdir / f"{kind}{N}")
             mesh = ufvm.mesh.load(b["msh41"], periodic=PERIODIC, cache=False)
             for dt in dts:
-                nst = int(round(T / dt))
-                # ufvm (A) then icoFoam (B) back to back: they share the same load
-                t0 = time.perf_counter()
-                s = tg_solver(mesh, nu)
-                setup = time.perf_counter() - t0
-                finite = StopUnless(lambda d: None if np.isfinite(d.sim.last_info.poisson_residual)
-                                    else ("Poisson residual not finite", ""))
-                timer = StepTimer()
-                try:
-                    flow_steps(s, nst, dt, [finite], timer=timer)  # the driver loop
-                    ok = finite.result is None
-                except Exception:
-                    ok = False
-                loop, loop_cpu = timer.wall_s, timer.cpu_s  # the steps' wall and CPU time
-                ue, _ = taylor_green(U=1.0, nu=nu, t=s.t)(mesh.cell_centroid)
-                err = rel_l2_uv(s.u, ue, mesh.cell_volume) if ok else float("nan")
-                rows.append({"code": "ufvm", "kind": kind, "N": N, "cells": mesh.n_cells, "dt": dt, "steps": nst,
-                             "l2_error_u": err, "wall_s": loop, "setup_s": setup,
-                             "us_per_cell_step": 1e6 * loop / (nst * mesh.n_cells), "loop_cpu_s": loop_cpu,
-                             "us_per_cell_step_cpu": 1e6 * loop_cpu / (nst * mesh.n_cells), "cfl": s.cfl(dt), "load": load()})
-                if have_of:
-                    try:
-                        r = icofoam.run_taylor_green(b["msh22"], dt=dt, t_end=T, nu=nu, p_tol=1e-8, n_threads=1,
-                                                     workdir=str(ctx.work / f"of_{kind}{N}_{dt}"))
-                        rows.append({"code": "icoFoam", "kind": kind, "N": N, "cells": r["cells"], "dt": dt,
-                                     "steps": r["steps"], "l2_error_u": r["l2_error_u"], "wall_s": r["wall_s"],
-                                     "setup_s": r.get("setup_s"), "loop_cpu_s": r.get("loop_cpu_s"),
-                                     "us_per_cell_step": 1e6 * r["wall_s"] / (r["steps"] * r["cells"]),
-                                     "us_per_cell_step_cpu": 1e6 * r["time_per_cell_step_cpu"],
-                                     "p_it_per_step": r.get("p_iterations_per_step"), "load": load()})
-                    except Exception as e:  # noqa: BLE001
-                        rows.append({"code": "icoFoam", "kind": kind, "N": N, "dt": dt, "error": repr(e)[:200]})
+                rows.append(tg_run_ufvm(mesh, kind, N, nu, T, dt))
+                if icofoam is not None:
+                    rows.append(tg_run_icofoam(icofoam, ctx, b, kind, N, nu, T, dt))
                 print(f"  tg {kind} N={N} dt={dt}: " + "; ".join(
                     f"{r['code']} err {fmt(r.get('l2_error_u'))} wall {fmt(r.get('wall_s'))}" for r in rows[-2:]), flush=True)
-    write_csv(ctx.out / "tg_pareto.csv", rows)
-    good = [r for r in rows if r.get("l2_error_u") is not None and np.isfinite(r.get("l2_error_u", np.nan))]
+    return rows
 
-    # chart
+
+def tg_plot(path, good, nu, T):
+    """Error vs wall time of every run, per code and mesh kind, with each code's Pareto front."""
     p = plt()
     fig, ax = p.subplots(figsize=(7.5, 5.5))
     marks = {"hex": "s", "prism": "^", "tet": "o"}
@@ -366,10 +388,12 @@ def sec_tg(ctx):
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(ctx.out / "tg_pareto.png", dpi=120)
+    fig.savefig(path, dpi=120)
     p.close(fig)
 
-    # cheapest setting per error level (all kinds, then per kind), and the per-setting ratio
+
+def tg_cheapest(good):
+    """The cheapest setting of each code reaching each error level (all kinds, then per kind)."""
     levels = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4]
     cheap = []
     for kinds in ("all", "hex", "prism", "tet"):
@@ -387,7 +411,11 @@ def sec_tg(ctx):
                 row["ufvm/icoFoam time"] = row["ufvm_s"] / row["icoFoam_s"]
             if row["ufvm"] != "none" or row["icoFoam"] != "none":
                 cheap.append(row)
-    write_csv(ctx.out / "tg_cheapest.csv", cheap)
+    return cheap
+
+
+def tg_pairs(good):
+    """Per setting run by both codes (same kind, N, dt): the ratios ufvm / icoFoam."""
     pairs = []
     for r in good:
         if r["code"] != "ufvm":
@@ -403,7 +431,11 @@ def sec_tg(ctx):
                           "of_us_cs_cpu": o.get("us_per_cell_step_cpu"),
                           "time_ratio_wall": r["us_per_cell_step"] / o["us_per_cell_step"],
                           "time_ratio_cpu": r["us_per_cell_step_cpu"] / o["us_per_cell_step_cpu"] if o.get("us_per_cell_step_cpu") else None})
-    write_csv(ctx.out / "tg_pairs.csv", pairs)
+    return pairs
+
+
+def tg_text(ctx, nu, T, cheap, pairs, have_of):
+    """Section 1 of REPORT.md."""
     txt = [f"Taylor-Green vortex, nu = {nu}, t_end = {T}, U0 = 1, periodic box [0, 2pi]^2 x dz; the same gmsh "
            f"meshes (benchmarks/openfoam/tg_mesh.py) for both codes; ufvm and icoFoam run back to back per setting "
            f"(1 core each; numba threads = {ctx.threads}). icoFoam: Euler, PISO 2 correctors, PCG+DIC p tol 1e-8 "
@@ -418,8 +450,22 @@ def sec_tg(ctx):
                             "of_us_cs_cpu", "time_ratio_wall", "time_ratio_cpu"])]
     if not have_of:
         txt.append("\n**icoFoam not available: ufvm only.**")
-    ctx.summary["tg_pairs"] = pairs
     return "\n".join(txt)
+
+
+def sec_tg(ctx):
+    icofoam = _icofoam()
+    nu, T, grid, dts = tg_settings(ctx.quick)
+    rows = tg_measure(ctx, icofoam, nu, T, grid, dts)
+    write_csv(ctx.out / "tg_pareto.csv", rows)
+    good = [r for r in rows if r.get("l2_error_u") is not None and np.isfinite(r.get("l2_error_u", np.nan))]
+    tg_plot(ctx.out / "tg_pareto.png", good, nu, T)
+    cheap = tg_cheapest(good)
+    write_csv(ctx.out / "tg_cheapest.csv", cheap)
+    pairs = tg_pairs(good)
+    write_csv(ctx.out / "tg_pairs.csv", pairs)
+    ctx.summary["tg_pairs"] = pairs
+    return tg_text(ctx, nu, T, cheap, pairs, icofoam is not None)
 
 
 # ----------------------------------------------------------------------------- 2. scaling
@@ -485,20 +531,58 @@ def profile_step(s, dt, top=15):
     return {"cells": s.geom.n, "total_ms": 1e3 * tot, "rows": rows[:top]}
 
 
-def sec_scaling(ctx):
+def scaling_dims(quick):
+    """The hex boxes (nx, ny, nz) of the scaling section."""
+    if quick:
+        return [(100, 100, 1), (22, 22, 22), (46, 46, 46)]
+    return [(100, 100, 1), (22, 22, 22), (32, 32, 32), (46, 46, 46), (68, 68, 68), (100, 100, 100)]
+
+
+def scaling_size(mesh, dims, tmesh, nsteps):
+    """First pass on one box: set-up, one warm-up step, ``nsteps`` timed steps by the driver
+    loop (the parts from StepInfo.timings, the Poisson convergence factor of each step) and
+    the bubble work of one fluid step; returns (row, solver, dt)."""
+    n = mesh.n_cells
+    nx = dims[0]
+    t0 = time.perf_counter()
+    s = tg_solver(mesh, 0.01)
+    tsetup = time.perf_counter() - t0
+    infos = record_poisson(s)
+    dt = 0.25 * (2 * np.pi / nx)  # CFL ~0.25
+    flow_steps(s, 1, dt)  # warm-up
+    cfs = []
+    poisson_factor = Hook(before=lambda d: infos.clear(), after=lambda d: cfs.append(conv_factor(infos[-1])))
+    timer = flow_steps(s, nsteps, dt, [poisson_factor])  # the driver loop
+    acc = timer.timings()
+    pits = [i.poisson_iterations for i in timer.infos]
+    mits = [sum(i.momentum_iterations) for i in timer.infos]
+    fields_s, bub_s, dense_s = bubble_step_cost(mesh, s)
+    cs = nsteps * n
+    r = {"cells": n, "dims": "x".join(map(str, dims)), "mesh_s": tmesh, "setup_s": tsetup,
+         "poisson_setup_s": s.poisson.setup_seconds,
+         "amg_levels": len(s.poisson.ml.levels), "operator_complexity": float(s.poisson.ml.operator_complexity()),
+         **{f"{k}_us_cs": 1e6 * v / cs for k, v in acc.items()},
+         "other_us_cs": 1e6 * (acc["total"] - acc["momentum"] - acc["poisson"] - acc["gradients"]) / cs,
+         "poisson_fraction": acc["poisson"] / acc["total"],
+         "poisson_its": float(np.mean(pits)), "conv_factor": float(np.nanmean(cfs)),
+         "momentum_its_3comp": float(np.mean(mits)),
+         "bubble_fields_us_cs": 1e6 * fields_s / n, "bubble_advance8_us_cs": 1e6 * bub_s / n,
+         "bubble_dense_fields_us_cs": 1e6 * dense_s / n,
+         "bubble_fraction": (fields_s + bub_s) / (acc["total"] / nsteps + fields_s + bub_s),
+         "bubble_advance_fraction": bub_s / (acc["total"] / nsteps + fields_s + bub_s), "load": load()}
+    return r, s, dt
+
+
+def scaling_measure(dims, nsteps, budget):
+    """The first pass over the boxes, small to large, within ``budget`` seconds (the boxes
+    after it are skipped rows); returns (rows, the profile of one step, [(solver, dt, row)])."""
     from ufvm.mesh.generate import box
 
     L = 2 * np.pi
-    if ctx.quick:
-        dims = [(100, 100, 1), (22, 22, 22), (46, 46, 46)]
-    else:
-        dims = [(100, 100, 1), (22, 22, 22), (32, 32, 32), (46, 46, 46), (68, 68, 68), (100, 100, 100)]
     rows = []
-    nsteps = 3
     tsec = time.perf_counter()
     prof = None
     kept = []
-    budget = 240 if ctx.quick else 900
     for nx, ny, nz in dims:
         if time.perf_counter() - tsec > budget:
             rows.append({"cells": nx * ny * nz, "dims": f"{nx}x{ny}x{nz}", "error": f"skipped: section budget {budget} s spent"})
@@ -510,42 +594,20 @@ def sec_scaling(ctx):
             rows.append({"cells": nx * ny * nz, "error": repr(e)})
             break
         tmesh = time.perf_counter() - t0
-        n = mesh.n_cells
-        t0 = time.perf_counter()
-        s = tg_solver(mesh, 0.01)
-        tsetup = time.perf_counter() - t0
-        infos = record_poisson(s)
-        dt = 0.25 * (2 * np.pi / nx)  # CFL ~0.25
-        flow_steps(s, 1, dt)  # warm-up
-        cfs = []
-        poisson_factor = Hook(before=lambda d: infos.clear(), after=lambda d: cfs.append(conv_factor(infos[-1])))
-        timer = flow_steps(s, nsteps, dt, [poisson_factor])  # the driver loop
-        acc = timer.timings()
-        pits = [i.poisson_iterations for i in timer.infos]
-        mits = [sum(i.momentum_iterations) for i in timer.infos]
-        fields_s, bub_s, dense_s = bubble_step_cost(mesh, s)
-        cs = nsteps * n
-        r = {"cells": n, "dims": f"{nx}x{ny}x{nz}", "mesh_s": tmesh, "setup_s": tsetup,
-             "poisson_setup_s": s.poisson.setup_seconds,
-             "amg_levels": len(s.poisson.ml.levels), "operator_complexity": float(s.poisson.ml.operator_complexity()),
-             **{f"{k}_us_cs": 1e6 * v / cs for k, v in acc.items()},
-             "other_us_cs": 1e6 * (acc["total"] - acc["momentum"] - acc["poisson"] - acc["gradients"]) / cs,
-             "poisson_fraction": acc["poisson"] / acc["total"],
-             "poisson_its": float(np.mean(pits)), "conv_factor": float(np.nanmean(cfs)),
-             "momentum_its_3comp": float(np.mean(mits)),
-             "bubble_fields_us_cs": 1e6 * fields_s / n, "bubble_advance8_us_cs": 1e6 * bub_s / n,
-             "bubble_dense_fields_us_cs": 1e6 * dense_s / n,
-             "bubble_fraction": (fields_s + bub_s) / (acc["total"] / nsteps + fields_s + bub_s),
-             "bubble_advance_fraction": bub_s / (acc["total"] / nsteps + fields_s + bub_s), "load": load()}
+        r, s, dt = scaling_size(mesh, (nx, ny, nz), tmesh, nsteps)
         rows.append(r)
-        print(f"  scaling {r['dims']} n={n}: total {r['total_us_cs']:.3g} us/cell-step, poisson {r['poisson_fraction']:.2f}, "
+        print(f"  scaling {r['dims']} n={r['cells']}: total {r['total_us_cs']:.3g} us/cell-step, poisson {r['poisson_fraction']:.2f}, "
               f"its {r['poisson_its']}, rho {r['conv_factor']:.3f}, bubbles {r['bubble_fraction']:.3f}", flush=True)
-        if n < 2e5 and nz > 1:
+        if r["cells"] < 2e5 and nz > 1:
             prof = profile_step(s, dt)
         kept.append((s, dt, r))
         del s
-    # second pass, largest first (A, B, ..., B, A): the load changes while the sizes run one after
-    # the other; each size keeps the pass with the lower total
+    return rows, prof, kept
+
+
+def scaling_second_pass(kept, nsteps):
+    """Second pass, largest first (A, B, ..., B, A): the load changes while the sizes run one
+    after the other; each size keeps the pass with the lower total (its row updated)."""
     for s, dt, r in reversed(kept):
         acc = flow_steps(s, nsteps, dt).timings()  # the driver loop
         cs = nsteps * s.geom.n
@@ -559,10 +621,10 @@ def sec_scaling(ctx):
             r["poisson_fraction"] = acc["poisson"] / acc["total"]
             r["bubble_fraction"] = fb / (r["total_us_cs"] + fb)
             r["bubble_advance_fraction"] = r["bubble_advance8_us_cs"] / (r["total_us_cs"] + fb)
-    del kept
-    write_csv(ctx.out / "scaling.csv", rows)
-    skipped = [r for r in rows if "total_us_cs" not in r]
-    rows = [r for r in rows if "total_us_cs" in r]
+
+
+def scaling_plot(path, rows):
+    """Stacked cost per cell-step by part per box; Poisson iterations and convergence factor."""
     p = plt()
     fig, (ax, ax2) = p.subplots(1, 2, figsize=(11, 4.5))
     nn = [r["cells"] for r in rows]
@@ -586,21 +648,18 @@ def sec_scaling(ctx):
     ax2.legend(loc="upper left", fontsize=7)
     ax3.legend(loc="lower right", fontsize=7)
     fig.tight_layout()
-    fig.savefig(ctx.out / "scaling.png", dpi=120)
+    fig.savefig(path, dpi=120)
     p.close(fig)
-    ctx.summary["scaling"] = rows
-    tot = [r["total_us_cs"] for r in rows]
-    flat = max(tot) / min(tot) if tot else float("nan")
-    ctx.summary["flatness"] = flat
-    t3 = [r["total_us_cs"] for r in rows if not r["dims"].endswith("x1")]
-    ctx.summary["flatness3d"] = max(t3) / min(t3) if t3 else float("nan")
+
+
+def scaling_text(ctx, rows, skipped, nsteps, prof):
+    """Section 2 of REPORT.md (``ctx.summary``'s flatness entries set before)."""
+    nn = [r["cells"] for r in rows]
     prof_txt = ""
     if prof is not None:
-        if True:
-            prof_txt = "\n".join(["", f"Profile of one step on the largest 3D mesh below 2e5 cells ({prof['cells']} cells, "
-                                  f"cProfile, {prof['total_ms']:.0f} ms total under profiling), top functions by own time:", "",
-                                  md_table(prof["rows"], ["function", "calls", "own_ms", "cum_ms"])])
-            write_csv(ctx.out / "profile_step.csv", prof["rows"])
+        prof_txt = "\n".join(["", f"Profile of one step on the largest 3D mesh below 2e5 cells ({prof['cells']} cells, "
+                              f"cProfile, {prof['total_ms']:.0f} ms total under profiling), top functions by own time:", "",
+                              md_table(prof["rows"], ["function", "calls", "own_ms", "cum_ms"])])
     txt = [f"Hex boxes (ufvm.mesh.generate.box, periodic xyz), TG initial field, CFL ~0.25, {nsteps} timed steps after "
            f"one warm-up, every size timed twice (small to large, then large to small; the lower total kept, both "
            f"in the table); numba threads = {ctx.threads}. Bubbles: 8 bubbles (900 um) with the adaptive RK3 sub-step and "
@@ -610,15 +669,41 @@ def sec_scaling(ctx):
                            "poisson_fraction", "poisson_its", "conv_factor", "momentum_its_3comp", "bubble_fields_us_cs",
                            "bubble_advance8_us_cs", "bubble_dense_fields_us_cs", "bubble_fraction", "bubble_advance_fraction", "total_us_cs_pass1",
                            "total_us_cs_pass2", "load", "load_pass2"]), "",
-           f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {flat:.2f}; 3D boxes only: {ctx.summary['flatness3d']:.2f} (the one-cell-thick 100x100x1 box has its own z-face pattern)."
+           f"Spread of the total cost per cell-step over {min(nn):.0e}-{max(nn):.0e} cells: max/min = {ctx.summary['flatness']:.2f}; 3D boxes only: {ctx.summary['flatness3d']:.2f} (the one-cell-thick 100x100x1 box has its own z-face pattern)."
            + ("".join(f" Not run: {r['dims']} ({r.get('error')})." for r in skipped)), prof_txt]
     return "\n".join(txt)
 
 
+def sec_scaling(ctx):
+    nsteps = 3
+    rows, prof, kept = scaling_measure(scaling_dims(ctx.quick), nsteps, 240 if ctx.quick else 900)
+    scaling_second_pass(kept, nsteps)
+    del kept
+    write_csv(ctx.out / "scaling.csv", rows)
+    skipped = [r for r in rows if "total_us_cs" not in r]
+    rows = [r for r in rows if "total_us_cs" in r]
+    scaling_plot(ctx.out / "scaling.png", rows)
+    ctx.summary["scaling"] = rows
+    tot = [r["total_us_cs"] for r in rows]
+    ctx.summary["flatness"] = max(tot) / min(tot) if tot else float("nan")
+    t3 = [r["total_us_cs"] for r in rows if not r["dims"].endswith("x1")]
+    ctx.summary["flatness3d"] = max(t3) / min(t3) if t3 else float("nan")
+    if prof is not None:
+        write_csv(ctx.out / "profile_step.csv", prof["rows"])
+    return scaling_text(ctx, rows, skipped, nsteps, prof)
+
+
 # ----------------------------------------------------------------------------- 3. poisson
-def sec_poisson(ctx):
-    import pyamg
-    import scipy.sparse.linalg as spla
+#: the preconditioners of scipy CG compared on the A.5 matrices (section 3)
+POISSON_METHODS = ("sa", "sa_csr", "rs", "jacobi")
+#: ufvm's own PoissonSolver variants (section 3): (name, solver options, numba threads)
+POISSON_VARIANTS = (("gauss_seidel", dict(smoother="gauss_seidel"), 1), ("chebyshev", {}, 1),
+                    ("chebyshev_f32", dict(precision="float32"), 1), ("chebyshev", {}, 2),
+                    ("gauss_seidel", dict(smoother="gauss_seidel"), 2))
+
+
+def poisson_matrices(ctx):
+    """(name, mesh) of the section's matrices: hex boxes and the prism / tet TG meshes."""
     from tg_mesh import build
 
     import ufvm.mesh
@@ -633,9 +718,41 @@ def sec_poisson(ctx):
     for kind, N in [("prism", 64), ("tet", 24)]:
         b = build(N, kind, ctx.work / "tg_meshes" / f"{kind}{N}p")
         mats.append((f"{kind} N={N}", ufvm.mesh.load(b["msh41"], periodic=PERIODIC, cache=False)))
+    return mats
+
+
+def poisson_preconditioner(A, method):
+    """The preconditioner ``method`` (POISSON_METHODS) of ``A`` for scipy CG, numpy's global
+    random state seeded 0 while pyamg builds it and restored after."""
+    import pyamg
+    import scipy.sparse.linalg as spla
+
+    st = np.random.get_state()
+    np.random.seed(0)
+    if method in ("sa", "sa_csr"):
+        ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=500)
+        if method == "sa_csr":  # coarse levels as CSR: pyamg's BSR Gauss-Seidel is the slow kernel
+            for lvl in ml.levels:
+                for a in ("A", "P", "R"):
+                    if hasattr(lvl, a):
+                        setattr(lvl, a, getattr(lvl, a).tocsr())
+        M = ml.aspreconditioner(cycle="V")
+    elif method == "rs":
+        ml = pyamg.ruge_stuben_solver(A, max_coarse=500)
+        M = ml.aspreconditioner(cycle="V")
+    else:
+        dinv = 1.0 / A.diagonal()
+        M = spla.LinearOperator(A.shape, matvec=lambda x, d=dinv: d * x, dtype=float)
+    np.random.set_state(st)
+    return M
+
+
+def poisson_scipy(mats, tol):
+    """scipy CG with each preconditioner on each matrix (random mean-free rhs), the methods
+    interleaved twice (A, B, C, A, B, C); setup and solve timed apart; one row per solve."""
+    import scipy.sparse.linalg as spla
+
     rows = []
-    tol = 1e-8
-    METHODS = ("sa", "sa_csr", "rs", "jacobi")
     for name, m in mats:
         s = tg_solver(m, 0.01)
         A = s.poisson.A.tocsr()
@@ -645,25 +762,9 @@ def sec_poisson(ctx):
         b -= b.mean()
         bn = np.linalg.norm(b)
         for rep in range(2):  # interleaved A, B, C, A, B, C
-            for method in METHODS:
+            for method in POISSON_METHODS:
                 t0 = time.perf_counter()
-                st = np.random.get_state()
-                np.random.seed(0)
-                if method in ("sa", "sa_csr"):
-                    ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=500)
-                    if method == "sa_csr":  # coarse levels as CSR: pyamg's BSR Gauss-Seidel is the slow kernel
-                        for lvl in ml.levels:
-                            for a in ("A", "P", "R"):
-                                if hasattr(lvl, a):
-                                    setattr(lvl, a, getattr(lvl, a).tocsr())
-                    M = ml.aspreconditioner(cycle="V")
-                elif method == "rs":
-                    ml = pyamg.ruge_stuben_solver(A, max_coarse=500)
-                    M = ml.aspreconditioner(cycle="V")
-                else:
-                    dinv = 1.0 / A.diagonal()
-                    M = spla.LinearOperator(A.shape, matvec=lambda x, d=dinv: d * x, dtype=float)
-                np.random.set_state(st)
+                M = poisson_preconditioner(A, method)
                 tsetup = time.perf_counter() - t0
                 cnt = [0]
 
@@ -678,22 +779,24 @@ def sec_poisson(ctx):
                              "solve_s": tsolve, "iterations": cnt[0], "rel_residual": res,
                              "conv_factor": float(res ** (1.0 / max(cnt[0], 1))), "load": load()})
         print(f"  poisson {name}: " + ", ".join(f"{r['method']} {r['iterations']} its {r['solve_s']:.3g}s" for r in rows[-4:]), flush=True)
-    write_csv(ctx.out / "poisson.csv", rows)
-    # ufvm's own PoissonSolver (tol 1e-10 relative, as a step): the serial Gauss-Seidel cycle vs the parallel
-    # Chebyshev cycle (float64, float32 levels), 1 and 2 numba threads, interleaved
+    return rows
+
+
+def poisson_own(mats):
+    """ufvm's own PoissonSolver (tol 1e-10 relative, as a step): the serial Gauss-Seidel cycle
+    vs the parallel Chebyshev cycle (float64, float32 levels), 1 and 2 numba threads, best of 3
+    interleaved repetitions; one row per (matrix, variant, threads)."""
     import numba
 
     from ufvm.flow.poisson import PoissonSolver
 
     own = []
-    VAR = (("gauss_seidel", dict(smoother="gauss_seidel"), 1), ("chebyshev", {}, 1), ("chebyshev_f32", dict(precision="float32"), 1),
-           ("chebyshev", {}, 2), ("gauss_seidel", dict(smoother="gauss_seidel"), 2))
     for name, m in mats:
         s = tg_solver(m, 0.01)
         A = s.poisson.A
         rng = np.random.default_rng(1)
         b = rng.standard_normal(A.shape[0])
-        solvers = [(v, th, PoissonSolver(A.copy(), True, tol=1e-10, **kw)) for v, kw, th in VAR]
+        solvers = [(v, th, PoissonSolver(A.copy(), True, tol=1e-10, **kw)) for v, kw, th in POISSON_VARIANTS]
         for v, th, ps in solvers:
             ps.solve(b)
         acc = {}
@@ -714,12 +817,14 @@ def sec_poisson(ctx):
                         "vs_gauss_seidel_1th": min(t for t, _, _ in lst) / base, "load": load()})
         print("  poisson own " + name + ": " + ", ".join(f"{r['variant']}/{r['threads']} {r['iterations']} its {r['solve_s']:.3g}s"
                                                      for r in own[-len(acc):]), flush=True)
-    write_csv(ctx.out / "poisson_own.csv", own)
-    ctx.summary["poisson_own"] = own
-    # mean of the reps, ratios to SA
+    return own
+
+
+def poisson_aggregate(rows, mats):
+    """Per matrix: the mean setup and solve of each method over the repetitions, ratios to SA."""
     agg = []
     for name, m in mats:
-        rr = {mm: [r for r in rows if r["matrix"] == name and r["method"] == mm] for mm in METHODS}
+        rr = {mm: [r for r in rows if r["matrix"] == name and r["method"] == mm] for mm in POISSON_METHODS}
         row = {"matrix": name, "n": rr["sa"][0]["n"]}
         for mm, lst in rr.items():
             row[f"{mm}_setup"] = float(np.mean([r["setup_s"] for r in lst]))
@@ -731,10 +836,15 @@ def sec_poisson(ctx):
         row["rs/sa setup+solve"] = (row["rs_setup"] + row["rs_solve"]) / (row["sa_setup"] + row["sa_solve"])
         row["jacobi/sa setup+solve"] = (row["jacobi_setup"] + row["jacobi_solve"]) / (row["sa_setup"] + row["sa_solve"])
         agg.append(row)
+    return agg
+
+
+def poisson_plot(path, agg, tol):
+    """Setup (hatched) and solve seconds per method and matrix, the CG iterations written on top."""
     p = plt()
     fig, ax = p.subplots(figsize=(9, 4.5))
     w = 0.2
-    for j, mm in enumerate(METHODS):
+    for j, mm in enumerate(POISSON_METHODS):
         xs = np.arange(len(agg)) + (j - 1.5) * w
         ax.bar(xs, [a[f"{mm}_setup"] for a in agg], w, color=f"C{j}", alpha=0.5, hatch="//")
         ax.bar(xs, [a[f"{mm}_solve"] for a in agg], w, bottom=[a[f"{mm}_setup"] for a in agg], color=f"C{j}",
@@ -747,9 +857,12 @@ def sec_poisson(ctx):
     ax.set_title(f"A.5 pressure matrix, random mean-free rhs, rel. tol {tol:g}")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(ctx.out / "poisson.png", dpi=120)
+    fig.savefig(path, dpi=120)
     p.close(fig)
-    ctx.summary["poisson"] = agg
+
+
+def poisson_text(agg, own):
+    """Section 3 of REPORT.md."""
     return "\n".join([
         "The A.5 matrices of FlowSolver (`solver.poisson.A`) on hex boxes and on the prism / tet TG meshes; rhs a random "
         "mean-free vector, x0 = 0, scipy CG to relative residual 1e-8 with: pyamg smoothed aggregation V-cycle, pyamg "
@@ -765,6 +878,20 @@ def sec_poisson(ctx):
         "(ufvm.linalg.kernels; float64, and float32 levels), on 1 and 2 numba threads; best of 3 interleaved "
         "repetitions; vs_gauss_seidel_1th = solve time / the Gauss-Seidel cycle's on 1 thread:", "",
         md_table(own, ["matrix", "n", "variant", "threads", "iterations", "setup_s", "solve_s", "vs_gauss_seidel_1th", "load"])])
+
+
+def sec_poisson(ctx):
+    tol = 1e-8
+    mats = poisson_matrices(ctx)
+    rows = poisson_scipy(mats, tol)
+    write_csv(ctx.out / "poisson.csv", rows)
+    own = poisson_own(mats)
+    write_csv(ctx.out / "poisson_own.csv", own)
+    ctx.summary["poisson_own"] = own
+    agg = poisson_aggregate(rows, mats)
+    poisson_plot(ctx.out / "poisson.png", agg, tol)
+    ctx.summary["poisson"] = agg
+    return poisson_text(agg, own)
 
 
 # ----------------------------------------------------------------------------- 4. roofline
@@ -927,12 +1054,19 @@ def classify_run(s, dt, nsteps, E0):
     return "stable", nsteps, ""
 
 
-def sec_stability(ctx):
+#: failure classes of the fluid-CFL map and their colours in the chart (section 5)
+STABILITY_COLORS = {"stable": "C2", "bounded but wrong (L2 error > 50 %)": "C0", "NaN/Inf in u or p": "k",
+                    "energy growth (>5 %)": "C3", "Poisson not converged": "C1", "momentum solve not converged": "C4"}
+#: the (mesh kind, nu) rows of the fluid-CFL map
+STABILITY_KEYS = [(k, nu) for k in ("hex", "prism", "tet") for nu in (0.0, 0.01)]
+
+
+def stability_fluid(ctx):
+    """(a) fluid CFL, inviscid and viscous TG: one classified run per (kind, nu, CFL)."""
     from ufvm.flow.initial import taylor_green
     from ufvm.flow.verification import tg_mesh
 
     rows = []
-    # (a) fluid CFL, inviscid and viscous TG
     cfls = (0.5, 1, 2, 4, 8) if ctx.quick else (0.25, 0.5, 1, 1.5, 2, 3, 4, 6, 8, 16)
     for kind, N in [("hex", 24), ("prism", 24), ("tet", 12)]:
         m = tg_mesh(N, kind)
@@ -953,13 +1087,17 @@ def sec_stability(ctx):
                              "result": cls, "failed_at_step": k if cls != "stable" else None, "detail": det,
                              "l2_error_u": err})
         print(f"  stability fluid {kind}: " + " ".join(f"{r['cfl']}:{r['result'][:6]}" for r in rows if r.get("kind") == kind), flush=True)
-    # (b) bubble sub-step
+    return rows
+
+
+def bubble_substep_limits(d, phys):
+    """(b) for one bubble diameter ``d``: its terminal rise in quiescent water (200 response
+    times), then the largest stable fixed RK3 sub-step and the largest stable adaptive ``cfl``
+    (bisection, 22 halvings each; stable: 400 sub-steps at 1.001 u_t end within 1e-3 u_t)."""
     from ufvm import constants as C
     from ufvm.analytic.flows import Quiescent
     from ufvm.bubbles.cloud import BubbleCloud
-    from ufvm.bubbles.forces import BubblePhysics, response_time
-
-    phys = BubblePhysics()
+    from ufvm.bubbles.forces import response_time
 
     def terminal(d):
         c = BubbleCloud.create([[0, 0, 0]], [0, 0, 0], d=d, rho=C.RHO_AIR)
@@ -967,42 +1105,52 @@ def sec_stability(ctx):
         bubble_run(c, Quiescent(), 200 * tau)
         return c.u[0, 1]
 
-    bub = []
+    ut = terminal(d)
+    tau_b = response_time(d, C.RHO_AIR, phys)
+
+    def stable_fixed(ratio, ut=ut, tau_b=tau_b, d=d):
+        c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
+        dt = ratio * tau_b
+        with np.errstate(all="ignore"):
+            bubble_run(c, Quiescent(), 400 * dt, dt_b=dt, scheme="rk3")
+        return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut)
+
+    def stable_adaptive(cfl, ut=ut, tau_b=tau_b, d=d):
+        c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
+        with np.errstate(all="ignore"):
+            nsub = bubble_run(c, Quiescent(), 400 * tau_b, cfl=cfl, scheme="rk3").infos[0]
+        return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut), int(nsub[0])
+
+    lo, hi = 0.01, 4.0
+    for _ in range(22):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable_fixed(mid) else (lo, mid)
+    lo2, hi2 = 0.05, 8.0
+    for _ in range(22):
+        mid = 0.5 * (lo2 + hi2)
+        lo2, hi2 = (mid, hi2) if stable_adaptive(mid)[0] else (lo2, mid)
+    ok_def, nsub = stable_adaptive(0.5)
+    re = C.RHO_WATER * ut * d / C.MU_WATER
+    tau_eff = tau_b / (1 + 0.15 * 1.687 * re ** 0.687)
+    return {"d_um": d * 1e6, "u_t": ut, "Re_t": re, "tau_b": tau_b, "tau_eff": tau_eff,
+            "rk3_fixed_max_dt_over_tau_b": lo, "rk3_fixed_max_dt_over_tau_eff": lo * tau_b / tau_eff,
+            "adaptive_max_cfl": lo2, "adaptive_default_cfl": 0.5, "adaptive_default_stable": ok_def,
+            "adaptive_safety_factor": lo2 / 0.5, "paper_dtb_over_tau_b": 2e-6 / tau_b}
+
+
+def stability_bubble(ctx):
+    """(b) the bubble sub-step limits over the diameters."""
+    from ufvm.bubbles.forces import BubblePhysics
+
+    phys = BubblePhysics()
     diams = (100e-6, 300e-6, 500e-6, 900e-6, 1300e-6) if ctx.quick else (50e-6, 100e-6, 200e-6, 300e-6, 500e-6, 700e-6, 900e-6, 1100e-6, 1300e-6, 2000e-6)
-    for d in diams:
-        ut = terminal(d)
-        tau_b = response_time(d, C.RHO_AIR, phys)
+    return [bubble_substep_limits(d, phys) for d in diams]
 
-        def stable_fixed(ratio, ut=ut, tau_b=tau_b, d=d):
-            c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
-            dt = ratio * tau_b
-            with np.errstate(all="ignore"):
-                bubble_run(c, Quiescent(), 400 * dt, dt_b=dt, scheme="rk3")
-            return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut)
 
-        def stable_adaptive(cfl, ut=ut, tau_b=tau_b, d=d):
-            c = BubbleCloud.create([[0, 0, 0]], [0, ut * 1.001, 0], d=d, rho=C.RHO_AIR)
-            with np.errstate(all="ignore"):
-                nsub = bubble_run(c, Quiescent(), 400 * tau_b, cfl=cfl, scheme="rk3").infos[0]
-            return bool(np.isfinite(c.u).all() and abs(c.u[0, 1] - ut) < 1e-3 * ut), int(nsub[0])
-
-        lo, hi = 0.01, 4.0
-        for _ in range(22):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if stable_fixed(mid) else (lo, mid)
-        lo2, hi2 = 0.05, 8.0
-        for _ in range(22):
-            mid = 0.5 * (lo2 + hi2)
-            lo2, hi2 = (mid, hi2) if stable_adaptive(mid)[0] else (lo2, mid)
-        ok_def, nsub = stable_adaptive(0.5)
-        re = C.RHO_WATER * ut * d / C.MU_WATER
-        tau_eff = tau_b / (1 + 0.15 * 1.687 * re ** 0.687)
-        bub.append({"d_um": d * 1e6, "u_t": ut, "Re_t": re, "tau_b": tau_b, "tau_eff": tau_eff,
-                    "rk3_fixed_max_dt_over_tau_b": lo, "rk3_fixed_max_dt_over_tau_eff": lo * tau_b / tau_eff,
-                    "adaptive_max_cfl": lo2, "adaptive_default_cfl": 0.5, "adaptive_default_stable": ok_def,
-                    "adaptive_safety_factor": lo2 / 0.5, "paper_dtb_over_tau_b": 2e-6 / tau_b})
-    write_csv(ctx.out / "stability_bubble.csv", bub)
-    # (c) volumetric coupling failure map
+def stability_coupling():
+    """(c) volumetric coupling failure map: one bubble or 8 in one cell of a uniform periodic hex
+    box (h = 1), per kernel width sigma/h and diameter d_b/h: theta() returns or raises."""
+    from ufvm.bubbles.cloud import BubbleCloud
     from ufvm.coupling import make_coupling
     from ufvm.coupling.kernel import KernelWidthError
     from ufvm.errors import VolumeFractionError
@@ -1030,22 +1178,22 @@ def sec_stability(ctx):
                     res, tmin = f"exception {type(e).__name__}", float("nan")
                 cmap.append({"sigma_over_h": width, "d_over_h": db, "bubbles_in_one_cell": nb_, "result": res,
                              "theta_min": tmin, "bubble_fraction_one_cell": nb_ * np.pi / 6 * db ** 3})
-    write_csv(ctx.out / "stability_fluid.csv", rows)
-    write_csv(ctx.out / "stability_coupling.csv", cmap)
-    # charts
+    return cmap
+
+
+def stability_plot(path, rows, bub, cmap):
+    """The three maps side by side: fluid CFL classes, bubble sub-step limits, coupling outcomes."""
     p = plt()
     fig, axs = p.subplots(1, 3, figsize=(15, 4.5))
     ax = axs[0]
-    ykeys = [(k, nu) for k in ("hex", "prism", "tet") for nu in (0.0, 0.01)]
-    colors = {"stable": "C2", "bounded but wrong (L2 error > 50 %)": "C0", "NaN/Inf in u or p": "k", "energy growth (>5 %)": "C3", "Poisson not converged": "C1",
-              "momentum solve not converged": "C4"}
-    for j, (k, nu) in enumerate(ykeys):
+    colors = STABILITY_COLORS
+    for j, (k, nu) in enumerate(STABILITY_KEYS):
         for r in [r for r in rows if r["kind"] == k and r["nu"] == nu]:
             ax.scatter(r["cfl"], j, color=colors.get(r["result"], "C5"), s=50)
     for lab, c in colors.items():
         ax.scatter([], [], color=c, label=lab)
     ax.set_xscale("log")
-    ax.set_yticks(range(len(ykeys)), [f"{k} nu={nu}" for k, nu in ykeys])
+    ax.set_yticks(range(len(STABILITY_KEYS)), [f"{k} nu={nu}" for k, nu in STABILITY_KEYS])
     ax.set_xlabel("fluid CFL (solver's definition)")
     ax.set_title("TG: stable / failure class")
     ax.legend(fontsize=6)
@@ -1075,11 +1223,14 @@ def sec_stability(ctx):
     ax.set_title("volumetric coupling (theta_min 0.5, min sigma 0.5 h)")
     ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(ctx.out / "stability.png", dpi=120)
+    fig.savefig(path, dpi=120)
     p.close(fig)
-    # summaries
+
+
+def stability_limits(rows):
+    """Per (kind, nu): the largest stable CFL and the first failure (its class and step)."""
     lim = []
-    for k, nu in ykeys:
+    for k, nu in STABILITY_KEYS:
         rr = sorted([r for r in rows if r["kind"] == k and r["nu"] == nu], key=lambda r: r["cfl"])
         st = [r["cfl"] for r in rr if r["result"] == "stable"]
         first_fail = next((r for r in rr if r["result"] != "stable"), None)
@@ -1087,8 +1238,11 @@ def sec_stability(ctx):
                     "first_failure_cfl": first_fail["cfl"] if first_fail else None,
                     "failure": first_fail["result"] if first_fail else "none in range",
                     "at_step": first_fail["failed_at_step"] if first_fail else None})
-    ctx.summary["cfl_limits"] = lim
-    ctx.summary["bubble_stab"] = bub
+    return lim
+
+
+def stability_text(ctx, lim, bub, cmap):
+    """Section 5 of REPORT.md."""
     cm = {}
     for r in cmap:
         cm.setdefault(r["result"], 0)
@@ -1106,6 +1260,20 @@ def sec_stability(ctx):
         "cell, for sigma/h and d_b/h; `theta()` either returns or raises KernelWidthError (sigma < 0.5 h) or "
         f"VolumeFractionError (Theta_l < 0.5). Outcome counts: {cm}. Full map: stability_coupling.csv.", "",
         "![stability](stability.png)"])
+
+
+def sec_stability(ctx):
+    rows = stability_fluid(ctx)
+    bub = stability_bubble(ctx)
+    write_csv(ctx.out / "stability_bubble.csv", bub)
+    cmap = stability_coupling()
+    write_csv(ctx.out / "stability_fluid.csv", rows)
+    write_csv(ctx.out / "stability_coupling.csv", cmap)
+    stability_plot(ctx.out / "stability.png", rows, bub, cmap)
+    lim = stability_limits(rows)
+    ctx.summary["cfl_limits"] = lim
+    ctx.summary["bubble_stab"] = bub
+    return stability_text(ctx, lim, bub, cmap)
 
 
 # ----------------------------------------------------------------------------- 6. threads
@@ -1183,89 +1351,84 @@ def sec_threads(ctx):
 
 
 # ----------------------------------------------------------------------------- 7. scene
-def sec_scene(ctx):
+#: the Table I case of the scene section (section 7)
+SCENE_CASE = 10
+
+
+def scene_direct(flow, d, t_end, window):
+    """A bubble of diameter ``d`` released at r = r_c with the liquid velocity, integrated
+    directly in the analytic ``flow`` to ``t_end`` (after a short compile run); (wall seconds,
+    mean settling radius over [window, t_end] / r_c)."""
     from ufvm import constants as C
-    from ufvm.analytic.flows import GaussianVortex, LambOseenVortex
-    from ufvm.analytic.settling import settling_location
     from ufvm.bubbles.cloud import BubbleCloud
     from ufvm.bubbles.direct import run_direct
+
+    rc = C.GAUSS_RC
+    x0 = np.asarray(flow.point(rc, 0.0))[None]
+    run_direct(flow, BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR), t_end=0.01, dt_b=None, record_dt=0.01)
+    cl = BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR)
+    t0 = time.perf_counter()
+    tr = run_direct(flow, cl, t_end=t_end, dt_b=None, record_dt=0.01)
+    el = time.perf_counter() - t0
+    sel = tr.t >= window - 1e-9
+    xm = tr.x[sel, 0, :2].mean(0) - np.asarray(flow.center)[:2]
+    return el, float(np.hypot(*xm) / rc)
+
+
+def scene_stored(gdir, stems, case, gamma0):
+    """The first stored Fig 3 run (results/gaussian_vortex/STEM.csv, .json) of ``case``:
+    (its CSV row, its meta, the stem, its wall seconds then), or Nones."""
+    for stem in stems:
+        f = gdir / f"{stem}.csv"
+        if f.exists():
+            try:
+                meta = json.loads((gdir / f"{stem}.json").read_text())
+            except Exception:
+                meta = {}
+            with f.open() as fh:
+                for r in csv.DictReader(fh):
+                    if int(r["case"]) == case:
+                        run = [x for x in meta.get("runs", []) if abs(float(x.get("gamma", -1)) - gamma0) < 1e-12]
+                        return r, meta, stem, (run[0].get("wall_s") if run else None)
+    return None, {}, None, None
+
+
+def scene_mesh_row(ctx, nz, stems, gamma0, nsteps_full):
+    """One-way coupling on the 64 x 64 x ``nz`` mesh: the cost per step now (by the driver
+    loop) times the 1.9 s run's steps; the answer from the stored runs ``stems``."""
+    from ufvm import constants as C
     from ufvm.flow import FlowSolver
     from ufvm.mesh.generate import box
 
-    case = 10
-    d, gamma0, _ = C.TABLE_I[case]
     rc = C.GAUSS_RC
-    rows = []
-    gv = GaussianVortex(gamma0=gamma0)
-
-    def direct(flow, t_end, window):
-        x0 = np.asarray(flow.point(rc, 0.0))[None]
-        run_direct(flow, BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR), t_end=0.01, dt_b=None, record_dt=0.01)
-        cl = BubbleCloud.create(x0, flow.velocity(x0), d=d, rho=C.RHO_AIR)
-        t0 = time.perf_counter()
-        tr = run_direct(flow, cl, t_end=t_end, dt_b=None, record_dt=0.01)
-        el = time.perf_counter() - t0
-        sel = tr.t >= window - 1e-9
-        xm = tr.x[sel, 0, :2].mean(0) - np.asarray(flow.center)[:2]
-        return el, float(np.hypot(*xm) / rc)
-
-    # (1) steady analytic vortex (the paper's theory setting), (2) the viscously spreading Gaussian
-    # (Lamb-Oseen, the NS vortex's analytic decay), both over the NS runs' window
-    el, rs = direct(gv, 3.0, 2.9)
-    rows.append({"model": "analytic steady Gaussian (direct, adaptive RK3), 3 s, mean [2.9, 3] s", "cells": 0,
-                 "wall_s": el, "rs_over_rc": rs, "theory_rs_over_rc": settling_location(gv, d).r_s / rc,
-                 "source": "this run; theory: eqs 19-23, steady vortex"})
-    lo = LambOseenVortex(gamma0=gamma0)  # water: nu = mu_l / rho_l
-    el, rs = direct(lo, 1.9, 1.8)
-    rows.append({"model": "analytic spreading Gaussian (Lamb-Oseen, direct), 1.9 s, mean [1.8, 1.9] s", "cells": 0,
-                 "wall_s": el, "rs_over_rc": rs, "source": "this run"})
-    # (3, 4) one-way coupling on the meshes: cost per step now; answers from results/gaussian_vortex
     L = 0.5 * C.GAUSS_DOMAIN[0] * rc
-    nsteps_full = int(round(1.9 / C.GAUSS_DT))
-    gdir = ROOT / "results" / "gaussian_vortex"
+    m = box(64, 64, nz, (-L, -L, 0.0), (L, L, C.GAUSS_DOMAIN[2] * rc * nz / 4), periodic="xyz", kind="hex")
+    s = FlowSolver(m, C.RHO_WATER, C.MU_WATER, {})
+    s.set_initial("gaussian", gamma0=gamma0)
+    flow_steps(s, 1, C.GAUSS_DT)  # warm-up
+    ns = 3 if ctx.quick else 8
+    per = flow_steps(s, ns, C.GAUSS_DT).wall_s / ns  # the driver loop
+    r = {"model": f"one-way NS, 64x64x{nz} mesh, 1.9 s (flow cost; bubbles < 1 %)", "cells": m.n_cells,
+         "s_per_step": per, "wall_s": per * nsteps_full, "steps": nsteps_full}
+    got, meta, stem, wall_then = scene_stored(ROOT / "results" / "gaussian_vortex", stems, SCENE_CASE, gamma0)
+    if got:
+        r["rs_over_rc"] = float(got["rs_dem"])
+        r["theory_rs_over_rc"] = float(got["rs_thmeas"])
+        r["stored_run_wall_s"] = wall_then
+        r["source"] = (f"cost: this run ({ns} steps x {nsteps_full}); answer: results/gaussian_vortex/{stem}.csv, run at "
+                       f"commit {str(meta.get('run_commit', '?')).split(' ')[0]} (not this commit), its wall "
+                       f"{fmt(wall_then)} s then; theory: eqs 19-23 in the fitted (spread) vortex")
+    else:
+        r["source"] = f"cost: this run ({ns} steps x {nsteps_full}); answer: no stored run"
+    return r
 
-    def stored(stems):
-        for stem in stems:
-            f = gdir / f"{stem}.csv"
-            if f.exists():
-                try:
-                    meta = json.loads((gdir / f"{stem}.json").read_text())
-                except Exception:
-                    meta = {}
-                with f.open() as fh:
-                    for r in csv.DictReader(fh):
-                        if int(r["case"]) == case:
-                            run = [x for x in meta.get("runs", []) if abs(float(x.get("gamma", -1)) - gamma0) < 1e-12]
-                            return r, meta, stem, (run[0].get("wall_s") if run else None)
-        return None, {}, None, None
 
-    for nz, stems in ((1, ("fig3", "fig3_adaptive_4ad7a57")), (4, ("fig3_64x4",))):
-        m = box(64, 64, nz, (-L, -L, 0.0), (L, L, C.GAUSS_DOMAIN[2] * rc * nz / 4), periodic="xyz", kind="hex")
-        s = FlowSolver(m, C.RHO_WATER, C.MU_WATER, {})
-        s.set_initial("gaussian", gamma0=gamma0)
-        flow_steps(s, 1, C.GAUSS_DT)  # warm-up
-        ns = 3 if ctx.quick else 8
-        per = flow_steps(s, ns, C.GAUSS_DT).wall_s / ns  # the driver loop
-        r = {"model": f"one-way NS, 64x64x{nz} mesh, 1.9 s (flow cost; bubbles < 1 %)", "cells": m.n_cells,
-             "s_per_step": per, "wall_s": per * nsteps_full, "steps": nsteps_full}
-        got, meta, stem, wall_then = stored(stems)
-        if got:
-            r["rs_over_rc"] = float(got["rs_dem"])
-            r["theory_rs_over_rc"] = float(got["rs_thmeas"])
-            r["stored_run_wall_s"] = wall_then
-            r["source"] = (f"cost: this run ({ns} steps x {nsteps_full}); answer: results/gaussian_vortex/{stem}.csv, run at "
-                           f"commit {str(meta.get('run_commit', '?')).split(' ')[0]} (not this commit), its wall "
-                           f"{fmt(wall_then)} s then; theory: eqs 19-23 in the fitted (spread) vortex")
-        else:
-            r["source"] = f"cost: this run ({ns} steps x {nsteps_full}); answer: no stored run"
-        rows.append(r)
-    write_csv(ctx.out / "scene.csv", rows)
-    base = rows[1]["wall_s"]
-    for r in rows:
-        r["cost_vs_lamb_oseen_direct"] = r["wall_s"] / base
-    ctx.summary["scene"] = rows
+def scene_text(rows, d, gamma0, nsteps_full):
+    """Section 7 of REPORT.md."""
+    from ufvm import constants as C
+
     return "\n".join([
-        f"Table I case {case} (d_b = {d * 1e6:.0f} um, Gamma_0 = {gamma0}), released at r = r_c with the liquid velocity; "
+        f"Table I case {SCENE_CASE} (d_b = {d * 1e6:.0f} um, Gamma_0 = {gamma0}), released at r = r_c with the liquid velocity; "
         "settling radius r_s / r_c. Mesh rows: FlowSolver one-way on the 64 x 64 x 1 and 64 x 64 x 4 boxes, dt = "
         f"{C.GAUSS_DT} s, 1.9 s = {nsteps_full} steps; their cost is this run's s/step x steps (the bubble tracking is "
         "< 1 % of a step, section 2), their answer the stored Fig 3 runs.", "",
@@ -1274,6 +1437,37 @@ def sec_scene(ctx):
         "different one (the vortex spreads viscously, r_c -> 1.035 r_c by 1.85 s, so the bubble settles further out). "
         "The spreading analytic vortex (Lamb-Oseen) integrated directly reproduces the NS answer at a cost thousands of "
         "times smaller; the 3D mesh adds nothing for this planar one-way flow but ~4x the cells."])
+
+
+def sec_scene(ctx):
+    from ufvm import constants as C
+    from ufvm.analytic.flows import GaussianVortex, LambOseenVortex
+    from ufvm.analytic.settling import settling_location
+
+    d, gamma0, _ = C.TABLE_I[SCENE_CASE]
+    rc = C.GAUSS_RC
+    rows = []
+    gv = GaussianVortex(gamma0=gamma0)
+    # (1) steady analytic vortex (the paper's theory setting), (2) the viscously spreading Gaussian
+    # (Lamb-Oseen, the NS vortex's analytic decay), both over the NS runs' window
+    el, rs = scene_direct(gv, d, 3.0, 2.9)
+    rows.append({"model": "analytic steady Gaussian (direct, adaptive RK3), 3 s, mean [2.9, 3] s", "cells": 0,
+                 "wall_s": el, "rs_over_rc": rs, "theory_rs_over_rc": settling_location(gv, d).r_s / rc,
+                 "source": "this run; theory: eqs 19-23, steady vortex"})
+    lo = LambOseenVortex(gamma0=gamma0)  # water: nu = mu_l / rho_l
+    el, rs = scene_direct(lo, d, 1.9, 1.8)
+    rows.append({"model": "analytic spreading Gaussian (Lamb-Oseen, direct), 1.9 s, mean [1.8, 1.9] s", "cells": 0,
+                 "wall_s": el, "rs_over_rc": rs, "source": "this run"})
+    # (3, 4) one-way coupling on the meshes: cost per step now; answers from results/gaussian_vortex
+    nsteps_full = int(round(1.9 / C.GAUSS_DT))
+    for nz, stems in ((1, ("fig3", "fig3_adaptive_4ad7a57")), (4, ("fig3_64x4",))):
+        rows.append(scene_mesh_row(ctx, nz, stems, gamma0, nsteps_full))
+    write_csv(ctx.out / "scene.csv", rows)
+    base = rows[1]["wall_s"]
+    for r in rows:
+        r["cost_vs_lamb_oseen_direct"] = r["wall_s"] / base
+    ctx.summary["scene"] = rows
+    return scene_text(rows, d, gamma0, nsteps_full)
 
 
 # ----------------------------------------------------------------------------- 8, 9. Pareto
@@ -1302,7 +1496,8 @@ class Ctx:
     pass
 
 
-def main(argv=None):
+def parse_args(argv=None):
+    """(the parser, the parsed options, the argument list after a leading "--")."""
     ap = argparse.ArgumentParser(description="ufvm benchmark suite")
     ap.add_argument("--quick", action="store_true", help="small sizes (a few minutes)")
     ap.add_argument("--only", default=",".join(SECTIONS), help="comma list of " + ",".join(SECTIONS))
@@ -1314,7 +1509,11 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["--"]:  # `ufvm bench -- --quick` (the CLI's REMAINDER needs the "--" before options)
         argv = argv[1:]
-    args = ap.parse_args(argv)
+    return ap, ap.parse_args(argv), argv
+
+
+def make_ctx(args):
+    """The run's context: options, numba threads (set here), output and work folders."""
     import numba
 
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
@@ -1327,23 +1526,39 @@ def main(argv=None):
     ctx.work = Path(os.environ.get("UFVM_BENCH_WORK", "/tmp/ufvm_bench"))
     ctx.work.mkdir(parents=True, exist_ok=True)
     ctx.summary = {}
+    return ctx
+
+
+def selected_sections(ap, args):
+    """The sections of ``--only``, checked (an argparse error names the unknown ones)."""
     only = [s.strip() for s in args.only.split(",") if s.strip()]
     bad = [s for s in only if s not in SECTIONS]
     if bad:
         ap.error(f"unknown section(s) {bad}; choose from {','.join(SECTIONS)}")
     if args.from_csv and not set(only) <= {"pareto_rankine", "pareto_settling"}:
         ap.error("--from-csv needs --only with pareto_rankine and/or pareto_settling")
-    cmd = "python benchmarks/run_all.py" + (" " + " ".join(argv) if argv else "")
-    ctx.commands = {name: cmd for name in only}
+    return only
+
+
+def run_header(ctx, quick):
+    """REPORT.md's and meta.json's header at the start: commit, machine, threads, load."""
+    import numba
+
     head = {"commit": commit(), "ufvm_modified_vs_commit": dirty(), "machine": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(), "python": platform.python_version(), "numba_threads": ctx.threads,
-            "numba_threads_max": numba.config.NUMBA_NUM_THREADS, "quick": args.quick, "load_start": os.getloadavg(),
+            "numba_threads_max": numba.config.NUMBA_NUM_THREADS, "quick": quick, "load_start": os.getloadavg(),
             "started_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())}
     try:
         cpu = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
         head["cpu"] = cpu
     except Exception:
         pass
+    return head
+
+
+def run_sections(ctx, only):
+    """Each section in turn, guarded (a failure becomes its text); (texts, (seconds, load
+    before, load after) per section)."""
     parts = {}
     timing = {}
     for name in only:
@@ -1358,12 +1573,15 @@ def main(argv=None):
             print(traceback.format_exc(), flush=True)
         timing[name] = (time.perf_counter() - t0, la, load())
         print(f"[{name}] {timing[name][0]:.1f} s", flush=True)
-    head["load_end"] = os.getloadavg()
-    head["finished_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
-    head["command"] = cmd
+    return parts, timing
+
+
+def write_outputs(ctx, head, parts, timing, only, from_csv):
+    """REPORT.md and meta.json: written anew after a run of every section, else the sections
+    run merged into the existing ones (meta.json's entries of the others kept)."""
     partial = set(only) != set(SECTIONS) and (ctx.out / "REPORT.md").exists()
     sections = {k: {"seconds": v[0], "load_before": v[1], "load_after": v[2]} for k, v in timing.items()}
-    if partial and args.from_csv:
+    if partial and from_csv:
         merge_report(ctx, head, parts, timing, note=False)
     elif partial:
         merge_report(ctx, head, parts, timing)
@@ -1379,6 +1597,20 @@ def main(argv=None):
     else:
         write_report(ctx, head, parts, timing)
         (ctx.out / "meta.json").write_text(json.dumps({**head, "sections": sections}, indent=2, default=str))
+
+
+def main(argv=None):
+    ap, args, argv = parse_args(argv)
+    ctx = make_ctx(args)
+    only = selected_sections(ap, args)
+    cmd = "python benchmarks/run_all.py" + (" " + " ".join(argv) if argv else "")
+    ctx.commands = {name: cmd for name in only}
+    head = run_header(ctx, args.quick)
+    parts, timing = run_sections(ctx, only)
+    head["load_end"] = os.getloadavg()
+    head["finished_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
+    head["command"] = cmd
+    write_outputs(ctx, head, parts, timing, only, args.from_csv)
     print(f"wrote {ctx.out / 'REPORT.md'}")
     return 0
 
@@ -1392,89 +1624,127 @@ TITLES = {"tg": "1. Taylor-Green: error vs wall time, ufvm and icoFoam", "scalin
           "best": "10. Against icoFoam at its best, threads, memory, cold start, bubbles (issue 18)"}
 
 
-def goals(ctx):
-    S = ctx.summary
+def _goals_tg(S) -> list[str]:
+    """Section 1's goal: time per cell-step against icoFoam's at equal error."""
     out = []
-    if "tg_pairs" in S and S["tg_pairs"]:
-        pr = S["tg_pairs"]
-        rat = [p["time_ratio_wall"] for p in pr]
-        er = [p["err_ratio"] for p in pr]
-        big = [p for p in pr if p["cells"] >= 4000] or pr
-        out.append(f"* time per cell-step <= icoFoam's (same mesh, dt, 1 core) at equal or better error: ufvm/icoFoam "
-                   f"wall time per cell-step {min(rat):.2f}-{max(rat):.2f}x (median {np.median(rat):.2f}; >= 4k cells: "
-                   f"median {np.median([p['time_ratio_wall'] for p in big]):.2f}x; CPU time of the loops, >= 4k cells: "
-                   f"{min(p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']):.2f}-{max(p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']):.2f}x, median "
-                   f"{np.median([p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']]):.2f}x); error ratio "
-                   f"{min(er):.2f}-{max(er):.2f} (median {np.median(er):.2f}). "
-                   f"Met (wall) on {sum(1 for p in pr if p['time_ratio_wall'] <= 1 and p['err_ratio'] <= 1)}/{len(pr)} settings, "
-                   f"(CPU, >= 4k cells) on {sum(1 for p in big if (p['time_ratio_cpu'] or 9) <= 1 and p['err_ratio'] <= 1)}/{len(big)}.")
-    if "scaling" in S:
-        sc = S["scaling"]
-        fr = [r["poisson_fraction"] for r in sc]
-        bf = [r["bubble_fraction"] for r in sc]
-        ba = [r["bubble_advance_fraction"] for r in sc]
-        out.append(f"* Poisson <= 40 % of a step: {min(fr) * 100:.0f}-{max(fr) * 100:.0f} % over "
-                   f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells ({'met' if max(fr) <= 0.4 else 'NOT met'}).")
-        if all("bubble_dense_fields_us_cs" in r for r in sc):
-            out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: local sampler levels + RK3 + tracking "
-                       f"{min(bf) * 100:.2g}-{max(bf) * 100:.2g} % of a step over {sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} "
-                       f"cells ({'met' if max(bf) <= 0.01 else 'NOT met'}; the advance alone {min(ba) * 100:.2g}-"
-                       f"{max(ba) * 100:.2g} %).")
-        else:  # a CSV written before the local levels (dense interp_fields() pass)
-            out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: the RK3+tracking of 8 bubbles is "
-                       f"{min(ba) * 100:.2g}-{max(ba) * 100:.2g} %; with the interp_fields() the coupled loop computed for "
-                       f"them {min(bf) * 100:.2g}-{max(bf) * 100:.2g} % ({'met' if max(bf) <= 0.01 else 'NOT met'}).")
-        out.append(f"* cost per cell-step flat within 1.5x: max/min = {S['flatness']:.2f} over "
-                   f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells including the 2D 1e4 box, {S['flatness3d']:.2f} over "
-                   f"the 3D boxes ({'met' if S['flatness3d'] <= 1.5 else 'NOT met'} for 3D; "
-                   f"largest mesh run: {sc[-1]['cells']} cells).")
-    if "roofline" in S:
-        tot = [r for r in S["roofline"] if r["part"] == "total"]
-        xs = [r["x_above_bound"] for r in tot]
-        out.append(f"* within 3x of the memory-bandwidth bound: the step takes {min(xs):.1f}-{max(xs):.1f}x the "
-                   f"modelled bound ({'met' if max(xs) <= 3 else 'NOT met'}); per part in roofline.csv.")
-    if "best" in S:
-        B = S["best"]
-        pr = B["pairs"]
-        g = [p for p in pr if p.get("wall_ratio_GAMG")]
-        if g:
-            w = [p["wall_ratio_GAMG"] for p in g]
-            c = [p["cpu_ratio_GAMG"] for p in g if p.get("cpu_ratio_GAMG")]
-            w2 = [p["wall_ratio_GAMG_2th"] for p in g if p.get("wall_ratio_GAMG_2th")]
-            ok = sum(1 for p in g if p["wall_ratio_GAMG"] <= 0.5 and p["err_ratio_GAMG"] <= 1)
-            out.append(f"* wall per cell-step <= 0.5x icoFoam-GAMG at equal or lower error (issue 18): ufvm 1 thread / GAMG "
-                       f"wall {min(w):.2f}-{max(w):.2f}x, CPU {min(c):.2f}-{max(c):.2f}x" + (f", ufvm 2 threads / GAMG wall {min(w2):.2f}-{max(w2):.2f}x" if w2 else "")
-                       + f"; met on {ok}/{len(g)} settings (" + ", ".join(f"{p['setting']} {p['wall_ratio_GAMG']:.2f}" for p in g) + ").")
-        big = max(pr, key=lambda p: p["cells"]) if pr else None
-        if big and big.get("speedup_2threads"):
-            out.append(f"* 2-thread speed-up >= 1.7x on the largest box ({big['cells']} cells): {big['speedup_2threads']:.2f}x "
-                       f"({'met' if big['speedup_2threads'] >= 1.7 else 'NOT met'}; triad 2/1 threads {B['bw'][2] / B['bw'][1]:.2f}x).")
-        if pr:
-            sh = [p["poisson_share"] for p in pr]
-            out.append(f"* Poisson <= 35 % of a step: {min(sh) * 100:.0f}-{max(sh) * 100:.0f} % over the settings of section 10 "
-                       f"({'met' if max(sh) <= 0.35 else 'NOT met'}).")
-            xf = [p["x_floor"] for p in pr if p.get("x_floor")]
-            if xf:
-                out.append(f"* <= 1.5x the bandwidth floor: {min(xf):.2f}-{max(xf):.2f}x on the 3D boxes, 1 thread "
-                           f"({'met' if max(xf) <= 1.5 else 'NOT met'}; floor = bytes model / 1-thread triad).")
-        m = B["memory"]
-        if m.get("peak_kB_per_cell"):
-            out.append(f"* peak memory <= 1.5 kB/cell at {m['cells']:.0e} cells: {m['peak_kB_per_cell']:.2f} kB/cell "
-                       f"(above the interpreter {m['peak_above_interpreter_kB_per_cell']:.2f}; "
-                       f"{'met' if m['peak_kB_per_cell'] <= 1.5 else 'NOT met'}; icoFoam {m.get('icofoam_peak_kB_per_cell', float('nan')):.2f}).")
-        cs = B["cold"]
-        if "compile_overhead_s" in cs:
-            out.append(f"* cold first run: compilation {cs['compile_overhead_s']:.1f} s beyond a warm run; `ufvm warmup` "
-                       f"(documented one-time step with progress) {cs['warmup_s']:.1f} s, the run after it "
-                       f"{cs['after_warmup_overhead_s']:+.1f} s vs warm ({'met through the one-time step' if cs['after_warmup_overhead_s'] <= 3 else 'NOT met'}).")
-        for r in B["bubbles"]:
-            out.append(f"* bubbles <= 2 us per bubble-step at 1e4 ({r['coupling']}): {r['us_per_bubble_step']:.2f} us "
-                       f"({'met' if r['us_per_bubble_step'] <= 2 else 'NOT met'}).")
-    if "threads" in S:
-        t = S["threads"]
-        out.append(f"* 2 threads vs 1: flow step {t['flow_speedup']:.2f}x, bubbles {t['bubble_speedup']:.2f}x; "
-                   f"bitwise identical: flow {t['bitwise']}, bubbles {t['bubble_bitwise']}.")
-    return "\n".join(out)
+    if not S.get("tg_pairs"):
+        return out
+    pr = S["tg_pairs"]
+    rat = [p["time_ratio_wall"] for p in pr]
+    er = [p["err_ratio"] for p in pr]
+    big = [p for p in pr if p["cells"] >= 4000] or pr
+    out.append(f"* time per cell-step <= icoFoam's (same mesh, dt, 1 core) at equal or better error: ufvm/icoFoam "
+               f"wall time per cell-step {min(rat):.2f}-{max(rat):.2f}x (median {np.median(rat):.2f}; >= 4k cells: "
+               f"median {np.median([p['time_ratio_wall'] for p in big]):.2f}x; CPU time of the loops, >= 4k cells: "
+               f"{min(p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']):.2f}-{max(p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']):.2f}x, median "
+               f"{np.median([p['time_ratio_cpu'] for p in big if p['time_ratio_cpu']]):.2f}x); error ratio "
+               f"{min(er):.2f}-{max(er):.2f} (median {np.median(er):.2f}). "
+               f"Met (wall) on {sum(1 for p in pr if p['time_ratio_wall'] <= 1 and p['err_ratio'] <= 1)}/{len(pr)} settings, "
+               f"(CPU, >= 4k cells) on {sum(1 for p in big if (p['time_ratio_cpu'] or 9) <= 1 and p['err_ratio'] <= 1)}/{len(big)}.")
+    return out
+
+
+def _goals_scaling(S) -> list[str]:
+    """Section 2's goals: the Poisson share, the bubble share, the flatness of the cost."""
+    out = []
+    if "scaling" not in S:
+        return out
+    sc = S["scaling"]
+    fr = [r["poisson_fraction"] for r in sc]
+    bf = [r["bubble_fraction"] for r in sc]
+    ba = [r["bubble_advance_fraction"] for r in sc]
+    out.append(f"* Poisson <= 40 % of a step: {min(fr) * 100:.0f}-{max(fr) * 100:.0f} % over "
+               f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells ({'met' if max(fr) <= 0.4 else 'NOT met'}).")
+    if all("bubble_dense_fields_us_cs" in r for r in sc):
+        out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: local sampler levels + RK3 + tracking "
+                   f"{min(bf) * 100:.2g}-{max(bf) * 100:.2g} % of a step over {sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} "
+                   f"cells ({'met' if max(bf) <= 0.01 else 'NOT met'}; the advance alone {min(ba) * 100:.2g}-"
+                   f"{max(ba) * 100:.2g} %).")
+    else:  # a CSV written before the local levels (dense interp_fields() pass)
+        out.append(f"* bubble tracking <= 1 % of a step for 8 bubbles: the RK3+tracking of 8 bubbles is "
+                   f"{min(ba) * 100:.2g}-{max(ba) * 100:.2g} %; with the interp_fields() the coupled loop computed for "
+                   f"them {min(bf) * 100:.2g}-{max(bf) * 100:.2g} % ({'met' if max(bf) <= 0.01 else 'NOT met'}).")
+    out.append(f"* cost per cell-step flat within 1.5x: max/min = {S['flatness']:.2f} over "
+               f"{sc[0]['cells']:.0e}-{sc[-1]['cells']:.0e} cells including the 2D 1e4 box, {S['flatness3d']:.2f} over "
+               f"the 3D boxes ({'met' if S['flatness3d'] <= 1.5 else 'NOT met'} for 3D; "
+               f"largest mesh run: {sc[-1]['cells']} cells).")
+    return out
+
+
+def _goals_roofline(S) -> list[str]:
+    """Section 4's goal: the distance to the memory-bandwidth bound."""
+    out = []
+    if "roofline" not in S:
+        return out
+    tot = [r for r in S["roofline"] if r["part"] == "total"]
+    xs = [r["x_above_bound"] for r in tot]
+    out.append(f"* within 3x of the memory-bandwidth bound: the step takes {min(xs):.1f}-{max(xs):.1f}x the "
+               f"modelled bound ({'met' if max(xs) <= 3 else 'NOT met'}); per part in roofline.csv.")
+    return out
+
+
+def _goals_best(S) -> list[str]:
+    """Section 10's goals (issue 18): GAMG ratio, threads, Poisson share, bandwidth floor, memory, cold start, bubbles."""
+    out = []
+    if "best" not in S:
+        return out
+    B = S["best"]
+    pr = B["pairs"]
+    g = [p for p in pr if p.get("wall_ratio_GAMG")]
+    if g:
+        w = [p["wall_ratio_GAMG"] for p in g]
+        c = [p["cpu_ratio_GAMG"] for p in g if p.get("cpu_ratio_GAMG")]
+        w2 = [p["wall_ratio_GAMG_2th"] for p in g if p.get("wall_ratio_GAMG_2th")]
+        ok = sum(1 for p in g if p["wall_ratio_GAMG"] <= 0.5 and p["err_ratio_GAMG"] <= 1)
+        out.append(f"* wall per cell-step <= 0.5x icoFoam-GAMG at equal or lower error (issue 18): ufvm 1 thread / GAMG "
+                   f"wall {min(w):.2f}-{max(w):.2f}x, CPU {min(c):.2f}-{max(c):.2f}x" + (f", ufvm 2 threads / GAMG wall {min(w2):.2f}-{max(w2):.2f}x" if w2 else "")
+                   + f"; met on {ok}/{len(g)} settings (" + ", ".join(f"{p['setting']} {p['wall_ratio_GAMG']:.2f}" for p in g) + ").")
+    big = max(pr, key=lambda p: p["cells"]) if pr else None
+    if big and big.get("speedup_2threads"):
+        out.append(f"* 2-thread speed-up >= 1.7x on the largest box ({big['cells']} cells): {big['speedup_2threads']:.2f}x "
+                   f"({'met' if big['speedup_2threads'] >= 1.7 else 'NOT met'}; triad 2/1 threads {B['bw'][2] / B['bw'][1]:.2f}x).")
+    if pr:
+        sh = [p["poisson_share"] for p in pr]
+        out.append(f"* Poisson <= 35 % of a step: {min(sh) * 100:.0f}-{max(sh) * 100:.0f} % over the settings of section 10 "
+                   f"({'met' if max(sh) <= 0.35 else 'NOT met'}).")
+        xf = [p["x_floor"] for p in pr if p.get("x_floor")]
+        if xf:
+            out.append(f"* <= 1.5x the bandwidth floor: {min(xf):.2f}-{max(xf):.2f}x on the 3D boxes, 1 thread "
+                       f"({'met' if max(xf) <= 1.5 else 'NOT met'}; floor = bytes model / 1-thread triad).")
+    m = B["memory"]
+    if m.get("peak_kB_per_cell"):
+        out.append(f"* peak memory <= 1.5 kB/cell at {m['cells']:.0e} cells: {m['peak_kB_per_cell']:.2f} kB/cell "
+                   f"(above the interpreter {m['peak_above_interpreter_kB_per_cell']:.2f}; "
+                   f"{'met' if m['peak_kB_per_cell'] <= 1.5 else 'NOT met'}; icoFoam {m.get('icofoam_peak_kB_per_cell', float('nan')):.2f}).")
+    cs = B["cold"]
+    if "compile_overhead_s" in cs:
+        out.append(f"* cold first run: compilation {cs['compile_overhead_s']:.1f} s beyond a warm run; `ufvm warmup` "
+                   f"(documented one-time step with progress) {cs['warmup_s']:.1f} s, the run after it "
+                   f"{cs['after_warmup_overhead_s']:+.1f} s vs warm ({'met through the one-time step' if cs['after_warmup_overhead_s'] <= 3 else 'NOT met'}).")
+    for r in B["bubbles"]:
+        out.append(f"* bubbles <= 2 us per bubble-step at 1e4 ({r['coupling']}): {r['us_per_bubble_step']:.2f} us "
+                   f"({'met' if r['us_per_bubble_step'] <= 2 else 'NOT met'}).")
+    return out
+
+
+def _goals_threads(S) -> list[str]:
+    """Section 6's goal line: 2 threads against 1, bitwise equality."""
+    out = []
+    if "threads" not in S:
+        return out
+    t = S["threads"]
+    out.append(f"* 2 threads vs 1: flow step {t['flow_speedup']:.2f}x, bubbles {t['bubble_speedup']:.2f}x; "
+               f"bitwise identical: flow {t['bitwise']}, bubbles {t['bubble_bitwise']}.")
+    return out
+
+
+#: the goal lines of each section, in REPORT.md's order
+GOALS = (_goals_tg, _goals_scaling, _goals_roofline, _goals_best, _goals_threads)
+
+
+def goals(ctx):
+    """The Goals section of REPORT.md: the lines of every section in ``ctx.summary``."""
+    return "\n".join(line for g in GOALS for line in g(ctx.summary))
 
 
 def split_report(text: str) -> tuple[list[str], dict[str, str]]:
