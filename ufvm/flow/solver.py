@@ -122,9 +122,25 @@ class StepState:
     M: object = None  # A.1 matrix (CSR, the same for the three components)
     dinv: np.ndarray = None  # 1 / diag(M) (n,)
     ustar: np.ndarray = None  # A.1 predictor u* (n, 3)
+    its: list = None  # BiCGSTAB iterations of the momentum solves
+    mres: float = 0.0  # their largest relative residual
+    conv_b: np.ndarray = None  # convective boundary force of the predictor [N] (nb, 3)
+    visc_bf: np.ndarray = None  # viscous boundary force of the predictor [N] (nb, 3)
     uhat: np.ndarray = None  # A.2 u^ = u* + dt/rho^{n+1} grad p^n (n, 3)
     uhN: np.ndarray = None  # A.3/A.4 predicted face velocity u^_N (F,)
+    flux: np.ndarray = None  # A.5 mass flux rho_f u^_N A (F,)
+    Gp_ext: np.ndarray = None  # grad p of the A.5 non-orthogonal correction (n, 3)
+    p_new: np.ndarray = None  # A.5 p^{n+1} (n,)
+    pinfo: object = None  # its PoissonSolver info (iterations, residual, rhs_norm)
+    gN: np.ndarray = None  # A.4 face-normal gradient dp^{n+1}/dN (F,)
+    Gp: np.ndarray = None  # cell grad p^{n+1} of A.8 (n, 3)
+    pres_b: np.ndarray = None  # boundary pressure force -p_f A N [N] (nb, 3)
+    uN_new: np.ndarray = None  # A.7 u_N^{n+1} (F,)
+    u_new: np.ndarray = None  # A.8 u^{n+1} (n, 3)
+    cres: np.ndarray = None  # continuity of u_N^{n+1} per cell [kg/s] (n,)
     tg: float = 0.0  # seconds spent in gradients
+    tm: float = 0.0  # ... in the momentum predictor
+    tp: float = 0.0  # ... in the pressure solve
 
 
 def transpose_flux(geom, Gu, c_f):
@@ -655,17 +671,37 @@ class FlowSolver:
 
     # ------------------------------------------------------------------ the step
     def step(self, dt, t=None, theta_new=None, body_force=None):
-        """Advance u, u_N, p from t^n to t^{n+1} = t + dt (Steps 2-7).
+        """Advance u, u_N, p from t^n to t^{n+1} = t + dt (Steps 2-7 of the appendix).
         theta_new: Theta_l at t^{n+3/2} (default: unchanged); body_force: f^{n+1/2} (n,3) or
         (3,) [N/m^3] (interphase force + buoyancy -Theta_b rho_l g)."""
         T0 = time.perf_counter()
+        s = self._begin_step(dt, t, theta_new, body_force)  # Fig. 22 densities, boundary values, u_N^{n+1/2}
+        self._predict_momentum(s)  # A.1   u*
+        self._predict_face_velocity(s)  # A.2-A.4   u^, u^_N
+        self._solve_pressure(s)  # A.5   p^{n+1}
+        self._pressure_gradient(s)  # A.6   dp/dN, the cell grad p^{n+1}
+        self._record_impulse(s)  # the momentum the step put in (ufvm.diagnostics.momentum)
+        self._correct_faces(s)  # A.7   u_N^{n+1}
+        self._correct_cells(s)  # A.8   u^{n+1}
+        cr = self._continuity(s)
+        self._commit(s)
+        info = StepInfo(self.t, s.dt, s.its, s.mres, s.pinfo.iterations, s.pinfo.residual / max(s.pinfo.rhs_norm, 1e-300), cr,
+                        self.cfl(s.dt), {"momentum": s.tm, "poisson": s.tp, "gradients": s.tg, "total": time.perf_counter() - T0})
+        log.debug("step %d t=%.6g dt=%.3g: momentum its %s res %.2e, poisson %d its res %.2e, continuity %.2e, CFL %.3f",
+                  self.nstep, self.t, s.dt, s.its, s.mres, s.pinfo.iterations, info.poisson_residual, cr, info.cfl)
+        return info
+
+    def _begin_step(self, dt, t, theta_new, body_force):
+        """The step's fields at the start (Fig. 22): rho^{n+3/2} = rho_l Theta_l^{n+3/2}, rho^n and
+        rho^{n+1} as the means of the two half levels about them, drho/dt for A.5; the body force
+        f^{n+1/2}; the boundary conditions advanced and their face velocities at t^n, t^{n+1/2},
+        t^{n+1}; the advecting face velocity u_N^{n+1/2} = 1.5 u_N^n - 0.5 u_N^{n-1} (prescribed
+        on the boundary); grad u^n."""
         g = self.geom
-        n, F, ni = g.n, g.F, g.ni
+        n, ni = g.n, g.ni
         t = self.t if t is None else float(t)
         dt = float(dt)
         V = g.volume
-        A = g.area
-        # ---- densities (Fig. 22)
         theta_new = self.theta if theta_new is None else np.asarray(theta_new, float)
         rho_new = self.rho_l * theta_new  # t^{n+3/2}
         rho_n = 0.5 * (self.rho_old + self.rho)  # t^n
@@ -673,141 +709,179 @@ class FlowSolver:
         self.rho_n1 = rho_n1
         self._drho = (rho_new - self.rho) / dt
         self._mass_source = float(self._cell_sum(V * self._drho))
-        rf_n = self._face_rho(rho_n)
-        rf_n1 = self._face_rho(rho_n1)
-        theta_f = self._face_rho(self.theta)  # Theta_l at n+1/2 on faces (arithmetic mean)
-        mu_f = self.mu_l * theta_f
         if body_force is not None:
             self.body_force = np.broadcast_to(np.asarray(body_force, float), (n, 3)).copy()
         for name, bc in self.bcs.items():
             bc.advance(dt, t, self, self._faces(name))
-        # ---- boundary face velocities at t^n, t^{n+1/2}, t^{n+1}
-        ub_n = self.ub
-        ub_h = self.boundary_velocity(t + 0.5 * dt)
-        ub_n1 = self.boundary_velocity(t + dt)
-        # ---- advecting face velocity u_N^{n+1/2} (extrapolated; boundary: prescribed)
+        s = StepState(dt, t, theta_new, rho_new, rho_n, rho_n1, self._face_rho(rho_n), self._face_rho(rho_n1),
+                      ub_n=self.ub, ub_h=self.boundary_velocity(t + 0.5 * dt), ub_n1=self.boundary_velocity(t + dt))
         uNh = 1.5 * self.uN - 0.5 * self.uN_old
         bh = uNh[ni:]
-        bh[self.is_dir] = np.einsum("fi,fi->f", ub_h[self.is_dir], g.normal[ni:][self.is_dir])
+        bh[self.is_dir] = np.einsum("fi,fi->f", s.ub_h[self.is_dir], g.normal[ni:][self.is_dir])
         bh[self.is_slip] = 0.0
-        m = uNh * A  # volumetric flux out of the owner
-        # ---- gradients of u^n
+        s.m = uNh * g.area  # volumetric flux out of the owner
         Tg = time.perf_counter()
-        Gu = self._grad_u(self.u, ub_n)
-        tg = time.perf_counter() - Tg
-        # ---- A.1 matrix (same for the three components)
+        s.Gu = self._grad_u(self.u, s.ub_n)
+        s.tg = time.perf_counter() - Tg
+        return s
+
+    def _predict_momentum(self, s):
+        """A.1, the Crank-Nicolson momentum predictor u* (module docstring): convection by the
+        face flux rho_f u_N^{n+1/2} A of the mean face velocity, viscous mu_f (grad u).N A half
+        implicit / half explicit, the old pressure gradient and f^{n+1/2} explicit; one matrix for
+        the three components.  Sets s.M, s.dinv, s.ustar, s.its, s.mres and the predictor's
+        boundary forces s.conv_b, s.visc_bf.  (Issue 18, memory: the temporaries are locals of
+        the sub-steps, or deleted, once read for the last time.)"""
         Tm = time.perf_counter()
+        mu_f = self.mu_l * self._face_rho(self.theta)  # mu at n+1/2 on the faces (Theta_l arithmetic mean)
+        s.M = self._momentum_matrix(s, mu_f)
+        rhs, corr_w, bnd = self._momentum_rhs(s, mu_f)
+        del mu_f
+        cflux = self._momentum_solve(s, rhs, corr_w)
+        del rhs, corr_w
+        s.tm = time.perf_counter() - Tm
+        self._predictor_boundary_forces(s, cflux, *bnd)
+        s.m = s.rf_n = None  # read for the last time
+
+    def _momentum_matrix(self, s, mu_f):
+        """A.1 matrix rho^{n+1} V/dt + the implicit halves of convection (0.25 rho_f m per cell
+        pair) and diffusion (0.5 mu_f A/dn), with the Dirichlet and pressure faces' diagonal."""
+        g = self.geom
+        ni = g.ni
+        rf_n1, m = s.rf_n1, s.m
         conv = 0.25 * rf_n1[:ni] * m[:ni]
         visc = 0.5 * mu_f[:ni] * self.coef[:ni]
         visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
         d_bnd = np.where(self.is_dir, visc_b, 0.0) + np.where(self.is_pres, 0.5 * rf_n1[ni:] * m[ni:], 0.0)
-        M = face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd, rho_n1 * V / dt)
-        del conv, visc, d_bnd  # issue 18 (memory): face temporaries freed once read for the last time
-        # ---- explicit face fluxes (out of the owner), per component
+        return face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd, s.rho_n1 * g.volume / s.dt)
+
+    def _momentum_rhs(self, s, mu_f):
+        """A.1 right-hand side: rho^n V/dt u^n + the explicit halves of the face fluxes (out of
+        the owner) + the viscous transpose flux - V grad p^n + V f^{n+1/2} + the known Dirichlet
+        values at n+1.  Returns it, the weights mu_f A of the deferred non-orthogonal viscous
+        correction, and the explicit boundary fluxes the bookkeeping reads again."""
+        g = self.geom
+        n, F, ni = g.n, g.F, g.ni
+        V, A = g.volume, g.area
+        rf_n, rf_n1, m, ub_n, ub_n1 = s.rf_n, s.rf_n1, s.m, s.ub_n, s.ub_n1
         ubar = g.face_mean(self.u, np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n))
         Fx = -0.5 * (rf_n * m)[:, None] * ubar
-        ubar_b = ubar[ni:].copy()  # the boundary values are read again below, the rest not
-        del ubar  # issue 18 (memory)
+        conv_expl_b = -0.5 * (rf_n * m)[ni:, None] * ubar[ni:]  # the explicit convective boundary flux
+        del ubar
         du = np.empty((F, 3))
         du[:ni] = self.u[g.neigh[:ni]] - self.u[g.owner[:ni]]
         du[ni:] = ub_n - self.u[g.owner[ni:]]
         wv = 0.5 * mu_f * self.coef
         wv[ni:] = np.where(self.is_dir, wv[ni:], np.where(self.is_slip, 2.0 * wv[ni:], 0.0))
         Fx += wv[:, None] * du
-        du_b = du[ni:].copy()
-        del du  # issue 18 (memory)
+        visc_expl_b = wv[ni:, None] * du[ni:]  # the explicit viscous boundary flux
+        del du, wv
         if self.convection_face == "centroid" and g.skewed:
             # convective face value moved to the face centroid, r_f . grad u^{n+1/2} (grad u
             # extrapolated from t^n and t^{n-1}): second-order face fluxes on skewed faces
             Tg2 = time.perf_counter()
             Gh = self._grad_u_convective(1.5 * self.u - 0.5 * self.u_prev if self.nstep > 0 else self.u)
-            tg += time.perf_counter() - Tg2
+            s.tg += time.perf_counter() - Tg2
             Fx -= (rf_n1 * m)[:, None] * g.skew_corr(Gh)
         corr_mask = np.ones(F, bool)
         corr_mask[ni:] = self.is_dir
         corr_w = np.where(corr_mask, mu_f * A, 0.0)
-
-        def visc_corr_flux(Gc):
-            # deferred non-orthogonal viscous correction flux mu_f A k_f . mean(grad u_i) (zero on
-            # boundary faces other than Dirichlet ones)
-            return corr_w[:, None] * g.corr(Gc)
         # transpose term div(mu (grad u)^T) (docs/decisions.md "Viscous transpose term"): a face
         # flux (mu_f - mu_l) A (grad u)_f^T N, the same for both cells of a face, so that it
         # telescopes (momentum conserved exactly); the constant mu_l grad(div u) it leaves out is
         # itself a divergence.  Exactly zero where Theta_l = 1.
         c_t = mu_f - self.mu_l
-        flux_t = transpose_flux(g, Gu, c_t) if (self.transpose and np.any(c_t)) else None
+        flux_t = transpose_flux(g, s.Gu, c_t) if (self.transpose and np.any(c_t)) else None
         rhs_t = g.div(flux_t) if flux_t is not None else 0.0
-        rhs = rhs_t + (rho_n * V / dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
+        rhs = rhs_t + (s.rho_n * V / s.dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
+        del Fx, rhs_t, c_t
+        visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
         # known boundary values at n+1 (Dirichlet faces)
         if self.is_dir.any():
             kb = np.where(self.is_dir[:, None], (visc_b - 0.5 * rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
             rhs += np.stack([np.bincount(g.owner[ni:], weights=kb[:, i], minlength=n) for i in range(3)], axis=1)
-        del Fx, rhs_t, c_t, theta_f, mu_f  # issue 18 (memory)
-        # ---- solve; on non-orthogonal meshes the viscous correction is time-centred,
-        # k.grad((u* + u^n)/2), by ``nonorth_iters`` Picard passes (the first uses u^n:
-        # explicit; an explicit correction alone is unstable at large viscous CFL)
-        dinv = 1.0 / M.data[self.pattern.diag_slot]  # = 1 / M.diagonal(), without the search
+        trans_b = flux_t[ni:].copy() if flux_t is not None else 0.0
+        return rhs, corr_w, (visc_b, conv_expl_b, visc_expl_b, trans_b)
+
+    def _momentum_solve(self, s, rhs, corr_w):
+        """A.1 solve M u* = rhs (``_solve3``).  On non-orthogonal meshes the viscous correction
+        is time-centred, k.grad((u* + u^n)/2), by ``nonorth_iters`` Picard passes (the first
+        uses u^n: explicit; an explicit correction alone is unstable at large viscous CFL).
+        Sets s.dinv, s.ustar, s.its, s.mres; returns the last pass's correction flux."""
+        g = self.geom
+        M = s.M
+        s.dinv = dinv = 1.0 / M.data[self.pattern.diag_slot]  # = 1 / M.diagonal(), without the search
         x0 = 2.0 * self.u - self.u_prev if self.nstep > 0 else self.u
-        its = []
-        mres = 0.0
-        Gs = Gu
+        s.its = []
+        Gs = s.Gu
         npass = self.nonorth_iters if self.nonorth != "none" else 1
+        predictor = FACE_VELOCITY.get(self.face_interp).predictor
         cflux = None
         for k in range(npass):
             if self.nonorth != "none":
-                cflux = visc_corr_flux(0.5 * (Gu + Gs))
+                # deferred non-orthogonal viscous correction flux mu_f A k_f . mean(grad u_i)
+                # (zero on boundary faces other than Dirichlet ones)
+                cflux = corr_w[:, None] * g.corr(0.5 * (s.Gu + Gs))
                 rhs_k = rhs + g.div(cflux)
             else:
                 rhs_k = rhs
-            ustar, it_k, r_k = self._solve3(M, rhs_k, x0, dinv)
-            its.extend(it_k)
-            mres = r_k
+            ustar, it_k, s.mres = self._solve3(M, rhs_k, x0, dinv)
+            s.its.extend(it_k)
             if k + 1 < npass:
-                Tg2 = time.perf_counter()
-                us_c = ustar
-                if FACE_VELOCITY.get(self.face_interp).predictor is not None:
-                    # the face-consistent predictor (the grid-scale part of u* that the face
-                    # velocities cannot carry makes the centred correction first order in dt)
-                    st0 = StepState(dt, t, theta_new, rho_new, rho_n, rho_n1, rf_n, rf_n1, ub_n, ub_h, ub_n1)
-                    us_c = FACE_VELOCITY.get(self.face_interp).predictor(self, st0, ustar)
-                Gs = g.grad(us_c, np.where(self.is_dir[:, None], ub_n1, us_c[g.owner[ni:]]))
-                tg += time.perf_counter() - Tg2
+                # the next pass's gradient from the predictor as the face scheme carries it
+                # ("consistent": the grid-scale part of u* that the face velocities cannot carry
+                # makes the centred correction first order in dt)
+                us_c = ustar if predictor is None else predictor(self, s, ustar)
+                Gs = self._grad_dirichlet(s, us_c, s.ub_n1)
                 x0 = ustar
-        tm = time.perf_counter() - Tm
-        # ---- momentum bookkeeping (ufvm.diagnostics.momentum): the boundary forces [N] of the
-        # predictor as the discretisation applies them; the interior fluxes telescope
+        s.ustar = ustar
+        return cflux
+
+    def _predictor_boundary_forces(self, s, cflux, visc_b, conv_expl_b, visc_expl_b, trans_b):
+        """Momentum bookkeeping (ufvm.diagnostics.momentum): the boundary forces [N] of the
+        predictor as the discretisation applies them, s.conv_b and s.visc_bf (nb, 3); the
+        interior fluxes telescope."""
+        g = self.geom
+        ni = g.ni
         own_b = g.owner[ni:]
+        ustar, ub_n1, rfm1_b = s.ustar, s.ub_n1, 0.5 * (s.rf_n1[ni:] * s.m[ni:])
         visc_corr_b = cflux[ni:] if cflux is not None else 0.0  # the last pass's, as solved
-        conv_b = (-0.5 * (rf_n * m)[ni:, None] * ubar_b
-                  - np.where(self.is_dir[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ub_n1, 0.0)
-                  - np.where(self.is_pres[:, None], 0.5 * (rf_n1[ni:] * m[ni:])[:, None] * ustar[own_b], 0.0))
-        visc_bf = (wv[ni:, None] * du_b
-                   + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
-                   + (flux_t[ni:] if flux_t is not None else 0.0) + visc_corr_b)
-        del ubar_b, du_b, wv, corr_mask, corr_w, rhs, rhs_k, flux_t, uNh, bh, Gs, cflux, visc_corr_b  # issue 18 (memory)
-        # ---- A.2 remove the old pressure gradient
-        uhat = ustar + (dt / rho_n1)[:, None] * self.grad_p
-        # ---- A.3/A.4 face-normal predicted velocity
-        st = StepState(dt, t, theta_new, rho_new, rho_n, rho_n1, rf_n, rf_n1, ub_n, ub_h, ub_n1, m=m, Gu=Gu, M=M, dinv=dinv,
-                       ustar=ustar, uhat=uhat, tg=tg)
-        uhN = FACE_VELOCITY.get(self.face_interp).predict(self, st)
-        tg = st.tg
-        # ---- A.5 pressure Poisson equation
+        s.conv_b = (conv_expl_b
+                    - np.where(self.is_dir[:, None], rfm1_b[:, None] * ub_n1, 0.0)
+                    - np.where(self.is_pres[:, None], rfm1_b[:, None] * ustar[own_b], 0.0))
+        s.visc_bf = (visc_expl_b
+                     + np.where(self.is_dir[:, None], visc_b[:, None] * (ub_n1 - ustar[own_b]), 0.0)
+                     + trans_b + visc_corr_b)
+
+    def _predict_face_velocity(self, s):
+        """A.2 u^ = u* + dt/rho^{n+1} grad p^n (the old pressure gradient removed); A.3/A.4 the
+        predicted face velocity u^_N by the scheme ``face_interp`` (ufvm.flow.face_velocity)."""
+        s.uhat = s.ustar + (s.dt / s.rho_n1)[:, None] * self.grad_p
+        s.uhN = FACE_VELOCITY.get(self.face_interp).predict(self, s)
+
+    def _solve_pressure(self, s):
+        """A.5, the pressure Poisson equation sum_f dt dp/dN A = sum_f rho_f^{n+1} u^_N A
+        + V (rho^{n+3/2} - rho^{n+1/2})/dt: the constant-coefficient Laplacian (pyamg hierarchy
+        built once, CG + V-cycle), with the deferred non-orthogonal correction k.grad p and the
+        prescribed pressure faces on the right.  Sets s.flux (rho_f u^_N A), s.Gp_ext (the
+        correction's gradient), s.p_new, s.pinfo."""
         Tp = time.perf_counter()
-        flux = rf_n1 * uhN * A
-        src = g.div(flux) + V * self._drho  # sum rho u^_N A + V drho/dt
-        rhsL = src / dt
+        g = self.geom
+        n, ni = g.n, g.ni
+        V, A = g.volume, g.area
+        s.flux = s.rf_n1 * s.uhN * A
+        src = g.div(s.flux) + V * self._drho  # sum rho u^_N A + V drho/dt
+        rhsL = src / s.dt
         # non-orthogonal correction with the lagged gradient grad p^n (extrapolating it to
         # n+1 is unstable on skewed cells, docs/decisions.md "Non-orthogonal correction")
-        Gp_ext = self.grad_p
+        s.Gp_ext = self.grad_p
         if FACE_VELOCITY.get(self.face_interp).extrapolate_nonorth and self.nstep > 0 and self._nonorth_extrapolate:
             # with the consistent face scheme, the correction from grad p extrapolated to the
             # new pressure, 2 G^n - G^{n-1}: the lagged one is its first order in dt on graded
             # Delaunay prisms (docs/decisions.md "consistent face-velocity scheme")
-            Gp_ext = 2.0 * self.grad_p - self.grad_p_old
+            s.Gp_ext = 2.0 * self.grad_p - self.grad_p_old
         if self.nonorth == "corrected":
-            c = g.corr(Gp_ext)
+            c = g.corr(s.Gp_ext)
             c[ni:] = np.where(self.is_pres, c[ni:], 0.0)
             rhsL = rhsL - g.div(A * c)
         if self.is_pres.any():
@@ -816,16 +890,27 @@ class FlowSolver:
         # initial guess: p extrapolated linearly in time (fewer iterations than from p^n, the
         # converged p the same to the tolerance; docs/decisions.md "Poisson initial guess")
         if self.poisson_guess == "extrapolate" and self.last_dt and self.nstep > 0:
-            x0 = self.p + min(dt / self.last_dt, 2.0) * (self.p - self.p_prev)
+            x0 = self.p + min(s.dt / self.last_dt, 2.0) * (self.p - self.p_prev)
         else:
             x0 = self.p
-        p_new, pinfo = self.poisson.solve(-rhsL, x0=x0)
-        tp = time.perf_counter() - Tp
-        # ---- A.6 cell pressure gradient; A.7-A.8 velocity updates
+        s.p_new, s.pinfo = self.poisson.solve(-rhsL, x0=x0)
+        s.tp = time.perf_counter() - Tp
+
+    def _pressure_gradient(self, s):
+        """A.4/A.6: the face-normal pressure gradient dp^{n+1}/dN (s.gN) and the cell pressure
+        gradient of A.8 (s.Gp) by ``pressure_gradient``: A.6's least-squares reconstruction from
+        the face-normal gradients ("a6"), minus the uniform vector that makes its cell sum the
+        boundary pressure force ("a6_conservative"), Green-Gauss ("gauss") or the face fit
+        ("fit"); s.pres_b, the boundary pressure force -p_f A N [N] of each boundary face."""
+        g = self.geom
+        ni = g.ni
+        V, A = g.volume, g.area
+        own_b = g.owner[ni:]
+        p_new = s.p_new
         Tg2 = time.perf_counter()
-        gN = self._pressure_face_grad(p_new, Gp_ext)
-        Gp = Gp_a6 = g.reconstruct(self._recon_input(gN, p_new))
-        tg += time.perf_counter() - Tg2
+        s.gN = self._pressure_face_grad(p_new, s.Gp_ext)
+        Gp = Gp_a6 = g.reconstruct(self._recon_input(s.gN, p_new))
+        s.tg += time.perf_counter() - Tg2
         # boundary pressure force -sum_b S_f p_f: the owner's pressure on walls for "a6" and
         # "gauss" (their own wall values), extrapolated to the face with the A.6 gradient for
         # "a6_conservative"; the rest of -sum_c V_c G_c is the interior imbalance, zero when
@@ -834,61 +919,78 @@ class FlowSolver:
         if self.pressure_gradient == "a6_conservative":
             p_b = np.where(self.is_pres, p_b, p_new[own_b] + np.einsum(
                 "fi,fi->f", self.mesh.face_centroid[ni:] - self.mesh.cell_centroid[own_b], Gp_a6[own_b]))
-        pres_b = -(p_b * A[ni:])[:, None] * g.normal[ni:]
+        s.pres_b = -(p_b * A[ni:])[:, None] * g.normal[ni:]
         if self.pressure_gradient == "a6_conservative":
             # the uniform vector that makes sum_c V_c G_c the boundary force (A.8 then changes
             # the momentum by the boundary impulse alone)
-            Gp = Gp_a6 - (self._cell_sum(V[:, None] * Gp_a6) + self._bnd_sum(pres_b)) / self._cell_sum(V)
+            Gp = Gp_a6 - (self._cell_sum(V[:, None] * Gp_a6) + self._bnd_sum(s.pres_b)) / self._cell_sum(V)
         elif self.pressure_gradient == "gauss":
             # the face pressures' skewness correction from A.6's gradient of p^{n+1} (current
             # time level; the lagged grad p^n made it first order in time on Delaunay prisms)
             Gp = self._gauss_grad_p(p_new, Gp_a6)
         elif self.pressure_gradient == "fit":
-            Gp = self._fit_grad_p(gN)
-        pres_total = -self._cell_sum(V[:, None] * Gp)
-        pres_b_total = self._bnd_sum(pres_b)
+            Gp = self._fit_grad_p(s.gN)
+        s.Gp = Gp
+
+    def _record_impulse(self, s):
+        """``last_impulse``: the momentum [N s] the step puts into the liquid, by source (body
+        force, the predictor's boundary fluxes, the boundary pressure force, and the interior
+        imbalance of the cell pressure gradient, zero where its cell sum telescopes)."""
+        V, dt = self.geom.volume, s.dt
+        pres_total = -self._cell_sum(V[:, None] * s.Gp)
+        pres_b_total = self._bnd_sum(s.pres_b)
         self.last_impulse = {
             "body": dt * self._cell_sum(V[:, None] * self.body_force),
-            "boundary_convective": dt * self._bnd_sum(conv_b),
-            "boundary_viscous": dt * self._bnd_sum(visc_bf),
+            "boundary_convective": dt * self._bnd_sum(s.conv_b),
+            "boundary_viscous": dt * self._bnd_sum(s.visc_bf),
             "boundary_pressure": dt * pres_b_total,
             "pressure_interior": dt * (pres_total - pres_b_total),
         }
-        free = np.ones(F, bool)
-        free[ni:] = self.is_pres
-        uN_new = np.where(free, uhN - dt / rf_n1 * gN, uhN)
-        u_new = uhat - (dt / rho_n1)[:, None] * Gp
+
+    def _correct_faces(self, s):
+        """A.7 u_N^{n+1} = u^_N - dt/rho_f dp^{n+1}/dN on the faces the projection changes
+        (internal and pressure faces; the prescribed value elsewhere)."""
+        s.uN_new = np.where(self._free_faces(), s.uhN - s.dt / s.rf_n1 * s.gN, s.uhN)
+
+    def _correct_cells(self, s):
+        """A.8 u^{n+1} = u^ - dt/rho^{n+1} grad p^{n+1}; with cell_velocity "faces" instead the
+        least-squares fit of a linear field to the new face velocities (``Geometry.face_recon``)."""
         if self.cell_velocity == "faces":
-            u_new = g.face_recon(uN_new, quadratic=self.fit_quadratic)  # the fit to the new face velocities (replaces A.8)
-        # ---- continuity residual (every cell)
-        cres = g.div(rf_n1 * uN_new * A) + V * self._drho
-        scale = self._abs_sum(np.abs(flux))
-        cr = float(self._cell_max(np.abs(cres)) / max(self._cell_max(scale), 1e-300))
-        # ---- commit
+            s.u_new = self.geom.face_recon(s.uN_new, quadratic=self.fit_quadratic)
+        else:
+            s.u_new = s.uhat - (s.dt / s.rho_n1)[:, None] * s.Gp
+
+    def _continuity(self, s):
+        """The discrete continuity of the new face velocities in every cell, s.cres = sum_f
+        rho_f u_N^{n+1} A + V drho/dt [kg/s]; returns its maximum relative to the largest cell
+        sum of |rho_f u^_N A|."""
+        g = self.geom
+        s.cres = g.div(s.rf_n1 * s.uN_new * g.area) + g.volume * self._drho
+        scale = self._abs_sum(np.abs(s.flux))
+        return float(self._cell_max(np.abs(s.cres)) / max(self._cell_max(scale), 1e-300))
+
+    def _commit(self, s):
+        """The new time level t^{n+1}: the state moves one level (the old one kept where the
+        next step extrapolates from it), the boundary velocities at t^{n+1}."""
         self.u_prev = self.u
-        self.u = u_new
+        self.u = s.u_new
         self.p_prev = self.p
         self.uN_old = self.uN
-        self.uN = uN_new
-        self.p = p_new
+        self.uN = s.uN_new
+        self.p = s.p_new
         self.grad_p_old = self.grad_p
-        self.grad_p = Gp
-        self.gN = gN
-        self.grad_u_old = Gu
+        self.grad_p = s.Gp
+        self.gN = s.gN
+        self.grad_u_old = s.Gu
         self.rho_old = self.rho
-        self.rho = rho_new
-        self.theta = theta_new
-        self.ub = ub_n1
-        self.ub[self.is_slip | self.is_pres] = self.boundary_velocity(t + dt)[self.is_slip | self.is_pres]
-        self.t = t + dt
+        self.rho = s.rho_new
+        self.theta = s.theta_new
+        self.ub = s.ub_n1
+        self.ub[self.is_slip | self.is_pres] = self.boundary_velocity(s.t + s.dt)[self.is_slip | self.is_pres]
+        self.t = s.t + s.dt
         self.nstep += 1
-        self.last_dt = dt
-        self.last_continuity = cres
-        info = StepInfo(self.t, dt, its, mres, pinfo.iterations, pinfo.residual / max(pinfo.rhs_norm, 1e-300), cr,
-                        self.cfl(dt), {"momentum": tm, "poisson": tp, "gradients": tg, "total": time.perf_counter() - T0})
-        log.debug("step %d t=%.6g dt=%.3g: momentum its %s res %.2e, poisson %d its res %.2e, continuity %.2e, CFL %.3f",
-                  self.nstep, self.t, dt, its, mres, pinfo.iterations, info.poisson_residual, cr, info.cfl)
-        return info
+        self.last_dt = s.dt
+        self.last_continuity = s.cres
 
     # ------------------------------------------------------------------ checkpoints
     _STATE = ("u", "u_prev", "uN", "uN_old", "p", "gN", "grad_p", "grad_p_old", "grad_u_old", "theta", "rho", "rho_old", "ub", "body_force", "p_prev")
