@@ -230,11 +230,14 @@ def _sigterm_deadline(out: Path, summary: dict):
             msg = (f"SIGTERM: the step in progress did not end within {SIGTERM_GRACE_S:g} s; "
                    "stopped without a final checkpoint"
                    + (f" (newest checkpoint {last})" if last else " (no checkpoint yet)"))
+            final = {**summary, "status": "interrupted", "exit_code": 143, "finished_utc": _now(),
+                     "last_good_checkpoint": str(last) if last else None,
+                     "error": {"type": "Interrupted", "message": msg}}
             try:
-                _write_json(out / "summary.json", {
-                    **summary, "status": "interrupted", "exit_code": 143, "finished_utc": _now(),
-                    "last_good_checkpoint": str(last) if last else None,
-                    "error": {"type": "Interrupted", "message": msg}})
+                _write_json(out / "summary.json", final)
+                from ufvm.io.log import FILE_ONLY
+
+                log.info("%s", _closing_line(final), extra=FILE_ONLY)
             except Exception:  # pragma: no cover - a full disk: the message still goes out
                 pass
             sys.stderr.write(f"ufvm: interrupted: {msg}\n")
@@ -404,13 +407,26 @@ def _cmd_run_one(args, runner=None) -> int:
 
 
 def _run_locked(args, case, out: Path, h: str, restart, how: str, folder, runner=None) -> int:
-    from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
-
+    # -q: no progress bar for this run (UFVM_QUIET while it runs; the caller's value after)
+    quiet_before = os.environ.get("UFVM_QUIET")
     if args.quiet:
         os.environ["UFVM_QUIET"] = "1"
-    # ufvm.log: INFO (the run's lines, a progress line every 100 steps, the summary line); the
-    # solver's per-step DEBUG lines only with --debug
-    # solver's per-step DEBUG lines only with --debug or UFVM_LOG_LEVEL=DEBUG
+    try:
+        return _run_logged(args, case, out, h, restart, how, folder, runner)
+    finally:
+        if args.quiet:
+            if quiet_before is None:
+                os.environ.pop("UFVM_QUIET", None)
+            else:
+                os.environ["UFVM_QUIET"] = quiet_before
+
+
+def _run_logged(args, case, out: Path, h: str, restart, how: str, folder, runner=None) -> int:
+    from ufvm.io.log import FILE_ONLY, setup_logging, teardown_logging
+
+    # ufvm.log: INFO (the run's lines, a progress line every 100 steps, the loop's summary
+    # and, last, the run's closing line: status, exit code, steps, time, wall); the solver's
+    # per-step DEBUG lines only with --debug or UFVM_LOG_LEVEL=DEBUG
     file_level = "DEBUG" if getattr(args, "debug", False) else \
         (os.environ.get("UFVM_LOG_LEVEL", "").strip().upper() or "INFO")
     if file_level not in ("DEBUG", "INFO", "WARNING", "ERROR"):
@@ -546,8 +562,24 @@ def _run_locked(args, case, out: Path, h: str, restart, how: str, folder, runner
             if succeeded and not failing_output:
                 raise OutputError.from_oserror(e, "cannot write summary.json") from None
         finally:
-            teardown_logging()
-            logging.raiseExceptions = raise_exc
+            try:
+                log.info("%s", _closing_line(summary), extra=FILE_ONLY)  # the log's last line
+            finally:
+                teardown_logging()
+                logging.raiseExceptions = raise_exc
+
+
+def _closing_line(summary: dict) -> str:
+    """The last line of ufvm.log: how the run ended (summary.json's status and exit code),
+    its steps, simulated time and wall time."""
+    parts = [f"status {summary.get('status')}", f"exit code {summary.get('exit_code')}"]
+    if isinstance(summary.get("steps"), int):
+        parts.append(f"{summary['steps']} steps")
+    if isinstance(summary.get("time"), (int, float)):
+        parts.append(f"t = {summary['time']:.6g} s")
+    if isinstance(summary.get("wall_s"), (int, float)):
+        parts.append(f"{summary['wall_s']:.3g} s wall")
+    return "ufvm run ended: " + ", ".join(parts) + " (summary.json)"
 
 
 # --------------------------------------------------------------------------------------
@@ -624,7 +656,14 @@ def _cmd_bench(args) -> int:
 # parser
 
 
-def _add_set(p: argparse.ArgumentParser) -> None:
+def _add_set(p: argparse.ArgumentParser, study: bool = False) -> None:
+    if study:  # what ufvm.study.sweep.load_study accepts
+        p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                       help="override a key of the study file: study.KEY=V, sweep.NAME=[...], "
+                            "metric.NAME.KEY=V, precursor.SECTION.KEY=V, or a key of its base "
+                            "case as case.SECTION.KEY=V (values parsed as TOML; bare words are "
+                            "strings); repeatable, e.g. --set case.time.end=0.5")
+        return
     p.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", default=[],
                    help="override a case key (value parsed as TOML; bare words are "
                         "strings); repeatable, e.g. --set time.end=0.5")
@@ -716,12 +755,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs in parallel (processes)")
     ps.add_argument("--max-runs", type=int, default=None, metavar="N",
                     help="start at most N runs this time (resume later)")
-    _add_set(ps)
+    _add_set(ps, study=True)
     ps.set_defaults(func=_cmd_study)
 
-    pbn = sub.add_parser("bench", help="run the benchmarks (benchmarks/run_all.py)",
-                         description="Run benchmarks/run_all.py; extra arguments are passed "
-                                     "on.")
+    pbn = sub.add_parser("bench", help="run the benchmarks of a source checkout (benchmarks/run_all.py)",
+                         description="Run benchmarks/run_all.py of the source checkout this ufvm "
+                                     "is in (an installed package has no benchmarks: exit 7); "
+                                     "extra arguments are passed on.")
     pbn.add_argument("bench_args", nargs=argparse.REMAINDER, metavar="ARGS")
     pbn.set_defaults(func=_cmd_bench)
     pw = sub.add_parser("warmup", help="compile the numba kernels once, with progress",

@@ -55,10 +55,10 @@ class _Bar(_Quiet):
 
     def advance_to(self, value: float, **postfix: Any) -> None:
         value = min(float(value), float(self._bar.total))
-        self._bar.update(value - self._bar.n)
-        if postfix:
+        if postfix:  # before the update, which draws the bar: the step just taken, not the one before
             self._bar.set_postfix({k: (f"{v:.3g}" if isinstance(v, float) else v)
                                    for k, v in postfix.items()}, refresh=False)
+        self._bar.update(value - self._bar.n)
 
     def update(self, n: float = 1) -> None:
         self._bar.update(n)

@@ -400,9 +400,9 @@ def cached_shipped_mesh(name: str, resolution: str | int | None,
     os.close(fd)
     try:
         built = build_shipped_mesh(name, resolution, Path(tmp))
-        from ufvm.io.checkpoint import _UMASK
+        from ufvm.io.checkpoint import user_file_mode
 
-        os.chmod(built, 0o666 & ~_UMASK)  # mkstemp's 0600: the user's umask instead
+        os.chmod(built, user_file_mode())  # mkstemp's 0600: the user's umask instead
         os.replace(built, final)
     finally:
         if os.path.exists(tmp):

@@ -209,9 +209,13 @@ def load_extensions() -> None:
     global _extensions_loaded
     if _extensions_loaded:
         return
-    _extensions_loaded = True
-    for name in EXTENSION_MODULES:
-        _import_if_present(name)
+    _extensions_loaded = True  # set first: an extension that validates while it imports
+    try:
+        for name in EXTENSION_MODULES:
+            _import_if_present(name)
+    except BaseException:  # a broken one raises again at the next validation, never skipped
+        _extensions_loaded = False
+        raise
 
 
 def register_check(fn: Callable[[dict, "Context"], None]) -> Callable:
@@ -587,13 +591,18 @@ _INTEGRATORS = registry_names(["ufvm.bubbles.integrate", "ufvm.bubbles"],
 def _build_default_schema() -> None:
     K = Key
     register_section("case", "What this case is and what it reproduces.", [
-        K("name", "str", "", "short name of the case (default: the case file's folder name)"),
+        K("name", "str", "", "short name of the case; names the output folder runs/<name> (default: "
+          "the case file's name without .toml, e.g. mycase for mycase.toml; for a file named "
+          "case.toml, its folder's name)"),
         K("description", "str", "", "one or two sentences: the physics and the setup"),
         K("reproduces", "str", "", "paper section / figure / table this case reproduces"),
         K("cost", "str", "", "expected cost, e.g. '2 min on 4 cores'"),
     ])
     register_section("mesh", "The mesh: a file, or a shipped generator and resolution. "
-                     "Not needed when flow.mode = \"analytic\".", [
+                     "Not needed when flow.mode = \"analytic\".  A shipped mesh is built with "
+                     "gmsh once into the mesh cache and reused: `$UFVM_MESH_CACHE` if set, else "
+                     "meshes/cache/ of a source checkout, else `$XDG_CACHE_HOME/ufvm/meshes` "
+                     "(default ~/.cache/ufvm/meshes).", [
         K("file", "path", None, "gmsh .msh file or native .npz cache (relative to the case "
           "file)"),
         K("generator", "str", None, "shipped mesh (ufvm/mesh/library/<name>.py) or structured "
@@ -785,7 +794,15 @@ def _build_default_schema() -> None:
         K("spread", "float", 0.0, "random radius around position for each release",
           unit="m", min=0.0),
     ], kind="array")
-    register_section("output", "Field output (VTU/VTP/PVD) cadence and content.", [
+    register_section("output", "Field output (VTU/VTP/PVD) cadence and content.  The run folder "
+                     "gets fields.pvd (vtk/fields_*.vtu: the cell arrays of `fields`) and, with "
+                     "bubbles, bubbles.pvd (vtk/bubbles_*.vtp: one point per bubble with velocity "
+                     "[m/s], diameter [m], id, cell (the cell index it was last found in) and status: "
+                     "0 active, 1 left through an outlet, 2 stuck to a wall, 3 lost outside "
+                     "the mesh).  Every file carries its time (field data `TimeValue`) and each "
+                     "array's unit (field data `units`, e.g. `velocity [m/s]`); the times in the "
+                     ".pvd files are the steps' times rounded to 12 significant digits, so a reader "
+                     "finds a frame by its time (pyvista: `reader.set_active_time_value(0.3)`).", [
         K("every_steps", "int", None, "write every N flow steps", min=1),
         K("every_time", "float", None, "write every this much simulated time", unit="s",
           min=0.0, min_inclusive=False),

@@ -40,8 +40,35 @@ import numpy as np
 
 from ufvm.errors import CheckpointError
 
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
+
+def current_umask() -> int:
+    """The process's umask now (read, not changed: Linux reports it in /proc/self/status;
+    elsewhere it is set and put back at once).  Read at each write, not at import, so that a
+    program that sets its umask after importing ufvm gets files with that umask."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def user_file_mode() -> int:
+    """The mode ``open()`` gives a new file (0o666 less the umask); for the files made by
+    ``tempfile.mkstemp`` (0600) and renamed into place."""
+    return 0o666 & ~current_umask()
+
+
+def __getattr__(name: str):
+    if name == "_UMASK":  # the former import-time constant (ufvm.mesh.node_map reads it)
+        return current_umask()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 MAGIC = b"UFVMCKP2"
 SUFFIX = ".ufvmck"
 _NAME = re.compile(r"^ckpt_(\d+)" + re.escape(SUFFIX) + r"$")
@@ -189,7 +216,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         try:
-            os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would hide results from others
+            os.fchmod(fd, user_file_mode())  # mkstemp's 0600 would hide results from others
         except OSError:  # pragma: no cover
             pass
         with os.fdopen(fd, "wb") as f:

@@ -72,7 +72,7 @@ class RunFolder:
         holds it, OutputError if the folder cannot be written."""
         try:
             self.path.mkdir(parents=True, exist_ok=True)
-            fd = os.open(self.path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = os.open(self.path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)  # & ~umask, as open()
         except OSError as e:
             raise OutputError.from_oserror(e, f"cannot use output folder {self.path}") from None
         try:

@@ -1,0 +1,128 @@
+"""What a user of ``ufvm run`` / ``ufvm study`` sees (issue #15, the user's surface): the log's
+closing line, the progress bar's postfix, file modes under the user's umask, no environment
+left behind by ``-q``, help texts that cite files which exist, validation that a broken
+extension cannot skip."""
+
+from __future__ import annotations
+
+import os
+import re
+import stat
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from _cases import tiny_case
+from ufvm.cli import build_parser, main
+from ufvm.io import checkpoint  # noqa: F401  imported here, long before a test sets its umask
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _write(tmp_path: Path, text: str, name: str = "tiny.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _last_message(log: Path) -> str:
+    """The message of ufvm.log's last line (after 'LEVEL name: ')."""
+    return log.read_text().splitlines()[-1].split(": ", 1)[1]
+
+
+def test_the_log_ends_with_the_runs_closing_line(tmp_path):
+    f = _write(tmp_path, tiny_case())
+    assert main(["run", str(f), "--out", str(tmp_path / "ok"), "-q"]) == 0
+    last = _last_message(tmp_path / "ok" / "ufvm.log")
+    assert re.fullmatch(r"ufvm run ended: status ok, exit code 0, 5 steps, t = 0\.005 s, [0-9.e+-]+ s wall "
+                        r"\(summary\.json\)", last), last
+    # a run a monitor stops: the same line with its status and exit code
+    assert main(["run", str(f), "--out", str(tmp_path / "bad"), "-q", "--set", "monitors.cfl_max=1e-9"]) == 5
+    last = _last_message(tmp_path / "bad" / "ufvm.log")
+    assert last.startswith("ufvm run ended: status diverged, exit code 5, 1 steps"), last
+
+
+def test_quiet_leaves_the_environment_as_it_was(tmp_path, monkeypatch):
+    monkeypatch.delenv("UFVM_QUIET", raising=False)
+    f = _write(tmp_path, tiny_case(end=0.002))
+    assert main(["run", str(f), "--out", str(tmp_path / "a"), "-q"]) == 0
+    assert "UFVM_QUIET" not in os.environ
+    monkeypatch.setenv("UFVM_QUIET", "0")
+    assert main(["run", str(f), "--out", str(tmp_path / "b"), "-q"]) == 0
+    assert os.environ["UFVM_QUIET"] == "0"
+
+
+def test_the_progress_postfix_is_the_step_just_taken(capsys):
+    """Each drawn bar shows the step that brought it there (not the step before)."""
+    from ufvm.progress import progress
+
+    bar = progress(total=3.0, desc="p", enabled=True)
+    for k in (1, 2, 3):
+        time.sleep(0.15)  # past tqdm's 0.1 s redraw interval: every update is drawn
+        bar.advance_to(float(k), step=k, dt=1.0)
+    bar.close()
+    drawn = [ln for ln in capsys.readouterr().err.replace("\r", "\n").splitlines() if "step=" in ln]
+    assert len(drawn) >= 3, drawn
+    for ln in drawn:
+        pos = int(re.search(r"\| (\d)/3 ", ln).group(1))
+        assert f"step={pos}," in ln, ln
+
+
+def test_outputs_and_lock_follow_the_umask_set_after_import(tmp_path):
+    """summary.json, case.json, the series, the checkpoints and the lock: 0666 less the
+    umask the process has when it writes them (set here long after ufvm was imported)."""
+    f = _write(tmp_path, tiny_case(end=0.002, bubble=True, sections="[checkpoint]\nevery_steps = 1\n"))
+    out = tmp_path / "run"
+    old = os.umask(0o002)
+    try:
+        assert main(["run", str(f), "--out", str(out), "-q"]) == 0
+    finally:
+        os.umask(old)
+    files = [out / n for n in ("summary.json", "case.json", "run.json", "ufvm.log", "fields.pvd", "bubbles.pvd",
+                               ".ufvm.lock")]
+    files += sorted((out / "checkpoints").glob("*.ufvmck")) + sorted((out / "vtk").glob("*"))
+    assert len(files) > 9
+    modes = {p.name: oct(stat.S_IMODE(p.stat().st_mode)) for p in files}
+    assert set(modes.values()) == {"0o664"}, modes
+
+
+def test_help_cites_only_files_that_exist():
+    ap = build_parser()
+    texts = [ap.format_help()]
+    sub = next(a for a in ap._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name, p in sub.choices.items():
+        texts.append(p.format_help())
+        for a in p._actions:
+            if a.__class__.__name__ == "_SubParsersAction":
+                texts += [q.format_help() for q in a.choices.values()]
+    cited = set()
+    for t in texts:
+        cited |= set(re.findall(r"\b((?:[\w.*-]+/)+[\w.*-]+\.(?:py|toml|md|json))\b", " ".join(t.split())))
+    assert cited, "no file cited at all: the pattern is wrong"
+    cited = {c for c in cited if not c.split("/")[0].isupper()}  # DIR/summary.json: a placeholder
+    missing = [c for c in sorted(cited) if not list(ROOT.glob(c))]
+    assert not missing, f"ufvm --help cites files that do not exist: {missing}"
+
+
+def test_study_set_help_names_the_study_keys():
+    ps = build_parser()._subparsers._group_actions[0].choices["study"]
+    text = " ".join(ps.format_help().split())
+    assert "study.KEY=V" in text and "sweep.NAME=" in text and "case.SECTION.KEY=V" in text
+    assert "--set time.end" not in text  # a bare case key is refused by ufvm study
+
+
+def test_a_broken_schema_extension_fails_every_validation(tmp_path, monkeypatch):
+    """An extension module that raises on import is not skipped by the next validation."""
+    from ufvm.case import schema
+    from ufvm.case.loader import load_case_text
+
+    (tmp_path / "ufvm_broken_ext.py").write_text("raise RuntimeError('broken extension')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(schema, "EXTENSION_MODULES", [*schema.EXTENSION_MODULES, "ufvm_broken_ext"])
+    monkeypatch.setattr(schema, "_extensions_loaded", False)
+    for _ in range(2):
+        with pytest.raises(RuntimeError, match="broken extension"):
+            load_case_text(tiny_case())
+    sys.modules.pop("ufvm_broken_ext", None)
