@@ -194,3 +194,21 @@ def relaxation_weights(dt, face_tau, face_lambda, face_tau_strain, strain):
         return 0.0, dt
     w = -math.expm1(-x)
     return w, dt * w / x
+
+
+def relaxed_times(face_interp, face_tau, face_lambda, face_tau_strain):
+    """The relaxed scheme's times, checked: (face_tau [s] or None, face_lambda [s],
+    face_tau_strain [-]).  face_lambda defaults to face_tau; the lagged Rhie-Chow offset is
+    unstable for face_lambda >= 2 face_tau."""
+    relaxed = face_interp == "relaxed"
+    if relaxed and face_tau is not None and not float(face_tau) > 0:
+        raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
+    if relaxed and face_tau is None and face_lambda is not None:
+        raise ValueError("face_lambda needs a fixed face_tau (with face_tau = None, lambda = tau)")
+    if not float(face_tau_strain) > 0:
+        raise ValueError(f"face_tau_strain must be > 0, got {face_tau_strain!r}")
+    tau = None if face_tau is None else float(face_tau)
+    lam = tau if face_lambda is None else float(face_lambda)
+    if relaxed and tau is not None and not lam < 2.0 * tau:
+        raise ValueError(f"face_lambda = {lam} must be < 2 face_tau = {2 * tau} (the lagged Rhie-Chow offset is unstable beyond)")
+    return tau, lam, float(face_tau_strain)

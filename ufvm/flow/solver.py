@@ -77,7 +77,7 @@ from ufvm.fv.fvc import Geometry
 from ufvm.fv.fvm import Pattern, face_pair_matrix, neg_laplacian
 from ufvm.fv.krylov import bicgstab3
 from ufvm.flow.bc import make_bc
-from ufvm.flow.face_velocity import FACE_VELOCITY, relaxation_weights, resolve_face_interp
+from ufvm.flow.face_velocity import FACE_VELOCITY, relaxation_weights, relaxed_times, resolve_face_interp
 from ufvm.flow.poisson import PoissonSolver
 
 log = logging.getLogger("ufvm.flow")
@@ -206,6 +206,78 @@ FACE_TAU_STRAIN = 1.0
 SCHEME_VERSION = 3
 
 
+#: the non-orthogonal correction of the face-normal gradients (module docstring, "nonorth")
+NONORTH = ("corrected", "reconstruct", "none")
+#: A.6 rows of the wall faces (module docstring, "a6_boundary")
+A6_BOUNDARY = ("neumann", "lsq", "lagged", "drop")
+#: the implicit momentum solve: the compiled Jacobi-BiCGSTAB or scipy's (``FlowSolver._solve3``)
+MOMENTUM_BACKEND = ("numba", "scipy")
+#: the initial guess of the A.5 solve: p extrapolated linearly in time, or p^n
+POISSON_GUESS = ("extrapolate", "previous")
+VTK_HEXAHEDRON = 12  # VTK cell type of a hexahedron (mesh.cell_type)
+
+
+# ---------------------------------------------------------------------- the option choices
+# Each "auto" option is resolved by one function here, with the measured reason for its choice.
+def _check_choice(key, value, choices):
+    """ValueError naming the option and its choices unless ``value`` is one of them."""
+    if value not in choices:
+        raise ValueError(f"{key} must be one of {', '.join(map(repr, choices))}, not {value!r}")
+
+
+def resolve_nonorth(name, geom):
+    """The non-orthogonal correction: as asked, "none" on orthogonal meshes (k = N - d/dn = 0
+    on every face: nothing to correct)."""
+    _check_choice("nonorth", name, NONORTH)
+    return name if not geom.orthogonal else "none"
+
+
+def resolve_cell_velocity(name):
+    """cell_velocity "auto": "a8" on every mesh.  On irregular cells the A.8 cell velocity
+    carries the O(h) pointwise truncation of the cell operators in modes the face velocities do
+    not see (first order in h at high Reynolds number, e.g. the Rankine study), which "faces"
+    removes; but "faces" is first order in dt there and loses the space order on tets, so it is
+    not the default (docs/decisions.md "cell velocity from the face velocities")."""
+    _check_choice("cell_velocity", name, CELL_VELOCITY)
+    return "a8" if name == "auto" else name
+
+
+def resolve_convection_face(name, cell_velocity):
+    """convection_face "auto": the face centroid with the fitted cell velocity (whose face
+    velocity is the state: the mean's O(h) skewness error in the face flux is the moving
+    vortex's first order on split-box prisms); the skew-symmetric mean (exact kinetic-energy
+    conservation) with A.8 (docs/decisions.md "consistent face-velocity scheme")."""
+    _check_choice("convection_face", name, CONVECTION_FACE)
+    if name != "auto":
+        return name
+    return "centroid" if cell_velocity == "faces" else "mean"
+
+
+def resolve_pressure_gradient(name, mesh, geom, cell_velocity):
+    """pressure_gradient "auto": A.6 on orthogonal hex grids, where its cell sum telescopes
+    (sum_c V_c G_c is a boundary sum: the vortex-tube grids, uniform boxes); elsewhere A.6 with
+    the uniform correction that conserves momentum (docs/decisions.md "Cell pressure gradient
+    and momentum conservation").  With the fitted cell velocity, the fit to the face-normal
+    gradients (the predictor's pressure gradient must interpolate back to g_N to second order,
+    else the consistent face increment keeps an O(h) memory: docs/decisions.md "consistent
+    face-velocity scheme")."""
+    _check_choice("pressure_gradient", name, PRESSURE_GRADIENT)
+    if name != "auto":
+        return name
+    if cell_velocity == "faces":
+        return "fit"
+    all_hex = bool(np.all(np.asarray(mesh.cell_type) == VTK_HEXAHEDRON))
+    return "a6" if (geom.orthogonal and all_hex) else "a6_conservative"
+
+
+def nonorth_extrapolates(mesh):
+    """Whether a face scheme that asks for it (``FaceVelocityScheme.extrapolate_nonorth``: the
+    consistent one) takes the A.5 non-orthogonal correction from grad p extrapolated to n+1: on
+    meshes without tetrahedra (on tets it blows up, as with every face velocity before;
+    docs/decisions.md "consistent face-velocity scheme")."""
+    return not bool(np.any(np.asarray(mesh.cell_type) == VTK_TETRA))
+
+
 class FlowSolver:
     __doc__ = __doc__
 
@@ -214,96 +286,51 @@ class FlowSolver:
                  face_tau=None, face_lambda=None, poisson_guess="extrapolate", momentum_backend="numba",
                  cell_velocity="auto", face_tau_strain=FACE_TAU_STRAIN, pressure_gradient="auto", convection_face="auto", face_fit="linear",
                  poisson_smoother="chebyshev"):
-        if pressure_gradient not in PRESSURE_GRADIENT:
-            raise ValueError(f"pressure_gradient must be one of {', '.join(map(repr, PRESSURE_GRADIENT))}, "
-                             f"not {pressure_gradient!r}")
-        if nonorth not in ("reconstruct", "corrected", "none"):
-            raise ValueError(f"nonorth must be 'reconstruct', 'corrected' or 'none', not {nonorth!r}")
         self.mesh = mesh
         self.geom = g = Geometry(mesh)
         self.rho_l = float(rho_l)  # liquid density [kg/m^3]
         self.mu_l = float(mu_l)  # liquid dynamic viscosity [Pa s]
         self.momentum_tol = float(momentum_tol)
-        self.nonorth = nonorth if not g.orthogonal else "none"
         self.transpose = bool(transpose)
-        face_interp_asked = face_interp
-        if cell_velocity not in CELL_VELOCITY:
-            raise ValueError(f"cell_velocity must be one of {', '.join(map(repr, CELL_VELOCITY))}, not {cell_velocity!r}")
-        cv_asked = cell_velocity
-        if cell_velocity == "auto":
-            # "a8" on every mesh.  On irregular cells the A.8 cell velocity carries the O(h)
-            # pointwise truncation of the cell operators in modes the face velocities do not
-            # see (first order in h at high Reynolds number, e.g. the Rankine study), which
-            # "faces" removes; but "faces" is first order in dt there and loses the space order
-            # on tets, so it is not the default (docs/decisions.md "cell velocity from the face
-            # velocities")
-            cell_velocity = "a8"
-        self.cell_velocity = cell_velocity
-        # the predicted face velocity (A.2-A.4): "auto" by the mesh geometry and cell velocity
-        # (ufvm.flow.face_velocity.auto_face_interp: the measured choices)
-        self.face_interp = face_interp = resolve_face_interp(face_interp, g, cell_velocity)
-        if convection_face not in CONVECTION_FACE:
-            raise ValueError(f"convection_face must be one of {', '.join(map(repr, CONVECTION_FACE))}, not {convection_face!r}")
-        cf_asked = convection_face
-        if convection_face == "auto":
-            # the face centroid with the fitted cell velocity (whose face velocity is the state:
-            # the mean's O(h) skewness error in the face flux is the moving vortex's first order
-            # on split-box prisms); the skew-symmetric mean (exact kinetic-energy conservation)
-            # with A.8 (docs/decisions.md "consistent face-velocity scheme")
-            convection_face = "centroid" if cell_velocity == "faces" else "mean"
-        self.convection_face = convection_face
-        if face_fit not in FACE_FIT:
-            raise ValueError(f"face_fit must be one of {', '.join(map(repr, FACE_FIT))}, not {face_fit!r}")
+        self.nonorth_iters = int(nonorth_iters)
+        # ---- the schemes; "auto" resolved from the mesh (the measured choices: the resolve_*
+        # functions above and ufvm.flow.face_velocity.auto_face_interp)
+        self.nonorth = resolve_nonorth(nonorth, g)
+        self.cell_velocity = resolve_cell_velocity(cell_velocity)
+        self.face_interp = resolve_face_interp(face_interp, g, self.cell_velocity)
+        self.convection_face = resolve_convection_face(convection_face, self.cell_velocity)
+        self.pressure_gradient = resolve_pressure_gradient(pressure_gradient, mesh, g, self.cell_velocity)
+        _check_choice("face_fit", face_fit, FACE_FIT)
         self.face_fit = face_fit
         self.fit_quadratic = face_fit == "quadratic"
-        # the A.5 non-orthogonal correction from grad p extrapolated to n+1 with the consistent
-        # face scheme, on meshes without tetrahedra (on tets it blows up, as with every face
-        # velocity before; docs/decisions.md "consistent face-velocity scheme")
-        self._nonorth_extrapolate = not bool(np.any(np.asarray(mesh.cell_type) == VTK_TETRA))
-        pg_asked = pressure_gradient
-        if pressure_gradient == "auto":
-            # A.6 on orthogonal hex grids, where its cell sum telescopes (sum_c V_c G_c is a
-            # boundary sum: the vortex-tube grids, uniform boxes); elsewhere A.6 with the uniform
-            # correction that conserves momentum (docs/decisions.md "Cell pressure gradient and
-            # momentum conservation")
-            # With the fitted cell velocity, the fit to the face-normal gradients (the predictor's
-            # pressure gradient must interpolate back to g_N to second order, else the
-            # consistent face increment keeps an O(h) memory: docs/decisions.md "consistent
-            # face-velocity scheme")
-            all_hex = bool(np.all(np.asarray(mesh.cell_type) == 12))
-            pressure_gradient = "a6" if (g.orthogonal and all_hex) else "a6_conservative"
-            if cell_velocity == "faces":
-                pressure_gradient = "fit"
-        self.pressure_gradient = pressure_gradient
-        if face_interp == "relaxed" and face_tau is not None and not float(face_tau) > 0:
-            raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
-        if face_interp == "relaxed" and face_tau is None and face_lambda is not None:
-            raise ValueError("face_lambda needs a fixed face_tau (with face_tau = None, lambda = tau)")
-        if not float(face_tau_strain) > 0:
-            raise ValueError(f"face_tau_strain must be > 0, got {face_tau_strain!r}")
-        self.face_tau_strain = float(face_tau_strain)
-        self.face_tau = None if face_tau is None else float(face_tau)
-        self.face_lambda = self.face_tau if face_lambda is None else float(face_lambda)
-        if face_interp == "relaxed" and self.face_tau is not None and not self.face_lambda < 2.0 * self.face_tau:
-            raise ValueError(f"face_lambda = {self.face_lambda} must be < 2 face_tau = {2 * self.face_tau} "
-                             "(the lagged Rhie-Chow offset is unstable beyond)")
-        if momentum_backend not in ("numba", "scipy"):
-            raise ValueError(f"momentum_backend must be 'numba' or 'scipy', not {momentum_backend!r}")
+        self._nonorth_extrapolate = nonorth_extrapolates(mesh)
+        self.face_tau, self.face_lambda, self.face_tau_strain = relaxed_times(self.face_interp, face_tau, face_lambda, face_tau_strain)
+        _check_choice("momentum_backend", momentum_backend, MOMENTUM_BACKEND)
         self.momentum_backend = momentum_backend
-        self.nonorth_iters = int(nonorth_iters)
-        if poisson_guess not in ("extrapolate", "previous"):
-            raise ValueError(f"poisson_guess must be 'extrapolate' or 'previous', not {poisson_guess!r}")
+        _check_choice("poisson_guess", poisson_guess, POISSON_GUESS)
         self.poisson_guess = poisson_guess
         # skewness correction of the A.4 interpolation (x_f - x_mid).grad u.N: off by default
         # (unstable on randomly jittered prisms, docs/decisions.md "non-orthogonal cells")
         self.skew = False if skew is None else bool(skew)
-        n, F, ni = g.n, g.F, g.ni
-        nb = F - ni
-        # ---- boundary conditions per patch
+        self._set_boundaries(bcs)
+        _check_choice("a6_boundary", a6_boundary, A6_BOUNDARY)
+        self.a6_boundary = a6_boundary
+        if a6_boundary == "drop":
+            # A.6 over the faces whose normal pressure gradient is known (internal, pressure)
+            g.set_reconstruct_faces(self.is_pres.copy())
+        self._build_operators(poisson_tol, amg, poisson_maxiter, poisson_smoother)
+        self._log_schemes(face_interp, pressure_gradient, cell_velocity, convection_face)
+        self._init_state()
+
+    def _set_boundaries(self, bcs):
+        """The boundary condition of every patch ({patch: BC | name | table}), and per
+        boundary face its kind (``bkind``, masks ``is_dir``/``is_slip``/``is_pres``) and the
+        prescribed pressure (``p_bnd``)."""
+        mesh, ni = self.mesh, self.geom.ni
         bcs = dict(bcs or {})
         self.bcs = {}
-        self.bkind = np.full(nb, -1, dtype=np.int64)  # per boundary face: DIRICHLET/SLIP/PRESSURE
-        self.p_bnd = np.zeros(nb)  # Dirichlet pressure value on "pressure" faces
+        self.bkind = np.full(self.geom.F - ni, -1, dtype=np.int64)  # per boundary face: DIRICHLET/SLIP/PRESSURE
+        self.p_bnd = np.zeros(self.geom.F - ni)  # Dirichlet pressure value on "pressure" faces
         for name, (a, b) in mesh.patch_slices.items():
             if b == a:
                 continue
@@ -322,13 +349,12 @@ class FlowSolver:
         self.is_dir = self.bkind == DIRICHLET
         self.is_slip = self.bkind == SLIP
         self.is_pres = self.bkind == PRESSURE
-        if a6_boundary == "drop":
-            # A.6 over the faces whose normal pressure gradient is known (internal, pressure)
-            g.set_reconstruct_faces(self.is_pres.copy())
-        elif a6_boundary not in ("lsq", "lagged", "neumann"):
-            raise ValueError(f"a6_boundary must be 'drop', 'lsq', 'lagged' or 'neumann', not {a6_boundary!r}")
-        self.a6_boundary = a6_boundary
-        # ---- operators built once
+
+    def _build_operators(self, poisson_tol, amg, poisson_maxiter, poisson_smoother):
+        """The operators built once: the matrix pattern, A/dn, the A.5 Laplacian and its AMG
+        solver (singular without a pressure face)."""
+        g = self.geom
+        ni = g.ni
         self.pattern = Pattern(g)
         self.coef = g.area / g.dn  # A_f / dn_f
         self.lap = neg_laplacian(self.pattern, g, self.coef[:ni], np.where(self.is_pres, self.coef[ni:], 0.0))
@@ -337,16 +363,24 @@ class FlowSolver:
         # meshes: 44 s at 1e6 cells) or "gauss_seidel" (serial sweeps, 7.4 s set-up at 1e6)
         self.poisson = PoissonSolver(self.lap, self.singular, tol=poisson_tol, amg=amg, maxiter=poisson_maxiter,
                                      smoother=poisson_smoother)
+
+    def _log_schemes(self, face_interp, pressure_gradient, cell_velocity, convection_face):
+        """One log line of the schemes in use (the options as asked: "[auto]" marks a choice
+        made from the mesh)."""
+        g = self.geom
         tau = ""
         if self.face_interp == "relaxed":
             tau = f", tau = {self.face_tau:g} s" if self.face_tau is not None else f", tau = {self.face_tau_strain:g} / max|grad u|"
+        auto = {k: " [auto]" if v == "auto" else "" for k, v in (("fi", face_interp), ("pg", pressure_gradient),
+                                                                 ("cv", cell_velocity), ("cf", convection_face))}
         log.info("flow scheme: face_interp %s%s%s, pressure_gradient %s%s, nonorth %s; cells: max d-N angle %.3g deg, %s",
-                 self.face_interp, " [auto]" if face_interp_asked == "auto" else "", tau, self.pressure_gradient,
-                 " [auto]" if pg_asked == "auto" else "", self.nonorth,
+                 self.face_interp, auto["fi"], tau, self.pressure_gradient, auto["pg"], self.nonorth,
                  float(g.nonorth_deg.max()), "skewed" if g.skewed else "unskewed")
-        log.info("cell velocity: %s%s, convection face value: %s%s", self.cell_velocity, " [auto]" if cv_asked == "auto" else "",
-                 self.convection_face, " [auto]" if cf_asked == "auto" else "")
-        # ---- state at t^n
+        log.info("cell velocity: %s%s, convection face value: %s%s", self.cell_velocity, auto["cv"], self.convection_face, auto["cf"])
+
+    def _init_state(self):
+        """The state at t^n = 0: the liquid at rest, Theta_l = 1."""
+        n, F = self.geom.n, self.geom.F
         self.t = 0.0
         self.nstep = 0
         self.u = np.zeros((n, 3))
