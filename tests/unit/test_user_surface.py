@@ -126,3 +126,24 @@ def test_a_broken_schema_extension_fails_every_validation(tmp_path, monkeypatch)
         with pytest.raises(RuntimeError, match="broken extension"):
             load_case_text(tiny_case())
     sys.modules.pop("ufvm_broken_ext", None)
+
+
+def test_pvd_times_are_the_steps_times_a_reader_finds(tmp_path):
+    """dt = 0.1 s three times adds up to 0.30000000000000004 s; the series says 0.3, and
+    pyvista finds that frame by set_active_time_value(0.3); the bubbles' VTP names its units and
+    status codes."""
+    pv = pytest.importorskip("pyvista")
+    text = tiny_case(end=0.3, bubble=True, sections="[output]\nevery_steps = 1\n").replace("dt = 1e-3", "dt = 0.1")
+    f = _write(tmp_path, text)
+    out = tmp_path / "run"
+    assert main(["run", str(f), "--out", str(out), "-q"]) == 0
+    for series in ("fields", "bubbles"):
+        r = pv.get_reader(str(out / f"{series}.pvd"))
+        assert list(r.time_values) == [0.0, 0.1, 0.2, 0.3], r.time_values
+        r.set_active_time_value(0.3)
+        block = r.read()[0]
+        assert float(block.field_data["TimeValue"][0]) == 0.3
+    units = [str(u) for u in block.field_data["units"]]
+    assert "velocity [m/s]" in units and "diameter [m]" in units
+    assert any(u.startswith("status [0 active, 1 left through an outlet, 2 stuck to a wall, 3 lost") for u in units)
+    assert block["status"].tolist() == [0]
