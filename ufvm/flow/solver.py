@@ -19,6 +19,11 @@ One ``step(dt)`` from t^n to t^{n+1}:
        constant-coefficient Laplacian: pyamg hierarchy once, CG + V-cycle every step
   A.6  cell grad p from the face-normal gradients by area-weighted least squares
   A.7  u_N^{n+1} = u^_N - dt/rho_f dp/dN        A.8  u^{n+1} = u^ - dt/rho^{n+1} grad p^{n+1}
+``step`` runs them as named sub-steps, each passing a ``StepState`` on: ``_begin_step`` (Fig. 22
+densities, boundary values, u_N^{n+1/2}), ``_predict_momentum`` (A.1), ``_predict_face_velocity``
+(A.2-A.4: the face_interp scheme of ufvm.flow.face_velocity), ``_solve_pressure`` (A.5),
+``_pressure_gradient`` (A.6), ``_record_impulse``, ``_correct_faces`` (A.7), ``_correct_cells``
+(A.8), ``_continuity``, ``_commit``.
 
 API
 ---
@@ -34,10 +39,11 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   "non-orthogonal correction at walls".
   face_interp: "auto" (default: "compact" on orthogonal unskewed meshes, "increment" on other
   orthogonal meshes, "relaxed" on non-orthogonal ones), "compact", "paper", "increment" or
-  "relaxed" (how u^_N is formed, A.2-A.4; "relaxed": the face memory u_N - mean(u).N relaxes
-  over ``face_tau`` [s], or without it over ``face_tau_strain`` / max|grad u|, to the Rhie-Chow
-  offset -lambda/rho (g_N - mean(grad p).N), lambda = face_lambda or tau: second order in time
-  on prisms, where increment is not; docs/decisions.md "relaxed face velocity").
+  "relaxed" (how u^_N is formed, A.2-A.4: the schemes of ufvm.flow.face_velocity; "relaxed":
+  the face memory u_N - mean(u).N relaxes over ``face_tau`` [s], or without it over
+  ``face_tau_strain`` / max|grad u|, to the Rhie-Chow offset -lambda/rho (g_N - mean(grad p).N),
+  lambda = face_lambda or tau: second order in time on prisms, where increment is not;
+  docs/decisions.md "relaxed face velocity").
   skew: skewness correction of the A.4 interpolation (default off).
   cell_velocity: "auto" (default: "a8" on every mesh), "a8" (A.8) or "faces" (u^{n+1} = the
   least-squares fit of a linear field to the face velocities u_N^{n+1} over two cell rings,
@@ -66,7 +72,6 @@ Methods: ``step(dt, t=None, theta_new=None, body_force=None) -> StepInfo``,
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 
