@@ -147,3 +147,50 @@ def test_pvd_times_are_the_steps_times_a_reader_finds(tmp_path):
     assert "velocity [m/s]" in units and "diameter [m]" in units
     assert any(u.startswith("status [0 active, 1 left through an outlet, 2 stuck to a wall, 3 lost") for u in units)
     assert block["status"].tolist() == [0]
+
+
+STUDY = """\
+[study]
+name = "dt_pair"
+case = "tiny.toml"
+workers = WORKERS
+
+[[sweep]]
+name = "dt"
+key = "time.dt"
+values = [1e-3, 5e-4]
+
+[[metric]]
+name = "energy"
+type = "energy_change"
+"""
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_run_and_study_leave_the_process_as_they_found_it(tmp_path, workers):
+    """ufvm run and ufvm study called from Python (main([...]), ufvm.study.run_study): the
+    environment, the SIGTERM handler, numba's thread count and the umask afterwards are those
+    before (the study's workers set their own threads in their own processes)."""
+    import signal
+
+    import numba
+
+    from ufvm.study import run_study
+
+    _write(tmp_path, tiny_case(end=0.002))
+    study = _write(tmp_path, STUDY.replace("WORKERS", str(workers)), "study.toml")
+
+    def snapshot():
+        mask = os.umask(0o022)
+        os.umask(mask)
+        return dict(os.environ), signal.getsignal(signal.SIGTERM), numba.get_num_threads(), mask
+
+    before = snapshot()
+    assert main(["run", str(tmp_path / "tiny.toml"), "--out", str(tmp_path / "run"), "-q"]) == 0
+    assert snapshot() == before
+    assert main(["study", str(study), "--out", str(tmp_path / "res")]) == 0
+    assert snapshot() == before
+    assert run_study(study, tmp_path / "res2") == 0
+    assert snapshot() == before
+    rows = (tmp_path / "res" / "runs.csv").read_text().splitlines()
+    assert len(rows) == 3 and "energy" in rows[0]
