@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _cases import check_png
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
@@ -30,7 +32,7 @@ def test_rankine_error_falls_with_mesh(tmp_path):
     assert {"code", "level", "cells", "cfl", "dt", "steps", "l2_error", "wall_s", "setup_s", "load"} <= set(rows[0])
     err = {r["level"]: float(r["l2_error"]) for r in rows if r["code"] == "ufvm"}
     assert 0 < err["small"] < 0.75 * err["tiny"] < 0.1  # first order or better in h (h halves)
-    assert (tmp_path / "pareto_rankine.png").stat().st_size > 1000
+    check_png(tmp_path / "pareto_rankine.png", (660, 900))  # 7.5 x 5.5 in at 120 dpi
     cheap = {c["error_below"]: c for c in summ["cheapest"]}
     assert cheap[max(cheap)]["ufvm"] != "none" and "Cheapest setting" in md
 
@@ -64,7 +66,7 @@ def test_settling_analytic_and_ns(tmp_path):
     assert abs(float(an[("0.0005", 0.8)]["err_r"]) - e08) < 1e-6
     ns = [r for r in rows if r["family"] == "NS one-way"]
     assert len(ns) == 1 and int(ns[0]["cells"]) == 256 and np.isfinite(float(ns[0]["err_r"]))
-    assert (tmp_path / "pareto_settling.png").stat().st_size > 1000
+    check_png(tmp_path / "pareto_settling.png", (624, 1440))  # 12 x 5.2 in at 120 dpi
     assert any(c["analytic"] != "none" for c in summ["cheapest"]) and "NS one-way" in md
 
 

@@ -142,9 +142,10 @@ def test_rankine_bubble_quick_study_and_analysis(tmp_path, monkeypatch):
     # volumetric coupling is staggered: the bubbles live half a step ahead of the flow
     assert tr["t_b"][-1] - tr["t"][-1] == pytest.approx(0.5 * 5e-4 / 17)
     assert 0.9 < tr["cfl0"] < 1.0  # the rounded step is just under CFL 1
-    assert (tmp_path / "results" / "rankine_bubble_quick" / "quick_errors.json").is_file()  # [study] analysis
+    made = json.loads((tmp_path / "results" / "rankine_bubble_quick" / "quick_errors.json").read_text())
     rkb.main(["--quick", "--out", str(tmp_path / "out")])
     e = json.loads((tmp_path / "out" / "quick_errors.json").read_text())
+    assert e["levels"] == made["levels"] and e["order"] == made["order"]  # [study] analysis: the same errors
     lv = e["levels"]["tiny"]
     # 0.5 ms: the bubble has spiralled in from 0.95 r_c to ~0.73 r_c, the NS trajectory within
     # 3 % of r_c of direct integration all along and 0.5 % at the end

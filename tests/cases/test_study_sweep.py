@@ -11,40 +11,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _cases import check_png, tiny_case
 from ufvm.cli import main
 from ufvm.errors import CaseError
 from ufvm.study import sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 
-CASE = textwrap.dedent(
-    """
-    [case]
-    name = "tg"
-    [mesh]
-    generator = "box"
-    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
+CASE = tiny_case("tg", end=0.004, sections="""
     [fluid]
     rho = 1000.0
     mu = 1e-3
-    [initial]
-    type = "taylor_green"
-    params = {U = 0.01, L = 0.01}
-    [time]
-    dt = 1e-3
-    end = 0.004
-    [boundary.xmin]
-    type = "slip"
-    [boundary.xmax]
-    type = "slip"
-    [boundary.ymin]
-    type = "slip"
-    [boundary.ymax]
-    type = "slip"
     [output]
     vtk = false
-    """
-)
+    """)  # tests/_cases.py: the 4 x 4 x 1 Taylor-Green box
 
 STUDY = textwrap.dedent(
     """
@@ -196,7 +176,7 @@ def test_sweep_with_precursor_metrics_resume_and_orders(tmp_path, monkeypatch, c
     assert ch["x_values"] == pytest.approx([1e-3, 4e-3])
     e = ch["series"]["rms"]["values"]
     assert ch["series"]["rms"]["orders"][0] == pytest.approx(math.log(e[0] / e[1]) / math.log(0.25))
-    assert (tmp_path / "results" / "tgsweep" / ch["file"]).stat().st_size > 1000
+    check_png(tmp_path / "results" / "tgsweep" / ch["file"], (462, 605))  # 5.5 x 4.2 in at 110 dpi
     rows = (tmp_path / "results" / "tgsweep" / "runs.csv").read_text().splitlines()
     assert rows[0].startswith("run,mu,cells") and len(rows) == 3
 
@@ -354,7 +334,7 @@ def test_error_against_the_initial_flow_history_and_grouped_charts(tmp_path, mon
     hist = s["charts"][1]
     assert hist["history"] and set(hist["runs"]) == set(runs)
     for ch in s["charts"]:
-        assert (tmp_path / "results" / "tghist" / ch["file"]).stat().st_size > 1000
+        check_png(tmp_path / "results" / "tghist" / ch["file"], (462, 605))
 
 
 def test_cell_average_of_a_linear_field_is_its_centroid_value():

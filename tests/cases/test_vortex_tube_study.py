@@ -180,7 +180,8 @@ def test_quick_study_end_to_end(tmp_path):
         s = r["metrics"]["settling"]
         assert s["diameters_um"] == [1100] and s["settling"]["1100"]["n_samples"] > 0
         assert 0 < s["settling"]["1100"]["r_s_over_rc"] < 3
-        assert (tmp_path / "runs" / name / "core_fig16.csv").is_file()
+        core = _read(tmp_path / "runs" / name / "core_fig16.csv")  # dx, dy, omega_z about the core
+        assert core.ndim == 2 and core.shape[1] == 3 and len(core) > 0 and np.isfinite(core).all()
     # analysis.py ran after the runs: Tables VI-VII beside the paper's, W and E, the figures
     t6 = list(csv.DictReader((out / "table_VI.csv").open()))
     assert [int(r["d_um"]) for r in t6] == [1100] and float(t6[0]["paper_rs_oneway"]) > 0
@@ -199,7 +200,8 @@ def test_quick_study_end_to_end(tmp_path):
                     ("fig21.png", (440, 605)), ("fig16_17.png", (600, 640))):
         assert mpimg.imread(out / f).shape[:2] == size, f  # a real figure of its size (figsize x dpi)
     assert "plot_error" not in tables
-    assert (out / "runs" / "C1.0_d1100_volumetric__bubbles.csv").is_file()  # the series copied beside
+    assert (out / "runs" / "C1.0_d1100_volumetric__bubbles.csv").read_bytes() == \
+        (tmp_path / "runs" / "C1.0_d1100_volumetric" / "bubbles.csv").read_bytes()  # the series copied beside
 
 
 def test_interrupted_study_resumes(tmp_path, monkeypatch):

@@ -14,6 +14,7 @@ import types
 import numpy as np
 import pytest
 
+from _cases import tiny_case
 from ufvm.cli import main
 from ufvm.errors import CFLError
 from ufvm.io import checkpoint
@@ -208,7 +209,9 @@ def test_mesh_build_import_check(tmp_path, capsys):
     rc, out, err = run(["mesh", "import", msh, "--periodic", "zmin:zmax", "--out", npz],
                        capsys)
     assert rc == 0, err
-    assert "64 cells" in out and npz.is_file()
+    from ufvm.mesh import native
+
+    assert "64 cells" in out and native.load(npz).n_cells == 64
     c = tmp_path / "c.toml"
     c.write_text(textwrap.dedent(
         """
@@ -291,31 +294,7 @@ def test_sigterm_writes_checkpoint_and_exits_143(case, tmp_path):
 
 # ---- end to end with the real time loop (ufvm.loop) on a tiny box ----------------------
 
-E2E_CASE = textwrap.dedent(
-    """
-    [case]
-    name = "e2e"
-    [mesh]
-    generator = "box"
-    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
-    [initial]
-    type = "taylor_green"
-    params = {U = 0.01, L = 0.01}
-    [time]
-    dt = 1e-3
-    end = 0.003
-    [boundary.xmin]
-    type = "slip"
-    [boundary.xmax]
-    type = "slip"
-    [boundary.ymin]
-    type = "slip"
-    [boundary.ymax]
-    type = "slip"
-    [output]
-    every_steps = 1
-    """
-)
+E2E_CASE = tiny_case("e2e", end=0.003, sections="[output]\nevery_steps = 1\n")  # tests/_cases.py
 
 
 def ufvm_cmd(*args, **kw):

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _cases import tiny_case
 from ufvm.case.loader import hashed_view, load_case, load_case_text, validate_dict
 from ufvm.cli import main
 from ufvm.driver import Driver, Plugin
@@ -23,35 +24,7 @@ from ufvm.plugins import BubbleRecorder, Probe, StopWhen
 
 ROOT = Path(__file__).resolve().parents[2]
 
-TINY = textwrap.dedent(
-    """
-    [case]
-    name = "tiny"
-    [mesh]
-    generator = "box"
-    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
-    [initial]
-    type = "taylor_green"
-    params = {U = 0.01, L = 0.01}
-    [time]
-    dt = 1e-3
-    end = 0.005
-    [boundary.xmin]
-    type = "slip"
-    [boundary.xmax]
-    type = "slip"
-    [boundary.ymin]
-    type = "slip"
-    [boundary.ymax]
-    type = "slip"
-    [bubbles]
-    enabled = true
-    coupling = "one-way"
-    [[bubbles.inject]]
-    position = [0.005, 0.005, 0.00125]
-    diameter = 1e-4
-    """
-)
+TINY = tiny_case(bubble=True)  # tests/_cases.py: the 4 x 4 x 1 Taylor-Green box, one bubble
 
 
 def _case(*over):

@@ -9,55 +9,26 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _cases import tiny_case
 from ufvm.cli import main
 from ufvm.io import checkpoint
 
-TINY = textwrap.dedent(
-    """
-    [case]
-    name = "tiny"
-    [mesh]
-    generator = "box"
-    params = {nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
-    [initial]
-    type = "taylor_green"
-    params = {U = 0.01, L = 0.01}
-    [time]
-    dt = 1e-3
-    end = 0.005
-    [boundary.xmin]
-    type = "slip"
-    [boundary.xmax]
-    type = "slip"
-    [boundary.ymin]
-    type = "slip"
-    [boundary.ymax]
-    type = "slip"
+# tests/_cases.py: the 4 x 4 x 1 Taylor-Green box, written every step, checkpoints every step
+OUTPUT = """
     [output]
     every_steps = 1
     [checkpoint]
     every_steps = 1
     keep = 2
     """
-)
-
-BUBBLES = TINY.replace('name = "tiny"', 'name = "bub"') + textwrap.dedent(
-    """
-    [bubbles]
-    enabled = true
-    coupling = "one-way"
-    [[bubbles.inject]]
-    position = [0.005, 0.005, 0.00125]
-    diameter = 1e-4
-    """
-)
+TINY = tiny_case(sections=OUTPUT)
+BUBBLES = tiny_case("bub", sections=OUTPUT, bubble=True)
 
 
 def write(p: Path, text: str) -> Path:
@@ -123,7 +94,8 @@ def test_F1_rerun_into_a_finished_run_is_refused_and_overwrite_replaces_it(tiny,
                      capsys)
     assert rc == 0, err
     s = summary(out)
-    assert Path(s["final_checkpoint"]).is_file() and s["steps"] == 3
+    st, _ = checkpoint.read(Path(s["final_checkpoint"]))
+    assert s["steps"] == 3 and int(st["step"]) == 3 and np.isfinite(st["flow"]["u"]).all()
     assert [p.name for p in checkpoint.list_checkpoints(out / "checkpoints")] == \
         ["ckpt_000000002.ufvmck", "ckpt_000000003.ufvmck"]
     # and a restart continues *this* run (step 3), not the old one (step 5)
