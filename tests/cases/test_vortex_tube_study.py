@@ -69,15 +69,15 @@ def test_eq26_gamma_and_velocity_x_c():
 def test_default_plan_is_the_x_c_study_started_with_overrides():
     """The file's default plan is the velocity x C study that was started before it was the
     default (--set sweep.strength=[1.0,1.3,1.6] --set case.solver.threads=1): every run's
-    fingerprint (case hash) and its precursor are the same, so the plain command resumes it; the
-    run names of the C = 1.3 / 1.6 runs were 1.3 / 1.6 there (those values had no label in the
-    file then), C1.3 / C1.6 here."""
+    fingerprint (case hash), name and precursor are the same, so the plain command resumes it.
+    (The process started with the former file, whose strength values were sqrt(C), named its
+    C = 1.3 / 1.6 runs 1.3_... / pre_1.3: those values had no label there.)"""
     cfg = sweep.load_study(STUDY)
     old = sweep.load_study(STUDY, ["sweep.strength=[1.0,1.3,1.6]", "case.solver.threads=1"])
     a, b = sweep.plan(cfg), sweep.plan(old)
     assert len(a) == len(b) == 30
     for ra, rb in zip(a, b):
-        assert ra["name"] == rb["name"].replace("1.3", "C1.3").replace("1.6", "C1.6")
+        assert ra["name"] == rb["name"] and ra["deps"] == rb["deps"]
         assert sweep._fingerprint(sweep.make_case(cfg, ra)) == sweep._fingerprint(sweep.make_case(old, rb)), ra["name"]
     assert sweep.make_case(cfg, a[0])["solver"]["threads"] == 1
 
@@ -196,10 +196,16 @@ def test_quick_study_end_to_end(tmp_path):
     assert "Table VI" in (out / "tables.md").read_text()
     import matplotlib.image as mpimg
 
-    for f, size in (("fig10_trajectory.png", (550, 770)), ("fig15.png", (440, 605)), ("fig18.png", (440, 605)),
-                    ("fig21.png", (440, 605)), ("fig16_17.png", (600, 640))):
+    for f, size in (("fig9.png", (440, 605)), ("fig10_trajectory.png", (605, 770)), ("fig11.png", (858, 1045)),
+                    ("fig12.png", (462, 1100)), ("fig13.png", (792, 1100)), ("fig14.png", (594, 616)),
+                    ("fig15.png", (462, 605)), ("fig16.png", (360, 660)), ("fig17.png", (330, 580)),
+                    ("fig18.png", (473, 660)), ("fig20.png", (462, 638)), ("fig21.png", (462, 605))):
         assert mpimg.imread(out / f).shape[:2] == size, f  # a real figure of its size (figsize x dpi)
+    assert not (out / "fig8.png").exists()  # no fig8_vorticity.npz: no Fig 8
     assert "plot_error" not in tables
+    # Fig 10 leaves out the jet-phase samples (tracked = 0), which its CSV keeps
+    f10 = np.genfromtxt(out / "fig10_trajectory.csv", delimiter=",", names=True)
+    assert set(f10["tracked"]) == {0.0, 1.0} and np.all((f10["t"] > 0.27) == (f10["tracked"] == 1))
     assert (out / "runs" / "C1.0_d1100_volumetric__bubbles.csv").read_bytes() == \
         (tmp_path / "runs" / "C1.0_d1100_volumetric" / "bubbles.csv").read_bytes()  # the series copied beside
 
