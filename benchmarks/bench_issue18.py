@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks" / "openfoam"))
-sys.path.insert(0, str(ROOT / "benchmarks"))
+if not __package__:  # run as a file (python benchmarks/X.py): the checkout's root importable, for the benchmarks package
+    sys.path.insert(0, str(ROOT))
 
 PERIODIC = ["xmin:xmax", "ymin:ymax", "zmin:zmax"]
 
@@ -57,7 +57,7 @@ def _ufvm_run(mesh, dt, steps, threads, nu=0.01, **kw):
 
     from ufvm.flow import FlowSolver
     from ufvm.flow.initial import taylor_green
-    from ufvm.stepper import FlowStepper, StepTimer, run_steps
+    from ufvm.stepper import FlowStepper, run_steps
 
     old = numba.get_num_threads()
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
@@ -82,8 +82,8 @@ def _ufvm_run(mesh, dt, steps, threads, nu=0.01, **kw):
 
 
 def icofoam_best(work: Path, quick: bool = False, reps: int = 2, log=print) -> list[dict]:
-    import icofoam
-    from tg_mesh import build
+    from benchmarks.openfoam import icofoam
+    from benchmarks.openfoam.tg_mesh import build
 
     import ufvm.mesh
     from ufvm.mesh.generate import box
@@ -112,7 +112,7 @@ def icofoam_best(work: Path, quick: bool = False, reps: int = 2, log=print) -> l
                     s, info = r.pop("solver"), r.pop("info")
                     row.update(r)
                     if code == "ufvm1" and rep == 0 and nz is not None:
-                        from run_all import bytes_model
+                        from benchmarks.run_all import bytes_model
 
                         row["bytes_per_cell_step"] = bytes_model(s, info, r["poisson_its"])["total"]
                     del s
@@ -265,7 +265,7 @@ def peak_memory(n: int = 100, kind: str = "hex", nz: int | None = None) -> dict:
 
 def icofoam_memory(msh22: Path, work: Path, dt: float) -> dict:
     """Peak resident memory of icoFoam on the same 1e6 box (GNU time's maximum RSS)."""
-    import icofoam
+    from benchmarks.openfoam import icofoam
 
     if not icofoam.available() or not Path("/usr/bin/time").exists():
         return {}
@@ -321,7 +321,7 @@ def bubble_cost(n_bub: int = 10000, steps: int = 6) -> list[dict]:
     coupled loop of the default Gaussian vortex case (64 x 64 x 4), 1 thread."""
     import numba
 
-    import bench_bubbles as BB
+    from benchmarks import bench_bubbles as BB
     from ufvm.driver import Driver
     from ufvm.loop import Simulation
     from ufvm.stepper import run_steps

@@ -17,7 +17,30 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+
+
+def a5_matrix(n):
+    """(-L, singular): the A.5 pressure matrix of the periodic [0, 2 pi]^3 box of n^3 hexahedra
+    (every face interior: singular), and the mesh."""
+    from ufvm.fv.fvc import Geometry
+    from ufvm.fv.fvm import Pattern, neg_laplacian
+    from ufvm.mesh.generate import box
+
+    L = 2 * np.pi
+    m = box(n, n, n, (0, 0, 0), (L, L, L), periodic="xyz", kind="hex")
+    g = Geometry(m)
+    coef = g.area / g.dn
+    A = neg_laplacian(Pattern(g), g, coef[: g.ni], np.zeros(g.F - g.ni))
+    return A.tocsr(), True, m
+
+
+def divergence_rhs(m, seed=0):
+    """A right side like a step's: the volume-weighted divergence of a smooth field plus 5 %
+    noise and a non-zero mean (the solver removes it on the singular system)."""
+    rng = np.random.default_rng(seed)
+    x = m.cell_centroid
+    return m.cell_volume * (np.sin(x[:, 0]) * np.cos(2 * x[:, 1]) + 0.3 * np.cos(x[:, 2])
+                            + 0.05 * rng.standard_normal(len(x)) + 0.1)
 
 
 def main(argv=None):
@@ -27,12 +50,11 @@ def main(argv=None):
     a = ap.parse_args(argv)
     import numba
 
-    from test_flow_poisson import a5_matrix, divergence_rhs
     from ufvm.flow.poisson import PoissonSolver
     from ufvm.provenance import git_commit
 
     load0 = os.getloadavg()
-    A, sing, m = a5_matrix(a.n, "hex")
+    A, sing, m = a5_matrix(a.n)
     b = divergence_rhs(m)
     V = (("gauss_seidel", dict(smoother="gauss_seidel"), 1), ("chebyshev", {}, 1), ("chebyshev", {}, 2))
     S = [(v, th, PoissonSolver(A, sing, tol=1e-10, **kw)) for v, kw, th in V]

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
+if not __package__:  # run as a file (python benchmarks/X.py): the checkout's root importable, for the benchmarks package
+    sys.path.insert(0, str(ROOT))
 
 
 def main(argv=None):
@@ -33,7 +34,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     import numba
 
-    from run_all import triad_bandwidth
+    from benchmarks.run_all import triad_bandwidth
     from ufvm.flow import FlowSolver
     from ufvm.mesh.generate import box
     from ufvm.provenance import git_commit
@@ -69,7 +70,7 @@ def main(argv=None):
     same = all(np.array_equal(x, y) for x, y in zip(res[1][0], res[2][0]))
     bub = []
     if a.bubbles:
-        import bench_issue18 as B
+        from benchmarks import bench_issue18 as B
 
         bub = B.bubble_cost(a.bubbles)
     out = {"command": "python benchmarks/bench_threads_1e6.py " + " ".join(argv if argv is not None else sys.argv[1:]),

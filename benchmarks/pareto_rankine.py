@@ -44,9 +44,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "benchmarks", ROOT / "benchmarks" / "openfoam", ROOT / "meshes"):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
+if not __package__:  # run as a file (python benchmarks/X.py): the checkout's root importable, for the benchmarks package
+    sys.path.insert(0, str(ROOT))
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 import ufvm  # noqa: E402,F401  (before numpy: pins BLAS to one thread)
@@ -90,7 +89,7 @@ def l2_error(u, xyz, vol) -> float:
 def mesh_and_h(level: str):
     """(Mesh, h, path of the .msh) of a Rankine level: the shipped .msh, or the one built into
     MESH_CACHE (meshes/rankine.py)."""
-    import rankine as R  # meshes/rankine.py
+    from ufvm.mesh.library import rankine as R
 
     from ufvm.mesh import load
 
@@ -148,7 +147,7 @@ def run_ufvm(mesh, dt: float, nst: int) -> dict:
 
 # ----------------------------------------------------------------------------- icoFoam
 def _createpatch(lz: float) -> str:
-    import icofoam as F
+    from benchmarks.openfoam import icofoam as F
 
     return F.HEADER.format(cls="dictionary", obj="createPatchDict") + f"""
 matchTolerance 1e-4;
@@ -167,8 +166,8 @@ BOUNDARY_P = '    wall     { type zeroGradient; }\n    "cyc_.*" { type cyclic; }
 
 def of_prepare(msh: Path, workdir: Path) -> dict:
     """Convert a Rankine gmsh mesh once: polyMesh + cell centres/volumes + initial U, p in ``workdir``."""
-    import icofoam as F
-    import rankine as R
+    from benchmarks.openfoam import icofoam as F
+    from ufvm.mesh.library import rankine as R
     from ufvm import constants as C
     from ufvm.analytic.flows import RankineVortex
 
@@ -204,7 +203,7 @@ def of_prepare(msh: Path, workdir: Path) -> dict:
 
 
 def run_icofoam(base: dict, dt: float, nst: int, workdir: Path) -> dict:
-    import icofoam as F
+    from benchmarks.openfoam import icofoam as F
 
     workdir = Path(workdir).resolve()
     if workdir.exists():
@@ -231,7 +230,7 @@ def sweep(levels, cfls, t_end, work: Path, with_openfoam=True, log=print) -> lis
     have_of = False
     if with_openfoam:
         try:
-            import icofoam
+            from benchmarks.openfoam import icofoam
 
             have_of = icofoam.available()
         except Exception:  # noqa: BLE001

@@ -39,15 +39,14 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "benchmarks",):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
+if not __package__:  # run as a file (python benchmarks/X.py): the checkout's root importable, for the benchmarks package
+    sys.path.insert(0, str(ROOT))
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 import ufvm  # noqa: E402,F401  (before numpy: pins BLAS to one thread)
 import numpy as np  # noqa: E402
 
-import pareto_rankine as PR  # noqa: E402  (shared report/CSV helpers)
+from benchmarks import pareto_rankine as PR  # noqa: E402  (shared report/CSV helpers)
 
 GAMMA = 0.04
 DIRECT_CASE = ROOT / "cases" / "gaussian_direct" / "case.toml"

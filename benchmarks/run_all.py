@@ -51,7 +51,8 @@ import traceback
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks" / "openfoam"))
+if not __package__:  # run as a file (python benchmarks/X.py): the checkout's root importable, for the benchmarks package
+    sys.path.insert(0, str(ROOT))
 
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # docs/decisions.md "BLAS threads"
     os.environ.setdefault(_v, "1")
@@ -64,7 +65,7 @@ PERIODIC = ["xmin:xmax", "ymin:ymax", "zmin:zmax"]
 
 # ----------------------------------------------------------------------------- 10. issue 18
 def sec_best(ctx):
-    import bench_issue18 as B
+    from benchmarks import bench_issue18 as B
 
     T0 = time.perf_counter()
     rows = B.icofoam_best(ctx.work, ctx.quick, reps=1 if ctx.quick else 2)
@@ -281,7 +282,7 @@ def conv_factor(info):
 def _icofoam():
     """The icoFoam harness (benchmarks/openfoam/icofoam.py) if icoFoam runs here, else None."""
     try:
-        import icofoam
+        from benchmarks.openfoam import icofoam
 
         return icofoam if icofoam.available() else None
     except Exception:
@@ -343,7 +344,7 @@ def tg_run_icofoam(icofoam, ctx, b, kind, N, nu, T, dt):
 def tg_measure(ctx, icofoam, nu, T, grid, dts):
     """Every (kind, N, dt): ufvm (A) then icoFoam (B, when ``icofoam``) back to back, so that
     they share the same load; the rows of both."""
-    from tg_mesh import build
+    from benchmarks.openfoam.tg_mesh import build
 
     import ufvm.mesh
 
@@ -704,7 +705,7 @@ POISSON_VARIANTS = (("gauss_seidel", dict(smoother="gauss_seidel"), 1), ("chebys
 
 def poisson_matrices(ctx):
     """(name, mesh) of the section's matrices: hex boxes and the prism / tet TG meshes."""
-    from tg_mesh import build
+    from benchmarks.openfoam.tg_mesh import build
 
     import ufvm.mesh
     from ufvm.mesh.generate import box
@@ -1472,8 +1473,7 @@ def sec_scene(ctx):
 
 # ----------------------------------------------------------------------------- 8, 9. Pareto
 def sec_pareto_rankine(ctx):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import pareto_rankine
+    from benchmarks import pareto_rankine
 
     md, summ = pareto_rankine.run(ctx.out, quick=ctx.quick, work=ctx.work, command=getattr(ctx, "commands", {}).get("pareto_rankine"),
                                   from_csv=getattr(ctx, "from_csv", False))
@@ -1482,8 +1482,7 @@ def sec_pareto_rankine(ctx):
 
 
 def sec_pareto_settling(ctx):
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import pareto_settling
+    from benchmarks import pareto_settling
 
     md, summ = pareto_settling.run(ctx.out, quick=ctx.quick, command=getattr(ctx, "commands", {}).get("pareto_settling"),
                                    from_csv=getattr(ctx, "from_csv", False))

@@ -16,9 +16,9 @@ import pathlib
 import sys
 import tempfile
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-import icofoam  # noqa: E402
-import tg_mesh  # noqa: E402
+if not __package__:  # run as a file (python benchmarks/openfoam/convergence.py): the checkout's root importable
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
+from benchmarks.openfoam import icofoam, tg_mesh  # noqa: E402
 
 
 def study(kinds=("hex", "prism"), ns=(16, 32, 64), dt=0.01, t_end=0.5, nu=0.01,

@@ -593,8 +593,9 @@ def main(argv=None) -> None:
     workdir = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="icofoam_tg_"))
     msh = a.msh
     if msh is None:
-        sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-        import tg_mesh
+        if not __package__:  # run as a file (python benchmarks/openfoam/icofoam.py): the checkout's root importable
+            sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
+        from benchmarks.openfoam import tg_mesh
         workdir.mkdir(parents=True, exist_ok=True)
         msh = tg_mesh.build(a.n, a.kind, workdir.parent / f"{workdir.name}_mesh")["msh22"]
     r = run_taylor_green(msh, a.dt, a.t_end, a.nu, a.p_tol, a.n_threads, workdir,

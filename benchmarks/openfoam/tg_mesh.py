@@ -22,14 +22,10 @@ from __future__ import annotations
 import argparse
 import math
 import pathlib
-import sys
 
 import gmsh
 
-_MESHES = pathlib.Path(__file__).resolve().parents[2] / "meshes"
-if str(_MESHES) not in sys.path:
-    sys.path.insert(0, str(_MESHES))
-import _gmsh_util as U  # noqa: E402
+from ufvm.mesh.library import _gmsh_util as U
 
 L = 2 * math.pi
 KINDS = ("hex", "prism", "tet")

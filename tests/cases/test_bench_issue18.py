@@ -1,15 +1,9 @@
 """benchmarks/bench_issue18.py pieces on tiny inputs: the per-setting pairing and ratios, a
 ufvm run's record, the peak-memory probe of a fresh process."""
 
-import sys
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-import bench_issue18 as B  # noqa: E402
+from benchmarks import bench_issue18 as B
 
 
 def test_pairs_best_of_reps_and_ratios():

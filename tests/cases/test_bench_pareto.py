@@ -2,17 +2,12 @@
 partial REPORT.md update of benchmarks/run_all.py (--only a subset keeps the other sections)."""
 
 import csv
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from _cases import check_png
-
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
 QUIET = lambda *a, **k: None  # noqa: E731
 
@@ -24,7 +19,7 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def test_rankine_error_falls_with_mesh(tmp_path):
-    import pareto_rankine as PR
+    from benchmarks import pareto_rankine as PR
 
     md, summ = PR.run(tmp_path, levels=("tiny", "small"), cfls=(2.0,), t_end=1e-4, with_openfoam=False,
                       work=tmp_path / "work", log=QUIET)
@@ -38,8 +33,8 @@ def test_rankine_error_falls_with_mesh(tmp_path):
 
 
 def test_rankine_icofoam_matches_ufvm(tmp_path):
-    import icofoam
-    import pareto_rankine as PR
+    from benchmarks import pareto_rankine as PR
+    from benchmarks.openfoam import icofoam
 
     if not icofoam.available():
         pytest.skip("OpenFOAM not installed (benchmarks/openfoam/install.sh)")
@@ -51,7 +46,7 @@ def test_rankine_icofoam_matches_ufvm(tmp_path):
 
 
 def test_settling_analytic_and_ns(tmp_path):
-    import pareto_settling as PS
+    from benchmarks import pareto_settling as PS
 
     cfg = dict(analytic=[("rk3", None, 0.3), ("rk3", None, 0.8), ("rk3", 5e-4, 0.8)], ns=[("16x1", None)],
                ns_t_end=0.05, ns_t_avg=(0.03, 0.05))
@@ -71,10 +66,8 @@ def test_settling_analytic_and_ns(tmp_path):
 
 
 def test_run_all_partial_report_keeps_other_sections(tmp_path):
-    spec = importlib.util.spec_from_file_location("ufvm_bench_run_all_p", ROOT / "benchmarks" / "run_all.py")
-    ra = importlib.util.module_from_spec(spec)
-    sys.modules["ufvm_bench_run_all_p"] = ra
-    spec.loader.exec_module(ra)
+    from benchmarks import run_all as ra
+
     ctx = ra.Ctx()
     ctx.out, ctx.summary, ctx.quick, ctx.threads = tmp_path, {}, True, 1
     head = {"quick": False, "started_utc": "2026-01-01 00:00:00", "finished_utc": "2026-01-01 00:01:00", "commit": "abc",

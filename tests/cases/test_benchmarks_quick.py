@@ -1,23 +1,15 @@
 """Smoke test of benchmarks/run_all.py pieces (< 30 s): report writing, bytes model, failure
 classification, Poisson wrapper, bubble-cost helper, on tiny meshes."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
 def ra():
-    spec = importlib.util.spec_from_file_location("ufvm_bench_run_all", ROOT / "benchmarks" / "run_all.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["ufvm_bench_run_all"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    from benchmarks import run_all
+
+    return run_all
 
 
 def test_helpers_and_report(ra, tmp_path):

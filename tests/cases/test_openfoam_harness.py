@@ -6,27 +6,12 @@ always run; the tests that call OpenFOAM skip cleanly when it is not installed
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-import pathlib
-import sys
 
 import numpy as np
 import pytest
 
-HERE = pathlib.Path(__file__).resolve().parents[2] / "benchmarks" / "openfoam"
-
-
-def _load(name):
-    if str(HERE) not in sys.path:
-        sys.path.insert(0, str(HERE))
-    spec = importlib.util.spec_from_file_location(f"_of_{name}", HERE / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-of = _load("icofoam")
+from benchmarks.openfoam import icofoam as of
 
 needs_foam = pytest.mark.skipif(not of.available(), reason="OpenFOAM (icoFoam) not installed")
 
@@ -119,7 +104,8 @@ def test_exact_taylor_green_is_divergence_free_and_decays():
 
 def test_tg_mesh_writes_identical_22_and_41(tmp_path):
     meshio = pytest.importorskip("meshio")
-    tgm = _load("tg_mesh")
+    from benchmarks.openfoam import tg_mesh as tgm
+
     r = tgm.build(4, "hex", tmp_path / "tg4")
     assert r["cells"] == 16
     head = r["msh22"].read_text().splitlines()[1]
@@ -139,7 +125,8 @@ def test_tg_mesh_writes_identical_22_and_41(tmp_path):
 
 @needs_foam
 def test_icofoam_taylor_green_small(tmp_path):
-    tgm = _load("tg_mesh")
+    from benchmarks.openfoam import tg_mesh as tgm
+
     m = tgm.build(8, "hex", tmp_path / "tg8")
     r = of.run_taylor_green(m["msh22"], 0.01, 0.05, 0.01, 1e-8, 1, tmp_path / "case")
     assert r["cells"] == 64 and r["steps"] == 5
