@@ -724,7 +724,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     pr = sub.add_parser("run", help="run a case",
                         description="Run a case; writes DIR/summary.json, DIR/ufvm.log, "
-                                    "DIR/case.json, VTK output and checkpoints.")
+                                    "DIR/case.json, VTK output and checkpoints.  The case keys: "
+                                    "docs/case-reference.md of a checkout, or `python -m "
+                                    "ufvm.case.schema --markdown` (the same text, with an example "
+                                    "case) where only the package is installed.")
     pr.add_argument("case", metavar="CASE.toml")
     _add_set(pr)
     pr.add_argument("--out", default=None, metavar="DIR",

@@ -9,8 +9,9 @@ working folder, home and mesh cache are temporary folders: nothing of the checko
 meshes/, benchmarks/) can be found from there.
 
 The fast tests check the file list, ``ufvm mesh list``, ``ufvm check`` on a shipped mesh (built
-with gmsh into the user's cache, not the checkout's) and ``ufvm bench`` (exit 7: it needs a
-source checkout).  The slow one runs ``ufvm run`` on a shipped mesh and ``ufvm study`` on a
+with gmsh into the user's cache, not the checkout's), the case reference and its example case
+(``python -m ufvm.case.schema --markdown``: a user without the checkout has no cases/) and
+``ufvm bench`` (exit 7: it needs a source checkout).  The slow one runs ``ufvm run`` on a shipped mesh and ``ufvm study`` on a
 two-run study, which compile the numba kernels afresh for the copied package (about a minute).
 """
 
@@ -163,6 +164,14 @@ def test_the_installed_package_works_outside_the_checkout(built, tmp_path):
     cached = list((tmp_path / "home" / ".cache" / "ufvm" / "meshes").glob("gaussian_box_tiny_*.msh"))
     assert len(cached) == 1, "the shipped mesh was not built into the user's cache"
     assert not (built / "meshes").exists() and not (where / "meshes").exists()
+    # the case reference comes with the package (ufvm run --help says how), and its example validates
+    r = subprocess.run([sys.executable, "-m", "ufvm.case.schema", "--markdown"], cwd=where, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.startswith("# Case-file reference"), r.stderr
+    (where / "example.toml").write_text(r.stdout.split("```toml\n", 1)[1].split("```", 1)[0])
+    r = _ufvm(["check", "example.toml", "--no-mesh"], where, env)
+    assert r.returncode == 0 and "is valid" in r.stdout, r.stdout + r.stderr
+    assert "python -m ufvm.case.schema --markdown" in " ".join(_ufvm(["run", "--help"], where, env).stdout.split())
     # the benchmarks are not part of the package: a one-line refusal, exit 7
     r = _ufvm(["bench"], where, env)
     assert r.returncode == 7 and "source checkout" in r.stderr and "Traceback" not in r.stderr, r.stderr
