@@ -152,7 +152,8 @@ def config(results: Path) -> tuple[dict, Runs]:
            "inject_offset": tr.get("release_offset"),
            "precursor_name": c["precursor"]["name"], "axes": list(ax),
            "tags": dict(zip(Cs, st["labels"])), "scales": [float(s) for s in scales],
-           "jet_end": (ms.get("vortex_track:precursor") or tr).get("jet_end", T_JET)}
+           "jet_end": (ms.get("vortex_track:precursor") or tr).get("jet_end", T_JET),
+           "field_file": (ms.get("vortex_track:precursor") or {}).get("field_file")}
     return cfg, Runs(c["runs"], flat=False)
 
 
@@ -448,6 +449,12 @@ def fig8_snapshots(checkpoints, out: Path, mesh: str = "full-2d", source: str = 
 def _fig08(plt, cfg, runs: Runs, out: Path, summary: dict):
     """Fig 8: omega_z during the roll-up and the travel (from fig8_vorticity.npz, if made)."""
     f = out / FIG8_FILE
+    src = runs.file(_pre_name(cfg, cfg["strengths"][0]), cfg["field_file"]) if cfg.get("field_file") else None
+    if src is not None and src.is_file():  # the precursor's field_x snapshots (vortex_track)
+        d = np.load(src)
+        keep = d["xy"][:, 0] < FIG8_X_MAX
+        np.savez_compressed(f, xy=d["xy"][keep], omega=d["omega"][:, keep].astype(np.float16), t=d["t"],
+                            step=d["step"], source=np.array(f"field_x snapshots of {src.parent.name}"))
     if not f.is_file():
         return
     d = np.load(f)

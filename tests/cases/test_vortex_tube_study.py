@@ -149,7 +149,8 @@ def test_quick_study_end_to_end(tmp_path):
     """tiny mesh, jet precursor, one strength, one size, three couplings: the whole pipeline,
     with analysis.py's tables and figures."""
     out = tmp_path / "results"
-    rc = sweep.run_study(STUDY, out_dir=out, overrides=_over(tmp_path), quick=True, workers=1)
+    rc = sweep.run_study(STUDY, out_dir=out, overrides=_over(tmp_path, "metric.pre_track.field_x=[0.1, 0.3]"),
+                         quick=True, workers=1)
     assert rc == 0
     summ = json.loads((out / "summary.json").read_text())
     assert summ["complete"] and not summ["runs_failed"] and len(summ["runs_done"]) == 4
@@ -201,7 +202,16 @@ def test_quick_study_end_to_end(tmp_path):
                     ("fig15.png", (462, 605)), ("fig16.png", (360, 660)), ("fig17.png", (330, 580)),
                     ("fig18.png", (473, 660)), ("fig20.png", (462, 638)), ("fig21.png", (462, 605))):
         assert mpimg.imread(out / f).shape[:2] == size, f  # a real figure of its size (figsize x dpi)
-    assert not (out / "fig8.png").exists()  # no fig8_vorticity.npz: no Fig 8
+    # Fig 8 from the precursor's field_x snapshots: omega_z of every cell at the first sample after
+    # the jet with X_c >= 0.1 and >= 0.3 h_jet (the stop: the last one is the final state's)
+    fz = np.load(tmp_path / "runs" / "pre_C1.0" / "field_fig8.npz")
+    assert fz["omega"].shape[0] == 2 and fz["omega"].shape[1] == fz["xy"].shape[0]
+    assert np.all(fz["t"] > 0.27) and fz["t"][0] <= fz["t"][1] == pre["time"]
+    k = np.searchsorted(tr_pre[:, 0], fz["t"])
+    assert np.all(tr_pre[k, 1] >= [0.01, 0.03])
+    assert tr_pre[k[0] - 1, 0] <= 0.27 or tr_pre[k[0] - 1, 1] < 0.01  # the first such sample
+    assert pt["field_t"] == list(fz["t"])
+    assert mpimg.imread(out / "fig8.png").shape[:2] == (450, 950) and (out / "fig8_vorticity.npz").is_file()
     assert "plot_error" not in tables
     # Fig 10 leaves out the jet-phase samples (tracked = 0), which its CSV keeps
     f10 = np.genfromtxt(out / "fig10_trajectory.csv", delimiter=",", names=True)
@@ -374,3 +384,28 @@ def test_analysis_regenerates_the_committed_tables(tmp_path):
     old = json.loads((res / "summary.json").read_text())
     new = json.loads((tmp_path / "tables.json").read_text())
     assert new["cases"] == old["cases"] and new["fig21_fit"] == old["fig21_fit"]
+
+
+def test_analysis_reads_strength_labels_with_or_without_c(tmp_path):
+    """analysis.py finds the runs of a study whose strength labels are C1.3 or 1.3 (a study
+    started with --set sweep.strength values the file had no label for), and tells the two
+    Gamma_0 readings apart by the inlet factors."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("vt_analysis", ROOT / "cases" / "vortex_tube" / "analysis.py")
+    an = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(an)
+    cfg = sweep.load_study(STUDY, [f'study.runs="{tmp_path}"'])
+    conf = {k: cfg[k] for k in ("study", "base", "precursor", "sweep", "metric", "runs")}
+    ax = next(a for a in conf["sweep"] if a["name"] == "strength")
+    for labels, names in ((["C1.0", "C1.3", "C1.6"], ["pre_C1.0", "pre_C1.3", "pre_C1.6"]),
+                          (["C1.0", "1.3", "1.6"], ["pre_C1.0", "pre_1.3", "pre_1.6"])):
+        ax["labels"] = labels
+        (tmp_path / "summary.json").write_text(json.dumps({"config": conf}, default=str))
+        c, runs = an.config(tmp_path)
+        assert c["strengths"] == [1.0, 1.3, 1.6] and c["velocity_scale"] == "C" and c["scales"] == [1.0, 1.3, 1.6]
+        assert [an._pre_name(c, C) for C in c["strengths"]] == names
+        assert c["field_file"] == "field_fig8.npz" and runs.folder == tmp_path
+    ax["values"] = [1.0, 1.140175425099138, 1.2649110640673518]
+    (tmp_path / "summary.json").write_text(json.dumps({"config": conf}, default=str))
+    assert an.config(tmp_path)[0]["velocity_scale"] == "sqrt"

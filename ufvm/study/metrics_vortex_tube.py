@@ -100,6 +100,7 @@ class TrackSampler:
         self.vel = (0.0, 0.0)  # the precursor's late core velocity (release schedule)
         self.snap_t: float | None = None
         self.snap_cells = np.zeros((0, 3))
+        self.fields: list[tuple[float, int, np.ndarray]] = []  # (t, step, omega_z of every cell): field_x
         self.last_omega = None
         self._next_report = time.perf_counter() + 30
         self._t0 = time.perf_counter()
@@ -124,7 +125,11 @@ class TrackSampler:
                 "seed": np.array(self.seed if self.seed is not None else [np.nan, np.nan]),
                 "vel": np.array(self.vel, float),
                 "snap_t": np.array([np.nan if self.snap_t is None else self.snap_t]),
-                "snap_cells": np.asarray(self.snap_cells, float).reshape(-1, 3)}
+                "snap_cells": np.asarray(self.snap_cells, float).reshape(-1, 3),
+                "field_t": np.array([f[0] for f in self.fields], float),
+                "field_step": np.array([f[1] for f in self.fields], float),
+                "field_omega": (np.array([f[2] for f in self.fields], np.float32) if self.fields
+                                else np.zeros((0, 0), np.float32))}
 
     def set_state(self, st: dict) -> None:
         self.rows = [list(r) for r in np.asarray(st["rows"], float).reshape(-1, len(TRACK_KEYS))]
@@ -137,6 +142,11 @@ class TrackSampler:
             t = float(np.asarray(st["snap_t"], float).ravel()[0])
             self.snap_t = None if np.isnan(t) else t
             self.snap_cells = np.asarray(st["snap_cells"], float).reshape(-1, 3)
+        if "field_t" in st:  # (a checkpoint written before field_x existed has none)
+            om = np.asarray(st["field_omega"], np.float32)
+            self.fields = [(float(t), int(k), om[i]) for i, (t, k) in
+                           enumerate(zip(np.asarray(st["field_t"], float).ravel(),
+                                         np.asarray(st["field_step"], float).ravel()))]
 
     # ---- positions ------------------------------------------------------------------------
     def shift(self) -> float:
@@ -216,6 +226,9 @@ class TrackSampler:
             if self.snap_t is None and sx is not None and sim.t > je and s.xc >= sx:
                 self.snap_cells, _ = core_snapshot(sim, self.last_omega, (s.xc, s.yc), 2.5 * self.rc)
                 self.snap_t = float(sim.t)
+            fx = sorted(self.spec["field_x"] or ())
+            while len(self.fields) < len(fx) and sim.t > je and s.xc >= self._x(fx[len(self.fields)]):
+                self.fields.append((float(sim.t), int(sim.step_no), self.last_omega.astype(np.float32)))
         every = self.spec["progress"]
         if every and time.perf_counter() > self._next_report and self.rows:
             self._next_report = time.perf_counter() + every
@@ -324,6 +337,9 @@ class VortexTrack:
             Key("end_radial_file", "str", None, "the radial omega_z profile at the end (r, omega_z)"),
             Key("decay_window", "list[float]", None, "[h_jet] eps: the L_vx decay rate over X_c in this "
                 "window (eq 31)"),
+            Key("field_x", "list[float]", None, "[h_jet] omega_z of every cell at the first sample (after "
+                "jet_end) with X_c >= each of these goes to field_file (Fig 8)"),
+            Key("field_file", "str", "field_omega.npz", "file of those fields (xy, omega float32, t, step)"),
             Key("file", "str", "track.csv", "the series (t, xc, yc, omega_peak, l_vx, gamma, r_core)"),
             Key("progress", "float", 60.0, "seconds between progress lines (0: none)", unit="s", min=0.0)]
 
@@ -338,7 +354,7 @@ class VortexTrack:
             raise CaseError("release_offset needs precursor_metric (the core it is relative to)", file=file,
                             key=f"metric {spec['name']}.precursor_metric")
         _check_window(spec, "decay_window", file)
-        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file"):
+        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_file"):
             v = spec[k]
             if v is not None and (not v or "/" in v or "\\" in v or v.startswith(".")):
                 raise CaseError(f"{v!r} is not a plain file name (it is written into the run folder)", file=file,
@@ -365,6 +381,14 @@ class VortexTrack:
         if sampler.snap_t is not None:
             write_csv(d / spec["snapshot_file"], ["dx", "dy", "omega_z"], sampler.snap_cells)
             res["snapshot_t"] = sampler.snap_t
+        if sampler.fields:
+            f = d / spec["field_file"]
+            tmp = f.with_name(f.name + ".tmp.npz")
+            np.savez_compressed(tmp, xy=sim.mesh.cell_centroid[:, :2].astype(np.float32),
+                                omega=np.array([q[2] for q in sampler.fields], np.float32),
+                                t=np.array([q[0] for q in sampler.fields]), step=np.array([q[1] for q in sampler.fields]))
+            os.replace(tmp, f)
+            res["field_t"] = [q[0] for q in sampler.fields]
         if spec["end_snapshot_file"] or spec["end_radial_file"]:
             cells, radial = core_snapshot(sim, vorticity(sim.solver)[:, 2], (a["xc"][-1], a["yc"][-1]),
                                           2.5 * float(spec["r_c"]))
