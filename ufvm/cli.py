@@ -677,7 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Exit codes: 0 ok, 1 error, 2 usage, 3 case, 4 mesh, 5 divergence, "
                "6 checkpoint, 7 not implemented yet, 8 run folder (another run, locked), "
                "9 output not writable (read-only, disk full), 10 study incomplete (runs left: "
-               "run it again to resume), 143 SIGTERM.")
+               "run it again to resume), 141 output pipe closed (| head), 143 SIGTERM.")
     ap.add_argument("--version", action="version", version=f"ufvm {__version__}")
     ap.add_argument("-v", "--verbose", action="store_true", help="log INFO to stderr")
     ap.add_argument("--debug", action="store_true",
@@ -703,6 +703,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "the native .npz cache, or list the shipped meshes.")
     msub = pm.add_subparsers(dest="mesh_verb", metavar="ACTION")
     msub.required = True
+    _add_mesh_parser = msub.add_parser  # -v / --debug after the action too (`ufvm mesh list -v`)
+    msub.add_parser = lambda name, **kw: _add_mesh_parser(name, **{"parents": [common], **kw})  # type: ignore[method-assign]
     pl = msub.add_parser("list", help="list the shipped meshes (ufvm/mesh/library/*.py)",
                          description="List the shipped mesh scripts.")
     pl.set_defaults(func=_cmd_mesh_list)
@@ -793,7 +795,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if as_program:  # the program's own threads: BLAS pinned to one unless the user chose
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
-    rc = _main(argv)
+    try:
+        rc = _main(argv)
+        if as_program:
+            sys.stdout.flush()  # here, where a closed pipe is caught, not in the interpreter's exit
+    except BrokenPipeError:  # `ufvm mesh list | head -1`: the reader left; no traceback
+        if not as_program:
+            raise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
+        rc = 141  # 128 + SIGPIPE, as a shell reports a process a closed pipe ended
     if as_program and _RAN.get("run"):
         try:
             sys.stdout.flush()

@@ -194,3 +194,22 @@ def test_run_and_study_leave_the_process_as_they_found_it(tmp_path, workers):
     assert snapshot() == before
     rows = (tmp_path / "res" / "runs.csv").read_text().splitlines()
     assert len(rows) == 3 and "energy" in rows[0]
+
+
+def test_verbose_and_debug_after_the_mesh_actions(tmp_path, capsys):
+    assert main(["mesh", "list", "-v"]) == 0
+    assert main(["mesh", "list", "--debug"]) == 0
+    assert "gaussian_box" in capsys.readouterr().out
+    # parsed (not a usage error, 2): the import's own error, a mesh error (4)
+    assert main(["mesh", "import", str(tmp_path / "none.msh"), "-v"]) == 4
+
+
+def test_a_closed_pipe_is_no_traceback():
+    """`ufvm mesh list | head -1`: the reader closes the pipe; ufvm exits 141, silently."""
+    import subprocess
+
+    p = subprocess.Popen([sys.executable, "-m", "ufvm", "mesh", "list"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, cwd=ROOT)
+    p.stdout.close()  # before ufvm writes: its first write meets a closed pipe
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141 and err == "", err
