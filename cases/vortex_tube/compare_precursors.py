@@ -19,9 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-H = 0.1
-RC = 0.01145
-UMAX = 0.5157  # peak of the Table IV polynomial, C = 1
+from ufvm.study.metrics_vortex_tube import H_JET as H
+from ufvm.study.metrics_vortex_tube import RC_PAPER as RC
+from ufvm.study.metrics_vortex_tube import T_JET
+
+UMAX = 0.5157  # m/s, peak of the Table IV inlet polynomial, C = 1
 
 
 def load_track(d: Path):
@@ -54,7 +56,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR")
     ap.add_argument("--out", default="results/vortex_tube/precursors")
-    ap.add_argument("--t0", type=float, default=0.27, help="travel phase starts after this time [s]")
+    ap.add_argument("--t0", type=float, default=T_JET, help="travel phase starts after this time [s] (the jet pulse)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -81,7 +83,7 @@ def main(argv=None):
     ax[0].set_ylabel("Y_c/h_jet")
     ax[1].axhline(159, color="k", ls=":")
     ax[1].set_ylabel("Gamma (window) [cm^2/s]")
-    ax[2].axhline(1.145, color="k", ls=":")
+    ax[2].axhline(100 * RC, color="k", ls=":")
     ax[2].set_ylabel("r_core [cm]")
     ax[2].set_xlabel("X_c/h_jet")
     ax[2].set_ylim(0, 4)
