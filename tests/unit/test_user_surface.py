@@ -213,3 +213,86 @@ def test_a_closed_pipe_is_no_traceback():
     p.stdout.close()  # before ufvm writes: its first write meets a closed pipe
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == 141 and err == "", err
+
+
+GAUSSIAN_TINY = """\
+[mesh]
+generator = "gaussian_box"
+resolution = "tiny"
+periodic = ["zmin:zmax"]
+[initial]
+type = "gaussian"
+params = { gamma = 0.001, r_c = 0.01145, eta_1 = 1.27, center = [0.0, 0.0], sense = "clockwise" }
+[boundary.xmin]
+type = "wall"
+[boundary.xmax]
+type = "wall"
+[boundary.ymin]
+type = "wall"
+[boundary.ymax]
+type = "wall"
+[time]
+dt = 0.1
+end = 0.2
+[output]
+vtk = false
+"""
+
+
+def test_runs_take_a_shipped_mesh_from_the_cache(tmp_path, monkeypatch):
+    """A shipped mesh is built once into the mesh cache and every run reads it from there: no
+    gmsh build and no copy of the mesh in each run folder (a vortex-tube run folder held 78 MB)."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("UFVM_MESH_CACHE", str(cache))
+    f = _write(tmp_path, GAUSSIAN_TINY, "g.toml")
+    assert main(["run", str(f), "--out", str(tmp_path / "a"), "-q"]) == 0
+    built = sorted(cache.glob("gaussian_box_tiny_*.msh"))
+    assert len(built) == 1 and (cache / (built[0].name + ".ufvm.npz")).is_file()
+    stamp = built[0].stat().st_mtime_ns
+    assert main(["run", str(f), "--out", str(tmp_path / "b"), "-q"]) == 0
+    assert sorted(cache.glob("*.msh")) == built and built[0].stat().st_mtime_ns == stamp  # not rebuilt
+    for run in ("a", "b"):
+        assert not list((tmp_path / run).glob("*.msh*")), sorted(p.name for p in (tmp_path / run).iterdir())
+    import json
+
+    ka, kb = (json.loads((tmp_path / r / "summary.json").read_text())["kinetic_energy"] for r in ("a", "b"))
+    assert ka == kb
+
+
+def test_an_unwritable_cache_falls_back_to_the_run_folder(tmp_path, monkeypatch):
+    """A cache that cannot be made (here: below a plain file, which even root cannot write
+    into) is not an error: the mesh is built into the run folder."""
+    from ufvm.case.loader import load_case_mesh, load_case_text
+
+    (tmp_path / "file").write_text("not a folder")
+    monkeypatch.setenv("UFVM_MESH_CACHE", str(tmp_path / "file" / "cache"))
+    mesh = load_case_mesh(load_case_text(GAUSSIAN_TINY), tmp_path / "run")
+    assert mesh.n_cells == 512 and len(list((tmp_path / "run").glob("gaussian_box_tiny_*.msh"))) == 1
+
+
+def test_concurrent_runs_build_a_shipped_mesh_once(tmp_path, monkeypatch):
+    """Two builders at once (a study's workers starting together): the cache's lock lets one
+    build, the other waits and takes its file."""
+    import threading
+
+    from ufvm.case import loader
+
+    calls = []
+
+    def slow_build(name, resolution, out):
+        calls.append(name)
+        time.sleep(0.3)
+        Path(out).write_text(f"{name} {resolution}")
+        return Path(out)
+
+    monkeypatch.setattr(loader, "build_shipped_mesh", slow_build)
+    monkeypatch.setenv("UFVM_MESH_CACHE", str(tmp_path / "cache"))
+    got = []
+    ts = [threading.Thread(target=lambda: got.append(loader.cached_shipped_mesh("gaussian_box", "tiny")))
+          for _ in range(2)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join(30)
+    assert len(got) == 2 and got[0] == got[1] and got[0].read_text() == "gaussian_box tiny"
+    assert calls == ["gaussian_box"]

@@ -8,6 +8,7 @@ case's mesh (file, native cache or shipped generator).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import importlib
@@ -376,37 +377,75 @@ def _scripts_hash(name: str) -> str:
     return h.hexdigest()[:10]
 
 
+def _writable_dir(preferred: Path, fallback: Path | None = None) -> Path:
+    """``preferred`` (created) if a file can be made there; else ``fallback`` if given and
+    writable; else a private temporary folder (a read-only cache, a read-only install)."""
+    import tempfile
+
+    for d in (preferred, fallback):
+        if d is None:
+            continue
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            tempfile.NamedTemporaryFile(dir=d, delete=True).close()
+            return d
+        except OSError:
+            continue
+    return Path(tempfile.mkdtemp(prefix="ufvm-mesh-"))
+
+
+@contextlib.contextmanager
+def cache_lock(d: Path):
+    """An exclusive lock on the cache folder ``d`` (flock on the folder itself: no file of its
+    own): the processes of a study that need the same mesh build it, and convert it to the
+    native .npz beside it, one at a time; the others then find it made."""
+    import os
+
+    try:
+        import fcntl
+
+        fd = os.open(d, os.O_RDONLY)
+    except (ImportError, OSError):  # no flock here: unlocked, as before
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock
+
+
 def cached_shipped_mesh(name: str, resolution: str | int | None,
-                        cache_dir: Path | None = None) -> Path:
+                        cache_dir: Path | None = None, fallback_dir: Path | None = None) -> Path:
     """The .msh of a shipped mesh, built once into :func:`mesh_cache_dir` (or ``cache_dir``) and
-    reused while the script is unchanged; built under a temporary name and renamed, so
-    concurrent runs never read a half-written file."""
+    reused by every later run while the script is unchanged (``fallback_dir``, then a private
+    temporary folder, when the cache cannot be written); built under the cache's lock, under a
+    temporary name and renamed, so concurrent runs build it once and never read a half-written
+    file."""
     import os
     import tempfile
 
     _load_script(name)  # a clear MeshError for an unknown name before touching the cache
     res = "default" if resolution is None else re.sub(r"[^A-Za-z0-9_.-]", "_", str(resolution))
-    d = Path(cache_dir) if cache_dir is not None else mesh_cache_dir()
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=d, delete=True)
-        probe.close()
-    except OSError:  # read-only install: a private temporary folder
-        d = Path(tempfile.mkdtemp(prefix="ufvm-mesh-"))
+    d = _writable_dir(Path(cache_dir) if cache_dir is not None else mesh_cache_dir(),
+                      Path(fallback_dir) if fallback_dir is not None else None)
     final = d / f"{name}_{res}_{_scripts_hash(name)}.msh"
     if final.is_file():
         return final
-    fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=".msh", dir=d)
-    os.close(fd)
-    try:
-        built = build_shipped_mesh(name, resolution, Path(tmp))
-        from ufvm.io.checkpoint import user_file_mode
+    with cache_lock(d):
+        if final.is_file():  # another process built it while this one waited
+            return final
+        fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=".msh", dir=d)
+        os.close(fd)
+        try:
+            built = build_shipped_mesh(name, resolution, Path(tmp))
+            from ufvm.io.checkpoint import user_file_mode
 
-        os.chmod(built, user_file_mode())  # mkstemp's 0600: the user's umask instead
-        os.replace(built, final)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+            os.chmod(built, user_file_mode())  # mkstemp's 0600: the user's umask instead
+            os.replace(built, final)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
     return final
 
 
@@ -476,10 +515,12 @@ def read_mesh(path: str | Path, periodic: Sequence[str] = ()):
 def load_case_mesh(case: dict, work_dir: Path | None = None):
     """The case's Mesh (None for flow.mode = "analytic").
 
-    mesh.file: read it; mesh.generator: a shipped gmsh script (built once into
-    ``work_dir``, default ``meshes/cache/``) or a ``ufvm.mesh.generate`` function called with
-    ``params`` as keyword arguments (e.g. ``generator = "box"``,
-    ``params = {nx = 8, ny = 8, nz = 1, periodic = "z"}``)."""
+    mesh.file: read it; mesh.generator: a shipped gmsh script (built once into the mesh cache,
+    :func:`mesh_cache_dir`, and reused by every run and study: not into each run's folder) or a
+    ``ufvm.mesh.generate`` function called with ``params`` as keyword arguments (e.g.
+    ``generator = "box"``, ``params = {nx = 8, ny = 8, nz = 1, periodic = "z"}``).  A
+    ``mesh.node_map`` mesh is made once into the cache too.  ``work_dir`` (the run folder) is
+    where they go only when the cache cannot be written."""
     if case["flow"]["mode"] == "analytic":
         return None
     m = case["mesh"]
@@ -491,13 +532,16 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
                 raise CaseError("mesh.node_map moves the nodes of a .msh file", file=case["_source"]["file"],
                                 key="mesh.node_map")
             f = _mapped(f, nmap, work_dir)
+            with cache_lock(f.parent):  # the native .npz beside it: made by one process
+                return read_mesh(f, m["periodic"])
         return read_mesh(f, m["periodic"])
     name = m["generator"]
     if name in shipped_meshes():
-        msh = cached_shipped_mesh(name, m["resolution"], work_dir)
+        msh = cached_shipped_mesh(name, m["resolution"], fallback_dir=work_dir)
         if nmap:
             msh = _mapped(msh, nmap, work_dir)
-        return read_mesh(msh, m["periodic"])
+        with cache_lock(msh.parent):  # the native .npz beside it: made by one process
+            return read_mesh(msh, m["periodic"])
     if nmap:
         raise CaseError(f"mesh.node_map moves the nodes of a .msh (mesh.file or a shipped mesh), not of "
                         f"generator {name!r}", file=case["_source"]["file"], key="mesh.node_map")
@@ -533,8 +577,10 @@ def _mapped(msh: Path, nmap: dict, work_dir: Path | None) -> Path:
     """mesh.node_map: ``msh`` with its nodes moved, built once into the mesh cache."""
     from ufvm.mesh.node_map import mapped_msh
 
+    d = _writable_dir(mesh_cache_dir(), Path(work_dir) if work_dir is not None else None)
     try:
-        return mapped_msh(Path(msh), dict(nmap), Path(work_dir) if work_dir is not None else mesh_cache_dir())
+        with cache_lock(d):  # named by the source's bytes and the map: made once, by one process
+            return mapped_msh(Path(msh), dict(nmap), d)
     except (OSError, ValueError) as e:
         raise MeshError(f"mesh.node_map on {msh}: {type(e).__name__}: {e}") from e
 
