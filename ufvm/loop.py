@@ -600,12 +600,7 @@ def _run_analytic(case: dict, out_dir: Path) -> dict:
     T0 = time.perf_counter()
     tr = run_direct_case(case, record_dt=case["output"]["every_time"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / "bubbles.csv", "w") as fh:
-        fh.write("t,bubble,x,y,z,u,v,w,status\n")
-        for k in range(tr.t.size):
-            for b in range(tr.x.shape[1]):
-                x, u = tr.x[k, b], tr.u[k, b]
-                fh.write(f"{tr.t[k]:.9g},{b},{x[0]:.9g},{x[1]:.9g},{x[2]:.9g},{u[0]:.9g},{u[1]:.9g},{u[2]:.9g},{int(tr.status[k, b])}\n")
+    tr.write_csv(out_dir / "bubbles.csv")
     if case["output"]["vtk"]:
         from ufvm.io.vtk import VTKSeries
 

@@ -28,6 +28,16 @@ class Trajectories:
     u: np.ndarray  # (m, n, 3) velocities
     status: np.ndarray  # (m, n)
 
+    def write_csv(self, path) -> None:
+        """One row per record and bubble: t, bubble, x, y, z, u, v, w, status."""
+        with open(path, "w") as fh:
+            fh.write("t,bubble,x,y,z,u,v,w,status\n")
+            for k in range(self.t.size):
+                for b in range(self.x.shape[1]):
+                    x, u = self.x[k, b], self.u[k, b]
+                    fh.write(f"{self.t[k]:.9g},{b},{x[0]:.9g},{x[1]:.9g},{x[2]:.9g},{u[0]:.9g},{u[1]:.9g},"
+                             f"{u[2]:.9g},{int(self.status[k, b])}\n")
+
 
 def run_direct(flow, cloud: BubbleCloud, t_end: float, dt_b: float | None = 2e-6, record_every: int = 100,
                scheme: str = "rk3", physics: BubblePhysics | None = None, t0: float = 0.0,

@@ -274,6 +274,8 @@ class SummaryValue:
     """A value of the run's summary (docs/summary-keys.md), or of an earlier metric
     (``metrics.NAME.KEY``)."""
 
+    analytic = True  # also measured on a bubble-only run in an analytic flow (flow.mode = "analytic")
+
     keys = [Key("key", "str", REQ, "a key of the run's summary (docs/summary-keys.md); dotted "
                 "for nested keys")]
 
@@ -294,6 +296,8 @@ class SummaryValue:
 @METRICS.register("cost")
 class Cost:
     """Wall time of the run's time loop [s]."""
+
+    analytic = True
 
     keys: list = []
 
@@ -393,6 +397,63 @@ class Settling:
                     dist.append(float("nan"))
             out.update({"theory_r_s_over_rc": rt, "theory_theta_s": tt, "distance_to_theory_over_rc": dist,
                         "mean_distance_to_theory_over_rc": float(np.nanmean(dist)) if dist else None})
+        return out
+
+
+@METRICS.register("direct_settling")
+class DirectSettling:
+    """Settling point of each bubble of a run in an analytic vortex (flow.mode = "analytic",
+    no flow solve: the direct integration of section III.A): its (r / r_c, theta) about the
+    vortex's centre averaged over the records of a window, and the eqs 19-23 point of the
+    same vortex (Gamma_0 times theory_gamma_factor) beside it."""
+
+    analytic = True
+    keys = [Key("window", "list[float]", REQ, "averaging window: the run's records (output.every_time "
+                "apart) of t0 < t <= t1", unit="s"),
+            Key("theory_gamma_factor", "float", 1.0, "the theory's vortex: Gamma_0 times this (the paper's "
+                "Fig. 3 curve: 0.88)", min=0.0, min_inclusive=False)]
+
+    @staticmethod
+    def check(spec, file):
+        Settling.check(spec, file)
+
+    @staticmethod
+    def value(spec, sim, case, summary, sampler=None):
+        import dataclasses
+
+        import numpy as np
+
+        from ufvm.analytic.settling import NoSettlingPoint, settling_location
+
+        flow, tr = sim.flow, sim.trajectories
+        t0, t1 = spec["window"]
+        k = (tr.t > t0 + 1e-9) & (tr.t < t1 + 1e-9)  # the records of t0 < t <= t1
+        if not k.any():
+            return {"error": f"no records in the window {spec['window']}"}
+        rc = flow.rc
+        r, th = (a.reshape(int(k.sum()), -1) for a in flow.polar(tr.x[k].reshape(-1, 3)))
+        out = {"r_s_over_rc": (r.mean(0) / rc).tolist(), "theta_s": th.mean(0).tolist(), "n_samples": int(k.sum())}
+        theory = dataclasses.replace(flow, gamma0=flow.gamma0 * spec["theory_gamma_factor"])
+        b = case["bubbles"]
+        gx, gy, gz = (float(v) for v in case["physics"]["gravity"])
+        if gx or gz:
+            return {"error": "the settling theory (eqs 19-23) takes gravity along -y"}
+        kw = dict(rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"], g=-gy,
+                  drag=b["drag"], lift=b["lift"], c_am=b["C_AM"], c_l=b["C_L"] or 0.0)
+        d = [inj["diameter"] for inj in b["inject"] for _ in range(inj["count"])]
+        rho = [inj["density"] for inj in b["inject"] for _ in range(inj["count"])]
+        cols = {c: [] for c in ("theory_r_s_over_rc", "theory_theta_s", "Re_b", "C_D", "C_L")}
+        for db, rb in zip(d, rho):
+            try:
+                s = settling_location(theory, db, rho_b=rb, **kw)
+                vals = (s.r_s / rc, s.theta_s, s.re_b, s.c_d, s.c_l)
+            except NoSettlingPoint:
+                vals = (float("nan"),) * 5
+            for c, v in zip(cols, vals):
+                cols[c].append(float(v))
+        out.update(cols)
+        out["dr_over_rc"] = [a - b_ for a, b_ in zip(out["r_s_over_rc"], cols["theory_r_s_over_rc"])]
+        out["dtheta"] = [a - b_ for a, b_ in zip(out["theta_s"], cols["theory_theta_s"])]
         return out
 
 

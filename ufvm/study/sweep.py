@@ -491,6 +491,8 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
     try:
         case = make_case(cfg, run)
         h = _fingerprint(case)
+        if case["flow"]["mode"] == "analytic":
+            return _run_analytic(cfg, run, case, h, d, T)
         if comm is None:
             sim = Simulation(case, d)
         else:
@@ -597,6 +599,51 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
     finally:
         if lock is not None:
             lock.unlink(missing_ok=True)
+
+
+class AnalyticRun:
+    """What a metric sees of a bubble-only run in an analytic flow (flow.mode = "analytic"):
+    the flow and the recorded trajectories (ufvm.bubbles.direct.Trajectories)."""
+
+    def __init__(self, flow, trajectories):
+        self.flow, self.trajectories = flow, trajectories
+
+
+def _run_analytic(cfg: dict, run: dict, case: dict, h: str, d: Path, T: float) -> dict:
+    """A run of a case with ``flow.mode = "analytic"``: the bubbles integrated in the prescribed
+    flow (no mesh, no flow solve: ufvm.bubbles.direct), their trajectories in bubbles.csv, the
+    metrics that can be measured without a mesh (kinds with ``analytic = True``)."""
+    from ufvm.analytic.flows import make_flow
+    from ufvm.bubbles.direct import run_case as run_direct_case
+    from ufvm.flow.solver import SCHEME_VERSION
+    from ufvm.study.metrics import load_kinds
+
+    kinds = load_kinds()
+    measured = [m for m in cfg["metric"] if _measured(m, run)]
+    for m in measured:
+        if not getattr(kinds.get(m["type"]), "analytic", False):
+            ok = sorted(n for n in kinds.names() if getattr(kinds.get(n), "analytic", False))
+            raise CaseError(f"metric {m['name']!r} ({m['type']}) needs a mesh run; on a case with flow.mode = "
+                            f"\"analytic\" a study measures {', '.join(ok)}", file=cfg["study_file"],
+                            key=f"metric {m['name']}.type")
+    an = case["flow"]["analytic"]
+    flow = make_flow(an["name"], an["params"], rho_l=case["fluid"]["rho"], mu_l=case["fluid"]["mu"])
+    T0 = time.perf_counter()
+    tr = run_direct_case(case, record_dt=case["output"]["every_time"])
+    wall = time.perf_counter() - T0
+    tr.write_csv(d / "bubbles.csv")
+    summ = {"steps": int(tr.t.size - 1), "time": float(tr.t[-1]), "wall_loop_s": wall}
+    metrics: dict[str, Any] = {}
+    for m in measured:
+        metrics[m["name"]] = kinds.get(m["type"]).value(m, AnalyticRun(flow, tr), case, {**summ, "metrics": metrics},
+                                                       None)
+    res = {"name": run["name"], "kind": run["kind"], "point": run["point"], "values": run["values"],
+           "metrics": metrics, "scheme": SCHEME_VERSION, "cells": 0, "steps": summ["steps"], "time": summ["time"],
+           "wall_loop_s": wall, "wall_loop_s_this_call": wall, "calls": 1, "wall_loop_s_complete": True,
+           "wall_s": time.perf_counter() - T, "cost_cell_steps": 0, "case_hash": h, "final_checkpoint": None,
+           "flow": an["name"], "bubbles": int(tr.x.shape[1])}
+    _write_json(d / "done.json", res)
+    return res
 
 
 class _RunOne:
