@@ -15,7 +15,7 @@ from ufvm.mesh.generate import box
 from ufvm.registry import UnknownNameError
 
 L = 2 * np.pi
-SCHEMES = ("compact", "increment", "paper", "relaxed", "consistent")
+SCHEMES = ("compact", "increment", "paper", "relaxed", "consistent", "relaxed2")
 
 
 @pytest.fixture(autouse=True)

@@ -703,8 +703,9 @@ def _build_default_schema() -> None:
           "non-orthogonal cells (tets, Delaunay prisms); relaxed = the face memory relaxes to a "
           "Rhie-Chow offset over face_tau, or over face_tau_strain strain times 1/max|grad u| "
           "(docs/decisions.md); consistent = the face increment of the pressure-free predictor "
-          "(cell_velocity = faces only; its auto choice there)",
-          choices=["auto", "compact", "increment", "paper", "relaxed", "consistent"]),
+          "(cell_velocity = faces only; its auto choice there); relaxed2 = relaxed with the "
+          "non-orthogonal pressure correction second order in time (two pressure solves)",
+          choices=["auto", "compact", "increment", "paper", "relaxed", "consistent", "relaxed2"]),
         K("pressure_gradient", "str", "auto", "cell pressure gradient of A.8: a6 = the paper's "
           "least-squares reconstruction from the face-normal gradients (momentum conserved on "
           "orthogonal hex grids only), a6_conservative = A.6 minus the uniform vector that makes "

@@ -15,6 +15,9 @@ gradient of the last projection (the one A.7 adds back) and mean(.).N the A.4 in
   relaxed     u^_N = mean(u*).N + e^{-dt/tau} delta^n - (1 - e^{-dt/tau}) lambda/rho_f D^n
                      + dt/rho_f g_N,  delta = u_N - mean(u).N,  D = g_N - mean(grad p).N
   consistent  u^_N = u_N^n + mean(u** - u^n + dt/rho G^n).N   (cell_velocity "faces" only)
+  relaxed2    u^_N as relaxed; A.5's non-orthogonal correction k.grad p from the least-squares
+              gradient of p extrapolated to n+1, then A.5 solved once more with the gradient
+              of that pressure (second order in dt where the lagged A.6 gradient is first order)
 
 (on every boundary face other than a pressure face, u^_N = mean(u*).N, the prescribed value).
 Each scheme is a ``FaceVelocityScheme`` whose ``predict(solver, s)`` returns u^_N (F,) from
@@ -46,6 +49,10 @@ class FaceVelocityScheme:
     # the A.5 non-orthogonal correction from grad p extrapolated to n+1, 2 G^n - G^{n-1}
     # (on meshes without tetrahedra), instead of the lagged G^n
     extrapolate_nonorth: bool = False
+    # A.5's non-orthogonal correction from 2 G^n - G^{n-1} on every mesh, then A.5 solved once
+    # more with the correction from the gradient of that pressure (one Picard pass): second
+    # order in dt where the lagged G^n is first order (tets)
+    nonorth_picard: bool = False
 
 
 FACE_VELOCITY: Registry[FaceVelocityScheme] = Registry("face velocity scheme")
@@ -146,6 +153,19 @@ def relaxed(solver, s):
                     solver._interp_uN(s.ustar, s.ub_n1))
 
 
+@_scheme("relaxed2", "u^_N as relaxed; A.5's non-orthogonal correction k.grad p from the extrapolated p, then one re-solve",
+         nonorth_picard=True)
+def relaxed2(solver, s):
+    """"relaxed" (the same face memory and weights) with the A.5 non-orthogonal correction
+    second order in dt (``nonorth_picard``, ``FlowSolver._solve_pressure``): k.mean(grad p) from
+    the least-squares gradient of 2 p^n - p^{n-1}, then A.5 solved once more with the gradient
+    of the pressure found.  The lagged A.6 gradient of "relaxed" leaves an O(dt) pressure error
+    dt L^-1 div(A k.d(grad p)/dt) that A.8 accumulates (tets: time orders 1.12, 1.23 -> 2.02, 2.09,
+    docs/decisions.md "second order in time on every mesh").  On orthogonal meshes (no
+    correction) it is "relaxed", bit for bit."""
+    return relaxed(solver, s)
+
+
 def consistent_predictor(solver, s, ustar):
     """face_interp "consistent": u~* = fit(u_N^n + mean(u* - u^n + dt/rho G^n).N) - dt/rho G^n,
     the predictor as the face velocities carry it (G^n: the predictor's cell pressure
@@ -182,6 +202,10 @@ def consistent(solver, s):
     return np.where(solver._free_faces(), solver.uN + solver._interp_uN(ustar2 - solver.u + Gr, du_b), uh_fixed)
 
 
+#: the schemes with the relaxed face memory (face_tau, face_lambda, face_tau_strain apply)
+RELAXED = ("relaxed", "relaxed2")
+
+
 def relaxation_weights(dt, face_tau, face_lambda, face_tau_strain, strain):
     """"relaxed": (1 - e^{-dt/tau}, (1 - e^{-dt/tau}) lambda) for a fixed ``face_tau`` (lambda =
     ``face_lambda``), or for tau = face_tau_strain / ``strain`` (lambda = tau; strain = 0 gives
@@ -200,7 +224,7 @@ def relaxed_times(face_interp, face_tau, face_lambda, face_tau_strain):
     """The relaxed scheme's times, checked: (face_tau [s] or None, face_lambda [s],
     face_tau_strain [-]).  face_lambda defaults to face_tau; the lagged Rhie-Chow offset is
     unstable for face_lambda >= 2 face_tau."""
-    relaxed = face_interp == "relaxed"
+    relaxed = face_interp in RELAXED
     if relaxed and face_tau is not None and not float(face_tau) > 0:
         raise ValueError(f"face_interp 'relaxed' needs face_tau > 0 [s] (or None: face_tau_strain strain times), got {face_tau!r}")
     if relaxed and face_tau is None and face_lambda is not None:

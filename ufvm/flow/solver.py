@@ -43,7 +43,9 @@ face_interp="auto", nonorth_iters=2, a6_boundary="neumann")``
   the face memory u_N - mean(u).N relaxes over ``face_tau`` [s], or without it over
   ``face_tau_strain`` / max|grad u|, to the Rhie-Chow offset -lambda/rho (g_N - mean(grad p).N),
   lambda = face_lambda or tau: second order in time on prisms, where increment is not;
-  docs/decisions.md "relaxed face velocity").
+  docs/decisions.md "relaxed face velocity"); "relaxed2": relaxed with the A.5 non-orthogonal
+  correction from the least-squares gradient of the extrapolated pressure and one re-solve
+  (second order in time on tets too; two pressure solves per step).
   skew: skewness correction of the A.4 interpolation (default off).
   cell_velocity: "auto" (default: "a8" on every mesh), "a8" (A.8) or "faces" (u^{n+1} = the
   least-squares fit of a linear field to the face velocities u_N^{n+1} over two cell rings,
@@ -82,7 +84,7 @@ from ufvm.fv.fvc import Geometry
 from ufvm.fv.fvm import Pattern, face_pair_matrix, neg_laplacian
 from ufvm.fv.krylov import bicgstab3
 from ufvm.flow.bc import make_bc
-from ufvm.flow.face_velocity import FACE_VELOCITY, relaxation_weights, relaxed_times, resolve_face_interp
+from ufvm.flow.face_velocity import FACE_VELOCITY, RELAXED, relaxation_weights, relaxed_times, resolve_face_interp
 from ufvm.flow.poisson import PoissonSolver
 
 log = logging.getLogger("ufvm.flow")
@@ -374,7 +376,7 @@ class FlowSolver:
         made from the mesh)."""
         g = self.geom
         tau = ""
-        if self.face_interp == "relaxed":
+        if self.face_interp in RELAXED:
             tau = f", tau = {self.face_tau:g} s" if self.face_tau is not None else f", tau = {self.face_tau_strain:g} / max|grad u|"
         auto = {k: " [auto]" if v == "auto" else "" for k, v in (("fi", face_interp), ("pg", pressure_gradient),
                                                                  ("cv", cell_velocity), ("cf", convection_face))}
@@ -902,38 +904,74 @@ class FlowSolver:
         """A.5, the pressure Poisson equation sum_f dt dp/dN A = sum_f rho_f^{n+1} u^_N A
         + V (rho^{n+3/2} - rho^{n+1/2})/dt: the constant-coefficient Laplacian (pyamg hierarchy
         built once, CG + V-cycle), with the deferred non-orthogonal correction k.grad p and the
-        prescribed pressure faces on the right.  Sets s.flux (rho_f u^_N A), s.Gp_ext (the
-        correction's gradient), s.p_new, s.pinfo."""
+        prescribed pressure faces on the right (``_poisson_solve``); a ``nonorth_picard`` face
+        scheme ("relaxed2") takes the correction from the least-squares gradient of the
+        extrapolated pressure and solves twice.  Sets s.flux (rho_f u^_N A), s.Gp_ext (the
+        correction's gradient), s.p_new, s.pinfo (iterations of both solves)."""
         Tp = time.perf_counter()
         g = self.geom
-        n, ni = g.n, g.ni
         V, A = g.volume, g.area
         s.flux = s.rf_n1 * s.uhN * A
         src = g.div(s.flux) + V * self._drho  # sum rho u^_N A + V drho/dt
-        rhsL = src / s.dt
+        rhs0 = src / s.dt
+        scheme = FACE_VELOCITY.get(self.face_interp)
         # non-orthogonal correction with the lagged gradient grad p^n (extrapolating it to
         # n+1 is unstable on skewed cells, docs/decisions.md "Non-orthogonal correction")
         s.Gp_ext = self.grad_p
-        if FACE_VELOCITY.get(self.face_interp).extrapolate_nonorth and self.nstep > 0 and self._nonorth_extrapolate:
+        picard = scheme.nonorth_picard and self.nonorth == "corrected"
+        if scheme.extrapolate_nonorth and self.nstep > 0 and self._nonorth_extrapolate:
             # with the consistent face scheme, the correction from grad p extrapolated to the
             # new pressure, 2 G^n - G^{n-1}: the lagged one is its first order in dt on graded
             # Delaunay prisms (docs/decisions.md "consistent face-velocity scheme")
             s.Gp_ext = 2.0 * self.grad_p - self.grad_p_old
-        if self.nonorth == "corrected":
-            c = g.corr(s.Gp_ext)
-            c[ni:] = np.where(self.is_pres, c[ni:], 0.0)
-            rhsL = rhsL - g.div(A * c)
-        if self.is_pres.any():
-            rhsL = rhsL - np.bincount(g.owner[ni:], weights=np.where(self.is_pres, self.coef[ni:] * self.p_bnd, 0.0), minlength=n)
-        # L p = rhsL  <=>  (-L) p = -rhsL
+        elif picard:
+            # the correction from the least-squares gradient of p extrapolated to n+1 (re-solved
+            # once below)
+            s.Gp_ext = self._grad_p_lsq(2.0 * self.p - self.p_prev if self.nstep > 0 else self.p)
         # initial guess: p extrapolated linearly in time (fewer iterations than from p^n, the
         # converged p the same to the tolerance; docs/decisions.md "Poisson initial guess")
         if self.poisson_guess == "extrapolate" and self.last_dt and self.nstep > 0:
             x0 = self.p + min(s.dt / self.last_dt, 2.0) * (self.p - self.p_prev)
         else:
             x0 = self.p
-        s.p_new, s.pinfo = self.poisson.solve(-rhsL, x0=x0)
+        s.p_new, s.pinfo = self._poisson_solve(rhs0, s.Gp_ext, x0)
+        if picard:
+            # one Picard pass: the correction from the least-squares gradient of the pressure
+            # just found, A.5 solved again from there.  The map p -> p of a pass contracts
+            # (spectral radius 0.31 on periodic tets, 0.45 in the tet pipe), so the
+            # correction's error is O(dt^2) x 0.31 and the two-step recursion is stable; with
+            # the A.6 gradient (which feeds its own correction back) the map has eigenvalues -1
+            # and the extrapolation grows (docs/decisions.md "second order in time on every mesh")
+            s.Gp_ext = self._grad_p_lsq(s.p_new)
+            p1, info1 = s.p_new, s.pinfo
+            s.p_new, s.pinfo = self._poisson_solve(rhs0, s.Gp_ext, p1)
+            s.pinfo.iterations += info1.iterations
         s.tp = time.perf_counter() - Tp
+
+    def _grad_p_lsq(self, p):
+        """Least-squares cell gradient of p for the A.5 non-orthogonal correction of a
+        ``nonorth_picard`` scheme: the prescribed value on pressure faces, the owner's value on
+        the others (P' = 0 at walls, as A.6's wall rows; without wall values the one-sided wall
+        stencils make the correction's map p -> p grow, spectral radius 2.0 in the tet pipe)."""
+        g = self.geom
+        own_b = g.owner[g.ni:]
+        return g.grad(p, np.where(self.is_pres, self.p_bnd, p[own_b]))
+
+    def _poisson_solve(self, rhs0, Gcorr, x0):
+        """A.5 for p: L p = rhs0 - div(A k.mean(Gcorr)) - (the prescribed pressure faces)
+        (the deferred non-orthogonal correction from the cell gradient Gcorr; at the boundary
+        on pressure faces only) from the initial guess x0.  Returns (p, PoissonSolver info)."""
+        g = self.geom
+        n, ni = g.n, g.ni
+        rhsL = rhs0
+        if self.nonorth == "corrected":
+            c = g.corr(Gcorr)
+            c[ni:] = np.where(self.is_pres, c[ni:], 0.0)
+            rhsL = rhsL - g.div(g.area * c)
+        if self.is_pres.any():
+            rhsL = rhsL - np.bincount(g.owner[ni:], weights=np.where(self.is_pres, self.coef[ni:] * self.p_bnd, 0.0), minlength=n)
+        # L p = rhsL  <=>  (-L) p = -rhsL
+        return self.poisson.solve(-rhsL, x0=x0)
 
     def _pressure_gradient(self, s):
         """A.4/A.6: the face-normal pressure gradient dp^{n+1}/dN (s.gN) and the cell pressure
