@@ -18,11 +18,14 @@ KW = VT / "study_kernel_width.toml"
 OUTPUT_KEYS = {"snapshot_x", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_x", "field_file"}
 
 
-def test_shared_runs_are_the_vortex_tube_studys():
+def test_shared_runs_are_the_vortex_tube_studys(tmp_path):
     """pre_C1.0, C1.0_one-way and C1.0_d1100_volumetric have the vortex-tube study's
     fingerprints and its stop/release metrics (copied into the runs folder, they are reused);
-    the other widths differ from the study's volumetric run only in bubbles.kernel_width."""
-    kw, vt = sweep.load_study(KW), sweep.load_study(VT / "study.toml")
+    the other widths differ from the study's volumetric run only in bubbles.kernel_width.
+    Both studies read one runs folder (an empty one here): a bubble run's release times count
+    from its precursor's final time when that precursor has run (relative_time)."""
+    same = [f"study.runs='{tmp_path / 'runs'}'"]
+    kw, vt = sweep.load_study(KW, same), sweep.load_study(VT / "study.toml", same)
     pk, pv = {r["name"]: r for r in sweep.plan(kw)}, {r["name"]: r for r in sweep.plan(vt)}
     assert list(pk) == ["pre_C1.0", "C1.0_one-way", "C1.0_d1100_volumetric_s1.0mm", "C1.0_d1100_volumetric",
                         "C1.0_d1100_volumetric_s2.0mm"]

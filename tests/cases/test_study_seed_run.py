@@ -84,3 +84,18 @@ def test_a_thin_precursor_seeds_a_thick_run(tmp_path):
     b = np.sort(u3[:, 0])
     assert np.abs(b.reshape(-1, 3) - a[:, None]).max() < 1e-9 * scale
     assert np.abs(u3[:, 2]).max() < 1e-12 * scale
+
+
+def test_a_study_run_stops_where_its_monitors_say(tmp_path, capsys):
+    """The case's [monitors] watch a study's runs as they watch `ufvm run`: a run past
+    monitors.cfl_max fails in one line naming the reason, with the last good state kept."""
+    (tmp_path / "case.toml").write_text(CASE.replace("U = 0.01", "U = 10.0") + "[monitors]\ncfl_max = 1.0\n")
+    (tmp_path / "study.toml").write_text(STUDY)
+    runs = tmp_path / "runs"
+    rc = main(["study", str(tmp_path / "study.toml"), "--out", str(tmp_path / "out"), "--workers", "1",
+               "--set", f"study.runs='{runs}'"])
+    out = capsys.readouterr().out
+    assert rc == 1
+    assert "precursor: failed" in out and "Courant number" in out and "cfl_max" in out
+    assert "Traceback" not in out
+    assert checkpoint.latest(runs / "precursor" / "checkpoints") is not None  # the last good state

@@ -197,6 +197,30 @@ def _confine(cfg: dict, set_study: dict, path) -> None:
                             "command line", file=str(path), key=f"study.{k}")
 
 
+#: the --set forms load_study accepts (named in its error for any other)
+OVERRIDE_FORMS = ("study.KEY=V, sweep.NAME=[...] (or {values = [...], labels = [...]}), metric.NAME.KEY=V, "
+                  "precursor.SECTION.KEY=V (a case key of the precursor) or case.SECTION.KEY=V (a case key of "
+                  "every run; base.SECTION.KEY=V is the same)")
+
+
+def _check_precursor_keys(cfg: dict, raw: dict, set_pre: list, path) -> None:
+    """Case keys for a precursor the study does not run are refused, not ignored: --set
+    precursor.SECTION.KEY=V without [precursor] (or with enabled = false), [quick.precursor]
+    without [precursor].  CaseError naming the key."""
+    if cfg["has_precursor"]:
+        return
+    why = "the study has no precursor (no [precursor] table)" if "precursor" not in raw else \
+        "the study's precursor is disabled (precursor.enabled = false)"
+    if set_pre:
+        key = "precursor." + ".".join(set_pre[0][0])
+        raise CaseError(f"--set {key}=...: {why}, so the key would be ignored; set a key of every run with "
+                        f"case.{'.'.join(set_pre[0][0])}=V", file="--set", key=key)
+    if "precursor" not in raw and cfg["quick"]["precursor"]:
+        k = next(iter(_flatten(cfg["quick"]["precursor"])))
+        raise CaseError(f"[quick] precursor.{k}: {why}, so the key would be ignored", file=str(path),
+                        key=f"quick.precursor.{k}")
+
+
 def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -> dict:
     """The validated study: file < [quick] (with quick) < --set (``study.KEY=V``,
     ``sweep.NAME=[...]``, ``case.SECTION.KEY=V`` / ``base.SECTION.KEY=V``: the case keys of every
@@ -227,8 +251,7 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         elif head == "precursor" and len(parts) >= 3:
             set_pre.append(([str(q) for q in parts[1:]], value))
         else:
-            raise CaseError(f"override {o!r}: give study.KEY=V, sweep.NAME=[...], metric.NAME.KEY=V or "
-                            "case.SECTION.KEY=V", file="--set")
+            raise CaseError(f"override {o!r}: give {OVERRIDE_FORMS}", file="--set")
     quick = bool(set_study.get("quick", False)) if quick is None else bool(quick)
     set_study.pop("quick", None)
     merged = copy.deepcopy(raw)
@@ -270,6 +293,7 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
 
     check_mpi(cfg, str(path))
     cfg["has_precursor"] = "precursor" in raw and cfg["precursor"]["enabled"]
+    _check_precursor_keys(cfg, raw, set_pre, path)
     st = cfg["study"]
     if not cfg["study"]["case"]:
         raise CaseError("missing required key 'study.case' (the base case file)", file=str(path), key="study.case")
@@ -446,6 +470,16 @@ def _fingerprint(case: dict) -> str:
     return case_hash(case)
 
 
+def _monitor_guard(cks, comm):
+    if comm is None:
+        from ufvm.plugins import MonitorGuard
+
+        return MonitorGuard(cks)
+    from ufvm.parallel.run import ParallelMonitors
+
+    return ParallelMonitors(cks)
+
+
 def _extruded(cfg: dict, run: dict, flow: dict, mesh, n_pre: int) -> dict:
     """The precursor's flow state on this run's mesh when that mesh extrudes the precursor's
     in Z (a one-cell-thick 2-D precursor seeding runs with several cells in Z: ufvm.study.seed);
@@ -565,7 +599,9 @@ def run_one(cfg: dict, run: dict, comm=None) -> dict:
         cks = StudyCheckpoints(*ck_args, d / "checkpoints", case_hash=h, every_steps=cfg["study"]["checkpoint_every"],
                                keep=2, final=False)
         T0 = cost["T0"] = time.perf_counter()
-        Driver(sim, [*samplers.values(), cks], case=case, **kw).run()
+        # the case's [monitors] as in `ufvm run`: a step they reject stops the run (a failed run
+        # of the study, its reason in one line) with the state before it as the last good checkpoint
+        Driver(sim, [_monitor_guard(cks, comm), *samplers.values(), cks], case=case, **kw).run()
         wall_call = time.perf_counter() - T0
         wall = cost["before"] + wall_call
         summ = sim.summary()
