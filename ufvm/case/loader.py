@@ -159,6 +159,7 @@ def load_case_text(text: str | bytes, file: str = "<case>", base_dir: Path | Non
     except RecursionError:  # pragma: no cover - absurdly nested input
         raise CaseError("case nested too deeply", file=file) from None
     case["_source"] = {"file": file, "overrides": list(overrides)}
+    check_shipped_resolution(case)
     if not case["case"]["name"]:  # named after its file (cases/x/case.toml: after its folder, x)
         stem = Path(file).stem if str(file).endswith(".toml") else ""
         name = stem if stem and stem != "case" else (Path(base_dir).name if base_dir else "")
@@ -190,9 +191,48 @@ def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>"
     data, keys = apply_overrides(raw, overrides)
     case = schema.validate(data, file=name, base_dir=base_dir, overrides=keys)
     case["_source"] = {"file": name, "overrides": list(overrides)}
+    check_shipped_resolution(case)
     if not case["case"]["name"]:
         case["case"]["name"] = "case"
     return case
+
+
+def check_shipped_resolution(case: dict) -> None:
+    """A shipped mesh's ``mesh.resolution`` is one its generator can build: checked with the
+    generator's own parser (``parse_res`` of ufvm/mesh/library/<name>.py), without building
+    the mesh, when the case is validated; so a study refuses a bad swept resolution before any
+    run starts instead of when that run starts (after its precursor, maybe an hour later).  The
+    cell counts and sizes it gives must be positive.  A CaseError naming the key and the value.
+    A generator without ``parse_res``, or one that cannot be imported here (gmsh missing: the
+    mesh may still come from the cache), is not checked."""
+    m = case.get("mesh") or {}
+    name, res = m.get("generator"), m.get("resolution")
+    if (case.get("flow") or {}).get("mode") == "analytic" or m.get("file") or res is None:
+        return
+    if not (isinstance(name, str) and _NAME_OK.match(name) and name in shipped_meshes()):
+        return
+    from ufvm.mesh import library
+
+    try:
+        parse = getattr(library.get(name), "parse_res", None)
+    except ImportError:
+        return
+    if not callable(parse):
+        return
+    src = case.get("_source", {}).get("file", "<case>")
+    named = list(getattr(library.get(name), "RESOLUTIONS", None) or ())
+    where = (f"named ones: {', '.join(named)}; " if named else "") + \
+        f"its forms: python -m pydoc ufvm.mesh.library.{name}"
+    try:
+        parsed = parse(res)
+    except (ValueError, TypeError, KeyError) as e:
+        raise CaseError(f"{res!r} is not a resolution of shipped mesh {name!r} ({type(e).__name__}: {e}; "
+                        f"{where})", file=src, key="mesh.resolution") from None
+    vals = parsed if isinstance(parsed, (tuple, list)) else (parsed,)
+    bad = [v for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool) and not v > 0]
+    if bad:
+        raise CaseError(f"{res!r} is not a resolution of shipped mesh {name!r}: it gives {tuple(vals)!r}, and "
+                        f"cell counts and sizes must be positive ({where})", file=src, key="mesh.resolution")
 
 
 def model_kwargs(table: dict, drop: Sequence[str] = ("type",)) -> dict:

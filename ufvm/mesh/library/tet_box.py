@@ -24,8 +24,16 @@ DEFAULT_RES = "8"
 RESOLUTIONS = {"tiny": "4", "small": "8", "medium": "16", "large": "32"}
 
 
+def parse_res(res) -> int:
+    """'small' -> 8, '12' -> 12 (the edge size is 1/N)."""
+    n = int(RESOLUTIONS.get(str(res), str(res)))
+    if n < 1:
+        raise ValueError(f"bad resolution {res!r}: expected N >= 1 or one of {list(RESOLUTIONS)}")
+    return n
+
+
 def build(resolution=DEFAULT_RES, path="tet_box.msh") -> pathlib.Path:
-    n = int(RESOLUTIONS.get(str(resolution), str(resolution)))
+    n = parse_res(resolution)
     with U.session("tet_box"):
         U.build_box((0, 0, 0), (L, L, L), n, n, n, kind="tet", periodic="xyz")
         return U.write(path)

@@ -1,0 +1,168 @@
+"""A study's bad input is refused when it is loaded, before any run starts (issue #15):
+overrides that would be accepted and ignored, malformed overrides, a shipped mesh's resolution
+that its generator cannot parse (found only when that run started, possibly after a 50-minute
+precursor)."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from _cases import tiny_case
+from ufvm.case.loader import load_case_text, validate_dict
+from ufvm.cli import main
+from ufvm.errors import CaseError
+from ufvm.study import sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+VT_CASE = ROOT / "cases" / "vortex_tube" / "case.toml"
+
+STUDY = textwrap.dedent(
+    """
+    [study]
+    name = "val"
+    case = "case.toml"
+
+    [[sweep]]
+    name = "mu"
+    key = "fluid.mu"
+    values = [1e-3, 2e-3]
+
+    [[metric]]
+    name = "cost"
+    type = "cost"
+    """
+)
+
+PRECURSOR = "\n[precursor]\nset = { time = { end = 0.002 } }\n"
+
+
+def _files(tmp_path, study=STUDY, case=None):
+    (tmp_path / "case.toml").write_text(case or tiny_case("val"))
+    (tmp_path / "study.toml").write_text(study)
+    return tmp_path / "study.toml"
+
+
+# ------------------------------------------------------------------ --set precursor.* with no precursor
+def test_a_precursor_override_of_a_study_without_precursor_is_refused(tmp_path):
+    f = _files(tmp_path)
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f, ["precursor.time.end=1.0"])
+    msg = str(e.value)
+    assert "precursor.time.end" in msg and "no precursor" in msg
+    # the same key on a study that has one is taken (the precursor's case)
+    f = _files(tmp_path, STUDY + PRECURSOR)
+    cfg = sweep.load_study(f, ["precursor.time.end=0.003"])
+    assert cfg["precursor"]["set"]["time"]["end"] == 0.003
+
+
+def test_a_precursor_override_of_a_disabled_precursor_is_refused(tmp_path):
+    f = _files(tmp_path, STUDY + PRECURSOR + "enabled = false\n")
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f, ["precursor.time.end=1.0"])
+    assert "precursor.time.end" in str(e.value) and "enabled = false" in str(e.value)
+
+
+def test_quick_precursor_keys_of_a_study_without_precursor_are_refused(tmp_path):
+    f = _files(tmp_path, STUDY + "\n[quick]\nprecursor = { time = { end = 0.001 } }\n")
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f)  # a fault of the file, with or without --quick
+    assert e.value.key == "quick.precursor.time.end" and "no precursor" in str(e.value)
+
+
+def test_the_cli_refuses_a_precursor_override_with_exit_3_and_no_run_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    f = _files(tmp_path)
+    rc = main(["study", str(f), "--set", "precursor.time.end=1.0", "--max-runs", "0"])
+    err = capsys.readouterr().err
+    assert rc == 3 and "precursor.time.end" in err and "no precursor" in err
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("bad", ["foo.bar=1", "study.a.b=1", "sweep.mu.x=[1]", "metric.cost=1", "case.x=1",
+                                 "precursor.x=1"])
+def test_a_malformed_override_names_every_accepted_form(tmp_path, bad):
+    f = _files(tmp_path, STUDY + PRECURSOR)
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f, [bad])
+    msg = str(e.value)
+    assert bad in msg
+    for form in ("study.KEY=V", "sweep.NAME=[...]", "metric.NAME.KEY=V", "precursor.SECTION.KEY=V",
+                 "case.SECTION.KEY=V"):
+        assert form in msg, (form, msg)
+
+
+# ------------------------------------------------------------------ shipped-mesh resolutions
+def _vt_case(res):
+    from ufvm.case.loader import parse_toml
+
+    raw = parse_toml(VT_CASE.read_bytes(), file=str(VT_CASE))
+    raw["mesh"]["resolution"] = res
+    return raw
+
+
+@pytest.mark.parametrize("res", ["7x", "axb", "1x1x1", "0.0"])
+def test_a_bad_vortex_tube_resolution_is_a_case_error_at_validation(res):
+    with pytest.raises(CaseError) as e:
+        validate_dict(_vt_case(res), name="vt", base_dir=VT_CASE.parent)
+    assert e.value.key == "mesh.resolution" and repr(res) in str(e.value) and "vortex_tube" in str(e.value)
+
+
+@pytest.mark.parametrize("res", ["tiny", "full-2d", "40x7x1", "0.25"])
+def test_good_vortex_tube_resolutions_pass(res):
+    case = validate_dict(_vt_case(res), name="vt", base_dir=VT_CASE.parent)
+    assert case["mesh"]["resolution"] == res
+
+
+@pytest.mark.parametrize("gen,res,ok", [
+    ("gaussian_box", "tiny", True), ("gaussian_box", "16x2", True), ("gaussian_box", "16xx2", False),
+    ("gaussian_box", "0x2", False), ("gaussian_box", "-4", False),
+    ("rankine", "small-core", True), ("rankine", "smal", False), ("rankine", "10x0", False),
+    ("tet_pipe", "4-prism", True), ("tet_pipe", "4-hex", False),
+    ("taylor_green_box", "16x2-tet", True), ("taylor_green_box", "16-quad", False),
+    ("mixed_box", "8x2", True), ("mixed_box", "6x2", False),
+    ("vortex_tube_refined", "tiny-tri", True), ("vortex_tube_refined", "tiny-quad", False),
+    ("tet_box", "small", True), ("tet_box", "8", True), ("tet_box", "eight", False), ("tet_box", "0", False),
+])
+def test_every_shipped_generator_checks_its_resolution_when_the_case_is_loaded(gen, res, ok):
+    text = tiny_case("r").replace('generator = "box"', f'generator = "{gen}"\nresolution = "{res}"')
+    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("params = {nx"))
+    if ok:
+        assert load_case_text(text)["mesh"]["resolution"] == res
+    else:
+        with pytest.raises(CaseError) as e:
+            load_case_text(text)
+        assert e.value.key == "mesh.resolution" and repr(res) in str(e.value)
+
+
+def test_a_bad_resolution_in_a_sweep_refuses_the_study_before_any_run(tmp_path, capsys, monkeypatch):
+    """A swept resolution the generator cannot parse: `ufvm study` exits 3 naming the run, the
+    key and the value, and no run (not even the precursor) has started."""
+    monkeypatch.chdir(tmp_path)
+    study = textwrap.dedent(
+        f"""
+        [study]
+        name = "vtres"
+        case = "{VT_CASE}"
+
+        [precursor]
+        set = {{ time = {{ end = 0.01 }} }}
+
+        [[sweep]]
+        name = "mesh"
+        key = "mesh.resolution"
+        values = ["tiny", "7x"]
+
+        [[metric]]
+        name = "cost"
+        type = "cost"
+        """
+    )
+    (tmp_path / "study.toml").write_text(study)
+    rc = main(["study", str(tmp_path / "study.toml"), "--max-runs", "0"])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    assert "[run 7x]" in err and "mesh.resolution" in err and "'7x'" in err
+    assert not (tmp_path / "runs").exists()
