@@ -59,7 +59,22 @@ def call(fn: Callable, *args) -> dict:
     except Stopped as e:
         return {"ok": False, "stopped": True, "error": str(e)}
     except Exception as e:  # recorded, the others go on
+        if _interrupted(e):  # the study's SIGTERM / Ctrl-C met inside a compiled kernel: stop the study
+            raise KeyboardInterrupt(str(e)) from e
         return {"ok": False, "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+
+
+def _interrupted(e: BaseException) -> bool:
+    """Whether ``e`` carries a KeyboardInterrupt (the study's SIGTERM handler raises one; raised
+    inside a numba kernel it comes back as "SystemError: ... returned a result with an exception
+    set" with the KeyboardInterrupt as its cause)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _report_failure(name: str, o: dict, debug: bool) -> None:
