@@ -10,11 +10,13 @@ import dataclasses
 import hashlib
 import json
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ufvm.errors import MeshError
+from ufvm.io.checkpoint import user_file_mode
 from ufvm.mesh.mesh import Mesh
 
 FORMAT_VERSION = 1
@@ -38,12 +40,20 @@ def save(mesh: Mesh, path) -> Path:
         "meta": {k: v for k, v in mesh.meta.items() if isinstance(v, (str, int, float, bool, list))},
     }
     arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    # a temporary file of its own in the same folder, renamed into place: two processes
+    # converting the same mesh at once (two runs, a study's workers) never write into one file
+    # nor rename each other's away, and a reader sees the whole file or none
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, user_file_mode())  # mkstemp's 0600: the mode open() would give
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
     return path
 
 
