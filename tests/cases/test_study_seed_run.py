@@ -7,38 +7,17 @@ import textwrap
 
 import numpy as np
 
+from _cases import tiny_case
 from ufvm.cli import main
 from ufvm.io import checkpoint
 
-CASE = textwrap.dedent(
-    """
-    [mesh]
-    generator = "box"
-    params = {nx = 6, ny = 6, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"}
-    [fluid]
-    rho = 1000.0
-    mu = 1e-3
-    [initial]
-    type = "taylor_green"
-    params = {U = 0.01, L = 0.01}
-    [time]
-    dt = 1e-3
-    end = 0.004
+CASE = tiny_case(end=0.004, sections="""
     [solver]
     threads = 1
     poisson_tol = 1e-12
-    [boundary.xmin]
-    type = "slip"
-    [boundary.xmax]
-    type = "slip"
-    [boundary.ymin]
-    type = "slip"
-    [boundary.ymax]
-    type = "slip"
     [output]
     vtk = false
-    """
-)
+    """)
 
 STUDY = textwrap.dedent(
     """
@@ -53,8 +32,8 @@ STUDY = textwrap.dedent(
     [[sweep]]
     name = "span"
     key = "mesh.params"
-    values = [{nx = 6, ny = 6, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"},
-              {nx = 6, ny = 6, nz = 3, hi = [0.01, 0.01, 0.0025], periodic = "z"}]
+    values = [{nx = 4, ny = 4, nz = 1, hi = [0.01, 0.01, 0.0025], periodic = "z"},
+              {nx = 4, ny = 4, nz = 3, hi = [0.01, 0.01, 0.0025], periodic = "z"}]
     labels = ["z1", "z3"]
 
     [[metric]]
