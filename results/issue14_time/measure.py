@@ -8,7 +8,10 @@ kinds, with the set-ups of cases/taylor_green/study*.toml, run with ufvm.flow.ve
   inviscid  nu = 0, T = 2, CFL 0.5 on 2 pi / N: L2 error vs the steady vortex, E(T)/E0 - 1
 
 Levels: hex 8/16/32, split-box prisms and tets 12/24/48, Frontal-Delaunay prisms 16/32/64
-(time: hex 16, prisms and tets 24, Delaunay 32).  Each result is appended to --out (JSON lines)
+(time: hex 16, prisms and tets 24, Delaunay 32); --kinds gdelaunay,gtet: the same Delaunay
+prisms and tets with their nodes moved by x + 0.25 sin x in x and y (ufvm.flow.verification
+graded: cell size ratio 1.67 across the box).  A run that fails (NaN, a solver breakdown) is
+recorded with error NaN and its exception.  Each result is appended to --out (JSON lines)
 as it finishes; a rerun skips what the file already holds.
 
   NUMBA_NUM_THREADS=1 python results/issue14_time/measure.py --schemes auto,relaxed2 \
@@ -29,20 +32,25 @@ import numpy as np
 
 from ufvm.flow.initial import taylor_green
 from ufvm.flow.solver import FlowSolver
-from ufvm.flow.verification import l2, observed_orders, run_tg, run_tg_advected, tg_delaunay_mesh, tg_mesh
+from ufvm.flow.verification import (l2, observed_orders, run_tg, run_tg_advected, tg_delaunay_mesh, tg_graded_delaunay_mesh,
+                                    tg_graded_tet_mesh, tg_mesh)
 from ufvm.stepper import FlowStepper, run_steps
 
-LEVELS = {"hex": (8, 16, 32), "prism": (12, 24, 48), "delaunay": (16, 32, 64), "tet": (12, 24, 48)}
-TIME_N = {"hex": 16, "prism": 24, "delaunay": 32, "tet": 24}
-NAMES = {"hex": "hex", "prism": "split-box prisms", "delaunay": "Delaunay prisms", "tet": "tetrahedra"}
+LEVELS = {"hex": (8, 16, 32), "prism": (12, 24, 48), "delaunay": (16, 32, 64), "tet": (12, 24, 48),
+          "gdelaunay": (16, 32, 64), "gtet": (12, 24, 48)}
+TIME_N = {"hex": 16, "prism": 24, "delaunay": 32, "tet": 24, "gdelaunay": 32, "gtet": 24}
+NAMES = {"hex": "hex", "prism": "split-box prisms", "delaunay": "Delaunay prisms", "tet": "tetrahedra",
+         "gdelaunay": "graded Delaunay prisms", "gtet": "graded tetrahedra"}
 TIME_K = (8, 16, 32, 128)
 MESH_DIR = Path("/tmp/ufvm-issue14-time-meshes")
 
 
 def mesh(kind, N):
-    if kind == "delaunay":
+    if kind in ("delaunay", "gdelaunay"):
         MESH_DIR.mkdir(parents=True, exist_ok=True)
-        return tg_delaunay_mesh(N, MESH_DIR)
+        return tg_delaunay_mesh(N, MESH_DIR) if kind == "delaunay" else tg_graded_delaunay_mesh(N, MESH_DIR)
+    if kind == "gtet":
+        return tg_graded_tet_mesh(N)
     return tg_mesh(N, kind)
 
 
@@ -64,24 +72,34 @@ def measure(kind, test, scheme):
         m = mesh(kind, N)
         us = {}
         for k in TIME_K:
-            _, s, infos = run_tg(m, 0.02, 1.0 / k, 1.0, return_solver=True, **kw)
-            us[k] = s.u.copy()
-        out["resolved"] = s.face_interp
+            try:
+                _, s, infos = run_tg(m, 0.02, 1.0 / k, 1.0, return_solver=True, **kw)
+                us[k] = s.u.copy()
+            except (ArithmeticError, FloatingPointError, RuntimeError, ValueError) as ex:
+                us[k] = np.full((m.n_cells, 3), np.nan)
+                out.setdefault("failed", []).append(f"dt = T/{k}: {type(ex).__name__}: {ex}")
+        out["resolved"] = FlowSolver(m, 1.0, 0.01, {}, **kw).face_interp
         e = [l2(us[k], us[TIME_K[-1]], m.cell_volume) for k in TIME_K[:-1]]
         out.update(N=N, dt=[1.0 / k for k in TIME_K[:-1]], errors=e, orders=list(np.log2(np.array(e[:-1]) / np.array(e[1:]))))
         return out
     e, extra = [], []
     for N in LEVELS[kind]:
         m = mesh(kind, N)
-        if test == "space":
-            err, s, _ = run_tg(m, 0.05, 0.1 / N, 0.25, return_solver=True, **kw)
-        elif test == "moving":
-            err, s = run_tg_advected(m, 0.05, 3.0, cfl=0.25, h=2 * math.pi / N, return_solver=True, **kw)
-        else:
-            err, drift, s = run_inviscid(m, N, **kw)
-            extra.append(drift)
+        try:
+            if test == "space":
+                err, s, _ = run_tg(m, 0.05, 0.1 / N, 0.25, return_solver=True, **kw)
+            elif test == "moving":
+                err, s = run_tg_advected(m, 0.05, 3.0, cfl=0.25, h=2 * math.pi / N, return_solver=True, **kw)
+            else:
+                err, drift, s = run_inviscid(m, N, **kw)
+                extra.append(drift)
+        except (ArithmeticError, FloatingPointError, RuntimeError, ValueError) as ex:
+            err = float("nan")
+            out.setdefault("failed", []).append(f"N = {N}: {type(ex).__name__}: {ex}")
+            if test == "inviscid":
+                extra.append(float("nan"))
         e.append(err)
-    out["resolved"] = s.face_interp
+    out["resolved"] = FlowSolver(m, 1.0, 0.01, {}, **kw).face_interp
     h = [1.0 / N for N in LEVELS[kind]]
     out.update(N=list(LEVELS[kind]), errors=e, orders=list(observed_orders(h, e)))
     if extra:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ufvm.flow import FlowSolver
-from ufvm.flow.verification import tg_delaunay_mesh, tg_mesh
+from ufvm.flow.verification import tg_delaunay_mesh, tg_graded_tet_mesh, tg_mesh
 
 WORK = Path("/tmp/ufvm-issue14-time-meshes")
 
@@ -34,6 +34,7 @@ def meshes():
 
     WORK.mkdir(parents=True, exist_ok=True)
     yield "periodic tets N = 6", tg_mesh(6, "tet"), {}
+    yield "graded periodic tets N = 6", tg_graded_tet_mesh(6), {}
     yield "Delaunay prisms N = 8", tg_delaunay_mesh(8, WORK), {}
     yield "tet pipe N = 4 (walls)", load(TP.build("4", WORK / "pipe4.msh"), periodic=TP.PERIODIC, cache=False), {"wall": "wall"}
 

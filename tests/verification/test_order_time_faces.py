@@ -96,3 +96,26 @@ def test_relaxed2_restart_and_threads_bitwise():
         numba.set_num_threads(nt)
     for x, y in zip(*res):
         assert np.array_equal(x, y)
+
+
+def test_relaxed2_graded_tets_stable_and_second_order_in_space():
+    """Graded tets (``tg_graded_tet_mesh``, cell size ratio 1.67): the lagged correction from
+    the A.6 gradient, whose input holds the correction itself, is unstable there (its map has
+    spectral radius 1.12 on N = 6; results/issue14_time/nonorth_map.py): "relaxed" gives 3.03e-2,
+    0.701 on N = 12, 24 and NaN on 48.  "relaxed2" (least-squares gradient, radius 0.39): 3.07e-2,
+    8.11e-3, 1.86e-3 (orders 1.92, 2.12).  Standing TG, nu = 0.05, T = 0.25, dt = 0.1 / N."""
+    from ufvm.flow.verification import tg_graded_tet_mesh
+
+    e = []
+    for N in (12, 24):
+        e.append(run_tg(tg_graded_tet_mesh(N), 0.05, 0.1 / N, 0.25, face_interp="relaxed2"))
+    order = np.log2(e[0] / e[1])
+    print(f"graded tets relaxed2: errors {e}, order {order}")
+    assert order >= MIN_ORDER
+    with np.errstate(all="ignore"):
+        try:
+            e_old = run_tg(tg_graded_tet_mesh(24), 0.05, 0.1 / 24, 0.25, face_interp="relaxed")
+        except ArithmeticError:
+            e_old = float("nan")
+    print(f"graded tets relaxed N = 24: error {e_old}")
+    assert not e_old < 10 * e[1]
