@@ -166,3 +166,68 @@ def test_a_bad_resolution_in_a_sweep_refuses_the_study_before_any_run(tmp_path, 
     assert rc == 3, err
     assert "[run 7x]" in err and "mesh.resolution" in err and "'7x'" in err
     assert not (tmp_path / "runs").exists()
+
+
+# ------------------------------------------------------------------ keys accepted and ignored, runs that collide
+AXIS = '\n[[sweep]]\nname = "dt"\nkey = "time.dt"\nvalues = [1e-3, 5e-4]\n'
+
+
+@pytest.mark.parametrize("extra,key,words", [
+    # one axis with key and keys: key was ignored
+    ('\n[[sweep]]\nname = "b"\nkey = "time.dt"\nkeys = ["fluid.rho"]\nvalues = [1.0]\n', "sweep[1].key",
+     "not both"),
+    # two axes of one name: the second's point overwrote the first's
+    ('\n[[sweep]]\nname = "mu"\nkey = "fluid.rho"\nvalues = [1000.0]\n', "sweep[1].name", "two sweep axes"),
+    # one case key in two axes: the later axis' value won silently
+    ('\n[[sweep]]\nname = "mu2"\nkey = "fluid.mu"\nvalues = [3e-3]\n', "sweep[1].key", "fluid.mu"),
+    # two metrics of one name: one value in summary.json
+    ('\n[[metric]]\nname = "cost"\ntype = "spacing"\n', "metric[1].name", "two metrics"),
+    # a metric measured only on the precursor of a study without one: never measured
+    ('\n[[metric]]\nname = "h"\ntype = "spacing"\nmeasured_on = "precursor"\n', "metric[1].measured_on",
+     "no precursor"),
+    # two charts writing one PNG
+    ('\n[[chart]]\nx = "mu"\ny = ["cost"]\n\n[[chart]]\nx = "mu"\ny = ["cost"]\nlog = true\n', "chart[1].file",
+     "chart[0]"),
+    # the run's case name is the study's: a case.name set in [base] was overwritten
+    ('\n[base]\ncase.name = "mine"\n', "base.case.name", "ignored"),
+])
+def test_study_keys_that_would_be_ignored_or_overwritten_are_refused(tmp_path, extra, key, words):
+    f = _files(tmp_path, STUDY + extra)
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f)
+    assert e.value.key == key and words in str(e.value), (e.value.key, str(e.value))
+
+
+def test_sweep_labels_must_match_the_values(tmp_path):
+    f = _files(tmp_path, STUDY.replace("values = [1e-3, 2e-3]", 'values = [1e-3, 2e-3]\nlabels = ["a"]'))
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f)  # the second value's label was made up, a third label would be dropped
+    assert e.value.key == "sweep[0].labels" and "1 labels for 2 values" in str(e.value)
+
+
+@pytest.mark.parametrize("values,labels", [("[1.0000001e-3, 1.0000002e-3]", None),  # both labelled "0.001"
+                                          ("[1e-3, 2e-3]", '["a", "a"]')])
+def test_two_runs_in_one_folder_are_refused(tmp_path, values, labels):
+    """Runs of different cases with one name share a run folder: the second would find the
+    first's done.json and checkpoints (refused only after the first had run, or resumed from
+    the other case's state)."""
+    body = STUDY.replace("values = [1e-3, 2e-3]", f"values = {values}" + (f"\nlabels = {labels}" if labels else ""))
+    f = _files(tmp_path, body)
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f)
+    assert "one run folder" in str(e.value) and e.value.key == "sweep[0].labels", str(e.value)
+
+
+def test_a_precursor_named_like_a_run_is_refused(tmp_path):
+    body = STUDY.replace("values = [1e-3, 2e-3]", 'values = [1e-3, 2e-3]\nlabels = ["precursor", "b"]')
+    f = _files(tmp_path, body + PRECURSOR)
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f)
+    assert "one run folder" in str(e.value)
+
+
+def test_quick_sweep_of_an_unknown_axis_names_the_study_file(tmp_path):
+    f = _files(tmp_path, STUDY + '\n[quick]\nsweep.muu = [1e-3]\n')
+    with pytest.raises(CaseError) as e:
+        sweep.load_study(f, quick=True)
+    assert e.value.key == "quick.sweep.muu" and "did you mean 'mu'" in str(e.value) and str(f) in str(e.value)

@@ -236,6 +236,7 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     cfg0 = validate_section(schema(), raw, file=str(path), base_dir=base_dir)  # the file as written
     set_study, set_sweep, set_case, set_metric = {}, {}, [], {}
     set_pre: list = []  # precursor.SECTION.KEY=V: case keys of the precursor (over [precursor].set)
+    from_quick: set = set()  # the sweep values [quick] gives (an unknown axis there: the file's fault)
     for o in overrides or ():
         parts, value = parse_override(o)
         head = parts[0]
@@ -262,7 +263,9 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         _merge(merged.setdefault("base", {}), q["base"])
         _merge(merged.setdefault("precursor", {}).setdefault("set", {}), q["precursor"])
         for name, vals in q["sweep"].items():
-            set_sweep.setdefault(name, vals)  # ... and the command line's replace [quick]'s
+            if name not in set_sweep:  # ... and the command line's replace [quick]'s
+                set_sweep[name] = vals
+                from_quick.add(name)
         ms = {m.get("name"): m for m in merged.get("metric", []) if isinstance(m, dict)}
         for name, kv in q["metric"].items():
             if name not in ms or not isinstance(kv, dict):
@@ -302,14 +305,30 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     cfg["study_file"] = str(path.resolve())
     cfg["name"] = st["name"] or path.stem
     names = []
+    swept_by: dict[str, str] = {}  # case key -> the axis that sweeps it
     for i, ax in enumerate(cfg["sweep"]):
         keys = ax["keys"] or ([ax["key"]] if ax["key"] else None)
         if not keys:
             raise CaseError("a sweep needs key = \"section.key\" or keys = [...]", file=str(path),
                             key=f"sweep[{i}]")
+        if ax["key"] and ax["keys"]:  # key was ignored
+            raise CaseError(f"give key = \"section.key\" (one key) or keys = [...], not both (key = {ax['key']!r}, "
+                            f"keys = {ax['keys']!r})", file=str(path), key=f"sweep[{i}].key")
         ax["keys"] = keys
         ax["name"] = ax["name"] or keys[0]
+        if ax["name"] in names:  # the runs' points (and --set sweep.NAME) would name one of them
+            raise CaseError(f"two sweep axes named {ax['name']!r} (sweep[{names.index(ax['name'])}] and sweep[{i}]); "
+                            "give each its own name", file=str(path), key=f"sweep[{i}].name")
         names.append(ax["name"])
+        for k in keys:  # one case key in two axes: the later axis' value won over the other's
+            if k in swept_by:
+                raise CaseError(f"case key {k!r} is swept by two axes ({swept_by[k]!r} and {ax['name']!r}); keys "
+                                "that vary together go in one axis (keys = [...])", file=str(path),
+                                key=f"sweep[{i}].key" + ("s" if ax["keys"] and len(keys) > 1 else ""))
+            swept_by[k] = ax["name"]
+        if ax["labels"] is not None and len(ax["labels"]) != len(ax["values"]):  # zip dropped or made up some
+            raise CaseError(f"{len(ax['labels'])} labels for {len(ax['values'])} values (one label per value)",
+                            file=str(path), key=f"sweep[{i}].labels")
         named = dict(zip(map(json.dumps, ax["values"]), ax["labels"] or ()))
         if ax["name"] in set_sweep:
             ax["values"] = set_sweep.pop(ax["name"])
@@ -340,12 +359,14 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
         close = difflib.get_close_matches(k, names, n=1)
         raise CaseError(f"unknown sweep {k!r}" + (f"; did you mean {close[0]!r}?" if close else
                                                    f" (sweeps: {', '.join(names) or 'none'})"),
-                        file="--set", key=f"sweep.{k}")
+                        **({"file": str(path), "key": f"quick.sweep.{k}"} if k in from_quick else
+                           {"file": "--set", "key": f"sweep.{k}"}))
     for a in cfg["precursor"]["per"]:  # one precursor per value of these axes
         if a not in names:
             raise CaseError(f"unknown sweep {a!r} (sweeps: {', '.join(names) or 'none'})", file=str(path),
                             key="precursor.per")
     _confine(cfg, set_study, path)
+    _check_ignored(cfg, path)
     metrics = {m["name"] for m in cfg["metric"]}
     for i, ch in enumerate(cfg["chart"]):
         for y in ch["y"]:
@@ -366,7 +387,64 @@ def load_study(path, overrides: Sequence[str] = (), quick: bool | None = None) -
     tag = "_quick" if quick else ""
     cfg["out"] = str(Path(st["out"]) if st["out"] else root / "results" / (cfg["name"] + tag))
     cfg["runs"] = str(Path(st["runs"]) if st["runs"] else root / "runs" / (cfg["name"] + tag))
+    _check_run_folders(cfg, path)
     return cfg
+
+
+def _chart_file(ch: dict) -> str:
+    """The PNG name of a chart (its file, or <y>_vs_<x>.png)."""
+    return ch["file"] or f"{'_'.join(ch['y'])}_vs_{ch['x']}.png".replace("/", "_")
+
+
+def _check_ignored(cfg: dict, path) -> None:
+    """Study keys that would be accepted and then ignored or overwritten are refused (CaseError
+    naming the key): two metrics of one name (one value in summary.json), a metric measured
+    only on a precursor the study does not run, two charts writing one PNG, a case.name in
+    [base], [precursor].set or a sweep (each run's case is named <study>_<run>)."""
+    seen: dict[str, int] = {}
+    for i, m in enumerate(cfg["metric"]):
+        if m["name"] in seen:
+            raise CaseError(f"two metrics named {m['name']!r} (metric[{seen[m['name']]}] and metric[{i}]): "
+                            "summary.json keeps one value per name", file=str(path), key=f"metric[{i}].name")
+        seen[m["name"]] = i
+        if m["measured_on"] == "precursor" and not cfg["has_precursor"]:
+            raise CaseError(f"metric {m['name']!r} is measured_on = \"precursor\" but the study has no precursor "
+                            "(it would never be measured)", file=str(path), key=f"metric[{i}].measured_on")
+    files: dict[str, int] = {}
+    for i, ch in enumerate(cfg["chart"]):
+        f = _chart_file(ch)
+        if f in files:
+            raise CaseError(f"chart[{files[f]}] and chart[{i}] both write {f}; give one a file = \"NAME.png\"",
+                            file=str(path), key=f"chart[{i}].file")
+        files[f] = i
+    named = [("base.case.name", "case.name" in _flatten(cfg["base"])),
+             ("precursor.set.case.name", "case.name" in _flatten(cfg["precursor"]["set"]))]
+    named += [(f"sweep[{i}].keys", "case.name" in ax["keys"]) for i, ax in enumerate(cfg["sweep"])]
+    for key, bad in named:
+        if bad:
+            raise CaseError("case.name would be ignored: each run's case is named <study name>_<run name>",
+                            file=str(path), key=key)
+
+
+def _check_run_folders(cfg: dict, path) -> None:
+    """Every planned run has a folder of its own: two runs of one name (labels that coincide,
+    values that print alike, a precursor named like a run) would share checkpoints and
+    done.json (the second refused only after the first ran, or resumed from the other's
+    state).  CaseError naming the two runs."""
+    first: dict[str, dict] = {}
+    for r in plan(cfg):
+        o = first.setdefault(r["name"], r)
+        if o is r:
+            continue
+        key = "precursor.name" if "precursor" in (o["kind"], r["kind"]) else "sweep"
+        if key == "sweep":
+            for i, ax in enumerate(cfg["sweep"]):
+                if o["point"].get(ax["name"]) != r["point"].get(ax["name"]):
+                    key = f"sweep[{i}].labels"
+                    break
+        raise CaseError(f"two runs in one run folder {r['name']!r}: {o['kind']} {o['point'] or ''} and {r['kind']} "
+                        f"{r['point'] or ''}; give labels = [...] (one per value) that tell them apart",
+                        file=str(path), key=key)
 
 
 # ------------------------------------------------------------------------------ plan
@@ -792,7 +870,7 @@ def analyse(cfg: dict, results: list[dict], out: Path) -> dict:
             else:
                 entry.update(_series(ch, groups.get((), [])))
                 pts = groups.get((), [])
-        entry["file"] = ch["file"] or f"{'_'.join(ch['y'])}_vs_{ch['x']}.png".replace("/", "_")
+        entry["file"] = _chart_file(ch)
         charts.append(entry)
         if not pts:
             entry["file"] = None  # nothing finished yet for this chart
