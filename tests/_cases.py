@@ -54,6 +54,35 @@ def tiny_case(name: str = "tiny", end: float = 0.005, sections: str = "", bubble
     return text + (ONE_BUBBLE if bubble else "")
 
 
+def gaussian_tiny_case(output: str = "vtk = false", sections: str = "") -> str:
+    """A case on the shipped gaussian_box mesh, level tiny (periodic z, four no-slip walls): a
+    weak clockwise Gaussian vortex (eq. 16, Gamma_0 = 0.001 m^2/s) for 2 steps of 0.1 s; the
+    body of ``[output]`` and extra TOML ``sections`` (dedented) after it."""
+    text = textwrap.dedent(
+        """\
+        [mesh]
+        generator = "gaussian_box"
+        resolution = "tiny"
+        periodic = ["zmin:zmax"]
+        [initial]
+        type = "gaussian"
+        params = { gamma = 0.001, r_c = 0.01145, eta_1 = 1.27, center = [0.0, 0.0], sense = "clockwise" }
+        [boundary.xmin]
+        type = "wall"
+        [boundary.xmax]
+        type = "wall"
+        [boundary.ymin]
+        type = "wall"
+        [boundary.ymax]
+        type = "wall"
+        [time]
+        dt = 0.1
+        end = 0.2
+        """
+    )
+    return text + textwrap.dedent(sections).lstrip("\n") + "[output]\n" + output + "\n"
+
+
 def check_png(path, size: tuple[int, int]) -> None:
     """``path`` is a PNG image of ``size`` (height, width) pixels (the figure's figsize x dpi)
     with something drawn in colour (a plotted line or marker, not only axes and text)."""

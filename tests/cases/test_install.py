@@ -27,42 +27,22 @@ from pathlib import Path
 
 import pytest
 
+from _cases import gaussian_tiny_case
+
 ROOT = Path(__file__).resolve().parents[2]
 CACHE_SUFFIXES = (".pyc", ".nbi", ".nbc")
 
 #: a case a user writes for a shipped mesh: the Gaussian-vortex box of Table II at its
 #: "tiny" resolution (16 x 16 x 2 hexahedra), a weak vortex, 2 steps of 0.1 s, one bubble;
 #: no [case].name, so it is named after its file
-USER_CASE = textwrap.dedent(
-    """\
-    [mesh]
-    generator = "gaussian_box"
-    resolution = "tiny"
-    periodic = ["zmin:zmax"]
-    [initial]
-    type = "gaussian"
-    params = { gamma = 0.001, r_c = 0.01145, eta_1 = 1.27, center = [0.0, 0.0], sense = "clockwise" }
-    [boundary.xmin]
-    type = "wall"
-    [boundary.xmax]
-    type = "wall"
-    [boundary.ymin]
-    type = "wall"
-    [boundary.ymax]
-    type = "wall"
-    [time]
-    dt = 0.1
-    end = 0.2
+USER_CASE = gaussian_tiny_case(output="every_steps = 1", sections="""
     [bubbles]
     enabled = true
     coupling = "one-way"
     [[bubbles.inject]]
     position = [0.01145, 0.0, 0.00229]
     diameter = 500e-6
-    [output]
-    every_steps = 1
-    """
-)
+    """)
 
 USER_STUDY = textwrap.dedent(
     """\

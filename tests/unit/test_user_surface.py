@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from _cases import tiny_case
+from _cases import gaussian_tiny_case, tiny_case
 from ufvm.cli import build_parser, main
 from ufvm.io import checkpoint  # noqa: F401  imported here, long before a test sets its umask
 
@@ -215,28 +215,7 @@ def test_a_closed_pipe_is_no_traceback():
     assert p.wait(timeout=120) == 141 and err == "", err
 
 
-GAUSSIAN_TINY = """\
-[mesh]
-generator = "gaussian_box"
-resolution = "tiny"
-periodic = ["zmin:zmax"]
-[initial]
-type = "gaussian"
-params = { gamma = 0.001, r_c = 0.01145, eta_1 = 1.27, center = [0.0, 0.0], sense = "clockwise" }
-[boundary.xmin]
-type = "wall"
-[boundary.xmax]
-type = "wall"
-[boundary.ymin]
-type = "wall"
-[boundary.ymax]
-type = "wall"
-[time]
-dt = 0.1
-end = 0.2
-[output]
-vtk = false
-"""
+GAUSSIAN_TINY = gaussian_tiny_case()
 
 
 def test_runs_take_a_shipped_mesh_from_the_cache(tmp_path, monkeypatch):
