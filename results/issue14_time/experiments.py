@@ -15,6 +15,7 @@ registers them in ufvm.flow.face_velocity.FACE_VELOCITY for the process:
   NUMBA_NUM_THREADS=1 python results/issue14_time/experiments.py --consistent2   # tets N = 24, time
   NUMBA_NUM_THREADS=1 python results/issue14_time/experiments.py --tau-scan      # split-box space, relaxed
   NUMBA_NUM_THREADS=1 python results/issue14_time/experiments.py --kolmogorov    # tets N = 16, 500 steps
+  NUMBA_NUM_THREADS=1 python results/issue14_time/experiments.py --jitter        # randomly jittered hex, prisms
 """
 
 from __future__ import annotations
@@ -131,6 +132,25 @@ def kolmogorov():
         print(f"Kolmogorov tets N = 16, {scheme}: RMS |u - steady| every 100 steps {['%.3g' % v for v in d]}", flush=True)
 
 
+def jitter():
+    """Boxes with their nodes jittered by 0.2 h (``tg_mesh(N, kind, jitter=0.2, seed=0)``,
+    non-orthogonal: "auto" is relaxed): the space set-up on N = 8, 16, 32 and the time set-up
+    on N = 16, relaxed and relaxed2."""
+    import logging
+
+    from ufvm.flow.verification import l2, observed_orders, run_tg, tg_mesh
+
+    logging.disable(logging.INFO)
+    for kind in ("hex", "prism"):
+        for scheme in ("relaxed", "relaxed2"):
+            e = [run_tg(tg_mesh(N, kind, jitter=0.2, seed=0), 0.05, 0.1 / N, 0.25, face_interp=scheme) for N in (8, 16, 32)]
+            m = tg_mesh(16, kind, jitter=0.2, seed=0)
+            u = {k: run_tg(m, 0.02, 1.0 / k, 1.0, return_solver=True, face_interp=scheme)[1].u for k in (8, 16, 32, 128)}
+            et = [l2(u[k], u[128], m.cell_volume) for k in (8, 16, 32)]
+            print(f"jitter 0.2 {kind} {scheme}: space {['%.3g' % x for x in e]} orders {observed_orders([1, .5, .25], e)}; "
+                  f"time (N = 16) {['%.3g' % x for x in et]} orders {observed_orders([1, .5, .25], et)}", flush=True)
+
+
 if __name__ == "__main__":
     if "--consistent2" in sys.argv:
         consistent2()
@@ -138,6 +158,8 @@ if __name__ == "__main__":
         tau_scan()
     elif "--kolmogorov" in sys.argv:
         kolmogorov()
+    elif "--jitter" in sys.argv:
+        jitter()
     else:
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         import measure
