@@ -231,3 +231,50 @@ def test_quick_sweep_of_an_unknown_axis_names_the_study_file(tmp_path):
     with pytest.raises(CaseError) as e:
         sweep.load_study(f, quick=True)
     assert e.value.key == "quick.sweep.muu" and "did you mean 'mu'" in str(e.value) and str(f) in str(e.value)
+
+
+# ------------------------------------------------------------------ [mesh] keys the mesh would not read
+@pytest.mark.parametrize("old,new,key", [
+    # a structured generator: mesh.periodic was ignored (its pairs are its params.periodic)
+    ('[initial]', 'periodic = ["zmin:zmax"]\n[initial]', "mesh.periodic"),
+    # a misspelt argument of the generator: found when the mesh was built (the run's start)
+    ('periodic = "z"}', 'periodc = "z"}', "mesh.params"),
+    ('generator = "box"', 'generator = "box"\nresolution = "tiny"', "mesh.resolution"),
+])
+def test_mesh_keys_a_structured_generator_would_not_read_are_refused_at_load(old, new, key):
+    text = tiny_case("m")
+    assert old in text
+    with pytest.raises(CaseError) as e:
+        load_case_text(text.replace(old, new, 1))
+    assert e.value.key == key, str(e.value)
+
+
+def test_a_misspelt_generator_argument_names_the_close_one():
+    with pytest.raises(CaseError) as e:
+        load_case_text(tiny_case("m").replace('periodic = "z"}', 'periodc = "z"}'))
+    assert "did you mean 'periodic'" in str(e.value)
+
+
+@pytest.mark.parametrize("mesh,key", [
+    ('[mesh]\nfile = "box.msh"\nresolution = "tiny"\n', "mesh.resolution"),
+    ('[mesh]\nfile = "box.msh"\nparams = {nx = 4}\n', "mesh.params"),
+    ('[mesh]\ngenerator = "gaussian_box"\nresolution = "tiny"\nparams = {nx = 4}\n', "mesh.params"),
+])
+def test_mesh_keys_a_file_or_shipped_mesh_would_ignore_are_refused_at_load(mesh, key):
+    text = tiny_case("m")
+    start = text.index("[mesh]")
+    end = text.index("[initial]")
+    with pytest.raises(CaseError) as e:
+        load_case_text(text[:start] + mesh + text[end:])
+    assert e.value.key == key and "ignored" in str(e.value), str(e.value)
+
+
+def test_a_misspelt_generator_argument_in_a_sweep_refuses_the_study(tmp_path):
+    body = STUDY.replace('key = "fluid.mu"\nvalues = [1e-3, 2e-3]',
+                         'key = "mesh.params.nzz"\nvalues = [1, 2]')
+    f = _files(tmp_path, body)
+    cfg = sweep.load_study(f)
+    with pytest.raises(CaseError) as e:
+        for r in sweep.plan(cfg):  # what ufvm study does before any run starts
+            sweep.make_case(cfg, r)
+    assert e.value.key == "mesh.params" and "[run 1]" in str(e.value) and "nzz" in str(e.value)

@@ -159,7 +159,7 @@ def load_case_text(text: str | bytes, file: str = "<case>", base_dir: Path | Non
     except RecursionError:  # pragma: no cover - absurdly nested input
         raise CaseError("case nested too deeply", file=file) from None
     case["_source"] = {"file": file, "overrides": list(overrides)}
-    check_shipped_resolution(case)
+    check_mesh_keys(case)
     if not case["case"]["name"]:  # named after its file (cases/x/case.toml: after its folder, x)
         stem = Path(file).stem if str(file).endswith(".toml") else ""
         name = stem if stem and stem != "case" else (Path(base_dir).name if base_dir else "")
@@ -191,10 +191,67 @@ def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>"
     data, keys = apply_overrides(raw, overrides)
     case = schema.validate(data, file=name, base_dir=base_dir, overrides=keys)
     case["_source"] = {"file": name, "overrides": list(overrides)}
-    check_shipped_resolution(case)
+    check_mesh_keys(case)
     if not case["case"]["name"]:
         case["case"]["name"] = "case"
     return case
+
+
+def check_mesh_keys(case: dict) -> None:
+    """The [mesh] keys a case gives are ones its kind of mesh reads, checked when the case is
+    validated (a study: before any run starts), without building the mesh; a CaseError naming
+    the key.  mesh.file reads the file as it is (no resolution, no params); a shipped mesh takes
+    a resolution its generator parses (:func:`check_shipped_resolution`) and no params; a
+    ufvm.mesh.generate function takes params (and a resolution) it accepts, and its periodic
+    pairs in its params (mesh.periodic is for .msh meshes)."""
+    if (case.get("flow") or {}).get("mode") == "analytic":
+        return
+    m = case.get("mesh") or {}
+    src = case.get("_source", {}).get("file", "<case>")
+    name = m.get("generator")
+    if m.get("file"):
+        for k in ("resolution", "params"):
+            if m.get(k):
+                raise CaseError(f"mesh.{k} is for a generator; mesh.file {str(m['file'])!r} is read as it is "
+                                "(the key would be ignored)", file=src, key=f"mesh.{k}")
+        return
+    if not isinstance(name, str) or not _NAME_OK.match(name):
+        return
+    if name in shipped_meshes():
+        if m.get("params"):
+            raise CaseError(f"shipped mesh {name!r} takes mesh.resolution, not mesh.params (those are the "
+                            "arguments of a ufvm.mesh.generate function; they would be ignored)", file=src,
+                            key="mesh.params")
+        check_shipped_resolution(case)
+        return
+    try:
+        fn = getattr(importlib.import_module("ufvm.mesh.generate"), name, None)
+    except ImportError:
+        return
+    if not callable(fn):
+        return
+    if m.get("periodic"):
+        raise CaseError(f"generator {name!r} pairs its periodic patches itself: give them in mesh.params "
+                        f"(e.g. periodic = \"z\"), not mesh.periodic {list(m['periodic'])!r} (it would be ignored)",
+                        file=src, key="mesh.periodic")
+    import inspect
+
+    sig = inspect.signature(fn)
+    if m.get("resolution") is not None and "resolution" not in sig.parameters:
+        raise CaseError(f"generator {name!r} takes no resolution; give its arguments in mesh.params",
+                        file=src, key="mesh.resolution")
+    kwargs = dict(m.get("params") or {})
+    if m.get("resolution") is not None:
+        kwargs.setdefault("resolution", m["resolution"])
+    try:
+        sig.bind_partial(**kwargs)  # unknown names (a missing argument: when the mesh is built)
+    except TypeError as e:
+        import difflib
+
+        unknown = [k for k in kwargs if k not in sig.parameters]
+        close = difflib.get_close_matches(unknown[0], list(sig.parameters), n=1) if unknown else []
+        raise CaseError(f"generator {name!r}: {e}" + (f"; did you mean {close[0]!r}?" if close else "")
+                        + f" (its arguments: {', '.join(sig.parameters)})", file=src, key="mesh.params") from None
 
 
 def check_shipped_resolution(case: dict) -> None:
