@@ -278,3 +278,26 @@ def test_a_misspelt_generator_argument_in_a_sweep_refuses_the_study(tmp_path):
         for r in sweep.plan(cfg):  # what ufvm study does before any run starts
             sweep.make_case(cfg, r)
     assert e.value.key == "mesh.params" and "[run 1]" in str(e.value) and "nzz" in str(e.value)
+
+
+def test_a_missing_mesh_file_of_a_run_refuses_the_study_before_any_run(tmp_path, capsys, monkeypatch):
+    """A swept mesh.file that is not there failed only when its run started (exit 4), after
+    the runs before it; now `ufvm study` refuses the study naming the run and the file."""
+    monkeypatch.chdir(tmp_path)
+    from ufvm.mesh import generate, native
+
+    native.save(generate.box(4, 4, 1, hi=(0.01, 0.01, 0.0025), periodic="z"), tmp_path / "a.npz")
+    text = tiny_case("m")
+    s, e = text.index("[mesh]"), text.index("[initial]")
+    case = text[:s] + '[mesh]\nfile = "a.npz"\n' + text[e:]
+    body = STUDY.replace('key = "fluid.mu"\nvalues = [1e-3, 2e-3]',
+                         f'key = "mesh.file"\nvalues = ["{tmp_path / "a.npz"}", "{tmp_path / "b.npz"}"]\n'
+                         'labels = ["a", "b"]')
+    f = _files(tmp_path, body, case)
+    rc = main(["study", str(f), "--max-runs", "0"])
+    err = capsys.readouterr().err
+    assert rc == 3 and "[run b]" in err and "mesh.file" in err and "b.npz" in err, err
+    assert not (tmp_path / "runs").exists()
+    # the file present: the study plans its two runs
+    native.save(generate.box(4, 4, 1, hi=(0.01, 0.01, 0.0025), periodic="z"), tmp_path / "b.npz")
+    assert main(["study", str(f), "--max-runs", "0"]) == 10

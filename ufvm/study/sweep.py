@@ -506,6 +506,9 @@ def make_case(cfg: dict, run: dict) -> dict:
     where = f"{cfg['study_file']} [run {run['name']}]"
     case = validate_dict(raw, cfg["case_overrides"], name=where, base_dir=p.parent)
     case["_source"]["base_case"] = str(p)
+    mf = case["mesh"]["file"] if case["flow"]["mode"] != "analytic" else None
+    if mf and not Path(mf).is_file():  # found before any run starts, not when this one does
+        raise CaseError(f"mesh file not found: {mf}", file=where, key="mesh.file")
     if cfg["precursor"]["relative_time"] and run["deps"]:
         _shift_times(case, _precursor_time(cfg, run))
     return case
