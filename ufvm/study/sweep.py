@@ -772,10 +772,11 @@ class _RunOne:
 
 
 def _write_json(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
+    """Atomically, through a temporary file of its own (two studies writing one summary.json
+    at once no longer share one .tmp name)."""
+    from ufvm.io.checkpoint import atomic_write_bytes
+
+    atomic_write_bytes(path, (json.dumps(data, indent=1, sort_keys=True, default=str) + "\n").encode())
 
 
 def check_done(cfg: dict, run: dict) -> bool:
