@@ -8,9 +8,15 @@
   schedule (``release_offset``: each bubble released at a point fixed relative to the moving
   core).  Value: the travel (U_c, Y_c, the late core velocity), the state at the end, the
   decay rate of L_vx over a window (eq. 31); the series in the run folder (``track.csv``).
+  ``decay_fit = "cell_crossing"`` fits that rate with the cell-crossing oscillation modelled,
+  ``area_file`` records L_vx with the disc's rim cells weighted by their share of the disc
+  (:func:`angular_momentum_area`) beside it (docs/decisions.md "Vortex-tube study: L_vx across
+  the cells").
 * ``tracked_settling``: every bubble about the tracked core, every step (``bubbles.csv``);
   value: the settling point (r_s / r_c, theta_s) of each diameter, averaged over the bubbles
-  still free and the samples with X_c in a window (Table VI).
+  still free and the samples with X_c in a window (Table VI).  ``core_time = "bubbles"`` pairs
+  the bubbles with the core at their own time level (t^{n+3/2} in the coupled runs, t^{n+1} in
+  the one-way run) instead of the flow's.
 
 The cross-run numbers (W of eq. 29 and E of eq. 32 between a coupled run and the one-way run
 of its strength, R_rel, the paper's tables beside ours) and the figures are
@@ -86,6 +92,38 @@ def _check_window(spec, key, file):
         raise CaseError(f"expected [x0, x1] with x0 <= x1, got {w!r}", file=file, key=f"metric {spec['name']}.{key}")
 
 
+def angular_momentum_area(centroid, u, volume, centre, radius, cell, rho=1000.0, sense=1, plane=(0, 1), mask=None):
+    """L_vx of eq. 30 with each cell counted by its share of the disc r < ``radius``: weight
+    clip((radius - r_cv)/cell + 1/2, 0, 1), the area fraction of a cell of width ``cell`` cut
+    by the disc's edge (exact for an edge parallel to the cell's faces, a second-order
+    approximation otherwise).  eq. 30 counts a cell wholly or not at all, so L_vx jumps by
+    rho u_theta r V each time a rim cell's centre crosses r = radius as the core moves (a few
+    per cent of L_vx per cell crossing on the paper grid); the weighted sum changes
+    continuously with the centre.  Sign and units as
+    :func:`ufvm.diagnostics.vortex.angular_momentum`."""
+    from ufvm.diagnostics.vortex import azimuthal_velocity
+
+    r, ut = azimuthal_velocity(centroid, u, centre, plane)
+    w = np.clip((radius - r) / float(cell) + 0.5, 0.0, 1.0)
+    if mask is not None:
+        w = np.where(mask, w, 0.0)
+    rho = np.broadcast_to(np.asarray(rho, dtype=float), r.shape)
+    k = w > 0
+    return float(sense * (w[k] * rho[k] * ut[k] * r[k] * np.asarray(volume, dtype=float)[k]).sum())
+
+
+def cell_size_x(mesh) -> float:
+    """The cells' spacing along x: the median centroid distance across the faces normal to x
+    (the period of the cell crossings of a core travelling along x; 1.25 mm on the paper
+    grid, Table IV)."""
+    nb = np.asarray(mesh.face_neighbour)
+    f = np.nonzero((nb >= 0) & (np.abs(mesh.face_normal[:, 0]) > 0.99))[0]
+    if f.size == 0:
+        raise CaseError("no faces normal to x: no cell spacing along the travel")
+    x = mesh.cell_centroid[:, 0]
+    return float(np.median(np.abs(x[nb[f]] - x[mesh.face_owner[f]])))
+
+
 # ------------------------------------------------------------------------------ vortex_track
 class TrackSampler:
     """The eq-28 centre of the moving core and what is measured on it, one row per sample
@@ -102,6 +140,7 @@ class TrackSampler:
         self.snap_cells = np.zeros((0, 3))
         self.fields: list[tuple[float, int, np.ndarray]] = []  # (t, step, omega_z of every cell): field_x
         self.last_omega = None
+        self.area_rows: list[list[float]] = []  # (t, l_vx_area): area_file
         self._next_report = time.perf_counter() + 30
         self._t0 = time.perf_counter()
 
@@ -129,7 +168,9 @@ class TrackSampler:
                 "field_t": np.array([f[0] for f in self.fields], float),
                 "field_step": np.array([f[1] for f in self.fields], float),
                 "field_omega": (np.array([f[2] for f in self.fields], np.float32) if self.fields
-                                else np.zeros((0, 0), np.float32))}
+                                else np.zeros((0, 0), np.float32)),
+                **({"area_rows": np.array(self.area_rows, float).reshape(-1, 2)} if self.spec.get("area_file")
+                   else {})}
 
     def set_state(self, st: dict) -> None:
         self.rows = [list(r) for r in np.asarray(st["rows"], float).reshape(-1, len(TRACK_KEYS))]
@@ -147,6 +188,8 @@ class TrackSampler:
             self.fields = [(float(t), int(k), om[i]) for i, (t, k) in
                            enumerate(zip(np.asarray(st["field_t"], float).ravel(),
                                          np.asarray(st["field_step"], float).ravel()))]
+        if "area_rows" in st:
+            self.area_rows = [list(r) for r in np.asarray(st["area_rows"], float).reshape(-1, 2)]
 
     # ---- positions ------------------------------------------------------------------------
     def shift(self) -> float:
@@ -189,6 +232,13 @@ class TrackSampler:
                            wall_margin=self.spec["wall_margin"])
         self.seed = (s.xc, s.yc)
         self.rows.append([s.t, s.xc, s.yc, s.omega_peak, s.l_vx, s.gamma, s.r_core])
+        if self.spec.get("area_file"):
+            from ufvm.diagnostics.vortex import window_mask
+
+            base = window_mask(m.cell_centroid, walls=self._walls, wall_margin=self.spec["wall_margin"])
+            self.area_rows.append([s.t, angular_momentum_area(m.cell_centroid, sim.solver.u, m.cell_volume,
+                                                              (s.xc, s.yc), self.rc, self._cell, rho=sim.rho_l,
+                                                              sense=-1, mask=base)])
         self.last_omega = om
         return s
 
@@ -199,6 +249,8 @@ class TrackSampler:
         self._lz = float(bb[1, 2] - bb[0, 2])
         self._h = 0.5 * float(np.median(sim.mesh.cell_volume / (bb[1, 2] - bb[0, 2])) ** 0.5)
         self._off = np.asarray(self.spec["release_offset"] or [0.0, 0.0], float) * self.rc
+        if self.spec.get("area_file") or self.spec.get("decay_fit", "linear") != "linear":
+            self._cell = float(self.spec.get("cell_size") or cell_size_x(sim.mesh))
 
     def _arrived(self, sim) -> bool:
         stop = self._x(self.spec["stop_x"])
@@ -248,6 +300,15 @@ class TrackSampler:
     def arrays(self) -> dict[str, np.ndarray]:
         a = np.array(self.rows, float).reshape(-1, len(TRACK_KEYS))
         return {k: a[:, i] for i, k in enumerate(TRACK_KEYS)}
+
+    def area_arrays(self) -> dict[str, np.ndarray]:
+        """The area_file series (t, xc, yc, l_vx_area) on the samples that have it."""
+        ar = np.array(self.area_rows, float).reshape(-1, 2)
+        a = self.arrays()
+        k = np.searchsorted(a["t"], ar[:, 0]) if a["t"].size else np.zeros(0, int)
+        k = np.clip(k, 0, max(a["t"].size - 1, 0))
+        return {"t": ar[:, 0], "xc": a["xc"][k] if k.size else ar[:, 0] * np.nan,
+                "yc": a["yc"][k] if k.size else ar[:, 0] * np.nan, "l_vx_area": ar[:, 1]}
 
 
 def progress_fraction(rows, t: float, t_end: float, stop_x_m: float | None, jet_end: float) -> float:
@@ -337,6 +398,16 @@ class VortexTrack:
             Key("end_radial_file", "str", None, "the radial omega_z profile at the end (r, omega_z)"),
             Key("decay_window", "list[float]", None, "[h_jet] eps: the L_vx decay rate over X_c in this "
                 "window (eq 31)"),
+            Key("decay_fit", "str", "linear", "how eps is fitted: 'linear' (least-squares line of L_vx, eq 31) "
+                "or 'cell_crossing' (the line beside a Fourier series in the core's cell phase; also gives "
+                "eps_linear, eps_stderr)", choices=("linear", "cell_crossing")),
+            Key("cell_harmonics", "int", 8, "harmonics of the cell-phase series of decay_fit = 'cell_crossing'",
+                min=1),
+            Key("cell_size", "float", None, "the cells' spacing along the travel (default: from the mesh, "
+                "the median across x-normal faces)", unit="m", min=0.0, min_inclusive=False),
+            Key("area_file", "str", None, "also record L_vx with the rim cells weighted by their share of "
+                "the r_c disc (t, xc, yc, l_vx_area; no jumps as the core crosses the cells); with "
+                "decay_window it gives eps_area"),
             Key("field_x", "list[float]", None, "[h_jet] omega_z of every cell at the first sample (after "
                 "jet_end) with X_c >= each of these goes to field_file (Fig 8)"),
             Key("field_file", "str", "field_omega.npz", "file of those fields (xy, omega float32, t, step)"),
@@ -354,7 +425,7 @@ class VortexTrack:
             raise CaseError("release_offset needs precursor_metric (the core it is relative to)", file=file,
                             key=f"metric {spec['name']}.precursor_metric")
         _check_window(spec, "decay_window", file)
-        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_file"):
+        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_file", "area_file"):
             v = spec[k]
             if v is not None and (not v or "/" in v or "\\" in v or v.startswith(".")):
                 raise CaseError(f"{v!r} is not a plain file name (it is written into the run folder)", file=file,
@@ -401,10 +472,36 @@ class VortexTrack:
 
             xw = tuple(sampler._x(v) for v in spec["decay_window"])
             try:
-                res["eps"] = decay_rate(a["t"], a["l_vx"], a["xc"], xw)
+                if spec.get("decay_fit", "linear") == "linear":
+                    res["eps"] = decay_rate(a["t"], a["l_vx"], a["xc"], xw)
+                else:
+                    res.update(_eps_cell_crossing(a["t"], a["l_vx"], a["xc"], xw, sampler._cell,
+                                                  int(spec["cell_harmonics"])))
             except (ValueError, ZeroDivisionError) as e:
                 res["eps"], res["eps_error"] = None, str(e)
+        if spec.get("area_file"):
+            aa = sampler.area_arrays()
+            write_csv(d / spec["area_file"], ["t", "xc", "yc", "l_vx_area"],
+                      np.column_stack([aa[k] for k in ("t", "xc", "yc", "l_vx_area")]))
+            if spec["decay_window"] is not None:
+                from ufvm.diagnostics.series import decay_fit
+
+                try:
+                    f = decay_fit(aa["t"], aa["l_vx_area"], aa["xc"], xw, cell=None)
+                    res["eps_area"], res["eps_area_stderr"] = f.eps, f.stderr
+                except ValueError as e:
+                    res["eps_area"], res["eps_area_error"] = None, str(e)
         return res
+
+
+def _eps_cell_crossing(t, L, X, xw, cell, harmonics) -> dict:
+    """eps of decay_fit = 'cell_crossing' with its error, and the plain line's beside it."""
+    from ufvm.diagnostics.series import decay_fit
+
+    f = decay_fit(t, L, X, xw, cell=cell, harmonics=harmonics)
+    f0 = decay_fit(t, L, X, xw, cell=None, lag=f.lag)
+    return {"eps": f.eps, "eps_stderr": f.stderr, "eps_linear": f0.eps, "eps_linear_stderr": f0.stderr,
+            "eps_cell": cell, "eps_residual_rms": f.residual_rms, "eps_linear_residual_rms": f0.residual_rms}
 
 
 # ------------------------------------------------------------------------------ tracked_settling
@@ -435,6 +532,30 @@ def settling(x_settle_m, a: dict, B: np.ndarray, diameters, d_of_id, r_c: float 
                             "theta_s": float(np.arctan2(np.sin(th).mean(), np.cos(th).mean())),
                             "n_samples": int(free.sum()), "n_free_end": int(np.sum(blk[-1, :, 2] == 0))}
     return out
+
+
+def core_at(row_prev, row, t):
+    """(xc, yc) of the core at time t, linear through two track rows (t, xc, yc, ...)."""
+    t0, t1 = float(row_prev[0]), float(row[0])
+    a = (t - t1) / (t1 - t0) if t1 != t0 else 0.0
+    return [float(row[1] + a * (row[1] - row_prev[1])), float(row[2] + a * (row[2] - row_prev[2]))]
+
+
+def bubble_time_core(t_track, xc, yc, t_samples, staggered: bool):
+    """The core at the bubbles' time level for samples taken after the steps ending at
+    t_samples (track times): t_samples itself in a one-way run, t + dt/2 (dt = that step) in a
+    two-way or volumetric run, whose bubbles are advanced to t^{n+3/2} before the flow reaches
+    t^{n+1} (ufvm.loop, Fig. 22).  (t_b, xc(t_b), yc(t_b)), linear in the track."""
+    t_track = np.asarray(t_track, float)
+    ts = np.asarray(t_samples, float)
+    if not staggered:
+        return ts, np.interp(ts, t_track, xc), np.interp(ts, t_track, yc)
+    k = np.clip(np.searchsorted(t_track, ts - 1e-12), 1, t_track.size - 1)
+    tb = ts + 0.5 * (ts - t_track[k - 1])
+    j = np.clip(np.searchsorted(t_track, tb), 1, t_track.size - 1)  # linear through the bracketing rows
+    w = (tb - t_track[j - 1]) / (t_track[j] - t_track[j - 1])
+    xc, yc = np.asarray(xc, float), np.asarray(yc, float)
+    return tb, xc[j - 1] + w * (xc[j] - xc[j - 1]), yc[j - 1] + w * (yc[j] - yc[j - 1])
 
 
 class BubbleSampler:
@@ -468,7 +589,13 @@ class BubbleSampler:
             out[ids[ok], 2] = c.status[ok]
         self.b.append(out)
         r = self.track.rows[-1]
-        self.core.append([r[0], r[1], r[2]])
+        if self.spec.get("core_time", "step") == "bubbles" and len(self.track.rows) >= 2:
+            # the core where it is at the bubbles' time level (t^{n+3/2} in a coupled run),
+            # extrapolated along its last step
+            tb = float(getattr(drv.sim, "t_b", r[0]))
+            self.core.append([r[0], *core_at(self.track.rows[-2], r, tb)])
+        else:
+            self.core.append([r[0], r[1], r[2]])
 
     def state(self):
         n = getattr(self, "n", 0)
@@ -492,7 +619,10 @@ class TrackedSettling:
             Key("relative_to", "float", None, "[h_jet] x_window shifted by X_c at the run's start - relative_to"),
             Key("h_jet", "float", H_JET, "the unit of the X positions", unit="m", min=0.0, min_inclusive=False),
             Key("r_c", "float", RC_PAPER, "r_s is given in r_c", unit="m", min=0.0, min_inclusive=False),
-            Key("file", "str", "bubbles.csv", "the positions (t, bubble, d_um, x, y, status, xc, yc)")]
+            Key("file", "str", "bubbles.csv", "the positions (t, bubble, d_um, x, y, status, xc, yc)"),
+            Key("core_time", "str", "step", "the core the bubbles are measured from: 'step' (the flow's "
+                "sample after each step) or 'bubbles' (the core at the bubbles' time level, half a step "
+                "later in a two-way or volumetric run)", choices=("step", "bubbles"))]
 
     sampler = BubbleSampler
 
