@@ -2,6 +2,7 @@
 VI-VII, Figs 8-18, 20, 21), from the results of ``ufvm study cases/vortex_tube/study.toml``.
 
     python cases/vortex_tube/analysis.py RESULTS_DIR [--out DIR] [--rrel printed] [--fig8 CKPT ...]
+        [--cell-model] [--core-time bubbles] [--lvx-report DIR]
 
 (``--fig8``: Fig 8's vorticity fields from checkpoints of a precursor, written to
 ``fig8_vorticity.npz``; the runs keep only their newest two checkpoints, so copy them while the
@@ -17,6 +18,14 @@ is read the same way.
 Writes into DIR (default RESULTS_DIR): ``tables.md`` (precursors, Tables VI and VII beside the
 paper's), ``table_VI.csv``, ``table_VII.csv``, ``tables.json`` (every number), the figures'
 CSVs and PNGs, and ``runs/<run>__<file>`` (a copy of every run's series).
+
+``--cell-model``: E with eps fitted beside the cell-crossing oscillation of L_vx (a Fourier
+series in the core's cell phase, ufvm.diagnostics.series.decay_fit) and W from omega_p with
+that oscillation removed; ``--core-time bubbles``: Table VI with the bubbles measured from the
+core at their own time level (half a step after the flow's in the two-way and volumetric
+runs); ``--lvx-report DIR``: only the comparison of those estimators with today's (DIR:
+``lvx.csv``, ``settling_time_level.csv``, ``lvx.json``, ``lvx.png``; docs/decisions.md
+"Vortex-tube study: L_vx across the cells").  Without them, today's numbers.
 
 Cross-run numbers, here and nowhere else: W (eq 29, peak vorticity of a coupled run against
 the one-way run of its strength over the X_c window) and E (eq 32, the change of the L_vx decay
@@ -39,6 +48,8 @@ import numpy as np
 from ufvm.study.metrics_vortex_tube import H_JET, RC_PAPER, T_JET, write_csv as _write_csv
 
 GAMMA_PAPER = {1.0: 0.0159, 1.3: 0.0207, 1.6: 0.0254}
+CELL_X = 1.0 / 800  # [m] the paper grid's spacing along X: 1 m over 800 cells (Table IV)
+CELL_HARMONICS = 8  # harmonics of the cell-phase series of --cell-model
 
 
 def _ctag(C: float) -> str:
@@ -195,14 +206,30 @@ def _settling_from_csv(cfg, runs: Runs, rr, win) -> dict:
     B[k[ok], ids, 2] = b["status"][ok]
     d_of_id = [diam[i % len(diam)] for i in range(nb)]
     lo, hi = (v * H_JET for v in win["x_settle"])
-    return settling((lo, hi), {"xc": tr["xc"][1:], "yc": tr["yc"][1:]}, B, diam, d_of_id)
+    core = {"xc": tr["xc"][1:], "yc": tr["yc"][1:]}
+    if cfg.get("core_time") == "bubbles":
+        from ufvm.study.metrics_vortex_tube import bubble_time_core
+
+        _, xb, yb = bubble_time_core(tr["t"], tr["xc"], tr["yc"], t_s, staggered=not rr["_name"].endswith("one-way"))
+        # the window stays on the flow's X_c (the sample's), the centre moves to the bubbles' time
+        return _settling_about(settling, (lo, hi), core, {"xc": xb, "yc": yb}, B, diam, d_of_id)
+    return settling((lo, hi), core, B, diam, d_of_id)
+
+
+def _settling_about(settling, win_m, core_window, core_centre, B, diam, d_of_id) -> dict:
+    """Table VI with the samples chosen by core_window's X_c and the bubbles measured from
+    core_centre (the same samples)."""
+    m = (core_window["xc"] >= win_m[0]) & (core_window["xc"] <= win_m[1])
+    Bm = B.copy()
+    Bm[~m] = np.nan
+    return settling((-np.inf, np.inf), core_centre, Bm, diam, d_of_id)
 
 
 def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
     """Tables VI-VII, W, E, R_rel and the figures from the finished runs."""
     from ufvm.data import load_paper_tables
     from ufvm.diagnostics.reaction import relative_reaction
-    from ufvm.diagnostics.series import decay_rate, fit_line, peak_vorticity_increase
+    from ufvm.diagnostics.series import fit_line
 
     P = load_paper_tables()
     out = Path(out)
@@ -248,13 +275,12 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
                     tv = rr["_track"]
                     tag = "" if cp == "volumetric" else "_twoway"
                     try:
-                        row["W" + tag] = peak_vorticity_increase(to["xc"], to["omega_peak"], tv["xc"],
-                                                                 tv["omega_peak"], x_window=xw)
+                        row["W" + tag] = _w_of(cfg, to, tv, xw)
                     except ValueError as e:
                         row["W" + tag + "_error"] = str(e)
                     try:
-                        e1 = decay_rate(to["t"], to["l_vx"], to["xc"], xw)
-                        e2 = decay_rate(tv["t"], tv["l_vx"], tv["xc"], xw)
+                        e1 = _eps_of(cfg, to, xw)
+                        e2 = _eps_of(cfg, tv, xw)
                         row["eps_oneway"] = e1
                         row["eps" + tag if tag else "eps_volumetric"] = e2
                         row["E" + tag] = (e2 - e1) / e1 * 100.0
@@ -284,6 +310,38 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
     _write_outputs(cfg, runs, out, summary)
     (out / "tables.json").write_text(json.dumps(summary, indent=1, sort_keys=True, default=_jsonable) + "\n")
     return summary
+
+
+def _eps_of(cfg: dict, tr: dict, xw) -> float:
+    """eps (eq. 31) of a track over the X window [m]: the least-squares line, or with
+    --cell-model beside the cell-crossing oscillation."""
+    from ufvm.diagnostics.series import decay_fit, decay_rate
+
+    if not cfg.get("cell_model"):
+        return decay_rate(tr["t"], tr["l_vx"], tr["xc"], xw)
+    return decay_fit(tr["t"], tr["l_vx"], tr["xc"], xw, cell=cfg.get("cell_x", CELL_X),
+                     harmonics=cfg.get("cell_harmonics", CELL_HARMONICS)).eps
+
+
+def _clean_peak(cfg: dict, tr: dict, xw):
+    """(X_c, omega_p) over the window widened by one cell each side, with --cell-model the
+    cell-crossing oscillation removed (a quadratic in t beside the cell-phase series)."""
+    from ufvm.diagnostics.series import remove_cell_oscillation
+
+    h = cfg.get("cell_x", CELL_X)
+    wide = (xw[0] - h, xw[1] + h)
+    m, y = remove_cell_oscillation(tr["t"], np.abs(tr["omega_peak"]), tr["xc"], h,
+                                   cfg.get("cell_harmonics", CELL_HARMONICS), x_window=wide)
+    return tr["xc"][m], y
+
+
+def _w_of(cfg: dict, to: dict, tv: dict, xw) -> float:
+    """W (eq. 29) of a coupled run's track tv against the one-way track to."""
+    from ufvm.diagnostics.series import peak_vorticity_increase
+
+    if not cfg.get("cell_model"):
+        return peak_vorticity_increase(to["xc"], to["omega_peak"], tv["xc"], tv["omega_peak"], x_window=xw)
+    return peak_vorticity_increase(*_clean_peak(cfg, to, xw), *_clean_peak(cfg, tv, xw), x_window=xw)
 
 
 def _jsonable(v):
@@ -1033,6 +1091,175 @@ def _fig21(plt, cfg, runs: Runs, out: Path, summary: dict):
     _save(fig, cfg, out / "fig21.png")
 
 
+# ------------------------------------------------------------------------------ --lvx-report
+def _shift_spread(fn, xw, h, n=16):
+    """fn(window) over the window's start moved by k/n of a cell (k = 0..n-1) and its end by 0
+    or half a cell: (value at the window itself, std, peak-to-peak) - how much an estimate
+    depends on where the window cuts the cell crossings."""
+    v = np.array([fn((xw[0] + k * h / n, xw[1] + k * h / n + e)) for k in range(n) for e in (0.0, 0.5 * h)])
+    return float(fn(xw)), float(v.std()), float(np.ptp(v))
+
+
+def lvx_report(cfg: dict, runs: Runs, out: Path) -> Path:
+    """The L_vx estimators side by side on the study's tracks (``--lvx-report``): per run the
+    cell-crossing oscillation of L_vx about the eq-31 line and about the cell-phase model, eps
+    with its errors (Newey-West; textbook; spread over window shifts); per case E and W both
+    ways; Table VI's r_s / theta_s about the core at the flow's and at the bubbles' time level.
+    Writes lvx.csv, settling_time_level.csv, lvx.json, lvx.png into out."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ufvm.diagnostics.series import cell_phase, decay_fit, remove_cell_oscillation
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    h = float(cfg.get("cell_x", CELL_X))
+    K = int(cfg.get("cell_harmonics", CELL_HARMONICS))
+    cm = dict(cfg, cell_model=True, cell_x=h, cell_harmonics=K)
+    lin = dict(cfg, cell_model=False)
+    P = __import__("ufvm.data", fromlist=["load_paper_tables"]).load_paper_tables()
+    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
+    runs_rep, cases, settle = {}, [], []
+
+    def fit(tr, xw, k):
+        return decay_fit(tr["t"], tr["l_vx"], tr["xc"], xw, cell=h if k else None, harmonics=k or 1,
+                         lag=_lag(tr, xw))
+
+    def _lag(tr, xw):
+        m = (tr["xc"] >= xw[0]) & (tr["xc"] <= xw[1])
+        return int(np.ceil(2.0 * m.sum() * h / max(np.ptp(tr["xc"][m]), 1e-300)))
+
+    for C in cfg["strengths"]:
+        pre = _load_run(runs, _pre_name(cfg, C))
+        if pre is None:
+            continue
+        win = windows(cfg, pre)
+        xw = tuple(v * H_JET for v in win["x_window"])
+        one = _load_run(runs, f"{_tag(cfg, C)}_one-way")
+        rr_all = {"one-way": one}
+        for d in cfg["diameters_um"]:
+            for cp in ("two-way", "volumetric"):
+                rr_all[f"d{int(d)}_{cp}"] = _load_run(runs, f"{_tag(cfg, C)}_d{int(d)}_{cp}")
+        for key, rr in rr_all.items():
+            if rr is None:
+                continue
+            tr = rr["_track"]
+            f0, f1 = fit(tr, xw, 0), fit(tr, xw, K)
+            s0 = _shift_spread(lambda w: fit(tr, w, 0).eps, xw, h)
+            s1 = _shift_spread(lambda w: fit(tr, w, K).eps, xw, h)
+            runs_rep[rr["_name"]] = {
+                "eps_linear": f0.eps, "eps_cell": f1.eps, "stderr_linear": f0.stderr, "stderr_cell": f1.stderr,
+                "stderr_ols_linear": f0.stderr_ols, "stderr_ols_cell": f1.stderr_ols,
+                "shift_std_linear": s0[1], "shift_std_cell": s1[1],
+                "ptp_over_decay_linear": f0.residual_ptp / f0.decay, "rms_over_decay_linear": f0.residual_rms / f0.decay,
+                "ptp_over_decay_cell": f1.residual_ptp / f1.decay, "rms_over_decay_cell": f1.residual_rms / f1.decay,
+                "n": f0.n, "lag": f0.lag}
+        gp = GAMMA_PAPER.get(round(C, 1))
+        for d in cfg["diameters_um"]:
+            caseno = table_v.get((int(d), gp)) or (table_v.get((int(d), 0.0257)) if gp == 0.0254 else None)
+            vol = rr_all.get(f"d{int(d)}_volumetric")
+            if one is None or vol is None:
+                continue
+            to, tv = one["_track"], vol["_track"]
+
+            def e_of(w, c):
+                a, b = _eps_of(c, to, w), _eps_of(c, tv, w)
+                return (b - a) / a * 100.0
+
+            row = {"case": caseno, "C": C, "d_um": int(d)}
+            for tag, c in (("linear", lin), ("cell", cm)):
+                v, sd, pp = _shift_spread(lambda w: e_of(w, c), xw, h)
+                ro, rv = runs_rep[one["_name"]], runs_rep[vol["_name"]]
+                e1, e2 = ro[f"eps_{tag}"], rv[f"eps_{tag}"]
+                # Newey-West errors of the two slopes, taken as independent (conservative: the
+                # two runs cross the cells on nearly the same schedule)
+                se = 100.0 * abs(e2 / e1) * np.hypot(ro[f"stderr_{tag}"] / e1, rv[f"stderr_{tag}"] / e2)
+                row.update({f"E_{tag}": v, f"E_{tag}_stderr": float(se), f"E_{tag}_shift_std": sd,
+                            f"W_{tag}": _w_of(c, to, tv, xw),
+                            f"W_{tag}_shift_std": _shift_spread(lambda w: _w_of(c, to, tv, w), xw, h)[1]})
+            # paired: the slope of L_vol - L_one on the one-way run's samples (what the two runs
+            # share, the flow and most of the cell crossings, drops out of the difference)
+            dL = np.interp(to["t"], tv["t"], tv["l_vx"]) - to["l_vx"]
+            fd = decay_fit(to["t"], dL, to["xc"], xw, cell=h, harmonics=K, lag=_lag(to, xw))
+            f1 = fit(to, xw, K)
+            row["E_paired"] = fd.eps / f1.eps * 100.0
+            row["E_paired_stderr"] = float(100.0 * np.hypot(fd.stderr / f1.eps, fd.eps * f1.stderr / f1.eps ** 2))
+            if caseno:
+                row["paper_E"], row["paper_W"] = P["table_VII_E_percent"][caseno - 1], P["table_VII_W_percent"][caseno - 1]
+            cases.append(row)
+            srow = {"case": caseno, "C": C, "d_um": int(d)}
+            for cp in ("one-way", "two-way", "volumetric"):
+                rr = one if cp == "one-way" else rr_all.get(f"d{int(d)}_{cp}")
+                if rr is None:
+                    continue
+                for ct in ("step", "bubbles"):
+                    st = _settling_from_csv(dict(cfg, core_time=ct), runs, rr, win).get(str(int(d)), {})
+                    srow[f"rs_{cp}_{ct}"] = st.get("r_s_over_rc")
+                    srow[f"theta_{cp}_{ct}"] = st.get("theta_s")
+            for ct in ("step", "bubbles"):
+                a, b = srow.get(f"rs_one-way_{ct}"), srow.get(f"rs_two-way_{ct}")
+                srow[f"twoway_minus_oneway_percent_{ct}"] = (b / a - 1.0) * 100.0 if a and b else None
+            settle.append(srow)
+    hr = ["run", "n", "lag", "eps_linear", "stderr_linear", "stderr_ols_linear", "shift_std_linear",
+          "ptp_over_decay_linear", "rms_over_decay_linear", "eps_cell", "stderr_cell", "stderr_ols_cell",
+          "shift_std_cell", "ptp_over_decay_cell", "rms_over_decay_cell"]
+    _write_csv(out / "lvx_runs.csv", hr, [[n] + [runs_rep[n][k] for k in hr[1:]] for n in sorted(runs_rep)])
+    hc = ["case", "C", "d_um", "E_linear", "E_linear_stderr", "E_linear_shift_std", "E_cell", "E_cell_stderr",
+          "E_cell_shift_std", "E_paired", "E_paired_stderr", "paper_E", "W_linear", "W_linear_shift_std", "W_cell", "W_cell_shift_std", "paper_W"]
+    _write_csv(out / "lvx.csv", hc, [[r.get(k) for k in hc] for r in cases])
+    hs = ["case", "C", "d_um"] + [f"{q}_{cp}_{ct}" for cp in ("one-way", "two-way", "volumetric")
+                                  for ct in ("step", "bubbles") for q in ("rs", "theta")] + \
+        ["twoway_minus_oneway_percent_step", "twoway_minus_oneway_percent_bubbles"]
+    _write_csv(out / "settling_time_level.csv", hs, [[r.get(k) for k in hs] for r in settle])
+    summ = {"cell_x": h, "harmonics": K, "x_window": cfg["x_window"], "runs": runs_rep, "cases": cases,
+            "settling": settle}
+    (out / "lvx.json").write_text(json.dumps(summ, indent=1, sort_keys=True, default=_jsonable) + "\n")
+    # the figure: the oscillation against the cell phase, the series, E both ways
+    C0 = cfg["strengths"][0]
+    o1 = _load_run(runs, f"{_tag(cfg, C0)}_one-way")
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))
+    if o1 is not None:
+        tr = o1["_track"]
+        xw = tuple(v * H_JET for v in windows(cfg, _load_run(runs, _pre_name(cfg, C0)))["x_window"])
+        m = (tr["xc"] >= xw[0]) & (tr["xc"] <= xw[1])
+        t, L, X = tr["t"][m], tr["l_vx"][m], tr["xc"][m]
+        sl, ic = np.polyfit(t, L, 1)
+        ph = cell_phase(X, h)
+        ax[0].plot(ph, (L - (sl * t + ic)) * 1e6, ".", ms=2.5, color="C0", label="L_vx - eq-31 line")
+        _, Lc = remove_cell_oscillation(t, L, X, h, K, degree=1)
+        ax[0].plot(ph, (L - Lc) * 1e6, ".", ms=1.5, color="k", label=f"cell-phase series ({K} harmonics)")
+        ax[0].set_xlabel("cell phase of X_c (X_c / 1.25 mm mod 1)")
+        ax[0].set_ylabel(r"$L_{vx}$ about the line [$10^{-6}$ kg m$^2$/s]")
+        ax[0].legend(fontsize=7)
+        ax[0].set_title(f"(a) C = {C0} one-way: L_vx across one cell", fontsize=9)
+        ax[1].plot(t, L * 1e6, lw=0.5, color="C0", label="eq. 30 every step")
+        ax[1].plot(t, Lc * 1e6, lw=1.0, color="C3", label="cell-phase part removed")
+        f0, f1 = fit(tr, xw, 0), fit(tr, xw, K)
+        ax[1].plot(t, (sl * t + ic) * 1e6, "k--", lw=0.9,
+                   label=f"eps {f0.eps:.4g} +- {f0.stderr:.2g} (line), {f1.eps:.4g} +- {f1.stderr:.2g} (model)")
+        ax[1].set_xlabel("t [s]")
+        ax[1].legend(fontsize=6.5)
+        ax[1].set_title(f"(b) the W/E window X_c = {cfg['x_window'][0]}-{cfg['x_window'][1]} h_jet", fontsize=9)
+    ok = [r for r in cases if r.get("paper_E")]
+    x = np.arange(len(ok))
+    ax[2].errorbar(x - 0.1, [r["E_linear"] for r in ok], [r["E_linear_shift_std"] for r in ok], fmt="o", ms=4,
+                   color="C0", label="E, eq-31 line (tables)")
+    ax[2].errorbar(x + 0.1, [r["E_cell"] for r in ok], [r["E_cell_shift_std"] for r in ok], fmt="s", ms=4,
+                   color="C3", label="E, cell-phase model")
+    ax[2].plot(x, [r["paper_E"] for r in ok], "k^", mfc="none", label="paper (Table VII)")
+    ax[2].set_yscale("log")
+    ax[2].set_xticks(x, [str(r["case"]) for r in ok])
+    ax[2].set_xlabel("case (bars: std over window shifts within a cell)")
+    ax[2].set_ylabel("E [%]")
+    ax[2].legend(fontsize=7)
+    ax[2].set_title("(c) E both ways", fontsize=9)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    _save(fig, cfg, out / "lvx.png")
+    return out
+
+
 # ------------------------------------------------------------------------------ command
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -1042,14 +1269,30 @@ def main(argv=None) -> int:
     ap.add_argument("--fig8", nargs="+", default=None, metavar="CKPT",
                     help="first write Fig 8's data (fig8_vorticity.npz) from these checkpoints of a precursor")
     ap.add_argument("--fig8-source", default="", help="where those checkpoints come from (Fig 8's footnote)")
+    ap.add_argument("--cell-model", action="store_true",
+                    help="E and W with the cell-crossing oscillation of L_vx and omega_p modelled (default: "
+                         "the plain least-squares line and means, as the tables were made)")
+    ap.add_argument("--cell-x", type=float, default=CELL_X, help=f"the cells' spacing along X [m] (default "
+                    f"{CELL_X}, the paper grid)")
+    ap.add_argument("--core-time", choices=("step", "bubbles"), default="step",
+                    help="Table VI about the core at the flow's time ('step', default) or at the bubbles' "
+                         "time level ('bubbles': half a step later in two-way and volumetric runs)")
+    ap.add_argument("--lvx-report", default=None, metavar="DIR",
+                    help="write only the comparison of the L_vx / settling estimators into DIR")
     a = ap.parse_args(argv)
     res = Path(a.results)
+    if a.lvx_report:
+        cfg, runs = config(res)
+        cfg["cell_x"] = a.cell_x
+        print(f"analysis: L_vx report in {lvx_report(cfg, runs, Path(a.lvx_report))}", flush=True)
+        return 0
     if a.fig8:
         print(f"analysis: Fig 8 data in {fig8_snapshots(a.fig8, Path(a.out) if a.out else res, source=a.fig8_source)}",
               flush=True)
     cfg, runs = config(res)
     if a.rrel:
         cfg["rrel_variant"] = a.rrel
+    cfg.update({"cell_model": a.cell_model, "cell_x": a.cell_x, "core_time": a.core_time})
     summ = analyse(cfg, runs, Path(a.out) if a.out else res)
     n = sum(1 for r in summ["cases"] if r.get("rs_volumetric") is not None)
     print(f"analysis: {len(summ['precursors'])} precursors, {len(summ['cases'])} cases ({n} with a volumetric "
