@@ -984,7 +984,7 @@ def _fig17(plt, cfg, runs: Runs, out: Path, summary: dict):
 def _fig18(plt, cfg, runs: Runs, out: Path, summary: dict):
     """Fig 18: L_vx(t), one-way vs volumetric, largest bubbles, weakest vortex, with the fits of
     eq. 31 over the W/E window (and fig18.csv).  L_vx oscillates step to step as the core moves
-    across the cells (its 4 r_c window gains and loses cells): a running mean over one
+    across the cells (its r_c disc of eq. 30 gains and loses whole cells): a running mean over one
     cell-crossing time is drawn over the raw series; the fit uses the raw samples."""
     from ufvm.diagnostics.series import fit_line
 
