@@ -37,6 +37,15 @@ from ufvm.study.metrics_vortex_tube import H_JET, RC_PAPER, write_csv
 GAMMA_PAPER = {1.0: 0.0159, 1.3: 0.0207, 1.6: 0.0254}
 
 
+def centre_at(track, t: float) -> tuple[float, float]:
+    """The vortex centre (xc, yc) of a ``track.csv`` table at time ``t``, linear between the two
+    rows about it; a ``t`` outside the track is an error (a checkpoint the track does not cover)."""
+    tt = np.asarray(track["t"], dtype=float)
+    if not (tt[0] - 1e-12 <= t <= tt[-1] + 1e-12):
+        raise ValueError(f"t = {t} outside the track ({tt[0]} .. {tt[-1]})")
+    return float(np.interp(t, tt, track["xc"])), float(np.interp(t, tt, track["yc"]))
+
+
 def _ctag(C: float) -> str:
     return f"C{C:.1f}"
 
@@ -185,7 +194,9 @@ def main(argv=None):
         if last is not None:
             st1, _ = checkpoint.read(last)
             tr1 = np.genfromtxt(one / "track.csv", delimiter=",", names=True) if (one / "track.csv").is_file() else None
-            cen = (tr1["xc"][-1], tr1["yc"][-1]) if tr1 is not None else None
+            # the centre at the checkpoint's time, not the track's last row (the track runs on
+            # past the newest periodic checkpoint: 6 mm at C = 1.0)
+            cen = centre_at(tr1, float(st1["t"])) if tr1 is not None and "t" in st1 else None
             if cen is not None:
                 r1, ut1, om1 = measured_profile(S.cfg, sim, st1, cen)
                 vortices["measured_end"] = TabulatedVortex(r1, ut1, om1, rc)
