@@ -197,6 +197,10 @@ def validate_dict(raw: dict, overrides: Sequence[str] = (), name: str = "<dict>"
     return case
 
 
+_NO_NODE_MAP = ("mesh.node_map moves the nodes of a .msh (mesh.file or a shipped mesh) or of a "
+                "ufvm.mesh.generate generator that takes a node_map (box); generator {name!r} takes none")
+
+
 def check_mesh_keys(case: dict) -> None:
     """The [mesh] keys a case gives are ones its kind of mesh reads, checked when the case is
     validated (a study: before any run starts), without building the mesh; a CaseError naming
@@ -237,6 +241,11 @@ def check_mesh_keys(case: dict) -> None:
     import inspect
 
     sig = inspect.signature(fn)
+    if m.get("node_map") and "node_map" not in sig.parameters:
+        raise CaseError(_NO_NODE_MAP.format(name=name), file=src, key="mesh.node_map")
+    if "node_map" in (m.get("params") or {}):
+        raise CaseError(f"generator {name!r}: give the node map as mesh.node_map (a table {{type = NAME, ...}}), "
+                        "not mesh.params.node_map", file=src, key="mesh.params.node_map")
     if m.get("resolution") is not None and "resolution" not in sig.parameters:
         raise CaseError(f"generator {name!r} takes no resolution; give its arguments in mesh.params",
                         file=src, key="mesh.resolution")
@@ -616,8 +625,9 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
     :func:`mesh_cache_dir`, and reused by every run and study: not into each run's folder) or a
     ``ufvm.mesh.generate`` function called with ``params`` as keyword arguments (e.g.
     ``generator = "box"``, ``params = {nx = 8, ny = 8, nz = 1, periodic = "z"}``).  A
-    ``mesh.node_map`` mesh is made once into the cache too.  ``work_dir`` (the run folder) is
-    where they go only when the cache cannot be written."""
+    ``mesh.node_map`` .msh is made once into the cache too; a generator's (box's) nodes are
+    moved by the generator before it makes the cells (built in numpy each time, no cache).
+    ``work_dir`` (the run folder) is where they go only when the cache cannot be written."""
     if case["flow"]["mode"] == "analytic":
         return None
     m = case["mesh"]
@@ -639,9 +649,6 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
             msh = _mapped(msh, nmap, work_dir)
         with cache_lock(msh.parent):  # the native .npz beside it: made by one process
             return read_mesh(msh, m["periodic"])
-    if nmap:
-        raise CaseError(f"mesh.node_map moves the nodes of a .msh (mesh.file or a shipped mesh), not of "
-                        f"generator {name!r}", file=case["_source"]["file"], key="mesh.node_map")
     try:
         gen = importlib.import_module("ufvm.mesh.generate")
     except ImportError as e:
@@ -650,6 +657,14 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
     if not callable(fn):
         raise MeshError(f"no mesh generator {name!r}")
     kwargs = dict(m["params"])
+    if nmap:  # the generator moves its nodes before it makes the cells (box: the grid's)
+        import inspect
+
+        if "node_map" not in inspect.signature(fn).parameters:
+            raise CaseError(_NO_NODE_MAP.format(name=name), file=case["_source"]["file"], key="mesh.node_map")
+        from ufvm.mesh.node_map import make_map
+
+        kwargs["node_map"] = make_map(dict(nmap))
     if m["resolution"] is not None:
         import inspect
 
@@ -666,8 +681,9 @@ def load_case_mesh(case: dict, work_dir: Path | None = None):
         raise CaseError(f"generator {name!r}: {e}", file=case["_source"]["file"],
                         key="mesh.params") from None
     except Exception as e:  # bad parameter values: a user error, not a traceback
-        raise MeshError(f"generator {name!r} with mesh.params {kwargs}: "
-                        f"{type(e).__name__}: {e}") from e
+        raise MeshError(f"generator {name!r} with mesh.params {dict(m['params'])}"
+                        + (f" and mesh.node_map {dict(nmap)}" if nmap else "")
+                        + f": {type(e).__name__}: {e}") from e
 
 
 def _mapped(msh: Path, nmap: dict, work_dir: Path | None) -> Path:

@@ -616,7 +616,8 @@ def _build_default_schema() -> None:
         K("periodic", "list[str]", [], "periodic patch pairs \"a:b\" merged into internal "
           "faces", check=_pairs),
         K("node_map", "table", None, "the nodes of the .msh (mesh.file or a shipped generator) "
-          "moved before it is read: {type = \"radial\", a, radius} (r -> R f(r/R), f(s) = s + a s "
+          "moved before it is read, or those of a ufvm.mesh.generate box before its cells are "
+          "made (the map must keep the box's sides): {type = \"radial\", a, radius} (r -> R f(r/R), f(s) = s + a s "
           "(s - 1): graded toward the centre) or {type = \"sine\", a} (x, y -> x + a sin x: the "
           "periodic grading of the Taylor-Green box); ufvm.mesh.node_map", check=_node_map),
     ])

@@ -4,7 +4,10 @@
 into 2 wedges (``kind="prism"``, diagonal in the x-y plane, alternating for a less biased
 mesh when ``alternate=True``) or 6 tetrahedra (``kind="tet"``, Kuhn triangulation, conforming).
 Patches: xmin, xmax, ymin, ymax, zmin, zmax; ``periodic`` names the axes whose two patches are
-paired ("xyz", "z", "").
+paired ("xyz", "z", "").  ``node_map`` (a function of the (P, 3) node coordinates, e.g.
+``ufvm.mesh.node_map.make_map({"type": "sine", "a": 0.25})``: the case key ``mesh.node_map``)
+moves the grid's nodes before the cells are made, so a box can be graded; it must keep every
+node of a side of the box on that side.
 """
 
 from __future__ import annotations
@@ -38,8 +41,11 @@ def _nid(i, j, k, ny, nz):
     return (i * (ny + 1) + j) * (nz + 1) + k
 
 
-def box(nx, ny, nz, lo=(0, 0, 0), hi=(1, 1, 1), periodic="z", kind="hex", alternate=True, jitter=0.0, seed=0, name=None) -> Mesh:
+def box(nx, ny, nz, lo=(0, 0, 0), hi=(1, 1, 1), periodic="z", kind="hex", alternate=True, jitter=0.0, seed=0, name=None,
+        node_map=None) -> Mesh:
     pts = _grid(nx, ny, nz, lo, hi, jitter, seed)
+    if node_map is not None:
+        pts = _mapped_grid(pts, node_map, lo, hi)
     I, J, K = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     I, J, K = I.ravel(), J.ravel(), K.ravel()
     n = lambda di, dj, dk: _nid(I + di, J + dj, K + dk, ny, nz)  # noqa: E731
@@ -78,6 +84,25 @@ def box(nx, ny, nz, lo=(0, 0, 0), hi=(1, 1, 1), periodic="z", kind="hex", altern
     bnd = _boundary_from_blocks(pts, blocks, lo, hi)
     pairs = [(f"{a}min", f"{a}max") for a in "xyz" if a in periodic]
     return build_mesh(pts, blocks, bnd, periodic=pairs, name=name or f"box_{kind}_{nx}x{ny}x{nz}")
+
+
+def _mapped_grid(pts, node_map, lo, hi):
+    """``node_map(pts)``, refused (ValueError) unless it keeps the box: every node on a side
+    stays on it (the sides' faces are found from the coordinates, the periodic ones paired)."""
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    new = np.array(node_map(np.array(pts, float)), float)
+    if new.shape != pts.shape or not np.all(np.isfinite(new)):
+        raise ValueError(f"node_map gave {new.shape} node coordinates (finite, {pts.shape} wanted)")
+    tol = 1e-9 * np.max(hi - lo)
+    for d, a in enumerate("xyz"):
+        for s, val in (("min", lo[d]), ("max", hi[d])):
+            on = np.abs(pts[:, d] - val) < tol
+            off = np.abs(new[on, d] - val) >= tol
+            if off.any():
+                raise ValueError(f"node_map moves {int(off.sum())} node(s) off the box side {a}{s} "
+                                 f"({a} = {val:g}); it must keep the box")
+    return new
 
 
 def _boundary_from_blocks(pts, blocks, lo, hi):

@@ -1,5 +1,6 @@
-"""Node maps of a gmsh mesh (case key ``mesh.node_map``): the nodes of the .msh moved by a
-smooth map before the mesh is read, e.g. to grade a shipped mesh.
+"""Node maps of a mesh (case key ``mesh.node_map``): the nodes of a .msh moved by a smooth map
+before the mesh is read, e.g. to grade a shipped mesh, or those of a ``ufvm.mesh.generate.box``
+grid before its cells are made (the box's ``node_map`` argument: :func:`make_map`'s function).
 
   radial  r -> R f(r/R), f(s) = s + a s (s - 1) in the x-y plane (z unchanged): cells
           (1 - a)/(1 + a) times the uniform size at the centre, growing to r = R, which stays
