@@ -6,8 +6,8 @@ grid before its cells are made (the box's ``node_map`` argument: :func:`make_map
           (1 - a)/(1 + a) times the uniform size at the centre, growing to r = R, which stays
           (the ``-core`` graded variant of the Rankine meshes: a = 0.4, R = 5 r_c)
   sine    x -> x + a sin(x), y -> y + a sin(y) (z unchanged): a periodic grading of the
-          [0, 2 pi]^2 Taylor-Green box, cells (1 + a)/(1 - a) times larger at pi than at 0
-          (the map keeps the periodic node matching)
+          [0, 2 pi]^2 Taylor-Green box, cells (1 + a)/(1 - a) times larger at 0 than at pi
+          (the map's slope 1 + a cos x; it keeps the periodic node matching)
 
 :func:`mapped_msh` writes the moved mesh once into a cache folder (named by the source and the
 map) and returns its path.
