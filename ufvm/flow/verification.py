@@ -98,7 +98,7 @@ def graded(x, a=TG_GRADING):
 
 def tg_graded_delaunay_mesh(N, workdir, a=TG_GRADING):
     """Frontal-Delaunay prisms of ``tg_delaunay_mesh`` with their nodes moved by ``graded``:
-    cells (1 + a)/(1 - a) times larger at x, y = pi than at 0 (the map keeps the periodic
+    cells (1 + a)/(1 - a) times larger at x, y = 0 than at pi (dx'/dx = 1 + a cos x) (the map keeps the periodic
     node matching)."""
     from pathlib import Path
 
