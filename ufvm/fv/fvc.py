@@ -64,7 +64,7 @@ class Geometry:
         self.neigh = _as_index(m.face_neighbour)
         self.cfp = _as_index(m.cell_face_ptr)
         self.cfi = _as_index(m.cell_face_idx)
-        self.cfs = np.ascontiguousarray(m.cell_face_sign, dtype=np.float64)
+        self.cfs = np.ascontiguousarray(m.cell_face_sign)  # int8 +1/-1 (the kernels' s * x is exact)
         self.area = np.ascontiguousarray(m.face_area, dtype=np.float64)
         self.normal = np.ascontiguousarray(m.face_normal, dtype=np.float64)
         self.volume = np.ascontiguousarray(m.cell_volume, dtype=np.float64)

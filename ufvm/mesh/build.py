@@ -234,7 +234,7 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
     key, own_lf, nb_lf, bnd_lf = _unique_faces(lf_nodes, lf_cell, lC, P, name)
     patch_names, face_pid = _boundary_patches(boundary_blocks, key, bnd_lf, lf_cell, lC, P, name)
     per_pairs, used_patches = _periodic_pairs(periodic, patch_names, face_pid, bnd_lf, lC, lA, name)
-    (face_owner, face_neighbour, face_S, face_A, face_n, face_C, face_shift, face_patch, n_internal, remaining,
+    (face_owner, face_neighbour, face_A, face_n, face_C, face_shift, face_patch, n_internal, remaining,
      patch_slices, periodic_info) = _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patches,
                                                     patch_names, face_pid)
     cell_face_ptr, cell_face_idx, cell_face_sign, cell_cell_ptr, cell_cell_idx = _adjacency(
@@ -254,7 +254,6 @@ def build_mesh(points, cell_blocks, boundary_blocks, periodic=(), name="mesh", m
         cell_volume=vol,
         face_owner=face_owner,
         face_neighbour=face_neighbour,
-        face_area_vec=face_S,
         face_area=face_A,
         face_normal=face_n,
         face_centroid=face_C,
@@ -543,6 +542,7 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
     face_owner = np.concatenate(own_list)
     face_neighbour = np.concatenate(nb_list)
     face_S = np.concatenate(S_list)
+    del S_list
     face_C = np.concatenate(C_list)
     # zeros where no periodic pair is: np.zeros' pages that are never written are never backed
     # by memory (issue 18, memory: 72 B per cell on a periodic box, all but its periodic faces)
@@ -552,8 +552,10 @@ def _assemble_faces(own_lf, nb_lf, bnd_lf, lf_cell, lS, lC, per_pairs, used_patc
     face_patch = np.concatenate(fp_list)
     F = face_owner.size
     face_A = np.linalg.norm(face_S, axis=1)
+    # the mesh keeps |S| and N = S / |S|, not S (Mesh.face_area_vec derives it; issue 18, memory)
     face_n = face_S / face_A[:, None]
-    return (face_owner, face_neighbour, face_S, face_A, face_n, face_C, face_shift, face_patch, n_internal,
+    del face_S
+    return (face_owner, face_neighbour, face_A, face_n, face_C, face_shift, face_patch, n_internal,
             remaining, patch_slices, periodic_info)
 
 
@@ -567,7 +569,9 @@ def _adjacency(face_owner, face_neighbour, n_internal, nc):
     fi = np.arange(F, dtype=it)
     cells_cf = np.concatenate([face_owner, face_neighbour[:n_internal]])
     faces_cf = np.concatenate([fi, fi[:n_internal]])
-    sign_cf = np.concatenate([np.ones(F), -np.ones(n_internal)])
+    # int8 (+1 / -1): 1 B per entry instead of float64's 8 (issue 18, memory; the kernels'
+    # products s * x convert it exactly)
+    sign_cf = np.concatenate([np.ones(F, np.int8), -np.ones(n_internal, np.int8)])
     o = np.argsort(cells_cf, kind="stable")
     cell_face_idx = faces_cf[o]
     cell_face_sign = sign_cf[o]

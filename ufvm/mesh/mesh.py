@@ -46,9 +46,8 @@ class Mesh:
     cell_volume: np.ndarray  # (n,) volume [m^3], > 0
     face_owner: np.ndarray  # (F,) owner cell
     face_neighbour: np.ndarray  # (F,) neighbour cell, -1 on boundary faces
-    face_area_vec: np.ndarray  # (F, 3) area vector S_f pointing out of the owner [m^2]
     face_area: np.ndarray  # (F,) |S_f| [m^2]
-    face_normal: np.ndarray  # (F, 3) unit normal out of the owner
+    face_normal: np.ndarray  # (F, 3) unit normal S_f / |S_f| out of the owner (face_area_vec: derived)
     face_centroid: np.ndarray  # (F, 3) area centroid [m]
     face_shift: np.ndarray  # (F, 3) neighbour image = cell_centroid[nb] + face_shift (periodic)
     face_patch: np.ndarray  # (F,) int32 boundary patch id, -1 on internal faces
@@ -58,7 +57,7 @@ class Mesh:
     periodic: dict  # pair name "a:b" -> {"faces": internal face ids, "translation": (3,)}
     cell_face_ptr: np.ndarray  # (n+1,) CSR pointer: faces of each cell
     cell_face_idx: np.ndarray  # face ids
-    cell_face_sign: np.ndarray  # +1.0 if the cell owns the face, -1.0 otherwise
+    cell_face_sign: np.ndarray  # int8: +1 if the cell owns the face, -1 otherwise
     cell_cell_ptr: np.ndarray  # (n+1,) CSR pointer: face neighbours of each cell
     cell_cell_idx: np.ndarray  # neighbour cell ids (through internal faces)
     meta: dict = field(default_factory=dict)  # provenance: source file, hash, build time
@@ -72,6 +71,19 @@ class Mesh:
             a = getattr(self, k)
             if not (isinstance(a, np.ndarray) and a.dtype == it and a.flags.c_contiguous):
                 object.__setattr__(self, k, np.ascontiguousarray(a, dtype=it))
+        # the face signs as int8 (+1 / -1, exact in any type: a float64 sign from an older
+        # native file converts without change of value; issue 18, memory)
+        s = self.cell_face_sign
+        if not (isinstance(s, np.ndarray) and s.dtype == np.int8 and s.flags.c_contiguous):
+            object.__setattr__(self, "cell_face_sign", np.ascontiguousarray(s, dtype=np.int8))
+
+    # ---- derived arrays ------------------------------------------------
+    @property
+    def face_area_vec(self) -> np.ndarray:
+        """(F, 3) area vector S_f = |S_f| N_f out of the owner [m^2], computed on each use
+        (not stored: 72 B per cell of a hex mesh, issue 18, memory; no solver reads it).  It
+        equals the builder's S_f to round-off (N_f = S_f / |S_f| was rounded once)."""
+        return self.face_area[:, None] * self.face_normal
 
     # ---- derived sizes -------------------------------------------------
     @property

@@ -38,26 +38,31 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
     cut_n = np.flatnonzero((own_l[:ni] < 0) & (nb_l[:ni] >= 0))  # local neighbour, the owner beyond
     bnd = ni + np.flatnonzero(own_l[ni:] >= 0)
 
-    S = mesh.face_area_vec
+    # the global |S| and N themselves (the same numbers as |S|, S / |S| of the global S: the
+    # mesh keeps no S, issue 18, memory)
+    Ar = mesh.face_area
+    N = mesh.face_normal
     C = mesh.face_centroid
     shift = mesh.face_shift
     # internal, then the global patches in their order, then the cut
     faces = [internal]
     owner = [own_l[internal]]
     neigh = [nb_l[internal]]
-    Sl = [S[internal]]
+    Al = [Ar[internal]]
+    Nl = [N[internal]]
     Cl = [C[internal]]
     sh = [shift[internal]]
     patch_ids = [np.full(internal.size, -1, np.int32)]
     patch_slices = {}
     names = []
     pos = internal.size
-    def add_patch(name, gids, own, Sv, Cv):
+    def add_patch(name, gids, own, Av, Nv, Cv):
         nonlocal pos
         faces.append(gids)
         owner.append(own)
         neigh.append(np.full(gids.size, -1, np.int64))
-        Sl.append(Sv)
+        Al.append(Av)
+        Nl.append(Nv)
         Cl.append(Cv)
         sh.append(np.zeros((gids.size, 3)))
         patch_ids.append(np.full(gids.size, len(names), np.int32))
@@ -68,25 +73,25 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
     for name in mesh.patch_names:
         a, b = mesh.patch_slices[name]
         sel = bnd[(bnd >= a) & (bnd < b)]
-        add_patch(name, sel, own_l[sel], S[sel], C[sel])
+        add_patch(name, sel, own_l[sel], Ar[sel], N[sel], C[sel])
     # cut faces, in the order of their local cell (then global face id)
     cut = np.concatenate([cut_o, cut_n])
     cut_cell = np.concatenate([own_l[cut_o], nb_l[cut_n]])
-    cut_S = np.concatenate([S[cut_o], -S[cut_n]])
+    cut_A = np.concatenate([Ar[cut_o], Ar[cut_n]])
+    cut_N = np.concatenate([N[cut_o], -N[cut_n]])  # seen from the local cell
     # seen from a neighbour, the face lies at its image: centroid - shift
     cut_C = np.concatenate([C[cut_o], C[cut_n] - shift[cut_n]])
     o = np.lexsort((cut, cut_cell))
-    add_patch(HALO_PATCH, cut[o], cut_cell[o], cut_S[o], cut_C[o])
+    add_patch(HALO_PATCH, cut[o], cut_cell[o], cut_A[o], cut_N[o], cut_C[o])
 
     gface = np.concatenate(faces)
     face_owner = np.concatenate(owner)
     face_neighbour = np.concatenate(neigh)
-    face_S = np.concatenate(Sl)
     face_C = np.concatenate(Cl)
     face_shift = np.concatenate(sh)
     face_patch = np.concatenate(patch_ids)
-    face_A = np.linalg.norm(face_S, axis=1)
-    face_n = face_S / face_A[:, None]
+    face_A = np.concatenate(Al)
+    face_n = np.concatenate(Nl)
     n_int = int(internal.size)
     nc = gl.size
 
@@ -121,7 +126,6 @@ def local_mesh(mesh: Mesh, plan) -> tuple[Mesh, np.ndarray]:
         cell_volume=mesh.cell_volume[gl],
         face_owner=face_owner.astype(np.int64),
         face_neighbour=face_neighbour.astype(np.int64),
-        face_area_vec=face_S,
         face_area=face_A,
         face_normal=face_n,
         face_centroid=face_C,
