@@ -283,3 +283,79 @@ def test_mixed_cell_types_volume_and_continuity(tmp_path):
         rel[cs] = np.abs(np.diff(W.sigma) / W.sigma[1:]).max()
     assert rel["cell"] > 0.5
     assert rel["smooth"] < 0.06
+
+
+# ------------------------------------------------------------------ the fused pass (issue 18)
+def _fused_and_csr(K, x, d, q):
+    """scatter/mass/m1 through the fused pass (no CSR built) and through the CSR."""
+    Wf = K.weights(x, d=d)
+    out_f = Wf.scatter(q)
+    assert Wf._ptr is None  # the fused pass built no CSR
+    Wc = K.weights(x, d=d)
+    Wc._build()
+    return (out_f, Wf.mass, Wf.m1), (Wc.scatter(q), Wc.mass, Wc.m1)
+
+
+@pytest.mark.parametrize("kw", [{}, {"taper": "none"}, {"width": 2.5},
+                                {"width": 0.7, "unit": "diameters", "min_ratio": 0.0},
+                                {"width": 0.02, "unit": "m", "min_ratio": 0.0, "cutoff": 1.0}])
+@pytest.mark.parametrize("kind,per", [("hex", "z"), ("tet", "xyz"), ("prism", "z"), ("uniform", "")])
+def test_fused_scatter_is_bitwise_the_csr_product(meshes, kind, per, kw):
+    """The fused pass (query, weights, normalisation, images merged, scatter in one numba loop)
+    gives bitwise the CSR's scatter, mass and m1: interior, walls, corners, across periods, hard
+    and tapered cut, wide kernels (cells through two images) and kernels that reach no
+    centroid (all of the bubble in its home cell)."""
+    m = meshes[kind, per]
+    rng = np.random.default_rng(11)
+    lo, hi = np.asarray(m.bbox)
+    x = np.concatenate([POSITIONS, lo + rng.uniform(0, 1, (60, 3)) * (hi - lo)])
+    d = rng.uniform(0.01, 0.05, len(x))
+    q = rng.normal(size=(len(x), 3))
+    K = GaussianKernel(m, **kw)
+    fused, csr = _fused_and_csr(K, x, d, q)
+    for a, b in zip(fused, csr):
+        assert a.shape == b.shape and np.array_equal(a, b)
+    if kw.get("cutoff") == 1.0:
+        assert np.any(K.weights(x, d=d).mass == 0.0)  # the home-cell rows were exercised
+    # one column (theta) likewise, and the scratch array is left clean
+    W = K.weights(x, d=d)
+    assert np.array_equal(W.scatter(d), K.weights(x, d=d).scatter(d[:, None])[:, 0])
+    assert np.all(K._slot == -1)
+
+
+def test_fused_scatter_cells_through_two_images():
+    """A z period of 2 cells (2 R > period): the fused pass merges a cell reached through
+    several images exactly as the CSR does."""
+    m = box(8, 8, 2, lo=(0, 0, 0), hi=(1, 1, 0.25), periodic="z", kind="hex", jitter=0.1, seed=5)
+    K = GaussianKernel(m, width=1.5)
+    x = np.array([[0.51, 0.47, 0.2], [0.1, 0.9, 0.01], [0.7, 0.3, 0.125]])
+    from ufvm.coupling import kernel as kmod
+
+    W = K.weights(x)
+    R, shifts, _ = K._query(W.sigma)
+    e0 = np.zeros(0, np.int64)
+    entries = kmod._ball_query(W.x, R, shifts, *K.bbox, K.centroid, *K._grid, *K._bins, False, e0, e0, e0)
+    assert entries > W.nnz + 10  # cells reached through two images, merged
+    fused, csr = _fused_and_csr(K, x, None, np.arange(9.0).reshape(3, 3) - 4)
+    for a, b in zip(fused, csr):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("kind,per", _kinds() + [("uniform", "xyz"), ("uniform", "")])
+def test_home_cells_are_the_kd_tree_nearest(meshes, kind, per):
+    """The cell-list nearest centroid equals the KD-tree's, for points inside and outside
+    the box, on centroids and on the planes half way between uniform centroids (ties, left to
+    the KD-tree)."""
+    m = meshes[kind, per]
+    K = GaussianKernel(m)
+    rng = np.random.default_rng(3)
+    lo, hi = np.asarray(m.bbox)
+    x = lo + rng.uniform(-0.3, 1.3, (3000, 3)) * (hi - lo)
+    x[:200] = m.cell_centroid[rng.integers(0, m.n_cells, 200)]
+    x[200:400, 2] = 0.5
+    x[400:600, :2] = 0.45
+    _, ref = K.tree.query(x)
+    assert np.array_equal(K.home_cells(x), ref)
+    cells = np.where(rng.uniform(size=len(x)) < 0.5, ref, -1)
+    cells[cells >= 0] = 0  # given cells are kept as given
+    assert np.array_equal(K.home_cells(x, cells), np.where(cells >= 0, 0, ref))

@@ -5,13 +5,14 @@ For bubble b at x_b with width sigma_b (eq. A.9)
     G(x, x_b) = exp(-|x - x_b|^2 / (2 sigma_b^2)) / (sigma_b sqrt(2 pi))^3
 
 is evaluated at the cell centroids x_c within the cutoff radius R_b = ``cutoff`` sigma_b
-(cells found with a scipy cKDTree over the centroids, built once per mesh) and normalised
+(cells found on a cell list of the centroids, built once per mesh) and normalised
 discretely as eq. A.10 over the cells it reaches:
 
     w_bc = V_c G(x_c, x_b) / sum_c' V_c' G(x_c', x_b),        sum_c w_bc = 1 exactly.
 
-``w_bc`` ("V_cv G" with the normalised G) is stored as CSR (:class:`KernelWeights`) and reused
-for both Eulerian fields of the coupling:
+``w_bc`` ("V_cv G" with the normalised G) gives both Eulerian fields of the coupling
+(:class:`KernelWeights`: its ``scatter`` runs one fused numba pass straight into the cell
+array, bitwise the product with the CSR, which is built only where asked for):
 
     Theta_l,c = 1 - sum_b V_b w_bc / V_c                      (eq. A.11)
     f_c       = - sum_b w_bc F_b / V_c                        (eq. 13, force density N/m^3)
@@ -43,7 +44,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -79,23 +79,67 @@ class KernelWidthError(CaseError):
 
 
 # ------------------------------------------------------------------------ the sparse result
-@dataclass
 class KernelWeights:
-    """CSR kernel weights: bubble i (row i, cloud index ``rows[i]``) reaches cells
-    ``cell[ptr[i]:ptr[i+1]]`` (sorted, unique) with weights ``w`` = V_c G (sum 1 per row)."""
+    """Kernel weights of bubbles ``x`` (row i = cloud index ``rows[i]``): as CSR, bubble i
+    reaches cells ``cell[ptr[i]:ptr[i+1]]`` (sorted, unique) with weights ``w`` = V_c G (sum 1
+    per row).
 
-    ptr: np.ndarray  # (nb+1,) int64
-    cell: np.ndarray  # (nnz,) int64
-    w: np.ndarray  # (nnz,) float64, normalised V_c G (A.10)
-    rows: np.ndarray  # (nb,) index of each row in the cloud arrays
-    sigma: np.ndarray  # (nb,) kernel width [m]
-    h: np.ndarray  # (nb,) local cell size V^(1/3) of the bubble's cell [m]
-    home: np.ndarray  # (nb,) the bubble's cell (given or nearest centroid)
-    mass: np.ndarray  # (nb,) sum_c V_c G before normalisation (inside: 0.89 shift / 0.97 none
-    #                     taper at 3 sigma; about half of that on a wall)
-    m1: np.ndarray  # (nb, 3) sum_c w_bc (x_c - x_b): offset of the discrete kernel centroid
-    x: np.ndarray  # (nb, 3) bubble positions used (wrapped into the periodic box)
-    n_cells: int
+    The CSR (``ptr``, ``cell``, ``w``) is built on first use only.  :meth:`scatter` without it
+    runs one fused pass (:func:`_deposit`: ball query, A.9 weights, A.10 normalisation, images
+    merged, scattered straight into the cell array) that gives bitwise the CSR product: every
+    (row, cell) weight is summed in the same order and each cell receives its rows in ascending
+    row order (issue 18: building the CSR cost ~130 ns per entry at 1e4 bubbles, its one
+    product ~5)."""
+
+    def __init__(self, ptr, cell, w, rows, sigma, h, home, mass, m1, x, n_cells, kernel=None):
+        self._ptr, self._cell, self._w = ptr, cell, w
+        self.rows = rows  # (nb,) index of each row in the cloud arrays
+        self.sigma = sigma  # (nb,) kernel width [m]
+        self.h = h  # (nb,) local cell size V^(1/3) of the bubble's cell [m]
+        self.home = home  # (nb,) the bubble's cell (given or nearest centroid)
+        # mass (nb,): sum_c V_c G before normalisation (inside: 0.89 shift / 0.97 none taper at
+        # 3 sigma; about half of that on a wall); m1 (nb, 3): sum_c w_bc (x_c - x_b), offset of
+        # the discrete kernel centroid
+        self._mass, self._m1 = mass, m1
+        self.x = x  # (nb, 3) bubble positions used (wrapped into the periodic box)
+        self.n_cells = int(n_cells)
+        self._kernel = kernel  # the GaussianKernel that builds the CSR / runs the fused pass
+
+    def __repr__(self) -> str:
+        return (f"KernelWeights({self.n_bubbles} bubbles, {self.n_cells} cells, "
+                f"CSR {'built' if self._ptr is not None else 'not built'})")
+
+    # -- the CSR, built on first use -------------------------------------------------------
+    def _build(self):
+        if self._ptr is None:
+            self._ptr, self._cell, self._w, self._mass, self._m1 = self._kernel._csr(self.x, self.sigma, self.home)
+
+    @property
+    def ptr(self) -> np.ndarray:  # (nb+1,) int64
+        self._build()
+        return self._ptr
+
+    @property
+    def cell(self) -> np.ndarray:  # (nnz,) int64
+        self._build()
+        return self._cell
+
+    @property
+    def w(self) -> np.ndarray:  # (nnz,) float64, normalised V_c G (A.10)
+        self._build()
+        return self._w
+
+    @property
+    def mass(self) -> np.ndarray:
+        if self._mass is None:
+            self._fused(np.zeros((self.n_bubbles, 0)))
+        return self._mass
+
+    @property
+    def m1(self) -> np.ndarray:
+        if self._m1 is None:
+            self._fused(np.zeros((self.n_bubbles, 0)))
+        return self._m1
 
     @property
     def n_bubbles(self) -> int:
@@ -116,14 +160,22 @@ class KernelWeights:
         """(nb,) largest single-cell weight of each bubble (1 = the kernel is one cell)."""
         return np.maximum.reduceat(self.w, self.ptr[:-1]) if self.nnz else np.zeros(self.n_bubbles)
 
+    def _fused(self, q2: np.ndarray) -> np.ndarray:
+        out, mass, m1 = self._kernel._deposit(self.x, self.sigma, self.home, q2)
+        self._mass, self._m1 = mass, m1
+        return out
+
     def scatter(self, q: np.ndarray) -> np.ndarray:
         """sum_b w_bc q_b for per-row values q (nb,) or (nb, k) -> (n_cells,) or (n_cells, k).
         An integral quantity per cell (divide by V_c for a density)."""
         q = np.asarray(q, dtype=np.float64)
         scalar = q.ndim == 1
         q2 = np.ascontiguousarray(q[:, None] if scalar else q)
-        out = np.zeros((self.n_cells, q2.shape[1]))
-        _scatter(self.ptr, self.cell, self.w, q2, out)
+        if self._ptr is None and self._kernel is not None:
+            out = self._fused(q2)
+        else:
+            out = np.zeros((self.n_cells, q2.shape[1]))
+            _scatter(self._ptr, self._cell, self._w, q2, out)
         return out[:, 0] if scalar else out
 
     def gather(self, phi: np.ndarray) -> np.ndarray:
@@ -297,6 +349,252 @@ def _ball_query(x, R, shifts, blo, bhi, centroid, glo, size, nbin, bptr, bcells,
     return tot
 
 
+@nb.njit(cache=True)
+def _bin_boxes(bcent, bptr):
+    """(nbins, 3) lower and upper corners of the centroids of every bin (+inf / -inf: empty)."""
+    nbt = bptr.shape[0] - 1
+    lo = np.full((nbt, 3), np.inf)
+    hi = np.full((nbt, 3), -np.inf)
+    for bn in range(nbt):
+        for t in range(bptr[bn], bptr[bn + 1]):
+            for a in range(3):
+                lo[bn, a] = min(lo[bn, a], bcent[t, a])
+                hi[bn, a] = max(hi[bn, a], bcent[t, a])
+    return lo, hi
+
+
+@nb.njit(cache=True)
+def _deposit(x, R, sigma, home, shifts, blo, bhi, volume, centroid, glo, size, nbin, bptr, bcells, bcent,
+             bin_lo, bin_hi, gcut, q, out, mass, m1, slot, upto=4):
+    """out[c, :] += sum_b w_bc q[b, :], mass and m1 of every bubble, in one pass per bubble
+    (row order) without the CSR (``upto`` < 4 stops every bubble after that stage, for the
+    benchmark's breakdown, benchmarks/bench_bubbles.py):
+
+    1. the entries of :func:`_ball_query` in its order (images in shift order, then bins,
+       then cells; ``bcent`` = centroid[bcells], the centroids in bin order); a bin whose
+       centroids' box [bin_lo, bin_hi] lies beyond the cutoff is skipped (its distances,
+       rounded, are no smaller than the box's: it has no entry);
+    2. the weights of :func:`_raw_weights` (exp in a loop of its own) and the A.10 mass
+       summed in entry order;
+    3. w = g / mass, zero weights dropped, m1 = sum w (x_c - x_b) in entry order, a cell
+       reached through two images merged (summed in entry order; ``slot`` (n_cells,) all -1
+       on entry, restored);
+    4. out[c, k] += w_bc q[b, k], so every cell gets its rows in ascending row order.
+
+    The arithmetic and its order are those of the CSR path (GaussianKernel._csr, then
+    KernelWeights.scatter), so ``out``, ``mass`` and ``m1`` are bitwise its results.  A bubble
+    without a centroid within the cutoff goes to its home cell with weight 1 (mass 0)."""
+    nbub = x.shape[0]
+    nsh = shifts.shape[0]
+    ncol = q.shape[1]
+    n1 = nbin[1]
+    n2 = nbin[2]
+    # the bins of every (bubble, image) (-1: the image's ball misses the box) and the
+    # buffers' size: the most candidates (cells of the bins) of one bubble
+    rng = np.empty((nbub, nsh, 6), np.int64)
+    cap = 1
+    for b in range(nbub):
+        r = R[b]
+        m = 0
+        for si in range(nsh):
+            q0 = x[b, 0] + shifts[si, 0]
+            q1 = x[b, 1] + shifts[si, 1]
+            q2 = x[b, 2] + shifts[si, 2]
+            if si > 0:
+                g2 = 0.0
+                for a, qa in ((0, q0), (1, q1), (2, q2)):
+                    gap = max(max(blo[a] - qa, qa - bhi[a]), 0.0)
+                    g2 += gap * gap
+                if g2 > r * r:
+                    rng[b, si, 0] = -1
+                    continue
+            i0 = max(int(math.floor((q0 - r - glo[0]) / size[0])), 0)
+            i1 = min(int(math.floor((q0 + r - glo[0]) / size[0])), nbin[0] - 1)
+            j0 = max(int(math.floor((q1 - r - glo[1]) / size[1])), 0)
+            j1 = min(int(math.floor((q1 + r - glo[1]) / size[1])), n1 - 1)
+            k0 = max(int(math.floor((q2 - r - glo[2]) / size[2])), 0)
+            k1 = min(int(math.floor((q2 + r - glo[2]) / size[2])), n2 - 1)
+            if i0 > i1 or j0 > j1 or k0 > k1:
+                rng[b, si, 0] = -1
+                continue
+            rng[b, si, 0] = i0
+            rng[b, si, 1] = i1
+            rng[b, si, 2] = j0
+            rng[b, si, 3] = j1
+            rng[b, si, 4] = k0
+            rng[b, si, 5] = k1
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    bn = (i * n1 + j) * n2
+                    m += bptr[bn + k1 + 1] - bptr[bn + k0]
+        cap = max(cap, m)
+    et = np.empty(cap, np.int64)  # entry: position in the bin order, then its cell
+    eg = np.empty(cap)  # squared distance, then exp(-d^2 / 2 sigma^2), then the weight g
+    er = np.empty((cap, 3))  # x_c - (x_b + s)
+    uc = np.empty(cap, np.int64)  # the row's cells (images merged) and their weights
+    uw = np.empty(cap)
+    for b in range(nbub):
+        n = 0
+        r = R[b]
+        r2 = r * r
+        sg = sigma[b]
+        s2 = sg * sg
+        s3 = sg * sg * sg
+        for si in range(nsh):
+            if rng[b, si, 0] < 0:
+                continue
+            q0 = x[b, 0] + shifts[si, 0]
+            q1 = x[b, 1] + shifts[si, 1]
+            q2 = x[b, 2] + shifts[si, 2]
+            for i in range(rng[b, si, 0], rng[b, si, 1] + 1):
+                for j in range(rng[b, si, 2], rng[b, si, 3] + 1):
+                    for k in range(rng[b, si, 4], rng[b, si, 5] + 1):
+                        bn = (i * n1 + j) * n2 + k
+                        h0 = max(max(bin_lo[bn, 0] - q0, q0 - bin_hi[bn, 0]), 0.0)
+                        h1 = max(max(bin_lo[bn, 1] - q1, q1 - bin_hi[bn, 1]), 0.0)
+                        h2 = max(max(bin_lo[bn, 2] - q2, q2 - bin_hi[bn, 2]), 0.0)
+                        if h0 * h0 + h1 * h1 + h2 * h2 > r2:
+                            continue
+                        for t in range(bptr[bn], bptr[bn + 1]):
+                            d0 = bcent[t, 0] - q0
+                            d1 = bcent[t, 1] - q1
+                            d2 = bcent[t, 2] - q2
+                            dd = d0 * d0 + d1 * d1 + d2 * d2
+                            if dd <= r2:
+                                et[n] = t
+                                eg[n] = dd
+                                er[n, 0] = d0
+                                er[n, 1] = d1
+                                er[n, 2] = d2
+                                n += 1
+        if upto < 2:
+            continue
+        for e in range(n):
+            eg[e] = math.exp(-0.5 * eg[e] / s2)
+        ms = 0.0
+        for e in range(n):
+            c = bcells[et[e]]
+            et[e] = c
+            val = eg[e] - gcut
+            if val < 0.0:
+                val = 0.0
+            g = volume[c] * _INV_SQRT_2PI3 / s3 * val
+            eg[e] = g
+            ms += g
+        if upto < 3:
+            continue
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        nu = 0
+        if not ms > 0.0:
+            # no centroid within the cutoff: the sigma -> 0 limit of A.10, all in the home cell
+            mass[b] = 0.0
+            c = home[b]
+            a0 += centroid[c, 0] - x[b, 0]
+            a1 += centroid[c, 1] - x[b, 1]
+            a2 += centroid[c, 2] - x[b, 2]
+            uc[0] = c
+            uw[0] = 1.0
+            nu = 1
+        else:
+            mass[b] = ms
+            for e in range(n):
+                wn = eg[e] / ms
+                if wn > 0.0:  # cells exactly on the tapered edge carry nothing
+                    a0 += wn * er[e, 0]
+                    a1 += wn * er[e, 1]
+                    a2 += wn * er[e, 2]
+                    c = et[e]
+                    u = slot[c]
+                    if u < 0:
+                        slot[c] = nu
+                        uc[nu] = c
+                        uw[nu] = wn
+                        nu += 1
+                    else:
+                        uw[u] += wn
+        m1[b, 0] = a0
+        m1[b, 1] = a1
+        m1[b, 2] = a2
+        if upto < 4:
+            for u in range(nu):
+                slot[uc[u]] = -1
+            continue
+        for u in range(nu):
+            c = uc[u]
+            slot[c] = -1
+            for k in range(ncol):
+                out[c, k] += uw[u] * q[b, k]
+
+@nb.njit(cache=True)
+def _nearest(x, glo, size, nbin, bptr, bcells, bcent, bin_lo, bin_hi, home, near_tie):
+    """Nearest centroid of every point over the cell list: home[p] and near_tie[p] (another
+    centroid within 1e-12 relative of the nearest squared distance: the caller asks the
+    KD-tree, whose rounding may order the two differently).  The point's bin first, then the
+    bins around it not farther than the best so far, widened until the bins scanned cover the
+    ball of the nearest distance."""
+    n0, n1, n2 = nbin[0], nbin[1], nbin[2]
+    tie = 1e-12
+    for p in range(x.shape[0]):
+        q0, q1, q2 = x[p, 0], x[p, 1], x[p, 2]
+        c0 = min(max(int(math.floor((q0 - glo[0]) / size[0])), 0), n0 - 1)
+        c1 = min(max(int(math.floor((q1 - glo[1]) / size[1])), 0), n1 - 1)
+        c2 = min(max(int(math.floor((q2 - glo[2]) / size[2])), 0), n2 - 1)
+        rho = 1
+        best = np.inf
+        second = np.inf
+        bc = -1
+        while True:
+            i0, i1 = max(c0 - rho, 0), min(c0 + rho, n0 - 1)
+            j0, j1 = max(c1 - rho, 0), min(c1 + rho, n1 - 1)
+            k0, k1 = max(c2 - rho, 0), min(c2 + rho, n2 - 1)
+            best = np.inf
+            second = np.inf
+            bc = -1
+            for sweep in range(2):  # the point's own bin, then the others
+                for i in range(i0, i1 + 1):
+                    for j in range(j0, j1 + 1):
+                        for k in range(k0, k1 + 1):
+                            own = i == c0 and j == c1 and k == c2
+                            if own != (sweep == 0):
+                                continue
+                            bn = (i * n1 + j) * n2 + k
+                            h0 = max(max(bin_lo[bn, 0] - q0, q0 - bin_hi[bn, 0]), 0.0)
+                            h1 = max(max(bin_lo[bn, 1] - q1, q1 - bin_hi[bn, 1]), 0.0)
+                            h2 = max(max(bin_lo[bn, 2] - q2, q2 - bin_hi[bn, 2]), 0.0)
+                            if h0 * h0 + h1 * h1 + h2 * h2 > best * (1.0 + 4 * tie):
+                                continue
+                            for t in range(bptr[bn], bptr[bn + 1]):
+                                d0 = bcent[t, 0] - q0
+                                d1 = bcent[t, 1] - q1
+                                d2 = bcent[t, 2] - q2
+                                dd = d0 * d0 + d1 * d1 + d2 * d2
+                                if dd < best:
+                                    second = best
+                                    best = dd
+                                    bc = bcells[t]
+                                elif dd < second:
+                                    second = dd
+            whole = i0 == 0 and i1 == n0 - 1 and j0 == 0 and j1 == n1 - 1 and k0 == 0 and k1 == n2 - 1
+            if whole:
+                break
+            if bc >= 0:
+                # the bins scanned hold every centroid closer than L to the point (no centroid
+                # lies beyond the grid's outer bins)
+                L = np.inf
+                for a, qa, a0, a1, na in ((0, q0, i0, i1, n0), (1, q1, j0, j1, n1), (2, q2, k0, k1, n2)):
+                    if a0 > 0:
+                        L = min(L, qa - (glo[a] + a0 * size[a]) - 1e-9 * size[a])
+                    if a1 < na - 1:
+                        L = min(L, (glo[a] + (a1 + 1) * size[a]) - qa - 1e-9 * size[a])
+                if L > 0.0 and best * (1.0 + 8 * tie) < L * L:
+                    break
+            rho *= 2
+        home[p] = bc
+        near_tie[p] = second <= best * (1.0 + tie)
+
+
 # ------------------------------------------------------------------------ the kernel
 class GaussianKernel:
     """The A.9 kernel on one mesh (KD-tree and periodic images prepared once)."""
@@ -338,6 +636,8 @@ class GaussianKernel:
             nbin = np.minimum(np.maximum(np.ceil(ext / bs), 1), max(1, int(round(n ** (1 / 3))) * 2)).astype(np.int64)
             self._grid = (glo, np.ascontiguousarray(ext / nbin * (1 + 1e-12)), nbin)
             self._bins = _bin_cells(self.centroid, glo, self._grid[1], nbin)
+            self._bin_centroid = np.ascontiguousarray(self.centroid[self._bins[1]])  # in bin order
+            self._bin_box = _bin_boxes(self._bin_centroid, self._bins[0])
         self.translations = np.array([np.asarray(v["translation"], dtype=np.float64)
                                       for v in (mesh.periodic or {}).values()]).reshape(-1, 3)
 
@@ -383,9 +683,18 @@ class GaussianKernel:
         """The bubbles' cells: ``cells`` where given (>= 0), else the nearest centroid."""
         n = x.shape[0]
         home = np.full(n, -1, np.int64) if cells is None else np.array(cells, dtype=np.int64).reshape(n)
-        miss = home < 0
-        if miss.any():
-            _, home[miss] = self.tree.query(x[miss])
+        miss = np.flatnonzero(home < 0)
+        if miss.size:
+            # nearest centroid over the cell list (numba; the KD-tree's query cost ~0.9 us a
+            # point at 1e4 bubbles, issue 18), the KD-tree where two are within round-off
+            xm = np.ascontiguousarray(x[miss], dtype=np.float64)
+            hm = np.empty(miss.size, np.int64)
+            tie = np.zeros(miss.size, np.bool_)
+            glo, gsize, nbin = self._grid
+            _nearest(xm, glo, gsize, nbin, *self._bins, self._bin_centroid, *self._bin_box, hm, tie)
+            if tie.any():
+                _, hm[tie] = self.tree.query(xm[tie])
+            home[miss] = hm
         return home
 
     def smooth_size(self, x: np.ndarray) -> np.ndarray:
@@ -468,24 +777,50 @@ class GaussianKernel:
         if nb_ == 0:
             return KernelWeights(np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0), rows,
                                  sigma, h, home, np.zeros(0), np.zeros((0, 3)), x, self.mesh.n_cells)
-        R = self.cutoff * sigma
+        return KernelWeights(None, None, None, rows, sigma, h, home, None, None, x, self.mesh.n_cells, kernel=self)
+
+    def _query(self, sigma):
+        R = np.ascontiguousarray(self.cutoff * sigma, dtype=np.float64)
         shifts = self._shifts(float(R.max()))
+        gcut = math.exp(-0.5 * self.cutoff**2) if self.taper == "shift" else 0.0
+        return R, shifts, gcut
+
+    def _deposit(self, x, sigma, home, q, upto=4):
+        """The fused pass (:func:`_deposit`): out (n_cells, k) = sum_b w_bc q_b, mass, m1."""
+        R, shifts, gcut = self._query(sigma)
+        lo, hi = self.bbox
+        glo, gsize, nbin = self._grid
+        bptr, bcells = self._bins
+        if getattr(self, "_slot", None) is None:
+            self._slot = np.full(self.mesh.n_cells, -1, np.int64)
+        nb_ = x.shape[0]
+        out = np.zeros((self.mesh.n_cells, q.shape[1]))
+        mass = np.empty(nb_)
+        m1 = np.empty((nb_, 3))
+        _deposit(np.ascontiguousarray(x), R, sigma, np.ascontiguousarray(home, dtype=np.int64), shifts, lo, hi,
+                 self.volume, self.centroid, glo, gsize, nbin, bptr, bcells, self._bin_centroid, *self._bin_box, gcut,
+                 q, out, mass, m1, self._slot, upto)
+        return out, mass, m1
+
+    def _csr(self, x, sigma, home):
+        """(ptr, cell, w, mass, m1): the CSR of the weights (ball queries, A.9, A.10, images
+        merged; cells ascending in a row)."""
+        nb_ = x.shape[0]
+        R, shifts, gcut = self._query(sigma)
         lo, hi = self.bbox
         # ball queries over the cell list, in numba (the KD-tree's Python lists of cell ids cost
         # ~30 us per bubble at ~200 cells per ball: issue 18)
         xq = np.ascontiguousarray(x)
-        Rq = np.ascontiguousarray(R, dtype=np.float64)
         glo, gsize, nbin = self._grid
         bptr, bcells = self._bins
         e0 = np.zeros(0, np.int64)
-        tot = _ball_query(xq, Rq, shifts, lo, hi, self.centroid, glo, gsize, nbin, bptr, bcells, False, e0, e0, e0)
+        tot = _ball_query(xq, R, shifts, lo, hi, self.centroid, glo, gsize, nbin, bptr, bcells, False, e0, e0, e0)
         qbub = np.empty(tot, np.int64)
         qcell = np.empty(tot, np.int64)
         qshift = np.empty(tot, np.int64)
-        _ball_query(xq, Rq, shifts, lo, hi, self.centroid, glo, gsize, nbin, bptr, bcells, True, qbub, qcell, qshift)
+        _ball_query(xq, R, shifts, lo, hi, self.centroid, glo, gsize, nbin, bptr, bcells, True, qbub, qcell, qshift)
         g = np.empty(qbub.shape[0])
         r = np.empty((qbub.shape[0], 3))
-        gcut = math.exp(-0.5 * self.cutoff**2) if self.taper == "shift" else 0.0
         _raw_weights(qbub, qcell, qshift, x, shifts, sigma, self.centroid, self.volume, gcut, g, r)
         mass = np.bincount(qbub, weights=g, minlength=nb_)
         empty = np.flatnonzero(~(mass > 0))
@@ -508,8 +843,7 @@ class GaussianKernel:
         m1 = np.stack([np.bincount(qbub, weights=wn * r[:, k], minlength=nb_) for k in range(3)], axis=1)
         # CSR by bubble, cells sorted, cells reached through two images merged
         ptr, qcell, wn = _assemble(qbub, qcell, wn, nb_, self.mesh.n_cells)
-        return KernelWeights(ptr, np.ascontiguousarray(qcell), np.ascontiguousarray(wn), rows, sigma,
-                             h, home, mass, m1, x, self.mesh.n_cells)
+        return ptr, np.ascontiguousarray(qcell), np.ascontiguousarray(wn), mass, m1
 
     def for_cloud(self, cloud, mask=None) -> KernelWeights:
         """Weights of the cloud's bubbles selected by ``mask`` (default: the active ones)."""
