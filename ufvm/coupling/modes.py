@@ -157,9 +157,11 @@ class CouplingMode:
         minimal image), matched by bubble id; bubbles not in the snapshot (injected during
         the interval) keep cloud.x."""
         ids0, x0 = start
-        xs = cloud.x.copy()
         if len(ids0) == 0 or cloud.n == 0:
-            return xs
+            return cloud.x.copy()
+        if len(ids0) == cloud.n and np.array_equal(ids0, cloud.id):
+            return self.kernel.midpoint(x0, cloud.x)  # the same bubbles in the same rows
+        xs = cloud.x.copy()
         order = np.argsort(ids0, kind="stable")
         k = np.searchsorted(ids0[order], cloud.id)
         k = np.minimum(k, len(ids0) - 1)
