@@ -35,3 +35,32 @@ def test_a_failed_run_lets_the_others_go_on(capsys):
     done, failed, stopped = run_graph(_runs(3), set(), fn, workers=1)
     assert done == {"r0", "r2"} and set(failed) == {"r1"} and not stopped
     assert "r1: failed: SystemError: a genuine failure" in capsys.readouterr().out
+
+
+
+def _claiming_fn(r):
+    """A run that claims its folder first, as sweep's run does (module level: picklable for the
+    worker processes)."""
+    from ufvm.study.pool import claim
+
+    if "dir" in r:
+        claim(r["dir"], r["name"])
+    return {"name": r["name"]}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_run_held_by_another_process_is_skipped_not_failed(tmp_path, capsys, workers):
+    """Two `ufvm study` calls sharing a runs folder: the run the other holds (its live
+    running.pid) is skipped, its dependent waits, the independent run goes on, and the call
+    ends incomplete (resume later), not failed (it was reported as a failed run)."""
+    import os
+
+    held = tmp_path / "a"
+    held.mkdir()
+    (held / "running.pid").write_text(f"{os.getppid()}\n")  # a live process other than this one
+    runs = [{"name": "a", "deps": [], "dir": str(held)}, {"name": "b", "deps": ["a"]}, {"name": "c", "deps": []}]
+    done, failed, stopped = run_graph(runs, set(), _claiming_fn, workers=workers)
+    out = capsys.readouterr().out
+    assert done == {"c"} and failed == {} and stopped
+    assert "a: skipped: a is being run by process" in out and "failed" not in out
+    assert (held / "running.pid").read_text().split()[0] == str(os.getppid())  # the other's lock kept

@@ -58,6 +58,8 @@ def call(fn: Callable, *args) -> dict:
         return {"ok": True, "res": fn(*args)}
     except Stopped as e:
         return {"ok": False, "stopped": True, "error": str(e)}
+    except RunBusy as e:  # another live process runs it: not a failure, left for a later call
+        return {"ok": False, "busy": True, "error": str(e)}
     except Exception as e:  # recorded, the others go on
         if _interrupted(e):  # the study's SIGTERM / Ctrl-C met inside a compiled kernel: stop the study
             raise KeyboardInterrupt(str(e)) from e
@@ -88,9 +90,12 @@ def run_graph(runs: list[dict], done: set, fn: Callable, *, workers: int = 1, ma
     """Run every run of ``runs`` (dicts with "name" and "deps") not in ``done``, a run once
     all its deps are done, ``fn(run)`` in this process (``workers`` 1) or in worker
     processes; ``order(run)`` sorts the ready runs (default: plan order).  At most
-    ``max_runs`` are started (None: all).  Returns (done, failed {name: error}, stopped)."""
+    ``max_runs`` are started (None: all).  Returns (done, failed {name: error}, stopped); a run
+    another live process holds (``RunBusy``) is skipped, neither done nor failed, its dependents
+    left pending, and ``stopped`` is then true (runs are left for a later call)."""
     done = set(done)
     failed: dict[str, str] = {}
+    busy: set[str] = set()  # runs another live process holds (claim): neither done nor failed
     pending = [r for r in runs if r["name"] not in done]
     n_started = 0
     stopped = False
@@ -110,6 +115,9 @@ def run_graph(runs: list[dict], done: set, fn: Callable, *, workers: int = 1, ma
             done.add(r["name"])
             if on_done is not None:
                 on_done(r, o["res"])
+        elif o.get("busy"):  # its dependents stay pending: the study is left incomplete
+            print(f"{r['name']}: skipped: {o['error']} (this call goes on with the other runs)", flush=True)
+            busy.add(r["name"])
         else:
             failed[r["name"]] = o["error"]
             _report_failure(r["name"], o, debug)
@@ -128,7 +136,7 @@ def run_graph(runs: list[dict], done: set, fn: Callable, *, workers: int = 1, ma
             pending.remove(r)
             n_started += 1
             finished(r, call(fn, r))
-        return done, failed, stopped or bool(pending)
+        return done, failed, stopped or bool(pending) or bool(busy)
     import concurrent.futures as cf
     import multiprocessing as mp
 
@@ -158,11 +166,16 @@ def run_graph(runs: list[dict], done: set, fn: Callable, *, workers: int = 1, ma
         raise
     else:
         ex.shutdown(wait=True)
-    return done, failed, stopped
+    return done, failed, stopped or bool(busy)
+
+
+class RunBusy(RuntimeError):
+    """The run is held by another live process (its running.pid): two ``ufvm study`` calls
+    sharing a runs folder each run what the other does not hold."""
 
 
 def claim(run_dir, name: str):
-    """Mark ``run_dir`` as being run by this process (running.pid); a RuntimeError if another
+    """Mark ``run_dir`` as being run by this process (running.pid); a RunBusy error if another
     live process holds it.  Returns the lock file (remove it when the run ends)."""
     from pathlib import Path
 
@@ -172,10 +185,10 @@ def claim(run_dir, name: str):
             pid = int(lock.read_text().split()[0])
             if pid != os.getpid():
                 os.kill(pid, 0)
-                raise RuntimeError(f"{name} is being run by process {pid} ({lock})")
+                raise RunBusy(f"{name} is being run by process {pid} ({lock})")
         except (ValueError, ProcessLookupError, IndexError):
             pass
         except PermissionError:
-            raise RuntimeError(f"{name} is being run by another process ({lock})") from None
+            raise RunBusy(f"{name} is being run by another process ({lock})") from None
     lock.write_text(f"{os.getpid()}\n")
     return lock
