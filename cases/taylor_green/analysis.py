@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ufvm.flow.verification import observed_orders
+
 HERE = Path(__file__).resolve().parent
 KINDS = ("hex", "split-box prisms", "Delaunay prisms", "tetrahedra")
 
@@ -39,8 +41,7 @@ def l2(a, b, vol) -> float:
 
 
 def orders(x, e) -> list[float]:
-    x, e = np.asarray(x, float), np.asarray(e, float)
-    return (np.log(e[:-1] / e[1:]) / np.log(x[:-1] / x[1:])).tolist()
+    return observed_orders(x, e).tolist()
 
 
 def _rows_from_summary(summary: dict, test: str) -> list[dict]:

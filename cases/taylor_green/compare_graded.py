@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ufvm.flow.verification import observed_orders
+
 ROOT = Path(__file__).resolve().parents[2]
 TESTS = ("space", "time", "moving", "inviscid")
 KINDS = ("graded Delaunay prisms", "graded tetrahedra")
@@ -33,8 +35,7 @@ def l2(a, b, vol) -> float:
 
 
 def orders(x, e) -> list[float]:
-    x, e = np.asarray(x, float), np.asarray(e, float)
-    return (np.log(e[:-1] / e[1:]) / np.log(x[:-1] / x[1:])).tolist()
+    return observed_orders(x, e).tolist()
 
 
 def _schemes(res, runs) -> list[str]:
