@@ -49,7 +49,7 @@ def a6_second_order_term(g, m, G):
     H = g.grad(G, G[g.owner[g.ni:]])
     q = np.einsum("ki,kij,kj->k", g.normal[f], H[cell], r)
     rhs = np.stack([np.bincount(cell, weights=g.area[f] * g.normal[f, i] * q, minlength=g.n) for i in range(3)], axis=1)
-    return np.einsum("cij,cj->ci", g.Ninv, rhs)
+    return np.einsum("cij,cj->ci", g.full(g.Ninv), rhs)
 
 
 def rms(e, vol=None):

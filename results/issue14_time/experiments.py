@@ -46,7 +46,7 @@ def lsq2(g, p, passes=2):
         rhs = np.zeros((g.n, 3))
         np.add.at(rhs, o, (w * (dp - 0.5 * np.einsum("fi,fij,fj->f", d, H[o], d)))[:, None] * d)
         np.add.at(rhs, nb, (w * (dp + 0.5 * np.einsum("fi,fij,fj->f", d, H[nb], d)))[:, None] * d)
-        G = np.einsum("cij,cj->ci", g.Minv_int, rhs)
+        G = np.einsum("cij,cj->ci", g.full(g.Minv_int), rhs)
     return G
 
 

@@ -27,6 +27,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ufvm.fv.kernels import SYM  # the packed symmetric storage of Minv, Minv_int
+
 PARALLEL_CELLS = 4096  # prange in the fill kernels only above this many new cells
 
 
@@ -110,7 +112,7 @@ def _point_one(c, sa, cfp, cfi, cfs, owner, neigh, d, w, Minv, n_internal, u, u_
         for i in range(3):
             acc = 0.0
             for j in range(3):
-                acc += Minv[c, i, j] * r[q, j]
+                acc += Minv[c, SYM[i, j]] * r[q, j]
             A_gu[sa, q, i] = acc
     G = A_gu[sa]
     A_curl[sa, 0] = G[2, 1] - G[1, 2]
@@ -184,7 +186,7 @@ def _row_one(c, sb, slot_a, cfp, cfi, cfs, owner, neigh, d, w, Minv_int, n_inter
         for i in range(3):
             acc = 0.0
             for j in range(3):
-                acc += Minv_int[c, i, j] * r[q, j]
+                acc += Minv_int[c, SYM[i, j]] * r[q, j]
             grads[sb, 3 + q, i] = acc
 
 

@@ -80,8 +80,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from ufvm.fv import kernels as K
 from ufvm.fv.fvc import Geometry
-from ufvm.fv.fvm import Pattern, face_pair_matrix, neg_laplacian
+from ufvm.fv.fvm import Pattern, convection_diffusion_matrix, neg_laplacian
 from ufvm.fv.krylov import bicgstab3
 from ufvm.flow.bc import make_bc
 from ufvm.flow.face_velocity import FACE_VELOCITY, RELAXED, relaxation_weights, relaxed_times, resolve_face_interp
@@ -794,7 +795,9 @@ class FlowSolver:
         visc = 0.5 * mu_f[:ni] * self.coef[:ni]
         visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
         d_bnd = np.where(self.is_dir, visc_b, 0.0) + np.where(self.is_pres, 0.5 * rf_n1[ni:] * m[ni:], 0.0)
-        return face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd, s.rho_n1 * g.volume / s.dt)
+        # face_pair_matrix(self.pattern, g, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd, rho V / dt)
+        # bit for bit, its four coefficient arrays formed face by face (issue 18, memory)
+        return convection_diffusion_matrix(self.pattern, g, conv, visc, d_bnd, s.rho_n1 * g.volume / s.dt)
 
     def _momentum_rhs(self, s, mu_f):
         """A.1 right-hand side: rho^n V/dt u^n + the explicit halves of the face fluxes (out of
@@ -805,25 +808,36 @@ class FlowSolver:
         n, F, ni = g.n, g.F, g.ni
         V, A = g.volume, g.area
         rf_n, rf_n1, m, ub_n, ub_n1 = s.rf_n, s.rf_n1, s.m, s.ub_n, s.ub_n1
-        ubar = g.face_mean(self.u, np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n))
-        Fx = -0.5 * (rf_n * m)[:, None] * ubar
-        conv_expl_b = -0.5 * (rf_n * m)[ni:, None] * ubar[ni:]  # the explicit convective boundary flux
-        del ubar
-        du = np.empty((F, 3))
-        du[:ni] = self.u[g.neigh[:ni]] - self.u[g.owner[:ni]]
-        du[ni:] = ub_n - self.u[g.owner[ni:]]
+        ubar_b = np.where(self.is_pres[:, None], self.u[g.owner[ni:]], ub_n)
+        rfm = rf_n * m
+        conv_expl_b = -0.5 * rfm[ni:, None] * ubar_b  # the explicit convective boundary flux
         wv = 0.5 * mu_f * self.coef
         wv[ni:] = np.where(self.is_dir, wv[ni:], np.where(self.is_slip, 2.0 * wv[ni:], 0.0))
-        Fx += wv[:, None] * du
-        visc_expl_b = wv[ni:, None] * du[ni:]  # the explicit viscous boundary flux
-        del du, wv
-        if self.convection_face == "centroid" and g.skewed:
+        visc_expl_b = wv[ni:, None] * (ub_n - self.u[g.owner[ni:]])  # the explicit viscous boundary flux
+        skew_conv = self.convection_face == "centroid" and g.skewed
+        if not skew_conv:
+            # the explicit fluxes' cell sums face by face (no (F, 3) flux, face mean or
+            # difference: issue 18, memory), the arithmetic of the branch below
+            divF = K.momentum_flux_div(g.cfp, g.cfi, g.cfs, g.owner, g.neigh, ni, np.ascontiguousarray(self.u, float),
+                                       np.ascontiguousarray(ubar_b, float), np.ascontiguousarray(ub_n, float), rfm, wv)
+            del ubar_b, rfm, wv
+        else:
+            ubar = g.face_mean(self.u, ubar_b)
+            Fx = -0.5 * rfm[:, None] * ubar
+            del ubar, ubar_b
+            du = np.empty((F, 3))
+            du[:ni] = self.u[g.neigh[:ni]] - self.u[g.owner[:ni]]
+            du[ni:] = ub_n - self.u[g.owner[ni:]]
+            Fx += wv[:, None] * du
+            del du, wv, rfm
             # convective face value moved to the face centroid, r_f . grad u^{n+1/2} (grad u
             # extrapolated from t^n and t^{n-1}): second-order face fluxes on skewed faces
             Tg2 = time.perf_counter()
             Gh = self._grad_u_convective(1.5 * self.u - 0.5 * self.u_prev if self.nstep > 0 else self.u)
             s.tg += time.perf_counter() - Tg2
             Fx -= (rf_n1 * m)[:, None] * g.skew_corr(Gh)
+            divF = g.div(Fx)
+            del Fx
         corr_mask = np.ones(F, bool)
         corr_mask[ni:] = self.is_dir
         corr_w = np.where(corr_mask, mu_f * A, 0.0)
@@ -834,8 +848,8 @@ class FlowSolver:
         c_t = mu_f - self.mu_l
         flux_t = transpose_flux(g, s.Gu, c_t) if (self.transpose and np.any(c_t)) else None
         rhs_t = g.div(flux_t) if flux_t is not None else 0.0
-        rhs = rhs_t + (s.rho_n * V / s.dt)[:, None] * self.u + g.div(Fx) - V[:, None] * self.grad_p + V[:, None] * self.body_force
-        del Fx, rhs_t, c_t
+        rhs = rhs_t + (s.rho_n * V / s.dt)[:, None] * self.u + divF - V[:, None] * self.grad_p + V[:, None] * self.body_force
+        del divF, rhs_t, c_t
         visc_b = 0.5 * mu_f[ni:] * self.coef[ni:]
         # known boundary values at n+1 (Dirichlet faces)
         if self.is_dir.any():
@@ -899,6 +913,7 @@ class FlowSolver:
         predicted face velocity u^_N by the scheme ``face_interp`` (ufvm.flow.face_velocity)."""
         s.uhat = s.ustar + (s.dt / s.rho_n1)[:, None] * self.grad_p
         s.uhN = FACE_VELOCITY.get(self.face_interp).predict(self, s)
+        s.M = s.dinv = s.ustar = None  # read for the last time (issue 18, memory: 88 B per hex cell)
 
     def _solve_pressure(self, s):
         """A.5, the pressure Poisson equation sum_f dt dp/dN A = sum_f rho_f^{n+1} u^_N A
@@ -986,6 +1001,7 @@ class FlowSolver:
         p_new = s.p_new
         Tg2 = time.perf_counter()
         s.gN = self._pressure_face_grad(p_new, s.Gp_ext)
+        s.Gp_ext = None  # read for the last time
         Gp = Gp_a6 = g.reconstruct(self._recon_input(s.gN, p_new))
         s.tg += time.perf_counter() - Tg2
         # boundary pressure force -sum_b S_f p_f: the owner's pressure on walls for "a6" and
@@ -1028,6 +1044,7 @@ class FlowSolver:
         """A.7 u_N^{n+1} = u^_N - dt/rho_f dp^{n+1}/dN on the faces the projection changes
         (internal and pressure faces; the prescribed value elsewhere)."""
         s.uN_new = np.where(self._free_faces(), s.uhN - s.dt / s.rf_n1 * s.gN, s.uhN)
+        s.uhN = None  # read for the last time
 
     def _correct_cells(self, s):
         """A.8 u^{n+1} = u^ - dt/rho^{n+1} grad p^{n+1}; with cell_velocity "faces" instead the
@@ -1036,6 +1053,7 @@ class FlowSolver:
             s.u_new = self.geom.face_recon(s.uN_new, quadratic=self.fit_quadratic)
         else:
             s.u_new = s.uhat - (s.dt / s.rho_n1)[:, None] * s.Gp
+        s.uhat = None  # read for the last time
 
     def _continuity(self, s):
         """The discrete continuity of the new face velocities in every cell, s.cres = sum_f

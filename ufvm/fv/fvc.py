@@ -10,6 +10,7 @@
   Minv_int the same over internal faces only (pressure: no boundary values; built on first
            use, Minv itself on a mesh without boundary faces)
   Ninv     per-cell inverse of sum_f A_f N_f N_f^T (A.6 reconstruction)
+(the three matrices symmetric, stored packed (n, 6): ``ufvm.fv.kernels.SYM``, ``Geometry.full``)
 Index arrays stay in the mesh's integer type (int32 below 2^31 entries); |d_f| and the d-N
 angles are not kept (issue 18, memory: ``dlen``, ``nonorth_deg`` recompute them).
 
@@ -131,9 +132,15 @@ class Geometry:
 
     @staticmethod
     def _pinv(M):
-        out = np.empty_like(M)
+        """The pseudo-inverses, packed (n, 6) (``ufvm.fv.kernels.SYM``; ``full`` unpacks)."""
+        out = np.empty((M.shape[0], 6))
         K.inv3_sym_pinv(M, out)
         return out
+
+    @staticmethod
+    def full(M6):
+        """(n, 3, 3) matrices from the packed (n, 6) ``Minv``, ``Minv_int``, ``Ninv``."""
+        return M6[:, K.SYM]
 
     #: largest d-N angle [deg] still counted as orthogonal: round-off of the centroids of
     #: split-box prisms reaches 1.5e-6 deg, the least non-orthogonal gmsh Delaunay face is far

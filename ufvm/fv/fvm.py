@@ -69,6 +69,16 @@ def face_pair_matrix(pat, geom, c_on, c_no, d_own, d_nb, d_bnd=None, d_cell=None
     return pat.matrix(c_on, c_no, diag)
 
 
+def convection_diffusion_matrix(pat, geom, conv, visc, d_bnd, d_cell):
+    """``face_pair_matrix(pat, geom, conv - visc, -conv - visc, conv + visc, -conv + visc, d_bnd,
+    d_cell)`` bit for bit, without its four coefficient arrays (issue 18, memory): conv, visc
+    (n_internal,), d_bnd (F - n_internal,), d_cell (n,)."""
+    data = K.convection_diffusion_matrix(pat.owner, pat.neigh, pat.ni, pat.slot_on, pat.slot_no, pat.diag_slot,
+                                         np.ascontiguousarray(conv, float), np.ascontiguousarray(visc, float),
+                                         np.ascontiguousarray(d_bnd, float), np.ascontiguousarray(d_cell, float), pat.nnz)
+    return sp.csr_matrix((data, pat.indices, pat.indptr), shape=(pat.n, pat.n))
+
+
 def neg_laplacian(pat, geom, coef_int, coef_bnd_dirichlet=None):
     """-L with L phi_c = sum_f coef_f (phi_other - phi_c): the SPD (or semi-definite)
     constant-coefficient operator of A.5 (coef_f = A_f/dn_f).  ``coef_bnd_dirichlet``

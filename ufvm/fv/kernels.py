@@ -15,23 +15,30 @@ import numba as nb
 import numpy as np
 
 
+#: packed symmetric 3x3 storage: entry (i, j) of a cell's matrix is column SYM[i, j] of its (6,)
+#: row (00, 01, 02, 11, 12, 22); ``M6[:, SYM]`` gives the (n, 3, 3) matrices
+SYM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]], dtype=np.int64)
+
+
 @nb.njit(cache=True)
 def inv3_sym_pinv(M, out):
-    """Pseudo-inverse of symmetric 3x3 matrices M (n,3,3) -> out, via eigen-decomposition.
+    """Pseudo-inverse of symmetric 3x3 matrices M (n,3,3) -> out (n,6), packed (``SYM``), via
+    eigen-decomposition: sum_k v_ik v_jk / w_k, the same number for (i, j) and (j, i), so the
+    packed upper triangle is the whole matrix bit for bit (issue 18, memory: 48 B per cell and
+    matrix instead of 72).
 
     Directions with eigenvalue < 1e-10 * max eigenvalue are dropped (rank-deficient stencils,
     e.g. a 2D mesh one cell thick with non-periodic z): the gradient there is zero."""
     for c in range(M.shape[0]):
         w, v = np.linalg.eigh(M[c])
         wmax = max(abs(w[0]), abs(w[1]), abs(w[2]))
-        for i in range(3):
-            for j in range(3):
-                out[c, i, j] = 0.0
+        for p in range(6):
+            out[c, p] = 0.0
         for k in range(3):
             if wmax > 0.0 and w[k] > 1e-10 * wmax:
                 for i in range(3):
-                    for j in range(3):
-                        out[c, i, j] += v[i, k] * v[j, k] / w[k]
+                    for j in range(i, 3):
+                        out[c, SYM[i, j]] += v[i, k] * v[j, k] / w[k]
 
 
 @nb.njit(cache=True, parallel=True)
@@ -79,7 +86,7 @@ def lsq_grad(cfp, cfi, cfs, owner, neigh, d, w, Minv, phi, phib, use_bnd, n_inte
             for i in range(3):
                 acc = 0.0
                 for j in range(3):
-                    acc += Minv[c, i, j] * r[q, j]
+                    acc += Minv[c, SYM[i, j]] * r[q, j]
                 g[c, q, i] = acc
     return g
 
@@ -103,7 +110,7 @@ def normal_grad_reconstruct(cfp, cfi, cfs, area, normal, Ninv, gN):
             for i in range(3):
                 acc = 0.0
                 for j in range(3):
-                    acc += Ninv[c, i, j] * r[q, j]
+                    acc += Ninv[c, SYM[i, j]] * r[q, j]
                 g[c, q, i] = acc
     return g
 
@@ -137,6 +144,37 @@ def cell_sum(cfp, cfi, cfs, flux):
             s = cfs[k]
             for q in range(m):
                 out[c, q] += s * flux[f, q]
+    return out
+
+
+@nb.njit(cache=True, parallel=True)
+def momentum_flux_div(cfp, cfi, cfs, owner, neigh, n_internal, u, ubar_b, ub, rfm, wv):
+    """The cell sums (n, 3) of the A.1 explicit face fluxes  F_f = -0.5 rfm_f ubar_f + wv_f du_f
+    (ubar the face mean of u, ``ubar_b`` on boundary faces; du = u_nb - u_own, ``ub`` - u_own on
+    boundary faces), each face's flux computed where it is summed: ``cell_sum`` of the (F, 3)
+    flux array FlowSolver built, the same operations in the same order, without the three (F, 3)
+    arrays (issue 18, memory)."""
+    n = cfp.shape[0] - 1
+    out = np.zeros((n, 3))
+    for c in nb.prange(n):
+        for k in range(cfp[c], cfp[c + 1]):
+            f = cfi[k]
+            s = cfs[k]
+            a = -0.5 * rfm[f]
+            w = wv[f]
+            o = owner[f]
+            if f < n_internal:
+                b = neigh[f]
+                for q in range(3):
+                    fx = a * (0.5 * (u[o, q] + u[b, q]))
+                    fx = fx + w * (u[b, q] - u[o, q])
+                    out[c, q] += s * fx
+            else:
+                j = f - n_internal
+                for q in range(3):
+                    fx = a * ubar_b[j, q]
+                    fx = fx + w * (ub[j, q] - u[o, q])
+                    out[c, q] += s * fx
     return out
 
 
@@ -188,6 +226,32 @@ def scatter_matrix(owner, neigh, n_internal, slot_on, slot_no, diag_slot, a_on, 
         data[slot_no[f]] += a_no[f]
     for c in range(diag_c.shape[0]):
         data[diag_slot[c]] += diag_c[c]
+    return data
+
+
+@nb.njit(cache=True)
+def convection_diffusion_matrix(owner, neigh, n_internal, slot_on, slot_no, diag_slot, conv, visc, d_bnd, d_cell, nnz):
+    """``scatter_matrix`` of the face-pair operator with a_on = conv - visc, a_no = -conv - visc,
+    d_own = conv + visc, d_nb = -conv + visc (``fvm.face_pair_matrix``: its diagonal from the
+    owner and neighbour sums as np.bincount forms them, in face order, then the boundary sum
+    and d_cell added), each coefficient formed where it is summed: the same operations in the
+    same order without the four (n_internal,) coefficient arrays (issue 18, memory)."""
+    n = d_cell.shape[0]
+    bo = np.zeros(n)
+    bn = np.zeros(n)
+    for f in range(n_internal):
+        bo[owner[f]] += conv[f] + visc[f]
+    for f in range(n_internal):
+        bn[neigh[f]] += -conv[f] + visc[f]
+    bb = np.zeros(n)
+    for f in range(n_internal, owner.shape[0]):
+        bb[owner[f]] += d_bnd[f - n_internal]
+    data = np.zeros(nnz)
+    for f in range(n_internal):
+        data[slot_on[f]] += conv[f] - visc[f]
+        data[slot_no[f]] += -conv[f] - visc[f]
+    for c in range(n):
+        data[diag_slot[c]] += ((bo[c] + bn[c]) + bb[c]) + d_cell[c]
     return data
 
 
