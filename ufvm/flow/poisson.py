@@ -150,11 +150,14 @@ def _update_d(d, z, beta):
 class _Level:
     """One level of the cycle: its CSR arrays, 1/diag, Chebyshev coefficients, work vectors."""
 
-    def __init__(self, A, P=None, R=None, dtype=np.float64, fine=False):
+    def __init__(self, A, P=None, R=None, dtype=np.float64, fine=False, restrict=None):
         self.n = A.shape[0]
         self.A = (A.indptr, A.indices, A.data.astype(dtype, copy=False))
         self.P = None if P is None else (P.indptr, P.indices, P.data.astype(dtype, copy=False))
-        self.R = None if R is None else (R.indptr, R.indices, R.data.astype(dtype, copy=False))
+        # restriction: by R's rows, or (``restrict`` = the blocks' fine-row ranges) by P^T from
+        # P's arrays (R not stored)
+        self.restrict = restrict
+        self.R = None if (R is None or restrict is not None) else (R.indptr, R.indices, R.data.astype(dtype, copy=False))
         dg = A.diagonal()
         self.dinv = np.where(dg != 0.0, 1.0 / np.where(dg != 0.0, dg, 1.0), 0.0).astype(dtype)
         self.ops = K.ops(self.n)
@@ -203,14 +206,76 @@ class _Level:
         o.axpy(x, d, 1.0)
 
 
+def approximate_spectral_radius(A, tol=0.01, maxiter=15, restart=5):
+    """pyamg.util.linalg.approximate_spectral_radius(A, tol, maxiter, restart) of a sparse A that
+    carries no ``rho`` yet (pyamg 5.4.1: its restarted Arnoldi, ``symmetric`` overridden to
+    False there), the same operations on the same arrays, except that the restart vector (V y
+    of the dominant Ritz vector y) is formed only where a restart reads it: pyamg forms it,
+    hstacking the Krylov vectors and casting them to complex (y is complex), before its
+    convergence test, after which it is unused (issue 18, memory: 720 B per fine cell at the
+    Poisson set-up's peak, its Krylov vectors, 248 B, remain).  tests/unit/test_flow_poisson.py
+    checks it against pyamg's bit for bit."""
+    from warnings import warn
+
+    from pyamg.util.linalg import aslinearoperator, eig, norm, set_tol
+
+    v0 = np.random.rand(A.shape[1], 1)
+    if A.dtype == complex:
+        v0 = v0 + 1.0j * np.random.rand(A.shape[1], 1)
+    for j in range(restart + 1):
+        evect, ev, H, V, breakdown_flag = _arnoldi(A, maxiter, v0, aslinearoperator, eig, norm, set_tol)
+        nvecs = ev.shape[0]
+        max_index = np.abs(ev).argmax()
+        error = H[nvecs, nvecs - 1] * evect[-1, max_index]
+        if np.abs(error) / np.abs(ev[max_index]) < tol:
+            break
+        if breakdown_flag:
+            warn(f"Breakdown occurred in step {j}")
+            break
+        if j == restart:
+            break
+        v0 = np.dot(np.hstack(V[:-1]), evect[:, max_index].reshape(-1, 1))
+        del V
+    rho = np.abs(ev[max_index])
+    A.rho = rho
+    return rho
+
+
+def _arnoldi(A, maxiter, v0, aslinearoperator, eig, norm, set_tol):
+    """pyamg 5.4.1's _approximate_eigenvalues(A, maxiter, symmetric=False, initial_guess=v0)."""
+    A = aslinearoperator(A)
+    breakdown = set_tol(A.dtype)
+    breakdown_flag = False
+    maxiter = min(A.shape[0], maxiter)
+    v0 /= norm(v0)
+    H = np.zeros((maxiter + 1, maxiter), dtype=np.result_type(v0.dtype, A.dtype))
+    V = [v0]
+    for j in range(maxiter):
+        w = A @ V[-1]
+        for i, v in enumerate(V):
+            H[i, j] = np.dot(np.conjugate(v.ravel()), w.ravel())
+            w = w - H[i, j] * v
+        H[j + 1, j] = norm(w)
+        if H[j + 1, j] < breakdown:
+            breakdown_flag = True
+            if H[j + 1, j] != 0.0:
+                w = w / H[j + 1, j]
+            V.append(w)
+            break
+        w = w / H[j + 1, j]
+        V.append(w)
+    Eigs, Vects = eig(H[: j + 1, : j + 1], left=False, right=True)
+    return Vects, Eigs, H, V, breakdown_flag
+
+
 def _lanczos_lambda_max(A, dinv_sqrt):
     """Largest eigenvalue of D^-1 A (= of D^-1/2 A D^-1/2, symmetric) by pyamg's Lanczos from a
-    start vector of a fixed seed (the caller seeds numpy's RNG)."""
-    from pyamg.util.linalg import approximate_spectral_radius
+    start vector of a fixed seed (the caller seeds numpy's RNG; ``approximate_spectral_radius``:
+    pyamg's, bit for bit, without its unused restart vector)."""
     import scipy.sparse as sp
 
     S = sp.diags(dinv_sqrt) @ A @ sp.diags(dinv_sqrt)
-    return float(approximate_spectral_radius(S.tocsr(), tol=1e-3, maxiter=30, restart=5, symmetric=True))
+    return float(approximate_spectral_radius(S.tocsr(), tol=1e-3, maxiter=30, restart=5))
 
 
 class PoissonSolver:
@@ -280,7 +345,8 @@ class PoissonSolver:
             self._lv = []
             for k, lvl in enumerate(levels):
                 last = k == len(levels) - 1
-                L = _Level(lvl.A, None if last else lvl.P, None if last else lvl.R, dt, fine=k == 0)
+                rr = None if last else self._transpose_restriction(lvl)
+                L = _Level(lvl.A, None if last else lvl.P, None if last else lvl.R, dt, fine=k == 0, restrict=rr)
                 if not last and self.smoother == "chebyshev":
                     dg = lvl.A.diagonal()
                     lam = _lanczos_lambda_max(lvl.A, 1.0 / np.sqrt(np.where(dg > 0, dg, 1.0)))
@@ -302,6 +368,38 @@ class PoissonSolver:
         self.setup_seconds = time.perf_counter() - t0
         log.info("poisson setup: %s (%s-cycle, %s smoother, %s, CSR levels), %d levels, %d unknowns, operator complexity %.2f, %.3f s",
                  self.amg, self.cycle, self.smoother, self.precision, len(self.ml.levels), n, self.ml.operator_complexity(), self.setup_seconds)
+
+    #: the P^T restriction scans at most this many fine rows per fine row (else R is kept)
+    RESTRICT_SCAN_MAX = 4.0
+
+    def _transpose_restriction(self, lvl):
+        """Where a level's R is P^T entry for entry with every row in ascending column order
+        (smoothed aggregation's R, float64 cycle), R is replaced by the transposed view of P (no
+        arrays of its own: issue 18, memory, ~70 B per fine cell on a hex box) and the cycle
+        restricts with ``kernels.restrict`` from P's arrays: the products and their order of
+        R's rows, bit for bit; pyamg's own cycle and the Gauss-Seidel one multiply by the CSC
+        view, scipy's column loop, which adds the same terms in the same order.  Returns the
+        blocks' fine-row ranges, or None (R kept)."""
+        if self.precision != "float64":
+            return None
+        P, R = lvl.P, lvl.R
+        Rt = P.T.tocsr()
+        ok = R.shape == Rt.shape and all(np.array_equal(getattr(R, a), getattr(Rt, a)) for a in ("indptr", "indices", "data"))
+        del Rt
+        if ok and R.nnz:
+            ip, ix = R.indptr, R.indices
+            inc = np.diff(ix) > 0
+            starts = ip[1:-1]
+            starts = starts[(starts > 0) & (starts < ix.size)]
+            inc[starts - 1] = True  # a row's first entry follows another row's last
+            ok = bool(inc.all())
+        if not ok:
+            return None
+        jlo, jhi, tot = K.restrict_ranges(P.indptr, P.indices, P.shape[1])
+        if tot > self.RESTRICT_SCAN_MAX * P.shape[0]:
+            return None
+        lvl.R = P.T
+        return jlo, jhi
 
     def _build(self):
         if self.amg == "smoothed_aggregation":
@@ -371,7 +469,10 @@ class PoissonSolver:
         o.residual(*L.A, x, b, L.res)
         C = self._lv[k + 1]
         o_c = C.ops
-        o_c.spmv(*L.R, L.res, C.b)
+        if L.restrict is None:
+            o_c.spmv(*L.R, L.res, C.b)
+        else:
+            o_c.restrict(*L.P, L.res, C.b, *L.restrict)
         if k + 1 == len(self._lv) - 1:
             C.x[:] = np.asarray(self.ml.coarse_solver(self.ml.levels[-1].A, C.b), float).ravel()
         else:

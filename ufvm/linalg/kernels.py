@@ -574,10 +574,62 @@ def s_bicg_xr(x, ph, sh, r, s, t, rh, alpha, omega):
     return s0, s1
 
 
+# ---- restriction by P^T from P's own CSR arrays (no explicit R = P^T: issue 18, memory).  Coarse
+# rows in blocks of BLOCK; block b scans the fine rows jlo[b] <= j < jhi[b] that reach it (a
+# P row touches few coarse blocks) and adds a[k] x[j] to y[c] in increasing j: the terms, their
+# order and their start (0.0) of ``spmv`` over R's rows (R = P^T with sorted rows), bitwise.
+@nb.njit(cache=True, inline="always")
+def _b_restrict(b, ip, ix, a, x, y, jlo, jhi):
+    c0 = b * BLOCK
+    c1 = min(y.size, c0 + BLOCK)
+    for c in range(c0, c1):
+        y[c] = 0.0
+    for j in range(jlo[b], jhi[b]):
+        xj = x[j]
+        for k in range(ip[j], ip[j + 1]):
+            c = ix[k]
+            if c >= c0 and c < c1:
+                y[c] += a[k] * xj
+
+
+@nb.njit(cache=True, parallel=True)
+def p_restrict(ip, ix, a, x, y, jlo, jhi):
+    for b in nb.prange(_nblk(y.size)):
+        _b_restrict(b, ip, ix, a, x, y, jlo, jhi)
+
+
+@nb.njit(cache=True)
+def s_restrict(ip, ix, a, x, y, jlo, jhi):
+    for b in range(_nblk(y.size)):
+        _b_restrict(b, ip, ix, a, x, y, jlo, jhi)
+
+
+@nb.njit(cache=True)
+def restrict_ranges(ip, ix, n_coarse):
+    """(jlo, jhi) per block of BLOCK coarse rows: the fine rows of P (CSR) reaching it (jlo =
+    jhi = 0 where none does) and the total number of fine rows the blocks scan."""
+    nb_ = _nblk(n_coarse)
+    jlo = np.full(nb_, ip.size, np.int64)
+    jhi = np.zeros(nb_, np.int64)
+    for j in range(ip.size - 1):
+        for k in range(ip[j], ip[j + 1]):
+            b = ix[k] // BLOCK
+            if j < jlo[b]:
+                jlo[b] = j
+            if j + 1 > jhi[b]:
+                jhi[b] = j + 1
+    tot = 0
+    for b in range(nb_):
+        if jhi[b] == 0:
+            jlo[b] = 0
+        tot += jhi[b] - jlo[b]
+    return jlo, jhi, tot
+
+
 #: the kernels by name, parallel and serial
 
-PAR = types.SimpleNamespace(spmv=p_spmv, spmv_add=p_spmv_add, residual=p_residual, spmv_dot=p_spmv_dot, spmv_dot2=p_spmv_dot2, update_xr=p_update_xr, total=p_total, dot=p_dot, shift_dot=p_shift_dot, update_d=p_update_d, axpy=p_axpy, cheb_zero=p_cheb_zero, cheb_init=p_cheb_init, cheb_step=p_cheb_step, bicg_p=p_bicg_p, bicg_s=p_bicg_s, bicg_xr=p_bicg_xr)
-SER = types.SimpleNamespace(spmv=s_spmv, spmv_add=s_spmv_add, residual=s_residual, spmv_dot=s_spmv_dot, spmv_dot2=s_spmv_dot2, update_xr=s_update_xr, total=s_total, dot=s_dot, shift_dot=s_shift_dot, update_d=s_update_d, axpy=s_axpy, cheb_zero=s_cheb_zero, cheb_init=s_cheb_init, cheb_step=s_cheb_step, bicg_p=s_bicg_p, bicg_s=s_bicg_s, bicg_xr=s_bicg_xr)
+PAR = types.SimpleNamespace(spmv=p_spmv, spmv_add=p_spmv_add, residual=p_residual, spmv_dot=p_spmv_dot, spmv_dot2=p_spmv_dot2, update_xr=p_update_xr, total=p_total, dot=p_dot, shift_dot=p_shift_dot, update_d=p_update_d, axpy=p_axpy, cheb_zero=p_cheb_zero, cheb_init=p_cheb_init, cheb_step=p_cheb_step, bicg_p=p_bicg_p, bicg_s=p_bicg_s, bicg_xr=p_bicg_xr, restrict=p_restrict)
+SER = types.SimpleNamespace(spmv=s_spmv, spmv_add=s_spmv_add, residual=s_residual, spmv_dot=s_spmv_dot, spmv_dot2=s_spmv_dot2, update_xr=s_update_xr, total=s_total, dot=s_dot, shift_dot=s_shift_dot, update_d=s_update_d, axpy=s_axpy, cheb_zero=s_cheb_zero, cheb_init=s_cheb_init, cheb_step=s_cheb_step, bicg_p=s_bicg_p, bicg_s=s_bicg_s, bicg_xr=s_bicg_xr, restrict=s_restrict)
 
 
 def ops(n: int):
