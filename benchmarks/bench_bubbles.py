@@ -17,6 +17,18 @@ Run:  python benchmarks/bench_bubbles.py [--fluid-steps 3] [--n 8 10000] [--step
               path before), the RK3 sub-steps with interpolation, tracking and search, and the
               coupling.  The two runs step interleaved in one process (dense, local, dense, ...)
               so that the background load hits both alike; numba threads ``--threads``.
+* coupling   - (``--coupling N [N ...]``) the two-way and volumetric coupling per bubble-step in
+              the coupled loop of the step case with N bubbles (volumetric: diameters x 0.1, so
+              that Theta_l stays above its bound), and its parts on the loop's last state, each
+              timed ``--coupling-reps`` times (best, median; wall and CPU of this thread): the
+              mode's ``evaluate`` as the loop calls it, the mid positions, the kernel's
+              preparation (``weights()``: wrap, home cells, widths, checks), the home-cell
+              search, the deposit (fused pass: ball query / A.9 weights and A.10 mass /
+              normalisation, m1 and images merged / scatter into the cells; or, with the CSR
+              code before it, ball query count and fill / weights / mass / normalisation / m1 /
+              CSR assembly / CSR scatter), Theta_l and f as the mode makes them, and the cell
+              list's build (once per mesh).  Runs whichever ufvm is imported (PYTHONPATH=<a
+              checkout> for another commit; the meta names it).  Writes bubbles_coupling.json.
 Every part steps through the driver loop (ufvm.driver.Driver via ufvm.stepper.run_steps: a
 BubbleStepper for the bubble intervals, a Lockstep of the two Simulations for the step share);
 the times are the sums of its per-step walls (StepTimer; Lockstep.walls per mode).
@@ -62,9 +74,9 @@ def _cloud(flow, n, d, rng):
     return BubbleCloud.create(x, flow.velocity(x), d=d, rho=1.2)
 
 
-def _step_case(coupling: str, n_bub: int, dt_b):
+def _step_case(coupling: str, n_bub: int, dt_b, d_scale: float = 1.0):
     """The default Gaussian vortex case (cases/gaussian_vortex/case.toml) with ``n_bub``
-    bubbles (500-1300 um) released around r = r_c."""
+    bubbles (500-1300 um, times ``d_scale``) released around r = r_c."""
     import tomllib
 
     from ufvm.case.loader import validate_dict
@@ -73,7 +85,8 @@ def _step_case(coupling: str, n_bub: int, dt_b):
     rc = 0.01145
     th = np.linspace(0.0, 2 * np.pi, n_bub, endpoint=False)
     raw["bubbles"]["inject"] = [{"position": [rc * np.cos(a), rc * np.sin(a), 0.00229],
-                                 "diameter": 500e-6 + 800e-6 * k / max(1, n_bub - 1)} for k, a in enumerate(th)]
+                                 "diameter": d_scale * (500e-6 + 800e-6 * k / max(1, n_bub - 1))}
+                                for k, a in enumerate(th)]
     raw["bubbles"].update({"coupling": coupling, "kernel_width": 1.0})
     if dt_b is not None:
         raw["bubbles"].update({"adaptive": False, "dt": dt_b})
@@ -151,6 +164,140 @@ def step_share(coupling="one-way", n_bub=8, dt_b=None, steps=8, warm=2) -> list[
     return rows
 
 
+def _timed(f, reps):
+    """(best, median) wall and CPU (this thread) seconds of ``reps`` calls of f, and its result."""
+    wall, cpu = [], []
+    for _ in range(reps):
+        t, c = time.perf_counter(), time.thread_time()
+        r = f()
+        cpu.append(time.thread_time() - c)
+        wall.append(time.perf_counter() - t)
+    return (min(wall), float(np.median(wall)), min(cpu), float(np.median(cpu))), r
+
+
+def _coupling_part_fns(mode, cloud, start):
+    """name -> callable for every timed part of one coupling evaluation (the implementation
+    imported: the fused pass, or the CSR code before it)."""
+    import math
+
+    from ufvm.coupling import kernel as K
+
+    kern = mode.kernel
+    fused = hasattr(kern, "_deposit")
+    frows = np.flatnonzero(mode._force_rows(cloud))
+    trows = np.flatnonzero(mode.occupies(cloud))
+    xf = mode.mid_positions(cloud, start)
+    R3 = np.ascontiguousarray(cloud.reaction()[frows])
+    fns = {"evaluate": lambda: mode.evaluate(cloud, start=start),
+           "mid_positions": lambda: mode.mid_positions(cloud, start)}
+    sets = [("force", frows, xf, None, R3)]
+    if mode.volumetric:
+        sets.append(("theta", trows, cloud.x, cloud.cell, np.ascontiguousarray(cloud.volume[trows])))
+    for tag, rows, xx, cells, q in sets:
+        args = dict(d=cloud.d[rows], cells=None if cells is None else cells[rows], ids=cloud.id[rows], rows=rows)
+        xr = np.ascontiguousarray(xx[rows])
+        W = kern.weights(xr, **args)
+        fns[f"{tag}: weights()"] = lambda xr=xr, args=args: kern.weights(xr, **args)
+        fns[f"{tag}: home cells"] = lambda W=W, c=args["cells"]: kern.home_cells(W.x, c)
+        q2 = np.ascontiguousarray(q[:, None] if q.ndim == 1 else q)
+        if fused:
+            for up, name in ((1, "ball query"), (2, "A.9 weights + A.10 mass"), (3, "normalise, m1, images merged"),
+                             (4, "scatter into cells")):
+                fns[f"{tag}: fused to {name}"] = (lambda W=W, q2=q2, up=up:
+                                                  kern._deposit(W.x, W.sigma, W.home, q2, up))
+        else:
+            R = np.ascontiguousarray(kern.cutoff * W.sigma)
+            shifts = kern._shifts(float(R.max()))
+            lo, hi = kern.bbox
+            glo, gsize, nbin = kern._grid
+            bptr, bcells = kern._bins
+            e0 = np.zeros(0, np.int64)
+            nb_ = W.n_bubbles
+            tot = K._ball_query(W.x, R, shifts, lo, hi, kern.centroid, glo, gsize, nbin, bptr, bcells, False, e0, e0, e0)
+            qb, qc, qs = (np.empty(tot, np.int64) for _ in range(3))
+            K._ball_query(W.x, R, shifts, lo, hi, kern.centroid, glo, gsize, nbin, bptr, bcells, True, qb, qc, qs)
+            g, r = np.empty(tot), np.empty((tot, 3))
+            gcut = math.exp(-0.5 * kern.cutoff**2) if kern.taper == "shift" else 0.0
+            K._raw_weights(qb, qc, qs, W.x, shifts, W.sigma, kern.centroid, kern.volume, gcut, g, r)
+            mass = np.bincount(qb, weights=g, minlength=nb_)
+
+            def normalise(g=g, mass=mass, qb=qb, qc=qc, r=r):
+                wn = g / np.where(mass > 0, mass, 1.0)[qb]
+                keep = wn > 0.0
+                return qb[keep], qc[keep], wn[keep], r[keep]
+
+            qb2, qc2, wn2, r2 = normalise()
+            fns[f"{tag}: CSR ball query count"] = lambda: K._ball_query(W.x, R, shifts, lo, hi, kern.centroid, glo, gsize,
+                                                                        nbin, bptr, bcells, False, e0, e0, e0)
+            fns[f"{tag}: CSR ball query fill"] = lambda: K._ball_query(W.x, R, shifts, lo, hi, kern.centroid, glo, gsize,
+                                                                       nbin, bptr, bcells, True, qb, qc, qs)
+            fns[f"{tag}: CSR A.9 weights"] = lambda: K._raw_weights(qb, qc, qs, W.x, shifts, W.sigma, kern.centroid,
+                                                                    kern.volume, gcut, g, r)
+            fns[f"{tag}: CSR A.10 mass"] = lambda: np.bincount(qb, weights=g, minlength=nb_)
+            fns[f"{tag}: CSR normalise"] = normalise
+            fns[f"{tag}: CSR m1"] = lambda: np.stack([np.bincount(qb2, weights=wn2 * r2[:, k], minlength=nb_)
+                                                      for k in range(3)], axis=1)
+            fns[f"{tag}: CSR assembly"] = lambda: K._assemble(qb2, qc2, wn2, nb_, kern.mesh.n_cells)
+            fns[f"{tag}: CSR scatter"] = lambda W=W, q2=q2: W.scatter(q2)
+        fns[f"{tag}: weights() + scatter"] = (lambda xr=xr, args=args, q2=q2:
+                                                               kern.weights(xr, **args).scatter(q2))
+    if mode.volumetric:
+        Wt = kern.weights(cloud.x[trows], d=cloud.d[trows], cells=cloud.cell[trows], ids=cloud.id[trows], rows=trows)
+        fns["Theta_l: weights() + theta_from"] = lambda: mode.theta_from(kern.weights(
+            Wt.x, d=cloud.d[trows], cells=Wt.home, ids=cloud.id[trows], rows=trows), cloud)
+    Wf = kern.weights(xf[frows], d=cloud.d[frows], ids=cloud.id[frows], rows=frows)
+    fns["f: weights() + force_from"] = lambda: mode.force_from(kern.weights(
+        Wf.x, d=cloud.d[frows], cells=Wf.home, ids=cloud.id[frows], rows=frows), cloud)
+    fns["cell list build (GaussianKernel(mesh), once per mesh)"] = lambda: type(kern)(
+        kern.mesh, width=kern.width, unit=kern.unit, cutoff=kern.cutoff, min_ratio=kern.min_ratio, taper=kern.taper,
+        cell_size=kern.cell_size)
+    return fns
+
+
+def coupling_cost(n_bub: int, coupling: str, steps: int = 4, reps: int = 7, warm: int = 2) -> list[dict]:
+    """The coupling per bubble-step in the coupled loop (the step case, 1 thread: what the
+    loop books as "coupling" and as "bubbles"), then every part of one evaluation on the
+    loop's last state (``_coupling_part_fns``), in us per bubble."""
+    import numba
+
+    import ufvm
+    from ufvm.loop import Simulation
+    from ufvm.stepper import run_steps
+
+    case = _step_case(coupling, n_bub, None, d_scale=0.1 if coupling == "volumetric" else 1.0)
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    rows = []
+    try:
+        sim = Simulation(case, bubble_levels="local")
+        dt = case["time"]["dt"]
+        run_steps(sim, warm, dt)
+        tm = sim.stats["timings"]
+        b0, c0 = tm["bubbles"], tm["coupling"]
+        cpu0 = time.process_time()
+        w = run_steps(sim, steps, dt).wall_s
+        cpu = time.process_time() - cpu0
+        nb_ = int(sim.cloud.n)
+        per = 1e6 / (steps * nb_)
+        common = {"bench": "coupling", "coupling": coupling, "bubbles": nb_, "ufvm": str(Path(ufvm.__file__).parents[1]),
+                  "fused": hasattr(sim.coupling.kernel, "_deposit")}
+        rows.append({**common, "part": "loop", "steps": steps, "step_s": w / steps, "process_cpu_s": cpu / steps,
+                     "coupling_us_per_bubble_step": per * (tm["coupling"] - c0),
+                     "bubbles_us_per_bubble_step": per * (tm["bubbles"] - b0),
+                     "load_average_1min": os.getloadavg()[0]})
+        cloud = sim.cloud
+        start = (cloud.id.copy(), cloud.x - cloud.u * dt)  # the interval's start, for the mid positions
+        for name, f in _coupling_part_fns(sim.coupling, cloud, start).items():
+            f()  # compiled and warm
+            (wb, wm, cb, cm), _ = _timed(f, reps)
+            rows.append({**common, "part": name, "reps": reps, "wall_best_us_per_bubble": 1e6 * wb / nb_,
+                         "wall_median_us_per_bubble": 1e6 * wm / nb_, "cpu_best_us_per_bubble": 1e6 * cb / nb_,
+                         "cpu_median_us_per_bubble": 1e6 * cm / nb_, "load_average_1min": os.getloadavg()[0]})
+    finally:
+        numba.set_num_threads(old)
+    return rows
+
+
 class LevelTimes:
     """Driver-loop plugin: before each step the sampler's two levels get the interval's times
     (the fields stay: the timing needs the interpolation, not a changing flow)."""
@@ -172,8 +319,20 @@ def main(argv=None) -> dict:
     ap.add_argument("--step-steps", type=int, default=12, help="coupled steps timed per mode (0: skip)")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (the step-share part)")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks")
+    ap.add_argument("--coupling", type=int, nargs="*", default=None,
+                    help="bubble counts for the two-way/volumetric coupling parts; alone: only those")
+    ap.add_argument("--coupling-reps", type=int, default=7, help="repetitions of every coupling part")
+    ap.add_argument("--coupling-modes", nargs="+", default=["two-way", "volumetric"])
+    ap.add_argument("--label", default="", help="recorded in the coupling meta (e.g. which checkout)")
+    ap.add_argument("--coupling-summary", type=Path, nargs="+", default=None, metavar="JSON",
+                    help="print the A/B table of bubbles_coupling.json files (label 'before ...' / 'after ...')")
     args = ap.parse_args(argv)
     uptime0 = _uptime()
+    if args.coupling_summary:
+        print(coupling_summary(args.coupling_summary))
+        return {}
+    if args.coupling:
+        return coupling_main(args, argv, uptime0)
 
     import numba
 
@@ -269,6 +428,74 @@ def main(argv=None) -> dict:
     for r in rows:
         print("  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items()))
     print(f"wrote {args.out / 'bubbles.json'}")
+    return {"meta": meta, "rows": rows}
+
+
+def coupling_summary(paths) -> str:
+    """Markdown A/B table of interleaved --coupling runs: per (mode, bubbles, part) the best of
+    the runs' best and the median of the runs' medians, wall and CPU, for the runs labelled
+    "before ..." and "after ..."; the loop rows likewise (best and median over the runs)."""
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    acc = {}
+    for run in runs:
+        side = run["meta"]["label"].split()[0]
+        for r in run["rows"]:
+            key = (r["coupling"], r["bubbles"], r["part"])
+            acc.setdefault(key, {}).setdefault(side, []).append(r)
+    lines = ["| coupling | bubbles | part | before wall best / median | after wall best / median | "
+             "before CPU best / median | after CPU best / median | before/after (wall best) |",
+             "|---|---|---|---|---|---|---|---|"]
+    loop = ["| coupling | bubbles | before: coupling us/bubble-step best / median | after | before: bubbles "
+            "us/bubble-step best / median | after | loads (1-min) before / after |", "|---|---|---|---|---|---|---|"]
+
+    def bm(rows, k, km=None):
+        return min(r[k] for r in rows), float(np.median([r[km or k] for r in rows]))
+
+    for (mode, n, part), sides in acc.items():
+        b, a = sides.get("before", []), sides.get("after", [])
+        if part == "loop":
+            f = [bm(x, "coupling_us_per_bubble_step") if x else (np.nan, np.nan) for x in (b, a)]
+            g = [bm(x, "bubbles_us_per_bubble_step") if x else (np.nan, np.nan) for x in (b, a)]
+            ld = [", ".join(f"{r['load_average_1min']:.1f}" for r in x) for x in (b, a)]
+            loop.append(f"| {mode} | {n} | {f[0][0]:.2f} / {f[0][1]:.2f} | {f[1][0]:.2f} / {f[1][1]:.2f} | "
+                        f"{g[0][0]:.2f} / {g[0][1]:.2f} | {g[1][0]:.2f} / {g[1][1]:.2f} | {ld[0]} / {ld[1]} |")
+            continue
+        cells = []
+        for x in (b, a):
+            cells.append(bm(x, "wall_best_us_per_bubble", "wall_median_us_per_bubble") if x else None)
+        cpus = [bm(x, "cpu_best_us_per_bubble", "cpu_median_us_per_bubble") if x else None for x in (b, a)]
+        fmt = [f"{c[0]:.3f} / {c[1]:.3f}" if c else "" for c in cells + cpus]
+        ratio = f"{cells[0][0] / cells[1][0]:.2f}x" if cells[0] and cells[1] else ""
+        lines.append(f"| {mode} | {n} | {part} | {fmt[0]} | {fmt[1]} | {fmt[2]} | {fmt[3]} | {ratio} |")
+    return "\n".join(loop + [""] + lines)
+
+
+def coupling_main(args, argv, uptime0) -> dict:
+    """--coupling: the coupling parts only, into bubbles_coupling.json."""
+    import numba
+
+    import ufvm
+
+    rows = []
+    for n in args.coupling:
+        for mode in args.coupling_modes:
+            rows += coupling_cost(n, mode, reps=args.coupling_reps)
+    meta = {"commit": _commit(), "ufvm": str(Path(ufvm.__file__).parents[1]), "label": args.label,
+            "command": " ".join(["python benchmarks/bench_bubbles.py", *(argv if argv is not None else __import__("sys").argv[1:])]),
+            "uptime_start": uptime0, "uptime_end": _uptime(), "machine": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(), "numba_threads": 1, "load_average_1min": os.getloadavg()[0]}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bubbles_coupling.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    for r in rows:
+        v = r.get("wall_best_us_per_bubble")
+        if v is None:
+            print(f"{r['coupling']:10s} n={r['bubbles']:6d} loop: coupling {r['coupling_us_per_bubble_step']:.2f}, "
+                  f"bubbles {r['bubbles_us_per_bubble_step']:.2f} us per bubble-step, step {r['step_s']:.3f} s, "
+                  f"load {r['load_average_1min']:.2f}")
+        else:
+            print(f"{r['coupling']:10s} n={r['bubbles']:6d} {r['part']:55s} wall {v:8.3f} / {r['wall_median_us_per_bubble']:8.3f}"
+                  f"  cpu {r['cpu_best_us_per_bubble']:8.3f} / {r['cpu_median_us_per_bubble']:8.3f} us per bubble")
+    print(f"wrote {args.out / 'bubbles_coupling.json'}")
     return {"meta": meta, "rows": rows}
 
 
