@@ -154,8 +154,8 @@ class _Level:
         self.n = A.shape[0]
         self.A = (A.indptr, A.indices, A.data.astype(dtype, copy=False))
         self.P = None if P is None else (P.indptr, P.indices, P.data.astype(dtype, copy=False))
-        # restriction: by R's rows, or (``restrict`` = the blocks' fine-row ranges) by P^T from
-        # P's arrays (R not stored)
+        # restriction: by R's rows, or (``restrict`` = the blocks' fine rows) by P^T from P's
+        # arrays (R not stored)
         self.restrict = restrict
         self.R = None if (R is None or restrict is not None) else (R.indptr, R.indices, R.data.astype(dtype, copy=False))
         dg = A.diagonal()
@@ -369,9 +369,6 @@ class PoissonSolver:
         log.info("poisson setup: %s (%s-cycle, %s smoother, %s, CSR levels), %d levels, %d unknowns, operator complexity %.2f, %.3f s",
                  self.amg, self.cycle, self.smoother, self.precision, len(self.ml.levels), n, self.ml.operator_complexity(), self.setup_seconds)
 
-    #: the P^T restriction scans at most this many fine rows per fine row (else R is kept)
-    RESTRICT_SCAN_MAX = 4.0
-
     def _transpose_restriction(self, lvl):
         """Where a level's R is P^T entry for entry with every row in ascending column order
         (smoothed aggregation's R, float64 cycle), R is replaced by the transposed view of P (no
@@ -379,7 +376,7 @@ class PoissonSolver:
         restricts with ``kernels.restrict`` from P's arrays: the products and their order of
         R's rows, bit for bit; pyamg's own cycle and the Gauss-Seidel one multiply by the CSC
         view, scipy's column loop, which adds the same terms in the same order.  Returns the
-        blocks' fine-row ranges, or None (R kept)."""
+        blocks' fine rows (``kernels.restrict_rows``), or None (R kept)."""
         if self.precision != "float64":
             return None
         P, R = lvl.P, lvl.R
@@ -395,11 +392,9 @@ class PoissonSolver:
             ok = bool(inc.all())
         if not ok:
             return None
-        jlo, jhi, tot = K.restrict_ranges(P.indptr, P.indices, P.shape[1])
-        if tot > self.RESTRICT_SCAN_MAX * P.shape[0]:
-            return None
+        rows = K.restrict_rows(P.indptr, P.indices, P.shape[1])
         lvl.R = P.T
-        return jlo, jhi
+        return rows
 
     def _build(self):
         if self.amg == "smoothed_aggregation":
@@ -429,6 +424,8 @@ class PoissonSolver:
                 if t is not None:
                     add(*t)
             add(L.dinv, L.b, L.x, L.r, L.d, L.dn, L.res)
+            if L.restrict is not None:
+                add(*L.restrict)
         add(self._z, self._q, self._dcg, self._r)
         return int(sum(seen.values()))
 

@@ -575,16 +575,17 @@ def s_bicg_xr(x, ph, sh, r, s, t, rh, alpha, omega):
 
 
 # ---- restriction by P^T from P's own CSR arrays (no explicit R = P^T: issue 18, memory).  Coarse
-# rows in blocks of BLOCK; block b scans the fine rows jlo[b] <= j < jhi[b] that reach it (a
-# P row touches few coarse blocks) and adds a[k] x[j] to y[c] in increasing j: the terms, their
-# order and their start (0.0) of ``spmv`` over R's rows (R = P^T with sorted rows), bitwise.
+# rows in blocks of BLOCK; block b visits the fine rows that reach it (brow[bptr[b]:bptr[b+1]],
+# ascending) and adds a[k] x[j] to y[c] in increasing j: the terms, their order and their start
+# (0.0) of ``spmv`` over R's rows (R = P^T with sorted rows), bitwise.
 @nb.njit(cache=True, inline="always")
-def _b_restrict(b, ip, ix, a, x, y, jlo, jhi):
+def _b_restrict(b, ip, ix, a, x, y, bptr, brow):
     c0 = b * BLOCK
     c1 = min(y.size, c0 + BLOCK)
     for c in range(c0, c1):
         y[c] = 0.0
-    for j in range(jlo[b], jhi[b]):
+    for q in range(bptr[b], bptr[b + 1]):
+        j = brow[q]
         xj = x[j]
         for k in range(ip[j], ip[j + 1]):
             c = ix[k]
@@ -593,37 +594,54 @@ def _b_restrict(b, ip, ix, a, x, y, jlo, jhi):
 
 
 @nb.njit(cache=True, parallel=True)
-def p_restrict(ip, ix, a, x, y, jlo, jhi):
+def p_restrict(ip, ix, a, x, y, bptr, brow):
     for b in nb.prange(_nblk(y.size)):
-        _b_restrict(b, ip, ix, a, x, y, jlo, jhi)
+        _b_restrict(b, ip, ix, a, x, y, bptr, brow)
 
 
 @nb.njit(cache=True)
-def s_restrict(ip, ix, a, x, y, jlo, jhi):
+def s_restrict(ip, ix, a, x, y, bptr, brow):
     for b in range(_nblk(y.size)):
-        _b_restrict(b, ip, ix, a, x, y, jlo, jhi)
+        _b_restrict(b, ip, ix, a, x, y, bptr, brow)
 
 
 @nb.njit(cache=True)
-def restrict_ranges(ip, ix, n_coarse):
-    """(jlo, jhi) per block of BLOCK coarse rows: the fine rows of P (CSR) reaching it (jlo =
-    jhi = 0 where none does) and the total number of fine rows the blocks scan."""
+def _restrict_count(ip, ix, n_coarse):
     nb_ = _nblk(n_coarse)
-    jlo = np.full(nb_, ip.size, np.int64)
-    jhi = np.zeros(nb_, np.int64)
+    cnt = np.zeros(nb_ + 1, np.int64)
+    last = np.full(nb_, -1, np.int64)
     for j in range(ip.size - 1):
         for k in range(ip[j], ip[j + 1]):
             b = ix[k] // BLOCK
-            if j < jlo[b]:
-                jlo[b] = j
-            if j + 1 > jhi[b]:
-                jhi[b] = j + 1
-    tot = 0
+            if last[b] != j:
+                last[b] = j
+                cnt[b + 1] += 1
     for b in range(nb_):
-        if jhi[b] == 0:
-            jlo[b] = 0
-        tot += jhi[b] - jlo[b]
-    return jlo, jhi, tot
+        cnt[b + 1] += cnt[b]
+    return cnt
+
+
+@nb.njit(cache=True)
+def _restrict_fill(ip, ix, cnt, brow):
+    nb_ = cnt.size - 1
+    pos = cnt[:nb_].copy()
+    last = np.full(nb_, -1, np.int64)
+    for j in range(ip.size - 1):
+        for k in range(ip[j], ip[j + 1]):
+            b = ix[k] // BLOCK
+            if last[b] != j:
+                last[b] = j
+                brow[pos[b]] = j
+                pos[b] += 1
+
+
+def restrict_rows(ip, ix, n_coarse):
+    """(bptr, brow): per block of BLOCK coarse rows, the fine rows of P (CSR) with an entry in
+    it, ascending (brow int32 below 2^31 fine rows)."""
+    cnt = _restrict_count(ip, ix, n_coarse).copy()  # a numpy-owned array (memory_bytes reads .base)
+    brow = np.empty(int(cnt[-1]), np.int32 if ip.size - 1 < 2**31 - 1 else np.int64)
+    _restrict_fill(ip, ix, cnt, brow)
+    return cnt, brow
 
 
 #: the kernels by name, parallel and serial
