@@ -433,3 +433,33 @@ def test_taylor_green_quick_studies_and_their_analysis(tmp_path, monkeypatch, ca
     rows = (tmp_path / "tg" / "verification.csv").read_text().splitlines()
     assert rows[0] == "mesh,test,level,refinement,error,order_to_next,energy_change" and len(rows) == 7
     assert rows[1].startswith("hex,space,0,0.125,") and rows[4].startswith("hex,inviscid,0,0.125,")
+
+
+def test_a_precursor_without_its_final_state_runs_again(tmp_path, monkeypatch, capsys):
+    """A runs folder kept without its checkpoints (the small files of finished runs): the
+    finished swept run stays done, the precursor a run not done needs runs again, bitwise the
+    same final state, and the study completes (it failed: no final/ to seed from)."""
+    import shutil
+
+    from ufvm.io import checkpoint
+
+    f = _files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = _run(["study", f, "--max-runs", "2"], capsys)
+    assert rc == sweep.INCOMPLETE, (out, err)
+    runs = tmp_path / "runs" / "tgsweep"
+    first = checkpoint.read(checkpoint.latest(runs / "precursor" / "final"))[0]["flow"]
+    done_run = next(n for n in ("mu1", "mu4") if (runs / n / "done.json").is_file())
+    t_done = (runs / done_run / "done.json").stat().st_mtime_ns
+    for d in runs.iterdir():  # keep only the small files
+        for sub in ("final", "checkpoints"):
+            shutil.rmtree(d / sub, ignore_errors=True)
+    rc, out, err = _run(["study", f], capsys)
+    assert rc == 0, (out, err)
+    assert "precursor: finished, but its final state" in out and "it runs again" in out
+    assert (runs / done_run / "done.json").stat().st_mtime_ns == t_done  # kept, not rerun
+    again = checkpoint.read(checkpoint.latest(runs / "precursor" / "final"))[0]["flow"]
+    for k in ("u", "p", "uN"):
+        assert np.array_equal(first[k], again[k]), k
+    s = json.loads((tmp_path / "results" / "tgsweep" / "summary.json").read_text())
+    assert s["complete"] and sorted(s["runs_done"]) == ["mu1", "mu4", "precursor"]

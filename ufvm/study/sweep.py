@@ -779,6 +779,21 @@ def _write_json(path: Path, data) -> None:
     atomic_write_bytes(path, (json.dumps(data, indent=1, sort_keys=True, default=str) + "\n").encode())
 
 
+def precursors_to_rerun(todo: list[dict], done: set, runs_dir: Path) -> set:
+    """The finished runs whose final state (final/) is gone while a run not done yet starts
+    from it: a runs folder copied without its checkpoints (an archive of the small files of
+    the finished runs, another machine) keeps every finished run, and such a precursor runs
+    again (deterministic: its seed is the same state) instead of failing its dependents."""
+    from ufvm.io import checkpoint
+
+    needed = {dep for r in todo if r["name"] not in done for dep in r["deps"]}
+    gone = {name for name in needed & done if checkpoint.latest(runs_dir / name / "final") is None}
+    for name in sorted(gone):
+        print(f"{name}: finished, but its final state ({runs_dir / name / 'final'}) is gone and runs not "
+              "done yet start from it: it runs again", flush=True)
+    return gone
+
+
 def check_done(cfg: dict, run: dict) -> bool:
     """True when the run's folder holds a finished run of this very case (its case hash);
     a finished run of another case is an error naming the folder (not reused)."""
@@ -958,6 +973,7 @@ def run_study(path, out_dir=None, overrides=None, quick=None, workers=None, max_
 
         raise OutputError.from_oserror(e, "cannot create the study's folders") from None
     done = {r["name"] for r in todo if check_done(cfg, r)}
+    done -= precursors_to_rerun(todo, done, runs_dir)
     print(f"ufvm study {cfg['name']}{' [' + cfg['study']['label'] + ']' if cfg['study']['label'] else ''}: "
           f"{len(todo)} runs, {len(done)} already done, {w} worker(s); runs in {runs_dir}", flush=True)
     T0 = time.perf_counter()
