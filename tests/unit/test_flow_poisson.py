@@ -218,26 +218,3 @@ def test_extrapolated_initial_guess_saves_iterations(kind, N):
     assert out["extrapolate"][0] <= 0.85 * out["previous"][0]
     assert np.abs(out["extrapolate"][1] - out["previous"][1]).max() < 1e-6
 
-
-@pytest.mark.parametrize("kind,n,tol,maxiter", [("hex", 10, 1e-3, 30), ("tet", 6, 1e-3, 30), ("prism", 8, 1e-12, 6),
-                                                ("hex", 12, 1e-14, 4)])
-def test_spectral_radius_is_pyamgs_bit_for_bit(kind, n, tol, maxiter):
-    """ufvm.flow.poisson.approximate_spectral_radius (no unused restart vector, issue 18
-    memory) gives pyamg's approximate_spectral_radius bit for bit from the same seed, with and
-    without restarts (the tight tolerances and short Krylov spaces restart 5 times)."""
-    import scipy.sparse as sp
-    from pyamg.util.linalg import approximate_spectral_radius as pyamg_asr
-
-    from ufvm.flow.poisson import approximate_spectral_radius
-
-    A, _, _ = a5_matrix(n, kind, jitter=0.1 if kind != "hex" else 0.0)
-    dg = A.diagonal()
-    d = sp.diags(1.0 / np.sqrt(dg))
-    out = []
-    for f in (pyamg_asr, approximate_spectral_radius):
-        np.random.seed(7)
-        S = (d @ A @ d).tocsr()
-        out.append(f(S, tol=tol, maxiter=maxiter, restart=5))
-        out.append(np.random.rand())  # the generator left where pyamg leaves it
-    assert out[0] == out[2] and out[1] == out[3], out
-    assert 1.0 < out[0] < 2.5

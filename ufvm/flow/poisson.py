@@ -206,76 +206,14 @@ class _Level:
         o.axpy(x, d, 1.0)
 
 
-def approximate_spectral_radius(A, tol=0.01, maxiter=15, restart=5):
-    """pyamg.util.linalg.approximate_spectral_radius(A, tol, maxiter, restart) of a sparse A that
-    carries no ``rho`` yet (pyamg 5.4.1: its restarted Arnoldi, ``symmetric`` overridden to
-    False there), the same operations on the same arrays, except that the restart vector (V y
-    of the dominant Ritz vector y) is formed only where a restart reads it: pyamg forms it,
-    hstacking the Krylov vectors and casting them to complex (y is complex), before its
-    convergence test, after which it is unused (issue 18, memory: 720 B per fine cell at the
-    Poisson set-up's peak, its Krylov vectors, 248 B, remain).  tests/unit/test_flow_poisson.py
-    checks it against pyamg's bit for bit."""
-    from warnings import warn
-
-    from pyamg.util.linalg import aslinearoperator, eig, norm, set_tol
-
-    v0 = np.random.rand(A.shape[1], 1)
-    if A.dtype == complex:
-        v0 = v0 + 1.0j * np.random.rand(A.shape[1], 1)
-    for j in range(restart + 1):
-        evect, ev, H, V, breakdown_flag = _arnoldi(A, maxiter, v0, aslinearoperator, eig, norm, set_tol)
-        nvecs = ev.shape[0]
-        max_index = np.abs(ev).argmax()
-        error = H[nvecs, nvecs - 1] * evect[-1, max_index]
-        if np.abs(error) / np.abs(ev[max_index]) < tol:
-            break
-        if breakdown_flag:
-            warn(f"Breakdown occurred in step {j}")
-            break
-        if j == restart:
-            break
-        v0 = np.dot(np.hstack(V[:-1]), evect[:, max_index].reshape(-1, 1))
-        del V
-    rho = np.abs(ev[max_index])
-    A.rho = rho
-    return rho
-
-
-def _arnoldi(A, maxiter, v0, aslinearoperator, eig, norm, set_tol):
-    """pyamg 5.4.1's _approximate_eigenvalues(A, maxiter, symmetric=False, initial_guess=v0)."""
-    A = aslinearoperator(A)
-    breakdown = set_tol(A.dtype)
-    breakdown_flag = False
-    maxiter = min(A.shape[0], maxiter)
-    v0 /= norm(v0)
-    H = np.zeros((maxiter + 1, maxiter), dtype=np.result_type(v0.dtype, A.dtype))
-    V = [v0]
-    for j in range(maxiter):
-        w = A @ V[-1]
-        for i, v in enumerate(V):
-            H[i, j] = np.dot(np.conjugate(v.ravel()), w.ravel())
-            w = w - H[i, j] * v
-        H[j + 1, j] = norm(w)
-        if H[j + 1, j] < breakdown:
-            breakdown_flag = True
-            if H[j + 1, j] != 0.0:
-                w = w / H[j + 1, j]
-            V.append(w)
-            break
-        w = w / H[j + 1, j]
-        V.append(w)
-    Eigs, Vects = eig(H[: j + 1, : j + 1], left=False, right=True)
-    return Vects, Eigs, H, V, breakdown_flag
-
-
 def _lanczos_lambda_max(A, dinv_sqrt):
     """Largest eigenvalue of D^-1 A (= of D^-1/2 A D^-1/2, symmetric) by pyamg's Lanczos from a
-    start vector of a fixed seed (the caller seeds numpy's RNG; ``approximate_spectral_radius``:
-    pyamg's, bit for bit, without its unused restart vector)."""
+    start vector of a fixed seed (the caller seeds numpy's RNG)."""
     import scipy.sparse as sp
+    from pyamg.util.linalg import approximate_spectral_radius
 
     S = sp.diags(dinv_sqrt) @ A @ sp.diags(dinv_sqrt)
-    return float(approximate_spectral_radius(S.tocsr(), tol=1e-3, maxiter=30, restart=5))
+    return float(approximate_spectral_radius(S.tocsr(), tol=1e-3, maxiter=30, restart=5, symmetric=True))
 
 
 class PoissonSolver:
