@@ -26,6 +26,7 @@ SYM = [[0, 1, 2], [1, 3, 4], [2, 4, 5]]
 def save(path):
     from ufvm.flow import FlowSolver
     from ufvm.mesh.generate import box
+    from ufvm.stepper import FlowStepper, run_steps
 
     L = 2 * np.pi
     out = {}
@@ -40,8 +41,7 @@ def save(path):
         s = FlowSolver(m, 1.0, 0.01, bcs)
         s.set_initial(init, nu=0.01) if init == "taylor_green" else s.set_initial(init)
         dt = 0.2 * L / max(round(m.n_cells ** (1 / 3)), 1)
-        for _ in range(4):
-            s.step(dt)
+        run_steps(FlowStepper(s), 4, dt)  # the driver loop
         for k in ("u", "p", "uN", "grad_p", "gN", "u_prev", "grad_u_old"):
             out[f"{tag}:{k}"] = np.array(getattr(s, k))
         g = s.geom
