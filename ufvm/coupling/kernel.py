@@ -304,6 +304,17 @@ def _bin_cells(centroid, lo, size, nbin):
     return ptr, cells
 
 
+@nb.njit(cache=True, inline="always")
+def _box_gap2(q0, q1, q2, blo, bhi):
+    """Squared distance from the point (q0, q1, q2) to the box [blo, bhi] (0 inside): a
+    periodic image of a bubble farther than its kernel radius from the mesh is skipped."""
+    g2 = 0.0
+    for a, qa in ((0, q0), (1, q1), (2, q2)):
+        gap = max(max(blo[a] - qa, qa - bhi[a]), 0.0)
+        g2 += gap * gap
+    return g2
+
+
 @nb.njit(cache=True)
 def _ball_query(x, R, shifts, blo, bhi, centroid, glo, size, nbin, bptr, bcells, fill, qbub, qcell, qshift):
     """Every (bubble, cell, image) with |x_c - (x_b + s)| <= R_b: images s (shift 0 first) whose
@@ -318,11 +329,7 @@ def _ball_query(x, R, shifts, blo, bhi, centroid, glo, size, nbin, bptr, bcells,
             q2 = x[b, 2] + shifts[si, 2]
             r = R[b]
             if si > 0:
-                g2 = 0.0
-                for a, qa in ((0, q0), (1, q1), (2, q2)):
-                    gap = max(max(blo[a] - qa, qa - bhi[a]), 0.0)
-                    g2 += gap * gap
-                if g2 > r * r:
+                if _box_gap2(q0, q1, q2, blo, bhi) > r * r:
                     continue
             i0 = max(int(math.floor((q0 - r - glo[0]) / size[0])), 0)
             i1 = min(int(math.floor((q0 + r - glo[0]) / size[0])), nbin[0] - 1)
@@ -401,11 +408,7 @@ def _deposit(x, R, sigma, home, shifts, blo, bhi, volume, centroid, glo, size, n
             q1 = x[b, 1] + shifts[si, 1]
             q2 = x[b, 2] + shifts[si, 2]
             if si > 0:
-                g2 = 0.0
-                for a, qa in ((0, q0), (1, q1), (2, q2)):
-                    gap = max(max(blo[a] - qa, qa - bhi[a]), 0.0)
-                    g2 += gap * gap
-                if g2 > r * r:
+                if _box_gap2(q0, q1, q2, blo, bhi) > r * r:
                     rng[b, si, 0] = -1
                     continue
             i0 = max(int(math.floor((q0 - r - glo[0]) / size[0])), 0)
