@@ -1,7 +1,7 @@
 """The numbers the vortex-tube READMEs quote are the committed tables' (issue #20: docs that
 cannot go stale).  Each quoted count, range or fit is computed here from
-results/vortex_tube/table_VI.csv, table_VII.csv and tables.json (the precursors) and looked up,
-formatted as the README writes it, in results/vortex_tube/README.md,
+results/vortex_tube/velocity_sqrtC/table_VI.csv, table_VII.csv and tables.json (the precursors)
+and looked up, formatted as the README writes it, in results/vortex_tube/velocity_sqrtC/README.md,
 results/vortex_tube/velocity_scale_C/README.md and cases/vortex_tube/README.md.  When the
 study is rerun and analysis.py rewrites the tables, this test fails until the text says the
 new numbers."""
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-RES = ROOT / "results" / "vortex_tube"
+RES = ROOT / "results" / "vortex_tube" / "velocity_sqrtC"
 README = RES / "README.md"
 CASE_README = ROOT / "cases" / "vortex_tube" / "README.md"
-VS_C_README = RES / "velocity_scale_C" / "README.md"
+VS_C_README = ROOT / "results" / "vortex_tube" / "velocity_scale_C" / "README.md"
 
 pytestmark = pytest.mark.skipif(not (RES / "table_VI.csv").is_file(), reason="no committed vortex-tube tables")
 

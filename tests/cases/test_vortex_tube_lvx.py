@@ -1,6 +1,6 @@
 """The L_vx estimators of the vortex-tube study (docs/decisions.md "Vortex-tube study: L_vx
 across the cells") and the bubbles' time level of Table VI, on synthetic data and on the
-committed runs of results/vortex_tube/runs (a few seconds, no flow solved)."""
+committed runs of results/vortex_tube/velocity_sqrtC/runs (a few seconds, no flow solved)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from ufvm.study.metrics_vortex_tube import (RC_PAPER, VortexTrack, TrackedSettli
                                             bubble_time_core, settling)
 
 ROOT = Path(__file__).resolve().parents[2]
-RUNS = ROOT / "results/vortex_tube/runs"
+RUNS = ROOT / "results/vortex_tube/velocity_sqrtC/runs"
 H = 1.25e-3  # the paper grid's spacing (Table IV)
 XW = (0.52, 0.58)  # the W/E window, X_c = 5.2-5.8 h_jet
 

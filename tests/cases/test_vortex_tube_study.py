@@ -367,13 +367,13 @@ def test_vortex_metric_tables_are_checked_up_front(over, key):
 
 
 def test_analysis_regenerates_the_committed_tables(tmp_path):
-    """analysis.py reads the committed results of the former engine (results/vortex_tube:
+    """analysis.py reads the committed results of the former engine (results/vortex_tube/velocity_sqrtC:
     summary.json with its configuration, runs/<run>__<file>) and writes the committed Tables VI
     and VII and tables.md byte for byte."""
     import subprocess
     import sys
 
-    res = ROOT / "results" / "vortex_tube"
+    res = ROOT / "results" / "vortex_tube" / "velocity_sqrtC"
     if not (res / "runs" / "pre_C1.0__track.csv").is_file():
         pytest.skip("the committed run data is not in this checkout")
     r = subprocess.run([sys.executable, str(ROOT / "cases" / "vortex_tube" / "analysis.py"), str(res),

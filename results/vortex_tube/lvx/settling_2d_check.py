@@ -40,7 +40,7 @@ from ufvm.study import sweep
 from ufvm.study.metrics_vortex_tube import RC_PAPER
 
 ROOT = Path(__file__).resolve().parents[3]
-RUNS = ROOT / "results/vortex_tube/runs"
+RUNS = ROOT / "results/vortex_tube/velocity_sqrtC/runs"
 DIAMETERS_UM = (500, 700, 900, 1100)
 RHO_B = 1.2  # [kg/m^3] the study's bubbles (cases/vortex_tube/study.toml)
 
