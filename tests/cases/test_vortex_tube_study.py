@@ -218,6 +218,20 @@ def test_quick_study_end_to_end(tmp_path):
     assert set(f10["tracked"]) == {0.0, 1.0} and np.all((f10["t"] > 0.27) == (f10["tracked"] == 1))
     assert (out / "runs" / "C1.0_d1100_volumetric__bubbles.csv").read_bytes() == \
         (tmp_path / "runs" / "C1.0_d1100_volumetric" / "bubbles.csv").read_bytes()  # the series copied beside
+    # cases/vortex_tube/backfill_precursor_files.py makes a precursor's end snapshot files from
+    # its final state as the metric does (for a precursor run under a study file without them):
+    # byte for byte the metric's own
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("vt_backfill", ROOT / "cases" / "vortex_tube" /
+                                                  "backfill_precursor_files.py")
+    bf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bf)
+    files = bf.end_files(STUDY, tmp_path / "runs" / "pre_C1.0", quick=True,
+                         overrides=_over(tmp_path, "metric.pre_track.field_x=[0.1, 0.3]"))
+    assert sorted(files) == ["core_fig11cd.csv", "radial_fig11d.csv"]
+    for name, text in files.items():
+        assert text == (tmp_path / "runs" / "pre_C1.0" / name).read_text(), name
 
 
 def test_interrupted_study_resumes(tmp_path, monkeypatch):
