@@ -9,10 +9,15 @@ computed here the way the metric computes them at the end of a run
 (``ufvm.study.metrics_vortex_tube.core_snapshot`` about the last row of the track, radius 2.5
 r_c, the vorticity of ``ufvm.diagnostics.vortex.vorticity``).  What the metric records during
 the run (the formation snapshot, Fig 11(a, b); the Fig 8 fields) cannot be made from the final
-state and is not written.
+state and is not written from it; the formation snapshot (Fig 11 a, b) is taken from the same
+precursor run again only as far as that snapshot (``--formation RUN``: the study with
+``--set metric.pre_track.stop_x=0.1`` and ``--set study.runs=OTHER``; the adaptive steps up to
+there do not depend on where it stops, and its track must equal the first rows of the
+precursor's, which is checked), with its time recorded in done.json beside a ``backfilled``
+note saying what was made how.
 
     python cases/vortex_tube/backfill_precursor_files.py runs/vortex_tube/pre_C1.0 [--study FILE]
-        [--check] [--quick] [--set KEY=VALUE ...]
+        [--check] [--quick] [--set KEY=VALUE ...] [--formation RUN]
 
 ``--check``: compute the files of a precursor that has them and compare byte for byte (the
 backfill against the metric), without writing.
@@ -76,6 +81,31 @@ def end_files(study: Path, pre: Path, quick: bool | None = None, overrides=()) -
     return out
 
 
+def formation(pre: Path, short: Path, spec_name: str = "pre_track", file: str = "core_fig11ab.csv") -> dict:
+    """Copy the formation snapshot of ``short`` (the same precursor run again to its
+    snapshot) into ``pre``, after checking that its track is the first rows of ``pre``'s, and
+    record snapshot_t and the provenance in ``pre``'s done.json.  Returns what was recorded."""
+    a = (short / "track.csv").read_text().splitlines()
+    b = (pre / "track.csv").read_text().splitlines()
+    if len(a) < 2 or b[:len(a)] != a:
+        raise SystemExit(f"{short}/track.csv is not the start of {pre}/track.csv: not the same run")
+    sd = json.loads((short / "done.json").read_text())
+    t_snap = sd["metrics"][spec_name].get("snapshot_t")
+    if t_snap is None or not (short / file).is_file():
+        raise SystemExit(f"{short}: no formation snapshot ({file}, snapshot_t)")
+    d = json.loads((pre / "done.json").read_text())
+    m = d["metrics"][spec_name]
+    (pre / file).write_bytes((short / file).read_bytes())
+    m["snapshot_t"] = t_snap
+    note = m.setdefault("backfilled", {})
+    note[file] = (f"from {short.name} run again to its formation snapshot (its {len(a) - 1} track rows equal to "
+                  f"this run's), cases/vortex_tube/backfill_precursor_files.py")
+    tmp = pre / "done.json.tmp"
+    tmp.write_text(json.dumps(d, indent=1, sort_keys=True) + "\n")
+    tmp.replace(pre / "done.json")
+    return {"snapshot_t": t_snap, "rows_equal": len(a) - 1}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("precursor", help="the precursor's run folder (done.json, final/)")
@@ -83,8 +113,13 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="compare with the files the run has; write nothing")
     ap.add_argument("--quick", action="store_true", help="the study's reduced configuration")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="as ufvm study --set")
+    ap.add_argument("--formation", default=None, metavar="RUN",
+                    help="the same precursor run again to its formation snapshot: copy that snapshot")
     a = ap.parse_args(argv)
     pre = Path(a.precursor)
+    if a.formation:
+        print(f"{pre}: formation snapshot from {a.formation}: {formation(pre, Path(a.formation))}")
+        return 0
     files = end_files(Path(a.study), pre, quick=a.quick or None, overrides=a.set)
     bad = 0
     for name, text in files.items():

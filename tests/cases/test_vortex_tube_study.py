@@ -423,3 +423,32 @@ def test_analysis_reads_strength_labels_with_or_without_c(tmp_path):
     ax["values"] = [1.0, 1.140175425099138, 1.2649110640673518]
     (tmp_path / "summary.json").write_text(json.dumps({"config": conf}, default=str))
     assert an.config(tmp_path)[0]["velocity_scale"] == "sqrt"
+
+
+def test_backfill_formation_snapshot_needs_the_same_run(tmp_path):
+    """backfill_precursor_files.formation copies a short rerun's formation snapshot only when its
+    track is the start of the precursor's, and records the time and where it came from."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("vt_backfill", ROOT / "cases" / "vortex_tube" /
+                                                  "backfill_precursor_files.py")
+    bf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bf)
+    head = "t,xc,yc,omega_peak,l_vx,gamma,r_core"
+    rows = [f"{0.1 * k:.9g},{0.01 * k:.9g},-0.03,70,1e-6,0.02,0.012" for k in range(6)]
+    pre, short, other = tmp_path / "pre", tmp_path / "short", tmp_path / "other"
+    for d, n, t_snap in ((pre, 6, None), (short, 3, 0.2), (other, 3, 0.2)):
+        d.mkdir()
+        (d / "track.csv").write_text("\n".join([head, *rows[:n]]) + "\n")
+        m = {"last_row": [0.1 * (n - 1)] + [0.0] * 6, **({"snapshot_t": t_snap} if t_snap else {})}
+        (d / "done.json").write_text(json.dumps({"case_hash": "h", "metrics": {"pre_track": m}}))
+    (short / "core_fig11ab.csv").write_text("dx,dy,omega_z\n0,0,-70\n")
+    (other / "core_fig11ab.csv").write_text("dx,dy,omega_z\n0,0,-70\n")
+    (other / "track.csv").write_text("\n".join([head, rows[0], rows[1].replace(",-0.03,", ",-0.031,"), rows[2]]) + "\n")
+    with pytest.raises(SystemExit, match="not the same run"):
+        bf.formation(pre, other)
+    assert not (pre / "core_fig11ab.csv").exists()
+    assert bf.formation(pre, short) == {"snapshot_t": 0.2, "rows_equal": 3}
+    assert (pre / "core_fig11ab.csv").read_text() == (short / "core_fig11ab.csv").read_text()
+    m = json.loads((pre / "done.json").read_text())["metrics"]["pre_track"]
+    assert m["snapshot_t"] == 0.2 and "core_fig11ab.csv" in m["backfilled"] and m["last_row"][0] == 0.5
