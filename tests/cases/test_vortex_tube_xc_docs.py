@@ -74,8 +74,10 @@ def phrases(res: Path = RES) -> dict[str, str]:
                 f"{E_FACTOR} of the paper's in **{sum(1 / E_FACTOR <= v <= E_FACTOR for v in f)} of {n}** (ours / "
                 f"paper's {min(f):.2f}-{max(f):.2f})")
     W = [r["W"] for r in t7.values()]
-    same = sum(np.sign(r["W"]) == np.sign(r["paper_W"]) for r in t7.values())
-    out["W"] = f"W with the paper's sign in **{same} of {n}** ({min(W):.1f} to {max(W):.1f} %)"
+    pw = [r["paper_W"] for r in t7.values()]
+    assert min(pw) >= 0  # the paper's W are none negative: "the paper's sign" is W >= 0
+    out["W"] = (f"W >= 0, the paper's sign (its W are {min(pw):.2f} to {max(pw):.2f} %), in **"
+                f"{sum(w >= 0 for w in W)} of {n}** (ours {min(W):.1f} to {max(W):.1f} %)")
     cases = sorted(t7)
     out["fit_ours"] = _fit([t7[c]["R_rel"] for c in cases], [t7[c]["E"] for c in cases])
     out["fit_paper"] = _fit([t7[c]["paper_R_rel"] for c in cases], [t7[c]["paper_E"] for c in cases])
