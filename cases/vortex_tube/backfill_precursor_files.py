@@ -30,8 +30,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -44,11 +42,10 @@ def end_files(study: Path, pre: Path, quick: bool | None = None, overrides=()) -
     """{file name: CSV text} of the end snapshot files the study's precursor metric names, from
     the run folder ``pre`` (its done.json's last track row and its final checkpoint); ``quick``
     and ``overrides`` as ``ufvm study`` takes them."""
-    from ufvm.diagnostics.vortex import vorticity
     from ufvm.io import checkpoint
     from ufvm.loop import Simulation
     from ufvm.study import sweep
-    from ufvm.study.metrics_vortex_tube import core_snapshot, write_csv
+    from ufvm.study.metrics_vortex_tube import write_end_snapshots
 
     cfg = sweep.load_study(study, list(overrides), quick=quick)
     runs = {r["name"]: r for r in sweep.plan(cfg)}
@@ -63,17 +60,12 @@ def end_files(study: Path, pre: Path, quick: bool | None = None, overrides=()) -
     sim.set_state(st)
     if abs(float(sim.t) - last[0]) > 1e-12 * max(1.0, abs(last[0])):
         raise SystemExit(f"{pre}: the final state's t = {sim.t!r} is not the track's last row's {last[0]!r}")
-    cells, radial = core_snapshot(sim, vorticity(sim.solver)[:, 2], (last[1], last[2]), 2.5 * float(spec["r_c"]))
     out = {}
     tmp = Path(pre) / ".backfill_tmp"
     tmp.mkdir(exist_ok=True)
     try:
-        for key, header, rows in (("end_snapshot_file", ["dx", "dy", "omega_z"], cells),
-                                  ("end_radial_file", ["r", "omega_z"], radial)):
-            name = spec.get(key)
-            if name:
-                write_csv(tmp / name, header, rows)
-                out[name] = (tmp / name).read_text()
+        write_end_snapshots(tmp, spec, sim, (last[1], last[2]))
+        out = {f.name: f.read_text() for f in sorted(tmp.iterdir())}
     finally:
         for f in tmp.iterdir():
             f.unlink()

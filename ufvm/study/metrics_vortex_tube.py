@@ -80,6 +80,21 @@ def core_snapshot(sim, om, centre, r_max):
     return cells, np.column_stack([np.asarray(rp[0]), np.asarray(rp[1])])
 
 
+def write_end_snapshots(d: Path, spec: dict, sim, centre) -> None:
+    """The vortex_track metric's end-of-run files (``end_snapshot_file``: dx, dy, omega_z of the
+    cells within 2.5 r_c of ``centre``; ``end_radial_file``: the radial profile) into ``d``,
+    from the state ``sim`` holds; none when the spec names neither."""
+    if not (spec["end_snapshot_file"] or spec["end_radial_file"]):
+        return
+    from ufvm.diagnostics.vortex import vorticity
+
+    cells, radial = core_snapshot(sim, vorticity(sim.solver)[:, 2], centre, 2.5 * float(spec["r_c"]))
+    if spec["end_snapshot_file"]:
+        write_csv(d / spec["end_snapshot_file"], ["dx", "dy", "omega_z"], cells)
+    if spec["end_radial_file"]:
+        write_csv(d / spec["end_radial_file"], ["r", "omega_z"], radial)
+
+
 def _out_dir(sim) -> Path:
     if sim.out_dir is None:
         raise CaseError("the vortex-tube metrics write into the run folder (Simulation(case, out_dir))")
@@ -433,8 +448,6 @@ class VortexTrack:
 
     @staticmethod
     def value(spec, sim, case, summary, sampler=None):
-        from ufvm.diagnostics.vortex import vorticity
-
         d = _out_dir(sim)
         a = sampler.arrays()
         write_csv(d / spec["file"], TRACK_KEYS, np.column_stack([a[k] for k in TRACK_KEYS]))
@@ -460,13 +473,7 @@ class VortexTrack:
                                 t=np.array([q[0] for q in sampler.fields]), step=np.array([q[1] for q in sampler.fields]))
             os.replace(tmp, f)
             res["field_t"] = [q[0] for q in sampler.fields]
-        if spec["end_snapshot_file"] or spec["end_radial_file"]:
-            cells, radial = core_snapshot(sim, vorticity(sim.solver)[:, 2], (a["xc"][-1], a["yc"][-1]),
-                                          2.5 * float(spec["r_c"]))
-            if spec["end_snapshot_file"]:
-                write_csv(d / spec["end_snapshot_file"], ["dx", "dy", "omega_z"], cells)
-            if spec["end_radial_file"]:
-                write_csv(d / spec["end_radial_file"], ["r", "omega_z"], radial)
+        write_end_snapshots(d, spec, sim, (a["xc"][-1], a["yc"][-1]))
         if spec["decay_window"] is not None:
             from ufvm.diagnostics.series import decay_rate
 
