@@ -606,41 +606,31 @@ def s_restrict(ip, ix, a, x, y, bptr, brow):
 
 
 @nb.njit(cache=True)
-def _restrict_count(ip, ix, n_coarse):
-    nb_ = _nblk(n_coarse)
-    cnt = np.zeros(nb_ + 1, np.int64)
-    last = np.full(nb_, -1, np.int64)
+def _restrict_walk(ip, ix, pos, brow, fill):
+    """One pass over P (CSR, fine rows): for each block of BLOCK coarse rows, each fine row
+    with an entry in it once, in ascending order: pos[b] += 1 per such row, and with ``fill``
+    brow[pos[b]] = the row first (pos then starts at the block's offsets)."""
+    last = np.full(pos.size, -1, np.int64)
     for j in range(ip.size - 1):
         for k in range(ip[j], ip[j + 1]):
             b = ix[k] // BLOCK
             if last[b] != j:
                 last[b] = j
-                cnt[b + 1] += 1
-    for b in range(nb_):
-        cnt[b + 1] += cnt[b]
-    return cnt
-
-
-@nb.njit(cache=True)
-def _restrict_fill(ip, ix, cnt, brow):
-    nb_ = cnt.size - 1
-    pos = cnt[:nb_].copy()
-    last = np.full(nb_, -1, np.int64)
-    for j in range(ip.size - 1):
-        for k in range(ip[j], ip[j + 1]):
-            b = ix[k] // BLOCK
-            if last[b] != j:
-                last[b] = j
-                brow[pos[b]] = j
+                if fill:
+                    brow[pos[b]] = j
                 pos[b] += 1
 
 
 def restrict_rows(ip, ix, n_coarse):
     """(bptr, brow): per block of BLOCK coarse rows, the fine rows of P (CSR) with an entry in
     it, ascending (brow int32 below 2^31 fine rows)."""
-    cnt = _restrict_count(ip, ix, n_coarse).copy()  # a numpy-owned array (memory_bytes reads .base)
-    brow = np.empty(int(cnt[-1]), np.int32 if ip.size - 1 < 2**31 - 1 else np.int64)
-    _restrict_fill(ip, ix, cnt, brow)
+    nb_ = _nblk(n_coarse)
+    dtype = np.int32 if ip.size - 1 < 2**31 - 1 else np.int64
+    cnt = np.zeros(nb_ + 1, np.int64)
+    _restrict_walk(ip, ix, cnt[1:], np.empty(0, dtype), False)  # the count of each block
+    np.cumsum(cnt, out=cnt)
+    brow = np.empty(int(cnt[-1]), dtype)
+    _restrict_walk(ip, ix, cnt[:nb_].copy(), brow, True)
     return cnt, brow
 
 
