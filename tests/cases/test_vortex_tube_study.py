@@ -234,6 +234,31 @@ def test_quick_study_end_to_end(tmp_path):
         assert text == (tmp_path / "runs" / "pre_C1.0" / name).read_text(), name
 
 
+def test_lvx_over_other_discs(tmp_path):
+    """metric.track.lvx_radii: L_vx of eq 30 over discs of other radii beside the track's, the
+    r_c disc repeating the track's l_vx bit for bit, and their eps (issue 20: the paper's E
+    implies a one-way decay our r_c disc does not have)."""
+    out = tmp_path / "results"
+    over = _over(tmp_path, "metric.track.lvx_radii=[1.0, 1.5, 2.0]", couplings=("one-way",))
+    assert sweep.run_study(STUDY, out_dir=out, overrides=over, quick=True, workers=1) == 0
+    d = tmp_path / "runs" / "C1.0_one-way"
+    tr = np.genfromtxt(d / "track.csv", delimiter=",", names=True)
+    lr = np.genfromtxt(d / "lvx_radii.csv", delimiter=",", names=True)
+    assert lr.dtype.names == ("t", "xc", "yc", "l_vx_1", "l_vx_15", "l_vx_2")  # genfromtxt drops the dot
+    k = np.searchsorted(tr["t"], lr["t"])
+    np.testing.assert_array_equal(tr["t"][k], lr["t"])
+    np.testing.assert_array_equal(tr["l_vx"][k], lr["l_vx_1"])
+    np.testing.assert_array_equal(tr["xc"][k], lr["xc"])
+    # more of the vortex on a larger disc (the tiny mesh's 25 mm cells: some discs hold the same cells)
+    assert np.all(lr["l_vx_15"] >= lr["l_vx_1"]) and np.all(lr["l_vx_2"] >= lr["l_vx_15"])
+    assert np.all(lr["l_vx_2"] > lr["l_vx_1"])
+    m = json.loads((d / "done.json").read_text())["metrics"]["track"]
+    assert set(m["eps_radii"]) == {"1", "1.5", "2"} and m["eps_radii"]["1"] == m["eps"]
+    # a radius must be positive
+    with pytest.raises(CaseError, match="lvx_radii"):
+        sweep.load_study(STUDY, ["metric.track.lvx_radii=[0.0]"], quick=True)
+
+
 def test_interrupted_study_resumes(tmp_path, monkeypatch):
     """A run interrupted mid-way resumes from its newest checkpoint (the flow and the samplers:
     the core track, the bubble rows) and ends exactly where an uninterrupted run ends; finished

@@ -156,6 +156,7 @@ class TrackSampler:
         self.fields: list[tuple[float, int, np.ndarray]] = []  # (t, step, omega_z of every cell): field_x
         self.last_omega = None
         self.area_rows: list[list[float]] = []  # (t, l_vx_area): area_file
+        self.radii_rows: list[list[float]] = []  # (t, L_vx at each of lvx_radii): lvx_radii_file
         self._next_report = time.perf_counter() + 30
         self._t0 = time.perf_counter()
 
@@ -185,7 +186,9 @@ class TrackSampler:
                 "field_omega": (np.array([f[2] for f in self.fields], np.float32) if self.fields
                                 else np.zeros((0, 0), np.float32)),
                 **({"area_rows": np.array(self.area_rows, float).reshape(-1, 2)} if self.spec.get("area_file")
-                   else {})}
+                   else {}),
+                **({"radii_rows": np.array(self.radii_rows, float).reshape(-1, 1 + len(self.spec["lvx_radii"]))}
+                   if self.spec.get("lvx_radii") else {})}
 
     def set_state(self, st: dict) -> None:
         self.rows = [list(r) for r in np.asarray(st["rows"], float).reshape(-1, len(TRACK_KEYS))]
@@ -205,6 +208,9 @@ class TrackSampler:
                                          np.asarray(st["field_step"], float).ravel()))]
         if "area_rows" in st:
             self.area_rows = [list(r) for r in np.asarray(st["area_rows"], float).reshape(-1, 2)]
+        if "radii_rows" in st and self.spec.get("lvx_radii"):
+            self.radii_rows = [list(r) for r in
+                               np.asarray(st["radii_rows"], float).reshape(-1, 1 + len(self.spec["lvx_radii"]))]
 
     # ---- positions ------------------------------------------------------------------------
     def shift(self) -> float:
@@ -254,6 +260,13 @@ class TrackSampler:
             self.area_rows.append([s.t, angular_momentum_area(m.cell_centroid, sim.solver.u, m.cell_volume,
                                                               (s.xc, s.yc), self.rc, self._cell, rho=sim.rho_l,
                                                               sense=-1, mask=base)])
+        if self.spec.get("lvx_radii"):
+            from ufvm.diagnostics.vortex import angular_momentum, window_mask
+
+            base = window_mask(m.cell_centroid, walls=self._walls, wall_margin=self.spec["wall_margin"])
+            self.radii_rows.append([s.t] + [angular_momentum(m.cell_centroid, sim.solver.u, m.cell_volume,
+                                                             (s.xc, s.yc), k * self.rc, sim.rho_l, -1, mask=base)
+                                            for k in self.spec["lvx_radii"]])
         self.last_omega = om
         return s
 
@@ -423,6 +436,10 @@ class VortexTrack:
             Key("area_file", "str", None, "also record L_vx with the rim cells weighted by their share of "
                 "the r_c disc (t, xc, yc, l_vx_area; no jumps as the core crosses the cells); with "
                 "decay_window it gives eps_area"),
+            Key("lvx_radii", "list[float]", None, "[r_c] also record L_vx of eq 30 over discs of these radii "
+                "(t, xc, yc, l_vx_<k> per radius k into lvx_radii_file; the same cells and mask as l_vx, so "
+                "1.0 repeats it); with decay_window it gives eps_radii {k: eps}"),
+            Key("lvx_radii_file", "str", "lvx_radii.csv", "the file of lvx_radii"),
             Key("field_x", "list[float]", None, "[h_jet] omega_z of every cell at the first sample (after "
                 "jet_end) with X_c >= each of these goes to field_file (Fig 8)"),
             Key("field_file", "str", "field_omega.npz", "file of those fields (xy, omega float32, t, step)"),
@@ -440,7 +457,11 @@ class VortexTrack:
             raise CaseError("release_offset needs precursor_metric (the core it is relative to)", file=file,
                             key=f"metric {spec['name']}.precursor_metric")
         _check_window(spec, "decay_window", file)
-        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_file", "area_file"):
+        if spec.get("lvx_radii") is not None and (not spec["lvx_radii"] or min(spec["lvx_radii"]) <= 0):
+            raise CaseError(f"expected radii > 0 [r_c], got {spec['lvx_radii']!r}", file=file,
+                            key=f"metric {spec['name']}.lvx_radii")
+        for k in ("file", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_file", "area_file",
+                  "lvx_radii_file"):
             v = spec[k]
             if v is not None and (not v or "/" in v or "\\" in v or v.startswith(".")):
                 raise CaseError(f"{v!r} is not a plain file name (it is written into the run folder)", file=file,
@@ -498,6 +519,23 @@ class VortexTrack:
                     res["eps_area"], res["eps_area_stderr"] = f.eps, f.stderr
                 except ValueError as e:
                     res["eps_area"], res["eps_area_error"] = None, str(e)
+        if spec.get("lvx_radii"):
+            rr = np.array(sampler.radii_rows, float).reshape(-1, 1 + len(spec["lvx_radii"]))
+            k = np.clip(np.searchsorted(a["t"], rr[:, 0]), 0, max(a["t"].size - 1, 0))
+            cols = [f"l_vx_{r:g}" for r in spec["lvx_radii"]]
+            write_csv(d / spec["lvx_radii_file"], ["t", "xc", "yc", *cols],
+                      np.column_stack([rr[:, 0], a["xc"][k], a["yc"][k], rr[:, 1:]]))
+            if spec["decay_window"] is not None:
+                from ufvm.diagnostics.series import decay_rate
+
+                xw = tuple(sampler._x(v) for v in spec["decay_window"])
+                res["eps_radii"] = {}
+                for j, r in enumerate(spec["lvx_radii"]):
+                    try:
+                        res["eps_radii"][f"{r:g}"] = decay_rate(rr[:, 0], rr[:, 1 + j], a["xc"][k], xw)
+                    except (ValueError, ZeroDivisionError) as e:
+                        res["eps_radii"][f"{r:g}"] = None
+                        res.setdefault("eps_radii_error", str(e))
         return res
 
 
