@@ -31,10 +31,12 @@ def test_committed_comparison_is_the_script_on_the_committed_runs():
     rows, _ = sc.compare(SPAN, ROOT / "results" / "vortex_tube")
     ref = list(csv.DictReader((SPAN / "span_compare.csv").open()))
     assert len(rows) == len(ref) and {r["grid"] for r in rows} == {"1 cell", "4 cells"}
-    for a, b in zip(rows, ref):
-        assert a["run"] == b["run"] and a["d_um"] == int(b["d_um"])
+    full = json.loads((SPAN / "span_compare.json").read_text())["rows"]
+    for a, b, c in zip(rows, ref, full):
+        assert a["run"] == b["run"] == c["run"] and a["d_um"] == int(b["d_um"])
         for k in ("rs", "theta", "W", "E", "eps"):
-            assert a[k] == pytest.approx(float(b[k]), rel=1e-9), (a["run"], k)
+            assert a[k] == pytest.approx(c[k], rel=1e-12), (a["run"], k)  # the JSON: every digit
+            assert a[k] == pytest.approx(float(b[k]), rel=1e-7), (a["run"], k)  # the CSV keeps 8-9
     # both grids' W against the same one-way run, at the same sizes
     four = {r["d_um"] for r in rows if r["grid"] == "4 cells"}
     assert four <= {r["d_um"] for r in rows if r["grid"] == "1 cell"}
