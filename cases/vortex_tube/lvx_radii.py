@@ -29,33 +29,39 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMNS = ["C", "case", "R_over_rc", "eps_oneway", "eps_volumetric", "E", "paper_E", "E_over_paper",
+COLUMNS = ["C", "case", "d_um", "R_over_rc", "eps_oneway", "eps_volumetric", "E", "paper_E", "E_over_paper",
            "eps_paper_implied", "eps_oneway_over_paper"]
-#: Table V's case of the 1100 um bubbles by C
-CASE_1100 = {1.0: 10, 1.3: 11, 1.6: 12}
+#: Gamma_0 [m^2/s] of the paper's strengths C (Table V), by C
+GAMMA_PAPER = {1.0: 0.0159, 1.3: 0.0207, 1.6: 0.0254}
 
 
 def rows_of(runs: Path, budget: dict) -> list[dict]:
+    """One row per volumetric run with its one-way run (both with eps_radii) and disc radius."""
     from ufvm.data import load_paper_tables
 
     P = load_paper_tables()
+    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
     rows = []
     for one in sorted(runs.glob("C*_one-way/done.json")):
         tag = one.parent.name.split("_")[0]
         C = float(tag.lstrip("C"))
-        vol = runs / f"{tag}_d1100_volumetric" / "done.json"
-        if not vol.is_file():
+        e1 = json.loads(one.read_text())["metrics"]["track"].get("eps_radii")
+        if not e1:
             continue
-        e1 = json.loads(one.read_text())["metrics"]["track"]["eps_radii"]
-        e2 = json.loads(vol.read_text())["metrics"]["track"]["eps_radii"]
-        case = CASE_1100[C]
-        pe = P["table_VII_E_percent"][case - 1]
-        implied = next(r["eps_paper_implied"] for r in budget["rows"] if r["case"] == case)
-        for R in sorted(e1, key=float):
-            E = (e2[R] - e1[R]) / e1[R] * 100.0
-            rows.append({"C": C, "case": case, "R_over_rc": float(R), "eps_oneway": e1[R], "eps_volumetric": e2[R],
-                         "E": E, "paper_E": pe, "E_over_paper": E / pe, "eps_paper_implied": implied,
-                         "eps_oneway_over_paper": e1[R] / implied})
+        vols = sorted(runs.glob(f"{tag}_d*_volumetric/done.json"), key=lambda f: int(f.parent.name.split("_")[1][1:]))
+        for vol in vols:
+            d = int(vol.parent.name.split("_")[1][1:])
+            e2 = json.loads(vol.read_text())["metrics"]["track"].get("eps_radii")
+            case = table_v.get((d, GAMMA_PAPER[round(C, 1)]))
+            if not e2 or case is None:
+                continue
+            pe = P["table_VII_E_percent"][case - 1]
+            implied = next(r["eps_paper_implied"] for r in budget["rows"] if r["case"] == case)
+            for R in sorted(e1, key=float):
+                E = (e2[R] - e1[R]) / e1[R] * 100.0
+                rows.append({"C": C, "case": case, "d_um": d, "R_over_rc": float(R), "eps_oneway": e1[R],
+                             "eps_volumetric": e2[R], "E": E, "paper_E": pe, "E_over_paper": E / pe,
+                             "eps_paper_implied": implied, "eps_oneway_over_paper": e1[R] / implied})
     return rows
 
 
@@ -67,18 +73,25 @@ def plot(rows: list[dict], path: Path) -> Path:
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
     cols = {1.0: "tab:blue", 1.3: "tab:orange", 1.6: "tab:green"}
+    marks = {500: "v", 700: "s", 900: "D", 1100: "o"}
     for C in sorted({r["C"] for r in rows}):
-        rs = [r for r in rows if r["C"] == C]
+        first = min(r["case"] for r in rows if r["C"] == C)
+        rs = [r for r in rows if r["case"] == first]
         R = [r["R_over_rc"] for r in rs]
         axs[0].plot(R, [-r["eps_oneway"] for r in rs], "o-", color=cols[C], label=f"C = {C}: one-way eps, ours")
         axs[0].axhline(-rs[0]["eps_paper_implied"], color=cols[C], ls="--", lw=1,
                        label=f"C = {C}: the paper's, implied by its E (e_budget)")
-        axs[1].plot(R, [r["E"] for r in rs], "o-", color=cols[C], label=f"case {rs[0]['case']} (C = {C}, 1100 um)")
-        axs[1].axhline(rs[0]["paper_E"], color=cols[C], ls="--", lw=1, label=f"paper, case {rs[0]['case']}")
+        for case in sorted({r["case"] for r in rows if r["C"] == C}):
+            rc_ = [r for r in rows if r["case"] == case]
+            axs[1].plot([r["R_over_rc"] for r in rc_], [r["E_over_paper"] for r in rc_], "-",
+                        marker=marks.get(rc_[0]["d_um"], "o"), color=cols[C],
+                        label=f"case {case} (C = {C}, {rc_[0]['d_um']} um)")
+    axs[1].axhspan(1 / 1.5, 1.5, color="0.9", label="within 1.5x")
+    axs[1].set_yscale("log")
     axs[0].set_xlabel("L_vx disc radius R / r_c")
     axs[0].set_ylabel("-eps one-way [N m]")
     axs[1].set_xlabel("L_vx disc radius R / r_c")
-    axs[1].set_ylabel("E [%] (eq. 32)")
+    axs[1].set_ylabel("E / E paper (eq. 32)")
     for ax in axs:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)

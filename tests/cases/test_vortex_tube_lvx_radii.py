@@ -21,11 +21,11 @@ def test_eps_and_E_from_the_committed_series():
 
     xw = (5.2 * H_JET, 5.8 * H_JET)  # the study's decay window (study.toml: no relative_to)
     rows = list(csv.DictReader((RES / "lvx_radii.csv").open()))
-    assert len(rows) == 12
+    assert len(rows) >= 12 and len(rows) % 6 == 0  # six radii per case
     for r in rows:
         C, R = float(r["C"]), float(r["R_over_rc"])
         eps = {}
-        for cp in ("one-way", "d1100_volumetric"):
+        for cp in ("one-way", f"d{int(r['d_um'])}_volumetric"):
             a = np.genfromtxt(RES / f"C{C:.1f}_{cp}__lvx_radii.csv", delimiter=",", names=True)
             col = f"l_vx_{R:g}".replace(".", "")
             eps[cp] = decay_rate(a["t"], a[col], a["xc"], xw)
@@ -34,8 +34,9 @@ def test_eps_and_E_from_the_committed_series():
                 k = np.searchsorted(tr["t"], a["t"])
                 np.testing.assert_array_equal(tr["l_vx"][k], a[col])
         assert eps["one-way"] == pytest.approx(float(r["eps_oneway"]), rel=1e-7)
-        assert eps["d1100_volumetric"] == pytest.approx(float(r["eps_volumetric"]), rel=1e-7)
-        E = (eps["d1100_volumetric"] - eps["one-way"]) / eps["one-way"] * 100
+        vol = f"d{int(r['d_um'])}_volumetric"
+        assert eps[vol] == pytest.approx(float(r["eps_volumetric"]), rel=1e-7)
+        E = (eps[vol] - eps["one-way"]) / eps["one-way"] * 100
         # the series in the CSVs keep 9 digits: E to 1e-4 points (the README quotes 0.1)
         assert E == pytest.approx(float(r["E"]), abs=1e-4)
     text = (RES / "README.md").read_text()
