@@ -1,19 +1,20 @@
-"""E (eq. 32) with L_vx (eq. 30) summed over discs of other radii than r_c: the one-way and the
-1100 um volumetric runs of the x C study again, with the track metric's ``lvx_radii`` (this
-script runs no flow; it reads what those runs wrote).
+"""E (eq. 32) with L_vx (eq. 30) summed over discs of other radii than r_c: the one-way and
+volumetric runs of the x C study again, with the track metric's ``lvx_radii`` (this script
+runs no flow; it reads what those runs wrote).
 
-    ufvm study cases/vortex_tube/study.toml --out /tmp/lvx/out --set study.runs=runs/vt_lvx \\
-        --set 'sweep.strength={values = [1.3, 1.0], labels = ["C1.3", "C1.0"]}' \\
-        --set "sweep.bubbles={labels = [\\"one-way\\", \\"d1100_volumetric\\"], values = [...]}" \\
-        --set 'metric.track.lvx_radii=[1.0, 1.25, 1.5, 2.0, 2.5, 3.0]' --set study.workers=1
-    python cases/vortex_tube/lvx_radii.py RUNS [--out DIR]
+    cp -r runs/vortex_tube/pre_C1.0 runs/vortex_tube/pre_C1.3 runs/vortex_tube/pre_C1.6 runs/vt_lvx/
+    ufvm study cases/vortex_tube/study.toml --out /tmp/lvx/out --set study.runs=runs/vt_lvx \
+        --set "sweep.bubbles={labels = [\"one-way\", \"d500_volumetric\", ...], values = [...]}" \
+        --set 'metric.track.lvx_radii=[1.0, 1.25, 1.5, 2.0, 2.5, 3.0]' --set study.workers=2
+    python cases/vortex_tube/lvx_radii.py runs/vt_lvx --study-runs runs/vortex_tube [--out DIR]
 
-(the bubbles values: the study file's one-way and d1100_volumetric entries; RUNS/pre_C1.0 and
-pre_C1.3 copied from the study's run folder, so that only the bubble runs run again; they are
-the same cases, hence the same steps: their track.csv is compared byte for byte with the
-study's when --study-runs names its folder.)
+(the bubbles values: the study file's one-way and volumetric entries, the two-way ones left
+out; with the precursors copied only the bubble runs run again.  ``--set 'sweep.strength=...'``
+restricts the strengths, as the first four runs were made: C = 1.3 and 1.0, one-way and 1100
+um.  They are the study's cases, hence the same steps: each track.csv is compared byte for
+byte with the study's when --study-runs names its folder.)
 
-Per strength and disc radius R [r_c]: eps of the one-way run and of the volumetric run (the
+Per volumetric run and disc radius R [r_c]: eps of the one-way run and of the volumetric run (the
 line through L_vx(R) over X_c = 5.2-5.8 h_jet, eq. 31), E(R), beside the paper's E of the case
 and the one-way eps the paper's E implies (cases/vortex_tube/e_budget.py).  Writes
 DIR/lvx_radii.csv, lvx_radii.json and lvx_radii.png (default DIR: results/vortex_tube/lvx_radii).
