@@ -53,7 +53,9 @@ def rows_of(runs: Path, budget: dict) -> list[dict]:
         for vol in vols:
             d = int(vol.parent.name.split("_")[1][1:])
             e2 = json.loads(vol.read_text())["metrics"]["track"].get("eps_radii")
-            case = table_v.get((d, GAMMA_PAPER[round(C, 1)]))
+            gp = GAMMA_PAPER[round(C, 1)]
+            # Table V prints case 6's Gamma_0 as 0.0257 (analysis.py reads it the same way)
+            case = table_v.get((d, gp)) or (table_v.get((d, 0.0257)) if gp == 0.0254 else None)
             if not e2 or case is None:
                 continue
             pe = P["table_VII_E_percent"][case - 1]
