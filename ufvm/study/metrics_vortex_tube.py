@@ -253,17 +253,18 @@ class TrackSampler:
                            wall_margin=self.spec["wall_margin"])
         self.seed = (s.xc, s.yc)
         self.rows.append([s.t, s.xc, s.yc, s.omega_peak, s.l_vx, s.gamma, s.r_core])
-        if self.spec.get("area_file"):
+        if self.spec.get("area_file") or self.spec.get("lvx_radii"):
             from ufvm.diagnostics.vortex import window_mask
 
+            # the wall-excluding mask of the track's own L_vx, once for both extra records
             base = window_mask(m.cell_centroid, walls=self._walls, wall_margin=self.spec["wall_margin"])
+        if self.spec.get("area_file"):
             self.area_rows.append([s.t, angular_momentum_area(m.cell_centroid, sim.solver.u, m.cell_volume,
                                                               (s.xc, s.yc), self.rc, self._cell, rho=sim.rho_l,
                                                               sense=-1, mask=base)])
         if self.spec.get("lvx_radii"):
-            from ufvm.diagnostics.vortex import angular_momentum, window_mask
+            from ufvm.diagnostics.vortex import angular_momentum
 
-            base = window_mask(m.cell_centroid, walls=self._walls, wall_margin=self.spec["wall_margin"])
             self.radii_rows.append([s.t] + [angular_momentum(m.cell_centroid, sim.solver.u, m.cell_volume,
                                                              (s.xc, s.yc), k * self.rc, sim.rho_l, -1, mask=base)
                                             for k in self.spec["lvx_radii"]])
