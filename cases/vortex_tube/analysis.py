@@ -52,6 +52,14 @@ CELL_X = 1.0 / 800  # [m] the paper grid's spacing along X: 1 m over 800 cells (
 CELL_HARMONICS = 8  # harmonics of the cell-phase series of --cell-model
 
 
+def table_v_case(P: dict, d_um: int, C: float) -> int | None:
+    """The paper's Table V case of bubble size d_um and strength C (its Gamma_0, GAMMA_PAPER);
+    Table V prints case 6's Gamma_0 as 0.0257 where its strength's others read 0.0254."""
+    gp = GAMMA_PAPER.get(round(C, 1))
+    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
+    return table_v.get((int(d_um), gp)) or (table_v.get((int(d_um), 0.0257)) if gp == 0.0254 else None)
+
+
 def _ctag(C: float) -> str:
     """The key of a strength in tables.json (``C1.3``)."""
     return f"C{C:.1f}"
@@ -236,7 +244,6 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     runs.copy_to(out / "runs", runs.names())
     summary: dict[str, Any] = {"precursors": {}, "cases": []}
-    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
     case_rows = []
     for C in cfg["strengths"]:
         pre = _load_run(runs, _pre_name(cfg, C))
@@ -249,7 +256,7 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
         xw = tuple(v * H_JET for v in windows(cfg, pre)["x_window"])
         gp = GAMMA_PAPER.get(round(C, 1))
         for d in cfg["diameters_um"]:
-            caseno = table_v.get((int(d), gp)) or (table_v.get((int(d), 0.0257)) if gp == 0.0254 else None)
+            caseno = table_v_case(P, d, C)
             row = {"case": caseno, "C": C, "d_um": int(d), "gamma0_paper": gp,
                    "gamma0_eq26": pre["gamma0_eq26"], "gamma0_measured": pre.get("gamma_measured_at_inject"),
                    "param_gd3_8G2": 9.81 * (d * 1e-6) ** 3 / (8 * gp ** 2) if gp else None}
@@ -1120,7 +1127,6 @@ def lvx_report(cfg: dict, runs: Runs, out: Path) -> Path:
     cm = dict(cfg, cell_model=True, cell_x=h, cell_harmonics=K)
     lin = dict(cfg, cell_model=False)
     P = __import__("ufvm.data", fromlist=["load_paper_tables"]).load_paper_tables()
-    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
     runs_rep, cases, settle = {}, [], []
 
     def fit(tr, xw, k):
@@ -1158,7 +1164,7 @@ def lvx_report(cfg: dict, runs: Runs, out: Path) -> Path:
                 "n": f0.n, "lag": f0.lag}
         gp = GAMMA_PAPER.get(round(C, 1))
         for d in cfg["diameters_um"]:
-            caseno = table_v.get((int(d), gp)) or (table_v.get((int(d), 0.0257)) if gp == 0.0254 else None)
+            caseno = table_v_case(P, d, C)
             vol = rr_all.get(f"d{int(d)}_volumetric")
             if one is None or vol is None:
                 continue

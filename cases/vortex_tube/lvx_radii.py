@@ -32,8 +32,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 COLUMNS = ["C", "case", "d_um", "R_over_rc", "eps_oneway", "eps_volumetric", "E", "paper_E", "E_over_paper",
            "eps_paper_implied", "eps_oneway_over_paper"]
-#: Gamma_0 [m^2/s] of the paper's strengths C (Table V), by C
-GAMMA_PAPER = {1.0: 0.0159, 1.3: 0.0207, 1.6: 0.0254}
+
+
+def _analysis():
+    """cases/vortex_tube/analysis.py (its Table V case lookup)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("vt_analysis", Path(__file__).with_name("analysis.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def rows_of(runs: Path, budget: dict) -> list[dict]:
@@ -41,7 +49,6 @@ def rows_of(runs: Path, budget: dict) -> list[dict]:
     from ufvm.data import load_paper_tables
 
     P = load_paper_tables()
-    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
     rows = []
     for one in sorted(runs.glob("C*_one-way/done.json")):
         tag = one.parent.name.split("_")[0]
@@ -53,9 +60,7 @@ def rows_of(runs: Path, budget: dict) -> list[dict]:
         for vol in vols:
             d = int(vol.parent.name.split("_")[1][1:])
             e2 = json.loads(vol.read_text())["metrics"]["track"].get("eps_radii")
-            gp = GAMMA_PAPER[round(C, 1)]
-            # Table V prints case 6's Gamma_0 as 0.0257 (analysis.py reads it the same way)
-            case = table_v.get((d, gp)) or (table_v.get((d, 0.0257)) if gp == 0.0254 else None)
+            case = _analysis().table_v_case(P, d, C)
             if not e2 or case is None:
                 continue
             pe = P["table_VII_E_percent"][case - 1]

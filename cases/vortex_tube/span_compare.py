@@ -84,8 +84,6 @@ def compare(span: Path, main: Path) -> tuple[list[dict], dict]:
     cfg1, _ = A.config(main)
     runs1 = A.Runs(main / "runs", flat=True)
     (C,) = cfg4["strengths"]
-    gp = A.GAMMA_PAPER[round(C, 1)]
-    table_v = {(int(db), round(g, 4)): int(c) for c, db, g in P["table_V"]}
     pre = A._load_run(runs1, A._pre_name(cfg1, C))
     one = A._load_run(runs1, f"{A._tag(cfg1, C)}_one-way")
     if pre is None or one is None:
@@ -95,7 +93,7 @@ def compare(span: Path, main: Path) -> tuple[list[dict], dict]:
     names4 = {int(d): n for n in runs4.names() for d in cfg4["diameters_um"] if n == f"{tag4}_z4_d{int(d)}_volumetric"}
     rows = []
     for d in cfg4["diameters_um"]:
-        caseno = table_v.get((int(d), gp))
+        caseno = A.table_v_case(P, d, C)
         paper = {"case": caseno}
         if caseno:
             k = caseno - 1
