@@ -2,7 +2,7 @@
 VI-VII, Figs 8-18, 20, 21), from the results of ``ufvm study cases/vortex_tube/study.toml``.
 
     python cases/vortex_tube/analysis.py RESULTS_DIR [--out DIR] [--rrel printed] [--fig8 CKPT ...]
-        [--cell-model] [--core-time bubbles] [--lvx-report DIR]
+        [--cell-model] [--core-time bubbles] [--lvx-disc R] [--lvx-report DIR]
 
 (``--fig8``: Fig 8's vorticity fields from checkpoints of a precursor, written to
 ``fig8_vorticity.npz``; the runs keep only their newest two checkpoints, so copy them while the
@@ -26,6 +26,10 @@ core at their own time level (half a step after the flow's in the two-way and vo
 runs); ``--lvx-report DIR``: only the comparison of those estimators with today's (DIR:
 ``lvx.csv``, ``settling_time_level.csv``, ``lvx.json``, ``lvx.png``; docs/decisions.md
 "Vortex-tube study: L_vx across the cells").  Without them, today's numbers.
+``--lvx-disc R`` (default LVX_DISC = 1.25): E of Table VII with L_vx over r < R r_c, from each
+run's ``lvx_radii.csv`` (the track metric's ``lvx_radii``), E over r < r_c beside it (``E_rc``);
+a pair of runs without that column keeps r < r_c and says so (``E_disc`` of the row, a note in
+tables.md); ``--lvx-disc 1`` gives the tables as eq. 30 reads literally, without those columns.
 
 Cross-run numbers, here and nowhere else: W (eq 29, peak vorticity of a coupled run against
 the one-way run of its strength over the X_c window) and E (eq 32, the change of the L_vx decay
@@ -50,6 +54,10 @@ from ufvm.study.metrics_vortex_tube import H_JET, RC_PAPER, T_JET, write_csv as 
 GAMMA_PAPER = {1.0: 0.0159, 1.3: 0.0207, 1.6: 0.0254}
 CELL_X = 1.0 / 800  # [m] the paper grid's spacing along X: 1 m over 800 cells (Table IV)
 CELL_HARMONICS = 8  # harmonics of the cell-phase series of --cell-model
+#: [r_c] the radius of eq. 30's "core cv's" for E (eq. 32): the paper gives none; 1.25 r_c was
+#: chosen on cases 10 and 11 and tested on the other ten (docs/decisions.md "Vortex-tube study:
+#: the L_vx disc of E"; results/vortex_tube/lvx_radii/).  E over r < r_c is kept beside it (E_rc).
+LVX_DISC = 1.25
 
 
 def table_v_case(P: dict, d_um: int, C: float) -> int | None:
@@ -291,6 +299,16 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
                         row["eps_oneway"] = e1
                         row["eps" + tag if tag else "eps_volumetric"] = e2
                         row["E" + tag] = (e2 - e1) / e1 * 100.0
+                        R = cfg.get("lvx_disc", LVX_DISC)
+                        if R != 1.0:  # E over the disc of LVX_DISC, where both runs recorded it
+                            row["E" + tag + "_rc"] = row["E" + tag]
+                            lo, lv = _lvx_disc(runs, one["_name"], R), _lvx_disc(runs, rr["_name"], R)
+                            row["E" + tag + "_disc"] = 1.0 if lo is None or lv is None else R
+                            if lo is not None and lv is not None:
+                                d1, d2 = _eps_of(cfg, lo, xw), _eps_of(cfg, lv, xw)
+                                row["eps_oneway_disc"] = d1
+                                row[("eps" + tag if tag else "eps_volumetric") + "_disc"] = d2
+                                row["E" + tag] = (d2 - d1) / d1 * 100.0
                     except (ValueError, ZeroDivisionError) as e:
                         row["E" + tag + "_error"] = str(e)
             if row.get("rs_volumetric") is not None and gp:
@@ -310,6 +328,9 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
     if len(ok) >= 2:
         sl, ic, r2 = fit_line([r["R_rel"] for r in ok], [r["E"] for r in ok])
         summary["fig21_fit"] = {"slope": sl, "intercept": ic, "R2": r2, "n": len(ok)}
+        if cfg.get("lvx_disc", LVX_DISC) != 1.0 and all(r.get("E_rc") is not None for r in ok):
+            sl, ic, r2 = fit_line([r["R_rel"] for r in ok], [r["E_rc"] for r in ok])
+            summary["fig21_fit_rc"] = {"slope": sl, "intercept": ic, "R2": r2, "n": len(ok)}
     pr = [r for r in case_rows if r.get("paper_R_rel") is not None]
     if len(pr) >= 2:
         sl, ic, r2 = fit_line([r["paper_R_rel"] for r in pr], [r["paper_E"] for r in pr])
@@ -317,6 +338,20 @@ def analyse(cfg: dict, runs: Runs, out: Path) -> dict:
     _write_outputs(cfg, runs, out, summary)
     (out / "tables.json").write_text(json.dumps(summary, indent=1, sort_keys=True, default=_jsonable) + "\n")
     return summary
+
+
+def _lvx_disc(runs: Runs, name: str, R: float) -> dict | None:
+    """A run's L_vx over r < R r_c (its ``lvx_radii.csv``, column ``l_vx_<R>``) as a track
+    (t, xc, l_vx), or None where the run has no such column."""
+    f = runs.file(name, "lvx_radii.csv")
+    if not f.is_file():
+        return None
+    with f.open() as fh:
+        head = fh.readline().strip().split(",")
+    if f"l_vx_{R:g}" not in head:
+        return None
+    a = np.atleast_2d(np.loadtxt(f, delimiter=",", skiprows=1))
+    return {"t": a[:, head.index("t")], "xc": a[:, head.index("xc")], "l_vx": a[:, head.index(f"l_vx_{R:g}")]}
 
 
 def _eps_of(cfg: dict, tr: dict, xw) -> float:
@@ -373,6 +408,9 @@ def _write_outputs(cfg, runs: Runs, out: Path, summary: dict):
     _write_csv(out / "table_VI.csv", h6, [[r.get(k) for k in h6] for r in rows])
     h7 = ["case", "d_um", "C", "W", "paper_W", "E", "paper_E", "W_twoway", "E_twoway", "eps_oneway",
           "eps_volumetric", "R_rel", "paper_R_rel"]
+    disc = cfg.get("lvx_disc", LVX_DISC) != 1.0
+    if disc:  # E over r < LVX_DISC r_c, and over r < r_c beside it
+        h7 += ["E_disc", "E_rc", "eps_oneway_disc", "eps_volumetric_disc", "E_twoway_disc", "E_twoway_rc"]
     _write_csv(out / "table_VII.csv", h7, [[r.get(k) for k in h7] for r in rows])
     md = [f"# Vortex-tube study results{' — ' + lab if lab else ''}", "",
           f"mesh `{cfg['mesh']}`, inlet velocity scale `{cfg['velocity_scale']}`(C), injection offset "
@@ -396,16 +434,33 @@ def _write_outputs(cfg, runs: Runs, out: Path, summary: dict):
                   f"{pair('rs_two-way', 'theta_two-way')} | {pair('rs_volumetric', 'theta_volumetric')} | "
                   f"{pair('paper_rs_oneway', 'paper_theta_oneway')} | "
                   f"{pair('paper_rs_volumetric', 'paper_theta_volumetric')} |")
-    md += ["", "## Table VII: W and E [%] — ours | paper; R_rel (eq 47 " + cfg["rrel_variant"] + ")", "",
-           "| case | W | paper W | E | paper E | E two-way | R_rel | paper R_rel |", "|---|---|---|---|---|---|---|---|"]
+    md += ["", "## Table VII: W and E [%] — ours | paper; R_rel (eq 47 " + cfg["rrel_variant"] + ")", ""]
+    if not disc:
+        md += ["| case | W | paper W | E | paper E | E two-way | R_rel | paper R_rel |", "|---|---|---|---|---|---|---|---|"]
+    else:
+        R = cfg.get("lvx_disc", LVX_DISC)
+        md += [f"E with L_vx (eq. 30) over r < {R:g} r_c (the paper's \"core cv's\" have no radius: "
+               "docs/decisions.md \"Vortex-tube study: the L_vx disc of E\"), E over r < r_c beside it.", ""]
+        for k, what in (("E_disc", "E"), ("E_twoway_disc", "E two-way")):
+            fell = [str(r["case"]) for r in rows if r.get(k) == 1.0]
+            if fell:
+                md += [f"{what} over r < r_c in {len(fell)} of {len(rows)} cases (their runs recorded no "
+                       f"l_vx_{R:g} in lvx_radii.csv): case{'s' if len(fell) > 1 else ''} {', '.join(fell)}.", ""]
+        md += [f"| case | W | paper W | E | paper E | E, r < r_c | E two-way | R_rel | paper R_rel |",
+               "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['case']} | {_fmt(r.get('W'), '{:.2f}')} | {_fmt(r.get('paper_W'), '{:.2f}')} | "
                   f"{_fmt(r.get('E'), '{:.2f}')} | {_fmt(r.get('paper_E'), '{:.2f}')} | "
-                  f"{_fmt(r.get('E_twoway'), '{:.2f}')} | {_fmt(r.get('R_rel'))} | {_fmt(r.get('paper_R_rel'))} |")
+                  + (f"{_fmt(r.get('E_rc'), '{:.2f}')} | " if disc else "")
+                  + f"{_fmt(r.get('E_twoway'), '{:.2f}')} | {_fmt(r.get('R_rel'))} | {_fmt(r.get('paper_R_rel'))} |")
     if "fig21_fit" in summary:
         f = summary["fig21_fit"]
         md += ["", f"Fig 21 fit (ours): E = {f['slope']:.4g} R_rel + {f['intercept']:.4g}, R^2 = {f['R2']:.3f} "
                    f"(n = {f['n']})"]
+    if "fig21_fit_rc" in summary:
+        f = summary["fig21_fit_rc"]
+        md += [f"Fig 21 fit (ours, E over r < r_c): E = {f['slope']:.4g} R_rel + {f['intercept']:.4g}, "
+               f"R^2 = {f['R2']:.3f} (n = {f['n']})"]
     if "fig21_fit_paper" in summary:
         f = summary["fig21_fit_paper"]
         md += [f"Fig 21 fit (paper's Tables VI-VII): E = {f['slope']:.4g} R_rel + {f['intercept']:.4g}, "
@@ -1000,12 +1055,13 @@ def _fig18(plt, cfg, runs: Runs, out: Path, summary: dict):
     o1 = _load_run(runs, f"{_tag(cfg, C0)}_one-way")
     v1 = _load_run(runs, f"{_tag(cfg, C0)}_d{dmax}_volumetric")
     row = next((r for r in summary["cases"] if r["C"] == C0 and r["d_um"] == dmax), {})
+    R = row.get("E_disc", 1.0) or 1.0  # the disc of the row's E (LVX_DISC where both runs recorded it)
     f18 = []
     fig, ax = plt.subplots(figsize=(6, 4.3))
     for rr, lb, col in ((o1, "one-way (passive bubbles)", "C0"), (v1, f"volumetric {dmax} um", "C3")):
         if rr is None:
             continue
-        tr = rr["_track"]
+        tr = rr["_track"] if R == 1.0 else _lvx_disc(runs, rr["_name"], R)
         f18 += [[lb.split(" (")[0] if rr is o1 else lb, t, x, l] for t, x, l in zip(tr["t"], tr["xc"], tr["l_vx"])]
         ax.plot(tr["t"], tr["l_vx"] * 1e6, color=col, lw=0.3, alpha=0.35)
         dt = np.median(np.diff(tr["t"])) if tr["t"].size > 1 else 1.0
@@ -1022,10 +1078,11 @@ def _fig18(plt, cfg, runs: Runs, out: Path, summary: dict):
         plt.close(fig)
         return
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"$L_{vx}$ [$10^{-6}$ kg m$^2$/s]")
+    ax.set_ylabel(r"$L_{vx}$ [$10^{-6}$ kg m$^2$/s]" + ("" if R == 1.0 else f" over r < {R:g} r$_c$"))
     ax.legend(fontsize=7, loc="lower left")
     if row.get("E") is not None:
-        ax.text(0.99, 0.97, f"case {row.get('case')}: E = {row['E']:.0f} % (paper {row.get('paper_E')} %)",
+        ax.text(0.99, 0.97, f"case {row.get('case')}: E = {row['E']:.0f} % (paper {row.get('paper_E')} %)"
+                + ("" if R == 1.0 else f"\nover r < r$_c$: E = {row['E_rc']:.0f} %"),
                 transform=ax.transAxes, ha="right", va="top", fontsize=7.5)
     ax.set_title(f"Fig. 18: angular momentum of the core, C = {C0}; fits over X_c = {cfg['x_window'][0]}-"
                  f"{cfg['x_window'][1]} h_jet\n(thin: every step; thick: running mean over one cell crossing)",
@@ -1076,7 +1133,8 @@ def _fig21(plt, cfg, runs: Runs, out: Path, summary: dict):
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     xr = np.array([r.get("R_rel") if r.get("R_rel") is not None else np.nan for r in rows], float)
     ye = np.array([r.get("E") if r.get("E") is not None else np.nan for r in rows], float)
-    ax.plot(xr, ye, "o", color="C3", label="ours (volumetric)")
+    R = cfg.get("lvx_disc", LVX_DISC)
+    ax.plot(xr, ye, "o", color="C3", label="ours (volumetric)" + (f", L_vx over r < {R:g} r_c" if R != 1.0 else ""))
     if "fig21_fit" in summary:
         f = summary["fig21_fit"]
         q = np.linspace(np.nanmin(xr), np.nanmax(xr), 10)
@@ -1085,6 +1143,13 @@ def _fig21(plt, cfg, runs: Runs, out: Path, summary: dict):
     xp = np.array([r.get("paper_R_rel") if r.get("paper_R_rel") is not None else np.nan for r in rows], float)
     yp = np.array([r.get("paper_E") if r.get("paper_E") is not None else np.nan for r in rows], float)
     ax.plot(xp, yp, "k^", mfc="none", label="paper (Tables VI-VII)")
+    if "fig21_fit_rc" in summary:  # E over r < r_c (eq. 30 literally), beside the chosen disc's
+        yr = np.array([r.get("E_rc") if r.get("E_rc") is not None else np.nan for r in rows], float)
+        ax.plot(xr, yr, "o", color="0.6", mfc="none", ms=4, label="ours, L_vx over r < r_c")
+        f = summary["fig21_fit_rc"]
+        q = np.linspace(np.nanmin(xr), np.nanmax(xr), 10)
+        ax.plot(q, f["slope"] * q + f["intercept"], "--", color="0.6", lw=1,
+                label=f"r < r_c: E = {f['slope']:.1f} R_rel {f['intercept']:+.1f}, R^2 = {f['R2']:.3f}")
     if "fig21_fit_paper" in summary:
         f = summary["fig21_fit_paper"]
         q = np.linspace(np.nanmin(xp), np.nanmax(xp), 10)
@@ -1283,6 +1348,9 @@ def main(argv=None) -> int:
     ap.add_argument("--core-time", choices=("step", "bubbles"), default="step",
                     help="Table VI about the core at the flow's time ('step', default) or at the bubbles' "
                          "time level ('bubbles': half a step later in two-way and volumetric runs)")
+    ap.add_argument("--lvx-disc", type=float, default=LVX_DISC, metavar="R",
+                    help=f"E with L_vx over r < R r_c from the runs' lvx_radii.csv (default {LVX_DISC}; 1: eq. 30 "
+                         "over r < r_c, the track's l_vx)")
     ap.add_argument("--lvx-report", default=None, metavar="DIR",
                     help="write only the comparison of the L_vx / settling estimators into DIR")
     a = ap.parse_args(argv)
@@ -1298,7 +1366,7 @@ def main(argv=None) -> int:
     cfg, runs = config(res)
     if a.rrel:
         cfg["rrel_variant"] = a.rrel
-    cfg.update({"cell_model": a.cell_model, "cell_x": a.cell_x, "core_time": a.core_time})
+    cfg.update({"cell_model": a.cell_model, "cell_x": a.cell_x, "core_time": a.core_time, "lvx_disc": a.lvx_disc})
     summ = analyse(cfg, runs, Path(a.out) if a.out else res)
     n = sum(1 for r in summ["cases"] if r.get("rs_volumetric") is not None)
     print(f"analysis: {len(summ['precursors'])} precursors, {len(summ['cases'])} cases ({n} with a volumetric "

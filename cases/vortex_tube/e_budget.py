@@ -101,7 +101,9 @@ def budget(results: Path) -> dict:
         shift = (float(pre["X_c_at_inject_over_hjet"]) - float(tr["relative_to"])
                  if tr.get("relative_to") is not None else 0.0)
         xw = [(v + shift) * H_JET for v in tr["decay_window"]]
-        row = {"case": r["case"], "C": C, "d_um": d, "eps_oneway": r["eps_oneway"], "E": r["E"],
+        # the r_c disc throughout (eps_oneway and E_rc of tables.json: Table VII's E takes
+        # analysis.LVX_DISC; lvx_radii.py compares the discs)
+        row = {"case": r["case"], "C": C, "d_um": d, "eps_oneway": r["eps_oneway"], "E": r.get("E_rc", r["E"]),
                "paper_E": r["paper_E"]}
         for cp, key, col in (("volumetric", "eps_volumetric", "volumetric"), ("two-way", "eps_twoway", "two_way")):
             f = results / "runs" / f"C{C:.1f}_d{d}_{cp}__bubbles.csv"

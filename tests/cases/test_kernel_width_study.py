@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 VT = ROOT / "cases" / "vortex_tube"
 KW = VT / "study_kernel_width.toml"
 #: what a vortex_track metric writes beside the run (not what stops it or moves the release)
-OUTPUT_KEYS = {"snapshot_x", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_x", "field_file"}
+OUTPUT_KEYS = {"snapshot_x", "snapshot_file", "end_snapshot_file", "end_radial_file", "field_x", "field_file",
+               "lvx_radii", "lvx_radii_file"}
 
 
 def test_shared_runs_are_the_vortex_tube_studys(tmp_path):

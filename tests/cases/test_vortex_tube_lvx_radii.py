@@ -4,6 +4,7 @@ discs of other radii, recomputed from the committed L_vx series, and the README'
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -43,3 +44,45 @@ def test_eps_and_E_from_the_committed_series():
     for r in rows:
         assert f"| {float(r['R_over_rc']):g} | {float(r['eps_oneway']):.3e} | {float(r['eps_volumetric']):.3e} | " \
                f"{float(r['E']):.1f} |" in text
+
+
+def _analysis():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("vt_analysis", ROOT / "cases" / "vortex_tube" / "analysis.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_table_vii_E_is_the_chosen_disc():
+    """Table VII's E (results/vortex_tube/table_VII.csv) is eq. 32 over r < LVX_DISC r_c from the
+    committed runs/<run>__lvx_radii.csv, E_rc the same from the track's L_vx (r < r_c), and the
+    two agree with the lvx_radii study's rows at those radii."""
+    from ufvm.diagnostics.series import decay_rate
+    from ufvm.study.metrics_vortex_tube import H_JET
+
+    an = _analysis()
+    xw = (5.2 * H_JET, 5.8 * H_JET)
+    runs = an.Runs(ROOT / "results" / "vortex_tube" / "runs", flat=True)
+    t7 = json.loads((ROOT / "results" / "vortex_tube" / "tables.json").read_text())["cases"]
+    study = {(int(r["case"]), float(r["R_over_rc"])): float(r["E"]) for r in csv.DictReader((RES / "lvx_radii.csv").open())}
+    assert len(t7) == 12 and an.LVX_DISC != 1.0
+    for r in t7:
+        C, d, case = float(r["C"]), int(r["d_um"]), int(r["case"])
+        assert float(r["E_disc"]) == an.LVX_DISC
+        one, vol = f"C{C:.1f}_one-way", f"C{C:.1f}_d{d}_volumetric"
+        e = [decay_rate(s["t"], s["l_vx"], s["xc"], xw) for s in (an._lvx_disc(runs, n, an.LVX_DISC) for n in (one, vol))]
+        assert (e[1] - e[0]) / e[0] * 100 == pytest.approx(float(r["E"]), rel=1e-9)
+        tr = [np.genfromtxt(runs.file(n, "track.csv"), delimiter=",", names=True) for n in (one, vol)]
+        er = [decay_rate(t["t"], t["l_vx"], t["xc"], xw) for t in tr]
+        assert (er[1] - er[0]) / er[0] * 100 == pytest.approx(float(r["E_rc"]), rel=1e-9)
+        # the study's rows come from eps_radii at full precision, these from the CSVs' 9 digits
+        assert float(r["E"]) == pytest.approx(study[case, an.LVX_DISC], abs=1e-4)
+        assert float(r["E_rc"]) == pytest.approx(study[case, 1.0], abs=1e-4)
+    # runs that recorded no other disc (the two-way runs; the former x sqrt(C) study) give None:
+    # the analysis keeps r < r_c for them and says so in tables.md
+    assert an._lvx_disc(runs, "C1.0_d1100_two-way", an.LVX_DISC) is None
+    assert an._lvx_disc(runs, "C1.0_one-way", 7.0) is None
+    assert all(float(r["E_twoway_disc"]) == 1.0 for r in t7)
+    assert "E two-way over r < r_c in 12 of 12 cases" in (ROOT / "results" / "vortex_tube" / "tables.md").read_text()

@@ -416,7 +416,7 @@ def test_analysis_regenerates_the_committed_tables(tmp_path):
     if not (res / "runs" / "pre_C1.0__track.csv").is_file():
         pytest.skip("the committed run data is not in this checkout")
     r = subprocess.run([sys.executable, str(ROOT / "cases" / "vortex_tube" / "analysis.py"), str(res),
-                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+                        "--out", str(tmp_path), "--lvx-disc", "1"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     for f in ("table_VI.csv", "table_VII.csv", "tables.md", "fig15.csv", "fig21.csv", "fig18.csv"):
         assert (tmp_path / f).read_bytes() == (res / f).read_bytes(), f

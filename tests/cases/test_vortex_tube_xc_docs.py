@@ -73,6 +73,12 @@ def phrases(res: Path = RES) -> dict[str, str]:
     out["E"] = (f"E > 0 in **{sum(v > 0 for v in E)} of {n}** ({min(E):.1f} to {max(E):.1f} %), within a factor "
                 f"{E_FACTOR} of the paper's in **{sum(1 / E_FACTOR <= v <= E_FACTOR for v in f)} of {n}** (ours / "
                 f"paper's {min(f):.2f}-{max(f):.2f})")
+    if "E_rc" in next(iter(t7.values())):  # E over r < r_c beside Table VII's disc (analysis.LVX_DISC)
+        Er = [r["E_rc"] for r in t7.values()]
+        fr = [r["E_rc"] / r["paper_E"] for r in t7.values()]
+        out["E_rc"] = (f"over r < r_c (`E_rc` in table_VII.csv) E is > 0 in {sum(v > 0 for v in Er)} of {n} but "
+                       f"within 1.5x in {sum(1 / E_FACTOR <= v <= E_FACTOR for v in fr)} of {n}")
+        out["fit_rc"] = _fit([t7[c]["R_rel"] for c in sorted(t7)], [t7[c]["E_rc"] for c in sorted(t7)])
     W = [r["W"] for r in t7.values()]
     pw = [r["paper_W"] for r in t7.values()]
     assert min(pw) >= 0  # the paper's W are none negative: "the paper's sign" is W >= 0
