@@ -177,3 +177,52 @@ def test_sampler_gaussian_method():
     assert np.allclose(got, np.arange(12.0), rtol=1e-13)
     with pytest.raises(KeyError, match="linear"):
         MeshFieldSampler(mesh, method="lineer")
+
+
+class _StubLevel:
+    """A LocalLevel's interface (vals, grads, slot_b, ensure): rows of cells 0..n-1, those of
+    ``missing`` cells filled only when ensure() is asked for them."""
+
+    kind = "local"
+
+    def __init__(self, vals, grads, missing=()):
+        self._v, self._g = vals, grads
+        self.slot_b = np.arange(vals.shape[0], dtype=np.int64)
+        self.slot_b[list(missing)] = -1
+        self.vals, self.grads = vals.copy(), grads.copy()
+
+    def ensure(self, cells):
+        new = [c for c in np.unique(cells) if self.slot_b[c] < 0]
+        self.slot_b[new] = np.asarray(new, dtype=np.int64)
+        return len(new)
+
+
+@pytest.mark.parametrize("n", [50, 25_000])  # the serial and the prange kernel
+def test_blend_levels_is_the_two_level_path_bit_for_bit(n):
+    """interp_blend_levels (the coupled loop's sampler, one pass) gives (1 - w) a + w b of the
+    two levels' interp_linear_level bit for bit, also where rows are missing at first, and on
+    1 and 2 threads alike."""
+    import numba
+
+    from ufvm.bubbles.interp import interp_blend_levels, interp_linear_level
+
+    rng = np.random.default_rng(3)
+    nc = 300
+    cen = rng.normal(size=(nc, 3))
+    cells = rng.integers(0, nc, n)
+    x = cen[cells] + 0.1 * rng.normal(size=(n, 3))
+    va, vb = rng.normal(size=(nc, 12)), rng.normal(size=(nc, 12))
+    ga, gb = rng.normal(size=(nc, 12, 3)), rng.normal(size=(nc, 12, 3))
+    w = 0.37
+    ref = ((1 - w) * interp_linear_level(_StubLevel(va, ga), cen, cells, x)
+           + w * interp_linear_level(_StubLevel(vb, gb), cen, cells, x))
+    old = numba.get_num_threads()
+    try:
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(threads)
+            la, lb = _StubLevel(va, ga, missing=range(0, nc, 7)), _StubLevel(vb, gb, missing=range(3, nc, 11))
+            got = interp_blend_levels(la, lb, w, cen, cells, x)
+            np.testing.assert_array_equal(got, ref)
+            assert (la.slot_b[cells] >= 0).all() and (lb.slot_b[cells] >= 0).all()
+    finally:
+        numba.set_num_threads(old)

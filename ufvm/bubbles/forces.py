@@ -117,28 +117,23 @@ def drag_correction(drag_id, re):
 
 
 @nb.njit(cache=True, inline="always")
-def drag_force(d, mu, rho, sx, sy, sz, drag_id, out):
+def drag_force(d, mu, rho, sx, sy, sz, drag_id):
     """Eq. 6: F_D = -1/2 C_D rho_l A_b |s| s = -3 pi mu d f(Re_b) s, Re_b = rho|s|d/mu."""
     smag = math.sqrt(sx * sx + sy * sy + sz * sz)
     re = rho * smag * d / mu
     k = -3.0 * math.pi * mu * d * drag_correction(drag_id, re)
-    out[0] = k * sx
-    out[1] = k * sy
-    out[2] = k * sz
+    return k * sx, k * sy, k * sz
 
 
 @nb.njit(cache=True, inline="always")
-def lift_force(d, vol, rho, sx, sy, sz, wx, wy, wz, lift_id, c_l, cl_max, out):
+def lift_force(d, vol, rho, sx, sy, sz, wx, wy, wz, lift_id, c_l, cl_max):
     """Eq. 8: F_L = -C_L rho_l V_b s x (curl u_l); C_L from eq. 9 or a constant."""
-    out[0] = 0.0
-    out[1] = 0.0
-    out[2] = 0.0
     if lift_id == 0:
-        return
+        return 0.0, 0.0, 0.0
     wmag = math.sqrt(wx * wx + wy * wy + wz * wz)
     smag = math.sqrt(sx * sx + sy * sy + sz * sz)
     if wmag == 0.0 or smag == 0.0:
-        return
+        return 0.0, 0.0, 0.0
     cx = sy * wz - sz * wy  # s x w
     cy = sz * wx - sx * wz
     cz = sx * wy - sy * wx
@@ -150,38 +145,47 @@ def lift_force(d, vol, rho, sx, sy, sz, wx, wy, wz, lift_id, c_l, cl_max, out):
         k = -clw * rho * vol / wmag
     else:
         k = -min(c_l, cl_max) * rho * vol
-    out[0] = k * cx
-    out[1] = k * cy
-    out[2] = k * cz
+    return k * cx, k * cy, k * cz
 
 
-@nb.njit(cache=True)
-def bubble_rhs(ub, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
-    """du_b/dt of one bubble and its forces.
+@nb.njit(cache=True, inline="always")
+def bubble_rhs_row(i, ub, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
+    """du_b/dt of bubble i and its forces: row i of ub, ul, wl, dul, gp (n, 3), acc (n, 3)
+    and forces (n, 5, 3); d, rho_b its diameter and density.
 
     Added mass (eq. 10) is folded into the effective mass so that the bubble's own
     acceleration is not lagged:
         (rho_b + C_AM rho_l) V_b du_b/dt = F_G + F_P + F_D + F_L + C_AM rho_l V_b Du_l/Dt.
-    forces (5, 3): rows F_G (eq. 4), F_P (eq. 5), F_D (eq. 6), F_L (eq. 8) and F_AM (eq. 10,
-    with the actual du_b/dt); their sum is rho_b V_b du_b/dt.
+    forces[i] (5, 3): rows F_G (eq. 4), F_P (eq. 5), F_D (eq. 6), F_L (eq. 8) and F_AM (eq. 10,
+    with the actual du_b/dt); their sum is rho_b V_b du_b/dt.  Rows are indexed, not sliced:
+    a view per argument and bubble cost as much as the physics (issue 18).
     """
     rho = phys[0]
     mu = phys[1]
     cam = phys[5]
     vol = math.pi * d * d * d / 6.0
-    sx = ub[0] - ul[0]
-    sy = ub[1] - ul[1]
-    sz = ub[2] - ul[2]
+    sx = ub[i, 0] - ul[i, 0]
+    sy = ub[i, 1] - ul[i, 1]
+    sz = ub[i, 2] - ul[i, 2]
     for k in range(3):
-        forces[0, k] = rho_b * vol * phys[2 + k]  # eq. 4, F_G = rho_b V_b g_vec
-        forces[1, k] = -vol * (gp[k] + rho * phys[2 + k])  # eq. 5, grad P = grad p + rho_l g
-    drag_force(d, mu, rho, sx, sy, sz, int(phys[6]), forces[2])
-    lift_force(d, vol, rho, sx, sy, sz, wl[0], wl[1], wl[2], int(phys[7]), phys[8], phys[9], forces[3])
+        forces[i, 0, k] = rho_b * vol * phys[2 + k]  # eq. 4, F_G = rho_b V_b g_vec
+        forces[i, 1, k] = -vol * (gp[i, k] + rho * phys[2 + k])  # eq. 5, grad P = grad p + rho_l g
+    forces[i, 2, 0], forces[i, 2, 1], forces[i, 2, 2] = drag_force(d, mu, rho, sx, sy, sz, int(phys[6]))
+    forces[i, 3, 0], forces[i, 3, 1], forces[i, 3, 2] = lift_force(d, vol, rho, sx, sy, sz, wl[i, 0], wl[i, 1],
+                                                                   wl[i, 2], int(phys[7]), phys[8], phys[9])
     m_eff = (rho_b + cam * rho) * vol
     for k in range(3):
-        tot = forces[0, k] + forces[1, k] + forces[2, k] + forces[3, k] + cam * rho * vol * dul[k]
-        acc[k] = tot / m_eff
-        forces[4, k] = cam * rho * vol * (dul[k] - acc[k])  # eq. 10
+        tot = forces[i, 0, k] + forces[i, 1, k] + forces[i, 2, k] + forces[i, 3, k] + cam * rho * vol * dul[i, k]
+        acc[i, k] = tot / m_eff
+        forces[i, 4, k] = cam * rho * vol * (dul[i, k] - acc[i, k])  # eq. 10
+
+
+@nb.njit(cache=True)
+def bubble_rhs(ub, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
+    """du_b/dt of one bubble and its forces (:func:`bubble_rhs_row` of 3-vectors ub, ul, wl,
+    dul, gp; acc (3,), forces (5, 3))."""
+    bubble_rhs_row(0, ub.reshape((1, 3)), d, rho_b, ul.reshape((1, 3)), wl.reshape((1, 3)), dul.reshape((1, 3)),
+                   gp.reshape((1, 3)), phys, acc.reshape((1, 3)), forces.reshape((1, 5, 3)))
 
 
 FORCE_NAMES = ("gravity", "pressure", "drag", "lift", "added_mass")

@@ -40,7 +40,8 @@ import numpy as np
 
 from ufvm.analytic.flows import AnalyticFlow, eval_flow_point
 from ufvm.bubbles.cloud import ACTIVE, BubbleCloud
-from ufvm.bubbles.forces import BubblePhysics, bubble_rhs
+from ufvm.bubbles.forces import BubblePhysics, bubble_rhs, bubble_rhs_row
+from ufvm.bubbles.jit import ERROR_MODEL
 from ufvm.registry import Registry
 
 
@@ -114,7 +115,7 @@ def _dt_adaptive(d, rho_b, ub, ul, wl, dul, phys, cfl, cfl_flow):
     return dt
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _dt_adaptive_batch(d, rho_b, u, ul, wl, dul, phys, cfl, cfl_flow):
     dt = np.inf
     for i in range(d.shape[0]):
@@ -126,16 +127,16 @@ def _dt_adaptive_batch(d, rho_b, u, ul, wl, dul, phys, cfl, cfl_flow):
 PARALLEL_MIN = 20000  # prange only above this many bubbles (docs/decisions.md "Serial below ...")
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL, parallel=True)
 def _rhs_batch_par(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
     for i in nb.prange(u.shape[0]):
-        bubble_rhs(u[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, acc[i], forces[i])
+        bubble_rhs_row(i, u, d[i], rho_b[i], ul, wl, dul, gp, phys, acc, forces)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _rhs_batch_ser(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
     for i in range(u.shape[0]):
-        bubble_rhs(u[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, acc[i], forces[i])
+        bubble_rhs_row(i, u, d[i], rho_b[i], ul, wl, dul, gp, phys, acc, forces)
 
 
 def rhs_batch(u, d, rho_b, ul, wl, dul, gp, phys, acc, forces):
@@ -160,7 +161,7 @@ def _stage_state_rows(i, x, u, kx, ku, arow, dt, xs, us):
                 us[i, m] += c * ku[j, i, m]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _stage_state(x, u, kx, ku, arow, dt, xs, us):
     """Stage state xs = x + dt sum_j a_ij kx_j, us likewise (j < i: arow = a[i, :i])."""
     for i in range(x.shape[0]):
@@ -169,7 +170,7 @@ def _stage_state(x, u, kx, ku, arow, dt, xs, us):
 
 @nb.njit(cache=True, inline="always")
 def _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w):
-    bubble_rhs(us[i], d[i], rho_b[i], ul[i], wl[i], dul[i], gp[i], phys, ku_i[i], fst[i])
+    bubble_rhs_row(i, us, d[i], rho_b[i], ul, wl, dul, gp, phys, ku_i, fst)
     for m in range(3):
         kx_i[i, m] = us[i, m]
     for k in range(5):
@@ -177,19 +178,19 @@ def _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum
             fsum[i, k, m] += w * fst[i, k, m]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _stage_rhs_ser(us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w):
     for i in range(us.shape[0]):
         _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL, parallel=True)
 def _stage_rhs_par(us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w):
     for i in nb.prange(us.shape[0]):
         _stage_rhs_row(i, us, d, rho_b, ul, wl, dul, gp, phys, kx_i, ku_i, fst, fsum, w)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _rk_combine(x, u, kx, ku, b, dt, xn, un):
     """xn = x + dt sum_i b_i kx_i, un likewise."""
     for i in range(x.shape[0]):
@@ -204,7 +205,9 @@ def _rk_combine(x, u, kx, ku, b, dt, xn, un):
 
 
 def _c64(a):
-    return np.ascontiguousarray(a, dtype=np.float64)
+    """float64, not copied: the samplers' (n, 3) column views of one (n, 12) array are read in
+    place by the stage kernels (rows indexed)."""
+    return np.asarray(a, dtype=np.float64)
 
 
 def _n_substeps(t0, t1, dt_b):
@@ -303,7 +306,7 @@ def advance(cloud: BubbleCloud, fields_at, t0: float, t1: float, dt_b: float | N
 
 
 # ----------------------------------------------------------- analytic flow, all in numba
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, cfl_flow):
     """Integrate one bubble from t0 to t1 in an analytic flow; returns sub-steps taken."""
     s = B.shape[0]
@@ -364,7 +367,7 @@ def _advance_one(x, u, d, rb, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt
     return nsub
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL, parallel=True)
 def _advance_analytic_par(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub,
                           cfl_flow):
     for i in nb.prange(x.shape[0]):
@@ -375,7 +378,7 @@ def _advance_analytic_par(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, 
                                dt_max, favg[i], cfl_flow)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _advance_analytic_ser(x, u, d, rb, status, phys, fid, fp, A, B, Cc, t0, t1, dt_fixed, cfl, dt_max, favg, nsub,
                           cfl_flow):
     for i in range(x.shape[0]):

@@ -22,6 +22,7 @@ import numba as nb
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ufvm.bubbles.jit import ERROR_MODEL
 from ufvm.bubbles.local_fields import LocalLevel
 from ufvm.bubbles.search import CellTracker
 from ufvm.registry import Registry
@@ -87,6 +88,61 @@ def _linear_slot_par(vals, grads, slot, centroid, cells, x, out):
         else:
             _linear_slot_one(vals, grads, centroid, cells[i], s, x[i], out[i])
     return missing
+
+
+@nb.njit(cache=True, inline="always")
+def _blend_one(i, va, ga, sa, vb, gb, sb, w, centroid, cells, x, out):
+    """Bubble i: level a's row interpolated into out[i], then blended with level b's,
+    (1 - w) a + w b; False where a level lacks the cell's row.  (Two plain loops over the 12
+    columns: LLVM vectorises them; a loop over (field, component) pairs ran 4x slower.)"""
+    c = cells[i]
+    ra = sa[c]
+    rb = sb[c]
+    if ra < 0 or rb < 0:
+        return False
+    r0 = x[i, 0] - centroid[c, 0]
+    r1 = x[i, 1] - centroid[c, 1]
+    r2 = x[i, 2] - centroid[c, 2]
+    for k in range(12):
+        out[i, k] = va[ra, k] + ga[ra, k, 0] * r0 + ga[ra, k, 1] * r1 + ga[ra, k, 2] * r2
+    for k in range(12):
+        out[i, k] = (1.0 - w) * out[i, k] + w * (vb[rb, k] + gb[rb, k, 0] * r0 + gb[rb, k, 1] * r1 + gb[rb, k, 2] * r2)
+    return True
+
+
+@nb.njit(cache=True, error_model=ERROR_MODEL)
+def _blend_ser(va, ga, sa, vb, gb, sb, w, centroid, cells, x, out):
+    missing = 0
+    for i in range(x.shape[0]):
+        if not _blend_one(i, va, ga, sa, vb, gb, sb, w, centroid, cells, x, out):
+            missing += 1
+    return missing
+
+
+@nb.njit(cache=True, error_model=ERROR_MODEL, parallel=True)
+def _blend_par(va, ga, sa, vb, gb, sb, w, centroid, cells, x, out):
+    missing = 0
+    for i in nb.prange(x.shape[0]):
+        if not _blend_one(i, va, ga, sa, vb, gb, sb, w, centroid, cells, x, out):
+            missing += 1
+    return missing
+
+
+def interp_blend_levels(la, lb, w, centroid, cells, x):
+    """The two LocalLevels interpolated at x in ``cells`` and blended in time, (1 - w) a + w b,
+    in one pass: (n, 12) [u, curl u, Du/Dt, grad p].  The same operations in the same order as
+    :func:`interp_linear_level` of each level and the blend (bit for bit), without the second
+    (n, 12) array and the blend's temporaries."""
+    x = np.ascontiguousarray(np.atleast_2d(x), dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    out = np.empty((x.shape[0], 12))
+    kern = _blend_par if x.shape[0] >= PARALLEL_MIN else _blend_ser
+    args = (la.vals, la.grads, la.slot_b, lb.vals, lb.grads, lb.slot_b, float(w), centroid, cells, x, out)
+    if kern(*args):
+        la.ensure(cells)
+        lb.ensure(cells)
+        kern(la.vals, la.grads, la.slot_b, lb.vals, lb.grads, lb.slot_b, float(w), centroid, cells, x, out)
+    return out
 
 
 def interp_linear_level(level, centroid, cells, x):
@@ -232,5 +288,13 @@ class MeshFieldSampler:
         return out
 
     def __call__(self, x, t, cells=None):
+        """(u, curl u, Du/Dt, grad p) at x, t, each (n, 3)."""
+        if self.method == "linear" and "b" in self.levels:
+            (ta, la), (tb, lb) = self.levels["a"], self.levels["b"]
+            w = 0.0 if tb == ta else (t - ta) / (tb - ta)
+            if w != 0.0 and la.kind == "local" and lb.kind == "local":  # the coupled loop's case, one pass
+                cells, xm, _inside = self.tracker.locate(x, cells)
+                out = interp_blend_levels(la, lb, w, self.centroid, cells, xm)
+                return out[:, 0:3], out[:, 3:6], out[:, 6:9], out[:, 9:12]
         out = self.sample(x, t, cells)
         return out[:, 0:3], out[:, 3:6], out[:, 6:9], out[:, 9:12]

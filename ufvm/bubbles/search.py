@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ufvm.bubbles.cloud import ACTIVE, LOST, REMOVED_OUTLET, STUCK_WALL
+from ufvm.bubbles.jit import ERROR_MODEL
 from ufvm.registry import Registry
 
 ACT_STICK, ACT_OUTLET, ACT_REFLECT = 0, 1, 2
@@ -56,7 +57,7 @@ def _face_dist(x0, x1, x2, f, sgn, fc, fn, fsh):
              + (x2 - fc[f, 2] + fsh[f, 2]) * fn[f, 2])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _max_face_dist(x0, x1, x2, c, cfp, cfi, cfs, fc, fn, fsh):
     best = -1e300
     bf = -1
@@ -69,7 +70,7 @@ def _max_face_dist(x0, x1, x2, c, cfp, cfi, cfs, fc, fn, fsh):
     return best, bf
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _locate_one(x, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk):
     """Visibility walk; x (3,) is shifted in place.  Returns (cell, code): code 0 inside,
     1 outside through a boundary face (cell = last cell), 2 walk failed."""
@@ -94,7 +95,7 @@ def _locate_one(x, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk):
 PARALLEL_MIN = 20000  # prange only above this many bubbles (docs/decisions.md "Serial below ...")
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL, parallel=True)
 def _locate_par(x, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk, codes):
     for i in nb.prange(x.shape[0]):
         c, code = _locate_one(x[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk)
@@ -102,7 +103,7 @@ def _locate_par(x, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk, co
         codes[i] = code
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _locate_ser(x, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk, codes):
     for i in range(x.shape[0]):
         c, code = _locate_one(x[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, tol, max_walk)
@@ -114,16 +115,17 @@ def locate_kernel(x, cells, *args):
     (_locate_par if x.shape[0] >= PARALLEL_MIN else _locate_ser)(x, cells, *args)
 
 
-@nb.njit(cache=True)
-def _track_one(xo, xn, u, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk):
-    """Follow segment xo -> xn (xo inside c); xo, xn, u (3,) updated in place.
+@nb.njit(cache=True, inline="always")
+def _track_one(i, xo, xn, u, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk):
+    """Follow bubble i's segment xo[i] -> xn[i] (xo[i] inside c); rows i of xo, xn, u (n, 3)
+    updated in place (indexed, not sliced: a view per row costs as much as the walk).
     Returns (cell, status, n_wraps, n_reflections)."""
     nwrap = 0
     nrefl = 0
     for _ in range(max_walk):
-        d0 = xn[0] - xo[0]
-        d1 = xn[1] - xo[1]
-        d2 = xn[2] - xo[2]
+        d0 = xn[i, 0] - xo[i, 0]
+        d1 = xn[i, 1] - xo[i, 1]
+        d2 = xn[i, 2] - xo[i, 2]
         lam_min = 1.0
         fmin = -1
         smin = 1.0
@@ -132,7 +134,7 @@ def _track_one(xo, xn, u, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, 
             s = cfs[k]
             den = s * (d0 * fn[f, 0] + d1 * fn[f, 1] + d2 * fn[f, 2])
             if den > 0.0:
-                num = -_face_dist(xo[0], xo[1], xo[2], f, s, fc, fn, fsh)
+                num = -_face_dist(xo[i, 0], xo[i, 1], xo[i, 2], f, s, fc, fn, fsh)
                 lam = num / den
                 if lam < lam_min:
                     lam_min = lam
@@ -142,17 +144,17 @@ def _track_one(xo, xn, u, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, 
             return c, 0, nwrap, nrefl  # x_new is in c
         if lam_min < 0.0:
             lam_min = 0.0
-        xo[0] += lam_min * d0
-        xo[1] += lam_min * d1
-        xo[2] += lam_min * d2
+        xo[i, 0] += lam_min * d0
+        xo[i, 1] += lam_min * d1
+        xo[i, 2] += lam_min * d2
         nb_ = fnb[fmin]
         if nb_ >= 0:
             sh = -1.0 if fo[fmin] == c else 1.0
             if fsh[fmin, 0] != 0.0 or fsh[fmin, 1] != 0.0 or fsh[fmin, 2] != 0.0:
                 nwrap += 1
                 for m in range(3):
-                    xo[m] += sh * fsh[fmin, m]
-                    xn[m] += sh * fsh[fmin, m]
+                    xo[i, m] += sh * fsh[fmin, m]
+                    xn[i, m] += sh * fsh[fmin, m]
             c = nb_ if fo[fmin] == c else fo[fmin]
             continue
         act = pact[fpatch[fmin]]
@@ -161,32 +163,32 @@ def _track_one(xo, xn, u, c, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, 
         n2 = smin * fn[fmin, 2]
         if act == 1:  # outlet
             for m in range(3):
-                xn[m] = xo[m]
+                xn[i, m] = xo[i, m]
             return c, 1, nwrap, nrefl
         if act == 2:  # reflect the remaining segment and the velocity
-            dn = (xn[0] - xo[0]) * n0 + (xn[1] - xo[1]) * n1 + (xn[2] - xo[2]) * n2
-            un = u[0] * n0 + u[1] * n1 + u[2] * n2
-            xn[0] -= 2 * dn * n0
-            xn[1] -= 2 * dn * n1
-            xn[2] -= 2 * dn * n2
+            dn = (xn[i, 0] - xo[i, 0]) * n0 + (xn[i, 1] - xo[i, 1]) * n1 + (xn[i, 2] - xo[i, 2]) * n2
+            un = u[i, 0] * n0 + u[i, 1] * n1 + u[i, 2] * n2
+            xn[i, 0] -= 2 * dn * n0
+            xn[i, 1] -= 2 * dn * n1
+            xn[i, 2] -= 2 * dn * n2
             if un > 0.0:
-                u[0] -= 2 * un * n0
-                u[1] -= 2 * un * n1
-                u[2] -= 2 * un * n2
+                u[i, 0] -= 2 * un * n0
+                u[i, 1] -= 2 * un * n1
+                u[i, 2] -= 2 * un * n2
             nrefl += 1
             continue
         # stick: stop on the wall
         for m in range(3):
-            xn[m] = xo[m]
-            u[m] = 0.0
+            xn[i, m] = xo[i, m]
+            u[i, m] = 0.0
         return c, 2, nwrap, nrefl
     return c, 3, nwrap, nrefl
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL, parallel=True)
 def _track_par(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk, status, nwrap, nrefl):
     for i in nb.prange(xo.shape[0]):
-        c, st, nw, nr = _track_one(xo[i], xn[i], u[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact,
+        c, st, nw, nr = _track_one(i, xo, xn, u, cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact,
                                    max_walk)
         cells[i] = c
         status[i] = st
@@ -194,10 +196,10 @@ def _track_par(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pa
         nrefl[i] = nr
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model=ERROR_MODEL)
 def _track_ser(xo, xn, u, cells, cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact, max_walk, status, nwrap, nrefl):
     for i in range(xo.shape[0]):
-        c, st, nw, nr = _track_one(xo[i], xn[i], u[i], cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact,
+        c, st, nw, nr = _track_one(i, xo, xn, u, cells[i], cfp, cfi, cfs, fc, fn, fo, fnb, fsh, fpatch, pact,
                                    max_walk)
         cells[i] = c
         status[i] = st
