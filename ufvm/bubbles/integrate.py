@@ -41,7 +41,7 @@ import numpy as np
 from ufvm.analytic.flows import AnalyticFlow, eval_flow_point
 from ufvm.bubbles.cloud import ACTIVE, BubbleCloud
 from ufvm.bubbles.forces import BubblePhysics, bubble_rhs, bubble_rhs_row
-from ufvm.bubbles.jit import ERROR_MODEL
+from ufvm.jit import ERROR_MODEL
 from ufvm.registry import Registry
 
 

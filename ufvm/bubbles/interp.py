@@ -22,7 +22,7 @@ import numba as nb
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ufvm.bubbles.jit import ERROR_MODEL
+from ufvm.jit import ERROR_MODEL
 from ufvm.bubbles.local_fields import LocalLevel
 from ufvm.bubbles.search import CellTracker
 from ufvm.registry import Registry

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ufvm.bubbles.cloud import ACTIVE, LOST, REMOVED_OUTLET, STUCK_WALL
-from ufvm.bubbles.jit import ERROR_MODEL
+from ufvm.jit import ERROR_MODEL
 from ufvm.registry import Registry
 
 ACT_STICK, ACT_OUTLET, ACT_REFLECT = 0, 1, 2
