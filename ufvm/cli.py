@@ -830,6 +830,14 @@ def _main(argv: Sequence[str] | None = None) -> int:
         args = ap.parse_args(argv)
     args.argv = argv
     _RAN["run"] = args.func is _cmd_run
+    if args.func in (_cmd_run, _cmd_study, _cmd_bench, _cmd_warmup, _cmd_check):
+        from ufvm.warmup import refresh_stale_cache
+
+        gone = refresh_stale_cache()
+        if gone and not getattr(args, "quiet", False):
+            print(f"ufvm: ufvm's sources changed since its kernels were compiled: {gone} cached kernel "
+                  "files removed (a kernel would have kept another module's old code); they compile "
+                  "again on first use", file=sys.stderr, flush=True)
     try:
         return int(args.func(args) or 0)
     except UfvmError as e:

@@ -43,6 +43,66 @@ def cache_is_cold() -> bool | None:
         return None
 
 
+#: the digest of ufvm's sources the cached kernels were compiled from (refresh_stale_cache)
+_STAMP = "ufvm-sources.sha1"
+
+
+def _cache_dir(pkg: Path) -> Path:
+    """Where numba keeps the machine code of ufvm's kernels: ``__pycache__`` folders beside the
+    modules, or ``NUMBA_CACHE_DIR`` with the package's path mirrored below it."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    return Path(env) / str(pkg).lstrip(os.sep) if env else pkg
+
+
+def sources_digest(pkg: Path | None = None) -> str:
+    """sha1 over every ``.py`` file of the package (relative path and contents)."""
+    import hashlib
+
+    import ufvm
+
+    pkg = Path(pkg or Path(ufvm.__file__).resolve().parent)
+    h = hashlib.sha1()
+    for f in sorted(pkg.rglob("*.py")):
+        h.update(str(f.relative_to(pkg)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def refresh_stale_cache(pkg: Path | None = None) -> int:
+    """Remove ufvm's cached kernels when its sources changed since they were cached; returns
+    how many cache files went.
+
+    numba checks a cached kernel against the time stamp of its own source file only.  A kernel
+    that calls or inlines a function of another module (the stage kernels of
+    bubbles/integrate.py inline bubbles/forces.py's force law) keeps that function's old machine
+    code after the other module is edited or updated (``git pull`` of an editable install): it
+    runs the old physics and says nothing.  So the digest of all sources is kept beside the
+    cache; where it differs, every cached ufvm kernel is removed and compiles again on use.
+    Without a stamp (a cache from before this check, or none) the stamp is written and nothing
+    removed.  A cache location that cannot be written is left as it is (0)."""
+    import ufvm
+
+    pkg = Path(pkg or Path(ufvm.__file__).resolve().parent)
+    root = _cache_dir(pkg)
+    stamp = root / "__pycache__" / _STAMP
+    digest = sources_digest(pkg)
+    try:
+        if not stamp.is_file():
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(digest + "\n")
+            return 0
+        if stamp.read_text().strip() == digest:
+            return 0
+        gone = 0
+        for f in list(root.rglob("*.nbi")) + list(root.rglob("*.nbc")):
+            f.unlink(missing_ok=True)
+            gone += 1
+        stamp.write_text(digest + "\n")
+        return gone
+    except OSError:
+        return 0
+
+
 def _case(kind, periodic, walls=(), n=4, nz=1, bubbles=None, dt=1e-3):
     """The validated case of a tiny warm-up run: a box of n x n x nz cells of ``kind`` with
     the Taylor-Green vortex (or, with ``bubbles``, at rest with those bubbles) and no-slip

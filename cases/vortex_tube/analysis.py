@@ -446,7 +446,7 @@ def _write_outputs(cfg, runs: Runs, out: Path, summary: dict):
             if fell:
                 md += [f"{what} over r < r_c in {len(fell)} of {len(rows)} cases (their runs recorded no "
                        f"l_vx_{R:g} in lvx_radii.csv): case{'s' if len(fell) > 1 else ''} {', '.join(fell)}.", ""]
-        md += [f"| case | W | paper W | E | paper E | E, r < r_c | E two-way | R_rel | paper R_rel |",
+        md += ["| case | W | paper W | E | paper E | E, r < r_c | E two-way | R_rel | paper R_rel |",
                "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['case']} | {_fmt(r.get('W'), '{:.2f}')} | {_fmt(r.get('paper_W'), '{:.2f}')} | "

@@ -55,3 +55,30 @@ def test_warmup_steps_go_through_the_driver_loop(monkeypatch):
     monkeypatch.setattr(driver.Driver, "run", counted)
     W.warmup(progress=False)
     assert runs == [3] * 8
+
+
+def test_refresh_stale_cache_removes_kernels_compiled_from_other_sources(tmp_path, monkeypatch):
+    """A cache stamped with another digest of the sources loses its kernel files (numba would
+    keep a callee module's old code in a caller's cache); the same digest keeps them; no stamp
+    writes one and removes nothing."""
+    from ufvm.warmup import _STAMP, refresh_stale_cache, sources_digest
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "b.py").write_text("y = 2\n")
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    mirror = cache / str(pkg).lstrip("/")
+    kern = [mirror / "sub" / "b.f-3.py311.nbi", mirror / "sub" / "b.f-3.py311.1.nbc"]
+    for f in kern:
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_bytes(b"machine code")
+    assert refresh_stale_cache(pkg) == 0 and all(f.is_file() for f in kern)  # no stamp yet: written
+    stamp = mirror / "__pycache__" / _STAMP
+    assert stamp.read_text().strip() == sources_digest(pkg)
+    assert refresh_stale_cache(pkg) == 0 and all(f.is_file() for f in kern)  # same sources
+    (pkg / "a.py").write_text("x = 3\n")  # another module edited
+    assert refresh_stale_cache(pkg) == 2 and not any(f.exists() for f in kern)
+    assert stamp.read_text().strip() == sources_digest(pkg)
+    assert refresh_stale_cache(pkg) == 0
