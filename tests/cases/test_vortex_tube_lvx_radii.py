@@ -80,9 +80,17 @@ def test_table_vii_E_is_the_chosen_disc():
         # the study's rows come from eps_radii at full precision, these from the CSVs' 9 digits
         assert float(r["E"]) == pytest.approx(study[case, an.LVX_DISC], abs=1e-4)
         assert float(r["E_rc"]) == pytest.approx(study[case, 1.0], abs=1e-4)
-    # runs that recorded no other disc (the two-way runs; the former x sqrt(C) study) give None:
-    # the analysis keeps r < r_c for them and says so in tables.md
-    assert an._lvx_disc(runs, "C1.0_d1100_two-way", an.LVX_DISC) is None
+        # E two-way: on the same disc where its run recorded it, else over r < r_c (and said so)
+        two = f"C{C:.1f}_d{d}_two-way"
+        lt = an._lvx_disc(runs, two, an.LVX_DISC)
+        if lt is None:
+            assert float(r["E_twoway_disc"]) == 1.0
+        else:
+            et = decay_rate(lt["t"], lt["l_vx"], lt["xc"], xw)
+            assert float(r["E_twoway_disc"]) == an.LVX_DISC
+            assert (et - e[0]) / e[0] * 100 == pytest.approx(float(r["E_twoway"]), rel=1e-9)
+    # a run that recorded no such disc gives None: the analysis keeps r < r_c and says so
     assert an._lvx_disc(runs, "C1.0_one-way", 7.0) is None
-    assert all(float(r["E_twoway_disc"]) == 1.0 for r in t7)
-    assert "E two-way over r < r_c in 12 of 12 cases" in (ROOT / "results" / "vortex_tube" / "tables.md").read_text()
+    fell = sum(float(r["E_twoway_disc"]) == 1.0 for r in t7)
+    md = (ROOT / "results" / "vortex_tube" / "tables.md").read_text()
+    assert (f"E two-way over r < r_c in {fell} of 12 cases" in md) == (fell > 0)
