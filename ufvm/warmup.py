@@ -47,11 +47,18 @@ def cache_is_cold() -> bool | None:
 _STAMP = "ufvm-sources.sha1"
 
 
-def _cache_dir(pkg: Path) -> Path:
-    """Where numba keeps the machine code of ufvm's kernels: ``__pycache__`` folders beside the
-    modules, or ``NUMBA_CACHE_DIR`` with the package's path mirrored below it."""
+def _cache_dirs(pkg: Path) -> list[Path]:
+    """Where numba keeps the machine code of the package's kernels, one folder per source
+    folder, the package's own first: ``__pycache__`` beside the modules, or with
+    ``NUMBA_CACHE_DIR`` the folder numba's own locator names below it (``<folder>_<sha1>``,
+    numba.core.caching.UserProvidedCacheLocator)."""
+    folders = [pkg] + sorted({f.parent for f in pkg.rglob("*.py")} - {pkg})
     env = os.environ.get("NUMBA_CACHE_DIR")
-    return Path(env) / str(pkg).lstrip(os.sep) if env else pkg
+    if not env:
+        return [d / "__pycache__" for d in folders]
+    from numba.core.caching import UserProvidedCacheLocator
+
+    return [Path(env) / UserProvidedCacheLocator.get_suitable_cache_subpath(str(d / "x.py")) for d in folders]
 
 
 def sources_digest(pkg: Path | None = None) -> str:
@@ -83,8 +90,8 @@ def refresh_stale_cache(pkg: Path | None = None) -> int:
     import ufvm
 
     pkg = Path(pkg or Path(ufvm.__file__).resolve().parent)
-    root = _cache_dir(pkg)
-    stamp = root / "__pycache__" / _STAMP
+    dirs = _cache_dirs(pkg)
+    stamp = dirs[0] / _STAMP
     digest = sources_digest(pkg)
     try:
         if not stamp.is_file():
@@ -94,9 +101,10 @@ def refresh_stale_cache(pkg: Path | None = None) -> int:
         if stamp.read_text().strip() == digest:
             return 0
         gone = 0
-        for f in list(root.rglob("*.nbi")) + list(root.rglob("*.nbc")):
-            f.unlink(missing_ok=True)
-            gone += 1
+        for d in dirs:
+            for f in list(d.glob("*.nbi")) + list(d.glob("*.nbc")):
+                f.unlink(missing_ok=True)
+                gone += 1
         stamp.write_text(digest + "\n")
         return gone
     except OSError:

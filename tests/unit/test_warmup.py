@@ -59,8 +59,9 @@ def test_warmup_steps_go_through_the_driver_loop(monkeypatch):
 
 def test_refresh_stale_cache_removes_kernels_compiled_from_other_sources(tmp_path, monkeypatch):
     """A cache stamped with another digest of the sources loses its kernel files (numba would
-    keep a callee module's old code in a caller's cache); the same digest keeps them; no stamp
-    writes one and removes nothing."""
+    keep a callee module's old code in a caller's cache), in the folder numba's own locator
+    gives a module under NUMBA_CACHE_DIR; the same digest keeps them; no stamp writes one and
+    removes nothing."""
     from ufvm.warmup import _STAMP, refresh_stale_cache, sources_digest
 
     pkg = tmp_path / "pkg"
@@ -69,13 +70,15 @@ def test_refresh_stale_cache_removes_kernels_compiled_from_other_sources(tmp_pat
     (pkg / "sub" / "b.py").write_text("y = 2\n")
     cache = tmp_path / "cache"
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
-    mirror = cache / str(pkg).lstrip("/")
-    kern = [mirror / "sub" / "b.f-3.py311.nbi", mirror / "sub" / "b.f-3.py311.1.nbc"]
+    from numba.core.caching import UserProvidedCacheLocator
+
+    where = cache / UserProvidedCacheLocator.get_suitable_cache_subpath(str(pkg / "sub" / "b.py"))  # numba's own
+    kern = [where / "b.f-3.py311.nbi", where / "b.f-3.py311.1.nbc"]
     for f in kern:
         f.parent.mkdir(parents=True, exist_ok=True)
         f.write_bytes(b"machine code")
     assert refresh_stale_cache(pkg) == 0 and all(f.is_file() for f in kern)  # no stamp yet: written
-    stamp = mirror / "__pycache__" / _STAMP
+    stamp = cache / UserProvidedCacheLocator.get_suitable_cache_subpath(str(pkg / "a.py")) / _STAMP
     assert stamp.read_text().strip() == sources_digest(pkg)
     assert refresh_stale_cache(pkg) == 0 and all(f.is_file() for f in kern)  # same sources
     (pkg / "a.py").write_text("x = 3\n")  # another module edited
